@@ -1,0 +1,64 @@
+# One entry point for people, AlgoKit (.algokit.toml) and CI (.ci/run).
+# Every target creates the virtual environment first, with a Python >= 3.12 it finds itself.
+
+VENV      := .venv
+PY        := $(VENV)/bin/python
+STAMP     := $(VENV)/.installed
+PYTEST_ARGS ?=
+LOCALNET_TOKEN := aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa
+
+.DEFAULT_GOAL := help
+.PHONY: help install build lint format test test-fast test-localnet demo deploy devnet-start devnet-stop lock clean
+
+help:  ## list the targets
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  make %-14s %s\n", $$1, $$2}'
+
+$(STAMP): pyproject.toml requirements.lock scripts/find-python.sh
+	@python=$$(scripts/find-python.sh) || exit 1; \
+	if [ ! -x $(PY) ]; then echo "creating $(VENV) with $$python"; "$$python" -m venv $(VENV) || exit 1; fi
+	$(PY) -m pip install --quiet --disable-pip-version-check --require-hashes -r requirements.lock
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	@touch $@
+
+install: $(STAMP)  ## create .venv and install the locked dependencies
+
+build: $(STAMP)  ## compile every contract (puyapy, AVM 10) into contracts/artifacts/ with typed clients
+	$(PY) -m contracts.build
+
+lint: $(STAMP)  ## ruff check and format check
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+format: $(STAMP)  ## apply ruff's fixes and formatting
+	$(VENV)/bin/ruff check --fix .
+	$(VENV)/bin/ruff format .
+
+test: $(STAMP) lint  ## install, build contracts (fails if committed artifacts are stale), lint, run every test
+	$(PY) -m contracts.build --check
+	$(PY) -m pytest $(PYTEST_ARGS)
+
+test-fast: $(STAMP)  ## the tests that need no chain
+	$(PY) -m pytest -m "not devnet" $(PYTEST_ARGS)
+
+test-localnet: $(STAMP)  ## the on-chain tests against AlgoKit LocalNet (run `algokit localnet start` first)
+	ALGOD_SERVER=http://localhost ALGOD_PORT=4001 ALGOD_TOKEN=$(LOCALNET_TOKEN) \
+	INDEXER_SERVER=http://localhost INDEXER_PORT=8980 INDEXER_TOKEN=$(LOCALNET_TOKEN) \
+	KMD_PORT=4002 $(PY) -m pytest -m devnet $(PYTEST_ARGS)
+
+demo: $(STAMP)  ## the main job: the end-to-end demo on the embedded devnet
+	$(PY) -m agents.demo
+
+deploy: $(STAMP) build  ## deploy the market idempotently to the network the environment names (devnet by default)
+	$(PY) -m deploy
+
+devnet-start: $(STAMP)  ## start the embedded devnet in the background (LocalNet ports 4001/4002/8980)
+	$(PY) -m deploy.devnet start
+
+devnet-stop: $(STAMP)  ## stop the embedded devnet
+	$(PY) -m deploy.devnet stop
+
+lock:  ## re-resolve requirements.lock from pyproject.toml (needs network to PyPI)
+	@python=$$(scripts/find-python.sh) || exit 1; scripts/lock.sh "$$python"
+
+clean:  ## remove the venv, caches and outputs (keeps committed artifacts)
+	rm -rf $(VENV) .pytest_cache .ruff_cache out .devnet build *.egg-info

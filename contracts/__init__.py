@@ -1,0 +1,1 @@
+"""Algorand Python (Puya) contracts, their build, and their compiled artifacts."""

@@ -1,0 +1,1 @@
+"""Compiled contracts: TEAL, ARC-56 specs and typed clients."""

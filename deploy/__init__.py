@@ -1,0 +1,1 @@
+"""Deployment to any network, and the embedded devnet (deploy/devnet/)."""

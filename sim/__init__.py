@@ -1,0 +1,1 @@
+"""The Goldberg hex grid and the pymunk lunar mapping simulation."""
