@@ -8,7 +8,8 @@ PYTEST_ARGS ?=
 LOCALNET_TOKEN := aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa
 
 .DEFAULT_GOAL := help
-.PHONY: help install build lint format test test-fast test-localnet demo deploy devnet-start devnet-stop lock clean
+
+.PHONY: help install system-deps build lint format test test-fast test-localnet demo deploy devnet-start devnet-stop lock clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  make %-14s %s\n", $$1, $$2}'
@@ -33,7 +34,10 @@ format: $(STAMP)  ## apply ruff's fixes and formatting
 	$(VENV)/bin/ruff check --fix .
 	$(VENV)/bin/ruff format .
 
-test: $(STAMP) lint  ## install, build contracts (fails if committed artifacts are stale), lint, run every test
+system-deps:  ## the Debian packages the tests cross-check against (ipfs-cid, chromium)
+	@scripts/system-deps.sh
+
+test: $(STAMP) system-deps lint  ## install, build contracts (fails if committed artifacts are stale), lint, run every test
 	$(PY) -m contracts.build --check
 	$(PY) -m pytest $(PYTEST_ARGS)
 
