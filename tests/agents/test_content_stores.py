@@ -1,0 +1,216 @@
+"""Content stores: local files and an IPFS node (a small fake Kubo RPC server stands in)."""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import json
+import threading
+import urllib.parse
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+import pytest
+
+from agents.content import (
+    CHUNK_SIZE,
+    ContentIntegrityError,
+    ContentNotFoundError,
+    ContentStore,
+    ContentStoreError,
+    KuboContentStore,
+    LocalContentStore,
+    content_cid,
+    content_store_from_config,
+    raw_cid,
+)
+
+# --- local store ---------------------------------------------------------------------------
+
+
+def test_local_round_trip_small_and_large(tmp_path):
+    store = LocalContentStore(tmp_path / "content")
+    assert isinstance(store, ContentStore)
+    for data in (b"P5\n3 1\n255\n\x00\x7f\xff", bytes(range(256)) * 2000):
+        cid = store.put(data)
+        assert cid == content_cid(data)
+        assert store.get(cid) == data
+        assert store.get(str(cid)) == data
+        assert (tmp_path / "content" / str(cid)).read_bytes() == data
+    assert content_cid(bytes(range(256)) * 2000).codec.name == "dag-pb"  # > 256 KiB
+
+
+def test_local_put_is_idempotent(tmp_path):
+    store = LocalContentStore(tmp_path)
+    cid = store.put(b"same map")
+    mtime = (tmp_path / str(cid)).stat().st_mtime_ns
+    assert store.put(b"same map") == cid
+    assert (tmp_path / str(cid)).stat().st_mtime_ns == mtime  # not rewritten
+    assert sorted(p.name for p in tmp_path.iterdir()) == [str(cid)]  # no temp files left
+
+
+def test_local_read_of_tampered_file_is_refused_and_put_heals_it(tmp_path):
+    store = LocalContentStore(tmp_path)
+    cid = store.put(b"the true map")
+    (tmp_path / str(cid)).write_bytes(b"a forged map")
+    with pytest.raises(ContentIntegrityError, match=f"does not match its CID {cid}"):
+        store.get(cid)
+    assert store.put(b"the true map") == cid
+    assert store.get(cid) == b"the true map"
+
+
+def test_local_missing_content(tmp_path):
+    store = LocalContentStore(tmp_path)
+    cid = raw_cid(b"never stored")
+    assert not store.has(cid)
+    with pytest.raises(ContentNotFoundError, match=f"no content {cid}"):
+        store.get(cid)
+
+
+# --- a fake IPFS node (Kubo RPC API) -----------------------------------------------------
+
+
+def _raw_cid_by_hand(data: bytes) -> str:
+    """The fake node's own CID computation, independent of agents.content."""
+    digest = hashlib.sha256(data).digest()
+    return "b" + base64.b32encode(b"\x01\x55\x12\x20" + digest).decode().lower().rstrip("=")
+
+
+class FakeKubo(BaseHTTPRequestHandler):
+    blobs: dict[str, bytes]
+    calls: list[tuple[str, dict[str, str], dict[str, str]]]
+    mode: str = "honest"  # "tamper": cat returns changed bytes; "wrong-cid": add lies
+
+    def log_message(self, *args) -> None:
+        pass
+
+    def do_POST(self) -> None:
+        url = urllib.parse.urlparse(self.path)
+        query = dict(urllib.parse.parse_qsl(url.query))
+        self.calls.append((url.path, query, dict(self.headers)))
+        body = self.rfile.read(int(self.headers.get("Content-Length", 0)))
+        if url.path == "/api/v0/add":
+            boundary = self.headers["Content-Type"].split("boundary=")[1].encode()
+            part = body.split(b"--" + boundary)[1]
+            data = part.split(b"\r\n\r\n", 1)[1][: -len(b"\r\n")]
+            cid = _raw_cid_by_hand(data)
+            self.blobs[cid] = data
+            if self.mode == "wrong-cid":
+                cid = _raw_cid_by_hand(data + b"x")
+            reply = {"Name": "blob", "Hash": cid, "Size": str(len(data))}
+            self._send(200, (json.dumps(reply) + "\n").encode())
+        elif url.path == "/api/v0/cat":
+            data = self.blobs.get(query["arg"])
+            if data is None:
+                message = (
+                    f"block was not found locally (offline): ipld: could not find {query['arg']}"
+                )
+                error = {"Message": message, "Code": 0, "Type": "error"}
+                self._send(500, json.dumps(error).encode())
+            else:
+                self._send(200, data + b"!" if self.mode == "tamper" else data)
+        else:
+            self._send(404, b"404 page not found")
+
+    def _send(self, status: int, body: bytes) -> None:
+        self.send_response(status)
+        self.send_header("Content-Length", str(len(body)))
+        self.end_headers()
+        self.wfile.write(body)
+
+
+@pytest.fixture
+def kubo():
+    handler = type("Handler", (FakeKubo,), {"blobs": {}, "calls": [], "mode": "honest"})
+    server = ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    thread = threading.Thread(target=server.serve_forever, args=(0.02,), daemon=True)
+    thread.start()
+    yield handler, f"http://127.0.0.1:{server.server_address[1]}"
+    server.shutdown()
+    server.server_close()
+    thread.join()
+
+
+def test_kubo_round_trip_uses_cidv1_raw_leaves(kubo):
+    handler, url = kubo
+    store = KuboContentStore(url)
+    data = b"P5\n2 2\n255\n\x00\x10\x20\x30"
+    cid = store.put(data)
+    assert str(cid) == _raw_cid_by_hand(data)
+    assert store.get(cid) == data
+    path, query, _ = handler.calls[0]
+    assert path == "/api/v0/add"
+    assert query["cid-version"] == "1" and query["raw-leaves"] == "true"
+    assert query["hash"] == "sha2-256" and query["chunker"] == f"size-{CHUNK_SIZE}"
+    assert handler.calls[1][0] == "/api/v0/cat" and handler.calls[1][1]["arg"] == str(cid)
+
+
+def test_kubo_read_is_verified_locally(kubo):
+    handler, url = kubo
+    store = KuboContentStore(url)
+    cid = store.put(b"honest bytes")
+    handler.mode = "tamper"
+    with pytest.raises(ContentIntegrityError, match=f"does not match its CID {cid}"):
+        store.get(cid)
+
+
+def test_kubo_node_giving_another_cid_is_refused(kubo):
+    handler, url = kubo
+    handler.mode = "wrong-cid"
+    with pytest.raises(ContentIntegrityError, match="stored the content as .* but its CID is"):
+        KuboContentStore(url).put(b"some map")
+
+
+def test_kubo_missing_content(kubo):
+    _, url = kubo
+    with pytest.raises(ContentNotFoundError, match="could not find"):
+        KuboContentStore(url).get(raw_cid(b"nobody added this"))
+
+
+def test_kubo_unreachable_node_is_one_clear_error():
+    with pytest.raises(ContentStoreError, match=r"cannot reach IPFS node at http://127\.0\.0\.1:9"):
+        KuboContentStore("http://127.0.0.1:9", timeout_s=2).get(raw_cid(b"x"))
+
+
+def test_kubo_token_from_environment_is_sent_and_never_shown(kubo, monkeypatch):
+    handler, url = kubo
+    monkeypatch.setenv("TEST_IPFS_TOKEN", "s3cret")
+    store = content_store_from_config(
+        {"store": "kubo", "api_url": url, "token_env": "TEST_IPFS_TOKEN"}
+    )
+    store.put(b"pinned map")
+    assert handler.calls[0][2]["Authorization"] == "Bearer s3cret"
+    assert "s3cret" not in repr(store)
+
+
+# --- configuration -----------------------------------------------------------------------
+
+
+def test_config_chooses_the_store(tmp_path):
+    url = "http://127.0.0.1:5001"
+    local = content_store_from_config(None, base_dir=tmp_path)
+    assert isinstance(local, LocalContentStore)
+    assert local.directory == tmp_path / "out" / "content"
+    chosen = content_store_from_config({"store": "local", "dir": "maps"}, base_dir=tmp_path)
+    assert chosen.directory == tmp_path / "maps"
+    remote = content_store_from_config({"store": "kubo", "api_url": url, "timeout_s": 5})
+    assert isinstance(remote, KuboContentStore) and remote.timeout_s == 5
+
+
+@pytest.mark.parametrize(
+    ("config", "message"),
+    [
+        ({"store": "s3"}, "content store 's3' is unknown: use 'local' or 'kubo'"),
+        ({"store": "local", "api_url": "x"}, "unknown key 'api_url' for the local content store"),
+        ({"store": "kubo"}, "needs 'api_url'"),
+        ({"store": "kubo", "api_url": "localhost:5001"}, "must be http"),
+        (
+            {"store": "kubo", "api_url": "http://h:1", "timeout_s": "5"},
+            "'timeout_s' must be a number",
+        ),
+        ({"store": "kubo", "api_url": "http://h:1", "timeout_s": 0}, "timeout must be > 0"),
+        ({"store": "kubo", "api_url": "http://h:1", "token_env": "NO_SUCH_VAR_X"}, "is not set"),
+    ],
+)
+def test_bad_config_is_one_clear_error(config, message):
+    with pytest.raises(ValueError, match=message):
+        content_store_from_config(config)
