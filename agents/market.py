@@ -1,0 +1,702 @@
+"""The client side of the MappingMarket contract, for the robot and orderer agents.
+
+Two layers in one place, so that nothing about the contract's encoding is written twice:
+
+* pure functions that mirror the contract exactly: sealed-bid commitments, box names, the
+  deposits each call must pay, decoding of the stored structs and of ARC-28 event logs;
+* `Market`, thin typed wrappers around the generated client (`MappingMarketClient`) that add what
+  the generated client cannot know: the box, account and asset references of each call (networks
+  that cannot report unnamed resources, like the embedded devnet, need them explicitly), the
+  payment transactions, the opt-ins, and a fee that covers the call's inner transactions.
+
+Struct layouts and event signatures are read from the compiled ARC-56 spec, never restated.
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import secrets
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Any
+
+from algokit_utils import (
+    AlgoAmount,
+    AlgorandClient,
+    AssetOptInParams,
+    AssetTransferParams,
+    CommonAppCallParams,
+    PaymentParams,
+    SendParams,
+)
+from algosdk import abi, encoding, logic
+from algosdk.error import AlgodHTTPError
+from algosdk.transaction import Transaction
+
+from contracts.artifacts.mapping_market.mapping_market_client import (
+    APP_SPEC,
+    Bid,
+    Detail,
+    Grid,
+    JobRequest,
+    Listing,
+    MappingMarketClient,
+    MappingMarketComposer,
+    Provider,
+)
+
+__all__ = [
+    "APP_SPEC",
+    "Bid",
+    "CallResult",
+    "Detail",
+    "Event",
+    "Grid",
+    "JobRequest",
+    "Listing",
+    "Market",
+    "Pricing",
+    "Provider",
+    "Status",
+    "Windows",
+]
+
+# ------------------------------------------------------------------ constants the contract uses
+
+BOX_FLAT_MBR = 2_500  # consensus: per box
+BOX_BYTE_MBR = 400  # consensus: per byte of box name and value
+ASSET_MBR = 100_000  # consensus: per asset created or held
+MIN_FEE = 1_000
+
+JOB_PREFIX, BID_PREFIX, PROVIDER_PREFIX, REGISTRY_PREFIX, LISTING_PREFIX = (
+    b"j",
+    b"b",
+    b"p",
+    b"c",
+    b"l",
+)
+UNIT_NAME = "HEXMAP"
+NAME_PREFIX, NAME_SUFFIX = "HexMap ", "@arc3"
+ARC19_URL = "template-ipfs://{ipfscid:1:raw:reserve:sha2-256}"
+MAX_COVERAGE = 1_000  # per mille
+
+
+class Status(IntEnum):
+    """`JobRequest.status`."""
+
+    OPEN = 0  # commit and reveal windows
+    AWARDED = 1  # waiting for the winner's delivery
+    DELIVERED = 2  # NFT minted and held by the app, waiting for acceptance
+    PAID = 3  # winner claimed after the acceptance deadline; the orderer may still collect
+    EXPIRED = 4  # no valid bid; the orderer may reclaim
+    SETTLED = 5  # escrow paid out; the box lives while unsettled bids remain
+
+
+class Pricing(IntEnum):
+    FIRST = 0
+    SECOND = 1  # Vickrey: the winner is paid the second-lowest price (max_price if alone)
+
+
+@dataclass(frozen=True)
+class Windows:
+    """A job's round-based windows, each at least one round."""
+
+    commit: int
+    reveal: int
+    delivery: int
+    accept: int
+
+
+# ------------------------------------------------------------------ ARC-56 structs and sizes
+
+
+def _struct_type(name: str) -> str:
+    """The ABI tuple type of an ARC-56 struct, nested structs expanded."""
+    parts = []
+    for field in APP_SPEC.structs[name]:
+        kind = field.type
+        parts.append(
+            _struct_type(kind) if isinstance(kind, str) and kind in APP_SPEC.structs else kind
+        )
+    return "(" + ",".join(parts) + ")"
+
+
+_DATACLASSES: dict[str, type] = {
+    "JobRequest": JobRequest,
+    "Bid": Bid,
+    "Listing": Listing,
+    "Provider": Provider,
+    "Grid": Grid,
+    "Detail": Detail,
+}
+
+
+def _build(name: str, values: Sequence[Any]) -> Any:
+    cls = _DATACLASSES[name]
+    out = {}
+    for field, value in zip(APP_SPEC.structs[name], values, strict=True):
+        if isinstance(field.type, str) and field.type in APP_SPEC.structs:
+            value = _build(field.type, value)
+        elif isinstance(value, list) and field.type.startswith("byte["):
+            value = bytes(value)
+        out[field.name] = value
+    return cls(**out)
+
+
+def decode_struct(name: str, raw: bytes) -> Any:
+    """Decode a stored ARC-4 struct (a box's value) into the generated dataclass."""
+    return _build(name, abi.ABIType.from_string(_struct_type(name)).decode(raw))
+
+
+def struct_size(name: str) -> int:
+    return abi.ABIType.from_string(_struct_type(name)).byte_len()
+
+
+def box_mbr(key_len: int, value_len: int) -> int:
+    return BOX_FLAT_MBR + BOX_BYTE_MBR * (key_len + value_len)
+
+
+JOB_BOX_MBR = box_mbr(9, struct_size("JobRequest"))
+BID_BOX_MBR = box_mbr(41, struct_size("Bid"))
+LISTING_BOX_MBR = box_mbr(17, struct_size("Listing"))
+REGISTRY_BOX_MBR = box_mbr(9, 8)
+MINT_RESERVE = ASSET_MBR + REGISTRY_BOX_MBR
+
+
+def provider_deposit(name: str) -> int:
+    """What `register_provider` must pay: the box (b"p" + address) holding Provider(name)."""
+    return box_mbr(33, 8 + 2 + 2 + len(name.encode()))
+
+
+def job_payment(max_price: int) -> int:
+    """What `create_job` must pay: max_price, the mint reserve and the job box's deposit."""
+    return max_price + MINT_RESERVE + JOB_BOX_MBR
+
+
+def bid_payment(bond: int) -> int:
+    """What `commit_bid` must pay: the bond and the bid box's deposit."""
+    return bond + BID_BOX_MBR
+
+
+# ------------------------------------------------------------------ commitments and box names
+
+
+def new_salt() -> bytes:
+    """32 random bytes: keep them (on disk) until the reveal, or the bond is lost."""
+    return secrets.token_bytes(32)
+
+
+def commitment(job_id: int, bidder: str, price: int, salt: bytes) -> bytes:
+    """sha256(job_id || bidder || price || salt), exactly as `reveal_bid` recomputes it:
+    job id and price as 8-byte big-endian integers, the bidder's 32-byte public key."""
+    if len(salt) != 32:
+        raise ValueError("salt must be 32 bytes")
+    return hashlib.sha256(
+        job_id.to_bytes(8, "big")
+        + encoding.decode_address(bidder)
+        + price.to_bytes(8, "big")
+        + salt
+    ).digest()
+
+
+def job_box(job_id: int) -> bytes:
+    return JOB_PREFIX + job_id.to_bytes(8, "big")
+
+
+def bid_box(job_id: int, bidder: str) -> bytes:
+    return BID_PREFIX + job_id.to_bytes(8, "big") + encoding.decode_address(bidder)
+
+
+def provider_box(account: str) -> bytes:
+    return PROVIDER_PREFIX + encoding.decode_address(account)
+
+
+def registry_box(cell_id: int) -> bytes:
+    return REGISTRY_PREFIX + cell_id.to_bytes(8, "big")
+
+
+def listing_box(cell_id: int, asset_id: int) -> bytes:
+    return LISTING_PREFIX + cell_id.to_bytes(8, "big") + asset_id.to_bytes(8, "big")
+
+
+def map_asset_name(cell_id: int) -> str:
+    """The name the market gives a cell's map NFT (ARC-3 marked by the "@arc3" suffix)."""
+    return f"{NAME_PREFIX}{cell_id}{NAME_SUFFIX}"
+
+
+def cell_of_asset_name(name: str) -> int | None:
+    """The cell id in a market NFT's name, or None when the name is not the market's."""
+    if not (name.startswith(NAME_PREFIX) and name.endswith(NAME_SUFFIX)):
+        return None
+    digits = name[len(NAME_PREFIX) : -len(NAME_SUFFIX)]
+    return int(digits) if digits.isdigit() and len(digits) <= 20 else None
+
+
+# ------------------------------------------------------------------ ARC-28 events
+
+
+@dataclass(frozen=True)
+class Event:
+    name: str
+    args: dict[str, Any]
+
+
+def _event_decoders() -> dict[bytes, tuple[str, list[str], abi.ABIType]]:
+    decoders = {}
+    for event in APP_SPEC.events or []:
+        types = [arg.type for arg in event.args]
+        signature = f"{event.name}({','.join(types)})"
+        selector = hashlib.new("sha512_256", signature.encode()).digest()[:4]
+        names = [arg.name or f"arg{i}" for i, arg in enumerate(event.args)]
+        decoders[selector] = (event.name, names, abi.ABIType.from_string(f"({','.join(types)})"))
+    return decoders
+
+
+_EVENTS = _event_decoders()
+EVENT_NAMES = frozenset(name for name, _, _ in _EVENTS.values())
+
+
+def decode_event(log: bytes) -> Event | None:
+    """One ARC-28 event from one log entry (bytes or base64), or None if the log is not one of
+    the market's events (e.g. an ABI return value)."""
+    if isinstance(log, str):
+        log = base64.b64decode(log)
+    found = _EVENTS.get(bytes(log[:4]))
+    if found is None:
+        return None
+    name, names, tuple_type = found
+    values = tuple_type.decode(bytes(log[4:]))
+    return Event(
+        name,
+        {n: bytes(v) if isinstance(v, list) else v for n, v in zip(names, values, strict=True)},
+    )
+
+
+def decode_events(logs: Iterable[bytes | str]) -> list[Event]:
+    return [e for e in (decode_event(log) for log in logs) if e is not None]
+
+
+def events_of_confirmation(confirmation: dict[str, Any]) -> list[Event]:
+    """The events in a pending-transaction (or block) record, inner transactions included."""
+    events = decode_events(confirmation.get("logs", []) or [])
+    for inner in confirmation.get("inner-txns", []) or []:
+        events.extend(events_of_confirmation(inner))
+    return events
+
+
+# ------------------------------------------------------------------ calls on a network
+
+
+@dataclass(frozen=True)
+class CallResult:
+    """What a wrapper call did: its ABI return value, events, fees paid and round."""
+
+    value: Any
+    events: list[Event]
+    fees: int
+    round: int
+    tx_ids: list[str]
+
+    def event(self, name: str) -> Event:
+        found = [e for e in self.events if e.name == name]
+        if len(found) != 1:
+            raise LookupError(f"expected one {name} event, found {len(found)}")
+        return found[0]
+
+
+class Market:
+    """One deployed MappingMarket, seen through the generated typed client.
+
+    Every method takes the sender's address; its signer must be known to `algorand`
+    (`algorand.account.set_signer_from_account`, or accounts made by the algokit account
+    manager). `compose_*` builds the group without sending it (for simulate); the same name
+    without the prefix sends it and returns a `CallResult`.
+    """
+
+    def __init__(self, algorand: AlgorandClient, app_id: int) -> None:
+        self.algorand = algorand
+        self.client = MappingMarketClient(algorand=algorand, app_id=app_id)
+        self.app_id = app_id
+        self.address = logic.get_application_address(app_id)
+        self._bond: int | None = None
+        self._grid: Grid | None = None
+
+    # ---- market parameters (fixed at creation)
+
+    @property
+    def bond(self) -> int:
+        if self._bond is None:
+            self._bond = int(self.client.state.global_state.bond)
+        return self._bond
+
+    @property
+    def grid(self) -> Grid:
+        if self._grid is None:
+            self._grid = self.client.state.global_state.grid
+        return self._grid
+
+    def job_count(self) -> int:
+        return int(self.client.state.global_state.job_count)
+
+    # ---- reading boxes
+
+    def _box(self, name: bytes) -> bytes | None:
+        try:
+            return self.algorand.app.get_box_value(self.app_id, name)
+        except AlgodHTTPError as exc:
+            if exc.code == 404:
+                return None
+            raise
+
+    def job(self, job_id: int) -> JobRequest | None:
+        raw = self._box(job_box(job_id))
+        return None if raw is None else decode_struct("JobRequest", raw)
+
+    def bid(self, job_id: int, bidder: str) -> Bid | None:
+        raw = self._box(bid_box(job_id, bidder))
+        return None if raw is None else decode_struct("Bid", raw)
+
+    def provider(self, account: str) -> Provider | None:
+        raw = self._box(provider_box(account))
+        return None if raw is None else decode_struct("Provider", raw)
+
+    def map_of_cell(self, cell_id: int) -> int | None:
+        """The cell's current map NFT (the registry entry), or None."""
+        raw = self._box(registry_box(cell_id))
+        return None if raw is None else int.from_bytes(raw, "big")
+
+    def box_names(self) -> list[bytes]:
+        return [b.name_raw for b in self.algorand.app.get_box_names(self.app_id)]
+
+    def listings_for_cell(self, cell_id: int) -> dict[int, Listing]:
+        """Every listed map NFT of a cell, by asset id: found from the box names alone."""
+        prefix = LISTING_PREFIX + cell_id.to_bytes(8, "big")
+        found = {}
+        for name in self.box_names():
+            if len(name) == 17 and name.startswith(prefix):
+                raw = self._box(name)
+                if raw is not None:
+                    found[int.from_bytes(name[9:], "big")] = decode_struct("Listing", raw)
+        return found
+
+    def cell_of_asset(self, asset_id: int) -> int:
+        """The cell of a map NFT this market minted (from its on-chain name)."""
+        params = self.algorand.client.algod.asset_info(asset_id)["params"]
+        cell = cell_of_asset_name(params.get("name", ""))
+        if params.get("creator") != self.address or cell is None:
+            raise ValueError(f"asset {asset_id} is not a map NFT of market {self.app_id}")
+        return cell
+
+    # ---- building blocks
+
+    def _payment(self, sender: str, amount: int, **extra: Any) -> Transaction:
+        return self.algorand.create_transaction.payment(
+            PaymentParams(
+                sender=sender,
+                receiver=extra.pop("receiver", self.address),
+                amount=AlgoAmount(micro_algo=amount),
+                **extra,
+            )
+        )
+
+    def _params(
+        self,
+        sender: str,
+        inner: int = 0,
+        boxes: Sequence[bytes] = (),
+        accounts: Sequence[str] = (),
+        assets: Sequence[int] = (),
+    ) -> CommonAppCallParams:
+        return CommonAppCallParams(
+            sender=sender,
+            static_fee=AlgoAmount(micro_algo=MIN_FEE * (1 + inner)),
+            box_references=list(boxes),
+            account_references=list(dict.fromkeys(accounts)),
+            asset_references=list(assets),
+        )
+
+    def _group(self) -> MappingMarketComposer:
+        return self.client.new_group()
+
+    def _is_opted_in(self, account: str, asset_id: int) -> bool:
+        try:
+            self.algorand.client.algod.account_asset_info(account, asset_id)
+        except AlgodHTTPError as exc:
+            if exc.code == 404:
+                return False
+            raise
+        return True
+
+    def _with_opt_in(self, group: MappingMarketComposer, account: str, asset_id: int) -> None:
+        if not self._is_opted_in(account, asset_id):
+            group.add_transaction(
+                self.algorand.create_transaction.asset_opt_in(
+                    AssetOptInParams(sender=account, asset_id=asset_id)
+                )
+            )
+
+    def send(self, group: MappingMarketComposer) -> CallResult:
+        """Send a composed group (references are explicit, so no resource population)."""
+        result = group.send(SendParams(populate_app_call_resources=False))
+        events = [e for c in result.confirmations for e in events_of_confirmation(c)]
+        value = result.returns[-1].value if result.returns else None
+        return CallResult(
+            value=value,
+            events=events,
+            fees=sum(t.raw.fee for t in result.transactions),
+            round=max(int(c.get("confirmed-round", 0)) for c in result.confirmations),
+            tx_ids=list(result.tx_ids),
+        )
+
+    # ---- providers
+
+    def compose_register_provider(
+        self, sender: str, name: str, payment: Transaction | None = None
+    ) -> MappingMarketComposer:
+        pay = payment or self._payment(sender, provider_deposit(name))
+        return self._group().register_provider(
+            (pay, name), self._params(sender, boxes=[provider_box(sender)])
+        )
+
+    def register_provider(self, sender: str, name: str, **kw: Any) -> CallResult:
+        return self.send(self.compose_register_provider(sender, name, **kw))
+
+    def compose_unregister_provider(self, sender: str) -> MappingMarketComposer:
+        return self._group().unregister_provider(
+            self._params(sender, inner=1, boxes=[provider_box(sender)])
+        )
+
+    def unregister_provider(self, sender: str) -> CallResult:
+        return self.send(self.compose_unregister_provider(sender))
+
+    # ---- jobs
+
+    def compose_create_job(
+        self,
+        sender: str,
+        cell_id: int,
+        max_price: int,
+        detail: Detail,
+        windows: Windows,
+        pricing: Pricing = Pricing.FIRST,
+        payment: Transaction | None = None,
+        grid: Grid | None = None,
+        lookahead: int = 4,
+    ) -> MappingMarketComposer:
+        """`lookahead` job boxes are referenced past the current count, so that up to that many
+        jobs created by others in the same rounds do not make this call miss its box."""
+        pay = payment or self._payment(sender, job_payment(max_price))
+        first = self.job_count() + 1
+        args = (
+            pay,
+            cell_id,
+            grid or self.grid,
+            detail,
+            max_price,
+            windows.commit,
+            windows.reveal,
+            windows.delivery,
+            windows.accept,
+            int(pricing),
+        )
+        boxes = [job_box(first + i) for i in range(lookahead)]
+        return self._group().create_job(args, self._params(sender, boxes=boxes))
+
+    def create_job(self, sender: str, *args: Any, **kw: Any) -> CallResult:
+        """Returns the job id as `value`."""
+        return self.send(self.compose_create_job(sender, *args, **kw))
+
+    # ---- sealed bids
+
+    def compose_commit_bid(
+        self,
+        sender: str,
+        job_id: int,
+        price: int,
+        salt: bytes,
+        payment: Transaction | None = None,
+        sealed: bytes | None = None,
+    ) -> MappingMarketComposer:
+        pay = payment or self._payment(sender, bid_payment(self.bond))
+        sealed = sealed if sealed is not None else commitment(job_id, sender, price, salt)
+        boxes = [job_box(job_id), bid_box(job_id, sender), provider_box(sender)]
+        return self._group().commit_bid((job_id, sealed, pay), self._params(sender, boxes=boxes))
+
+    def commit_bid(
+        self, sender: str, job_id: int, price: int, salt: bytes, **kw: Any
+    ) -> CallResult:
+        """Returns the bid's sequence number as `value`."""
+        return self.send(self.compose_commit_bid(sender, job_id, price, salt, **kw))
+
+    def compose_reveal_bid(
+        self, sender: str, job_id: int, price: int, salt: bytes
+    ) -> MappingMarketComposer:
+        boxes = [job_box(job_id), bid_box(job_id, sender)]
+        return self._group().reveal_bid((job_id, price, salt), self._params(sender, boxes=boxes))
+
+    def reveal_bid(self, sender: str, job_id: int, price: int, salt: bytes) -> CallResult:
+        return self.send(self.compose_reveal_bid(sender, job_id, price, salt))
+
+    def compose_close_auction(self, sender: str, job_id: int) -> MappingMarketComposer:
+        return self._group().close_auction((job_id,), self._params(sender, boxes=[job_box(job_id)]))
+
+    def close_auction(self, sender: str, job_id: int) -> CallResult:
+        return self.send(self.compose_close_auction(sender, job_id))
+
+    def compose_settle_bid(self, sender: str, job_id: int, bidder: str) -> MappingMarketComposer:
+        job = self._require_job(job_id)
+        bid = self.bid(job_id, bidder)
+        inner = 1  # the bid box's deposit back to the bidder
+        if bid is not None and not bid.revealed and self.bond > 0:
+            inner_orderer = True
+        else:
+            inner_orderer = job.status == Status.SETTLED and job.open_bids == 1
+        inner += int(inner_orderer)
+        params = self._params(
+            sender,
+            inner=inner,
+            boxes=[job_box(job_id), bid_box(job_id, bidder)],
+            accounts=[bidder, job.orderer],
+        )
+        return self._group().settle_bid((job_id, bidder), params)
+
+    def settle_bid(self, sender: str, job_id: int, bidder: str) -> CallResult:
+        return self.send(self.compose_settle_bid(sender, job_id, bidder))
+
+    # ---- delivery and payment
+
+    def compose_deliver(
+        self,
+        sender: str,
+        job_id: int,
+        cid_digest: bytes,
+        content_hash: bytes,
+        coverage: int,
+        resolution_mm: int,
+    ) -> MappingMarketComposer:
+        job = self._require_job(job_id)
+        boxes = [job_box(job_id), registry_box(job.cell_id)]
+        args = (job_id, cid_digest, content_hash, coverage, resolution_mm)
+        return self._group().deliver(args, self._params(sender, inner=1, boxes=boxes))
+
+    def deliver(self, sender: str, job_id: int, *args: Any) -> CallResult:
+        """Returns the minted NFT's asset id as `value`."""
+        return self.send(self.compose_deliver(sender, job_id, *args))
+
+    def compose_accept(self, sender: str, job_id: int) -> MappingMarketComposer:
+        """The orderer's opt-in to the NFT is grouped in front when it is missing."""
+        job = self._require_job(job_id)
+        group = self._group()
+        self._with_opt_in(group, sender, job.asset)
+        inner = 1  # the NFT
+        delivered = job.status == Status.DELIVERED
+        inner += int(delivered)  # the winner's payment
+        refund = job.escrow - job.price if delivered else job.escrow
+        box_goes = job.open_bids - int(delivered) == 0
+        if refund > 0 or box_goes:
+            inner += 1  # the orderer's refund (with the job box's deposit when it goes)
+        params = self._params(
+            sender,
+            inner=inner,
+            boxes=[job_box(job_id), bid_box(job_id, job.winner)],
+            accounts=[job.winner],
+            assets=[job.asset],
+        )
+        return group.accept((job_id,), params)
+
+    def accept(self, sender: str, job_id: int) -> CallResult:
+        return self.send(self.compose_accept(sender, job_id))
+
+    def compose_claim_payment(self, sender: str, job_id: int) -> MappingMarketComposer:
+        job = self._require_job(job_id)
+        inner = 1 + int(job.escrow - job.price > 0)
+        params = self._params(
+            sender,
+            inner=inner,
+            boxes=[job_box(job_id), bid_box(job_id, job.winner)],
+            accounts=[job.orderer],
+        )
+        return self._group().claim_payment((job_id,), params)
+
+    def claim_payment(self, sender: str, job_id: int) -> CallResult:
+        return self.send(self.compose_claim_payment(sender, job_id))
+
+    def compose_reclaim(self, sender: str, job_id: int) -> MappingMarketComposer:
+        job = self._require_job(job_id)
+        boxes = [job_box(job_id)]
+        accounts = []
+        inner = 1  # the orderer's refund
+        if job.status == Status.AWARDED:
+            boxes.append(bid_box(job_id, job.winner))
+            accounts.append(job.winner)
+            inner += 1  # the winner's bid deposit
+        params = self._params(sender, inner=inner, boxes=boxes, accounts=accounts)
+        return self._group().reclaim((job_id,), params)
+
+    def reclaim(self, sender: str, job_id: int) -> CallResult:
+        return self.send(self.compose_reclaim(sender, job_id))
+
+    # ---- listings
+
+    def compose_list_map(
+        self,
+        sender: str,
+        asset_id: int,
+        price: int,
+        payment: Transaction | None = None,
+        transfer: Transaction | None = None,
+    ) -> MappingMarketComposer:
+        cell = self.cell_of_asset(asset_id)
+        pay = payment or self._payment(sender, LISTING_BOX_MBR)
+        axfer = transfer or self.algorand.create_transaction.asset_transfer(
+            AssetTransferParams(sender=sender, asset_id=asset_id, amount=1, receiver=self.address)
+        )
+        params = self._params(sender, boxes=[listing_box(cell, asset_id)], assets=[asset_id])
+        return self._group().list_map((pay, axfer, price), params)
+
+    def list_map(self, sender: str, asset_id: int, price: int, **kw: Any) -> CallResult:
+        return self.send(self.compose_list_map(sender, asset_id, price, **kw))
+
+    def compose_buy_map(
+        self, sender: str, asset_id: int, payment: Transaction | None = None
+    ) -> MappingMarketComposer:
+        """The buyer's opt-in is grouped in front when it is missing."""
+        cell = self.cell_of_asset(asset_id)
+        raw = self._box(listing_box(cell, asset_id))
+        if raw is None:
+            raise LookupError(f"asset {asset_id} is not listed")
+        listing = decode_struct("Listing", raw)
+        group = self._group()
+        self._with_opt_in(group, sender, asset_id)
+        pay = payment or self._payment(sender, listing.price)
+        params = self._params(
+            sender,
+            inner=2,
+            boxes=[listing_box(cell, asset_id)],
+            accounts=[listing.seller],
+            assets=[asset_id],
+        )
+        return group.buy_map((pay, asset_id), params)
+
+    def buy_map(self, sender: str, asset_id: int, **kw: Any) -> CallResult:
+        return self.send(self.compose_buy_map(sender, asset_id, **kw))
+
+    def compose_delist_map(self, sender: str, asset_id: int) -> MappingMarketComposer:
+        cell = self.cell_of_asset(asset_id)
+        params = self._params(
+            sender, inner=2, boxes=[listing_box(cell, asset_id)], assets=[asset_id]
+        )
+        return self._group().delist_map((asset_id,), params)
+
+    def delist_map(self, sender: str, asset_id: int) -> CallResult:
+        return self.send(self.compose_delist_map(sender, asset_id))
+
+    # ---- helpers
+
+    def _require_job(self, job_id: int) -> JobRequest:
+        job = self.job(job_id)
+        if job is None:
+            raise LookupError(f"job {job_id} does not exist (or is finished)")
+        return job
