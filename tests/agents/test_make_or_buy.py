@@ -1,0 +1,226 @@
+"""The SO's make-or-buy decision: each step's outcome and the reasons a person reads."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from agents.cost import CostParams, paper_cost
+from agents.make_or_buy import (
+    CellOutcome,
+    Decision,
+    Listing,
+    MakeEvidence,
+    Order,
+    OwnedMap,
+    decide,
+    decide_cell,
+    estimate_make_price,
+    measure_performance,
+    robot_quotes,
+    summarize,
+)
+
+SELLER = "SELLERAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAA"
+ORDER = Order(cells=(42, 43), resolution_m=0.05, min_coverage_permille=900)
+AUCTIONS = MakeEvidence(recent_prices_microalgo=(300_000, 320_000, 340_000))  # median 320 000
+
+
+def listing(price, resolution=0.05, coverage=950, listing_id=1, cell=42):
+    return Listing(cell, listing_id, 5000 + listing_id, SELLER, price, resolution, coverage)
+
+
+def reasons_text(decision) -> str:
+    return "\n".join(decision.reasons)
+
+
+def test_owned_map_that_meets_the_order():
+    owned = [OwnedMap(42, 777, 0.04, 990), OwnedMap(42, 778, 0.05, 920)]
+    d = decide_cell(ORDER, 42, owned, [listing(1)], AUCTIONS)
+    assert d.decision is Decision.OWNED
+    assert d.owned.asset_id == 777  # the finer of the two
+    assert "you already hold NFT 777 (0.04 m/cell, 990‰)" in reasons_text(d)
+    assert d.expected_cost_microalgo == 0
+
+
+def test_buy_when_a_suitable_listing_is_cheaper_than_making():
+    owned = [OwnedMap(42, 777, 0.1, 990)]  # too coarse
+    d = decide_cell(ORDER, 42, owned, [listing(250_000)], AUCTIONS)
+    assert d.decision is Decision.BUY
+    assert d.listing.listing_id == 1 and d.expected_cost_microalgo == 250_000
+    text = reasons_text(d)
+    assert (
+        "own maps: your NFT 777 of this cell falls short: resolution 0.1 m/cell is coarser" in text
+    )
+    assert (
+        "supply: cheapest suitable is listing 1 (NFT 5001 by SELLER…AAAA) at 0.250000 ALGO" in text
+    )
+    assert "making it is estimated at 0.320000 ALGO (median of the last 3 auction prices)" in text
+    assert (
+        "decision: buy: listing 1 (NFT 5001 by SELLER…AAAA): it saves 0.070000 ALGO (22%)" in text
+    )
+    assert d.alternative_microalgo == 320_000
+
+
+def test_make_when_buying_costs_more():
+    d = decide_cell(ORDER, 42, [], [listing(400_000)], AUCTIONS)
+    assert d.decision is Decision.MAKE and d.expected_cost_microalgo == 320_000
+    assert "own maps: you hold no map of this cell" in d.reasons
+    assert "decision: make: it is expected to save 0.080000 ALGO (20%) against buying" in d.reasons
+
+
+def test_listings_that_fall_short_are_named_and_not_bought():
+    offered = [listing(10, resolution=0.2, coverage=500, listing_id=3), listing(10, cell=99)]
+    d = decide_cell(ORDER, 42, [], offered, AUCTIONS)
+    assert d.decision is Decision.MAKE and d.listing is None
+    text = reasons_text(d)
+    assert (
+        "supply: listing 3 (NFT 5003 by SELLER…AAAA) falls short: resolution 0.2 m/cell is "
+        "coarser than the 0.05 m ordered; coverage 500‰ is below the 900‰ ordered"
+    ) in text
+    assert "decision: make: no suitable map is for sale" in text
+
+
+def test_cheapest_suitable_listing_wins_ties_broken_by_quality():
+    offered = [listing(300, 0.05, 950, 1), listing(200, 0.05, 950, 2), listing(200, 0.04, 950, 3)]
+    d = decide_cell(ORDER, 42, [], offered, AUCTIONS)
+    assert d.decision is Decision.BUY and d.listing.listing_id == 3
+
+
+def test_equal_prices_favour_the_map_that_exists():
+    d = decide_cell(ORDER, 42, [], [listing(320_000)], AUCTIONS)
+    assert d.decision is Decision.BUY
+    assert "it costs the same as making it, and the map exists now" in reasons_text(d)
+
+
+def test_budget_rules():
+    tight = Order((42,), 0.05, 900, max_price_microalgo=300_000)
+    d = decide_cell(tight, 42, [], [listing(310_000)], MakeEvidence((250_000,) * 3))
+    assert d.decision is Decision.MAKE
+    assert "the cheapest suitable listing is over the budget 0.300000 ALGO" in reasons_text(d)
+    d = decide_cell(
+        tight, 42, [], [listing(290_000)], MakeEvidence((200_000,) * 2 + (900_000,) * 3)
+    )
+    assert d.decision is Decision.BUY  # the median of the last auctions is 900 000: over budget
+    assert "making it (0.900000 ALGO) is over the budget 0.300000 ALGO" in reasons_text(d)
+    d = decide_cell(tight, 42, [], [listing(310_000)], MakeEvidence((400_000,) * 3))
+    assert d.decision is Decision.NONE and d.expected_cost_microalgo is None
+    assert (
+        "decision: none: buying it (0.310000 ALGO) and making it (0.400000 ALGO) exceed the "
+        "budget 0.300000 ALGO"
+    ) in d.reasons
+
+
+def test_without_price_evidence():
+    d = decide_cell(ORDER, 42, [], [listing(500_000)], MakeEvidence())
+    assert d.decision is Decision.BUY
+    assert "no evidence of what making it costs" in reasons_text(d)
+    assert "its price is known, making it has no price evidence" in reasons_text(d)
+    capped = Order((42,), 0.05, 900, max_price_microalgo=1_000_000)
+    d = decide_cell(capped, 42, [], [], MakeEvidence())
+    assert d.decision is Decision.MAKE and d.expected_cost_microalgo is None
+    assert "the auction cannot pay more than the budget 1.000000 ALGO" in reasons_text(d)
+
+
+def test_make_estimate_methods():
+    # Enough auctions: median of the last 10 (the two old outliers fall out of the window).
+    prices = (10_000_000, 10_000_000) + tuple(range(100_000, 110_000, 1000))
+    e = estimate_make_price(MakeEvidence(prices, robot_quotes_microalgo=(1,)))
+    assert e.price_microalgo == 104_500 and e.method == "median of the last 10 auction prices"
+    # Too few auctions: the lowest robot quote (a reverse auction awards the lowest bid).
+    e = estimate_make_price(MakeEvidence((500_000,), robot_quotes_microalgo=(330_000, 310_000)))
+    assert e.price_microalgo == 310_000 and "lowest of 2 robots' prices" in e.method
+    e = estimate_make_price(MakeEvidence((500_000, 600_001)))
+    assert e.price_microalgo == 550_001 and e.method == "median of only 2 auction prices"
+    assert estimate_make_price(MakeEvidence()) is None
+
+
+def test_robot_quotes_come_from_their_published_cost_parameters():
+    fleet = [CostParams(), CostParams(margin=0.5, energy_j_per_m=30.0)]
+    quotes = robot_quotes(fleet, 40.0)
+    assert quotes == tuple(paper_cost(p, 40.0).price_microalgo for p in fleet)
+    e = estimate_make_price(MakeEvidence(robot_quotes_microalgo=quotes))
+    assert e.price_microalgo == min(quotes)
+
+
+def test_decide_every_cell_with_per_cell_evidence():
+    owned = [OwnedMap(43, 900, 0.05, 1000)]
+    offered = [listing(100_000, cell=42)]
+    evidence = {42: MakeEvidence(robot_quotes_microalgo=(90_000,))}
+    decisions = decide(ORDER, owned, offered, evidence)
+    assert [(d.cell_id, d.decision) for d in decisions] == [
+        (42, Decision.MAKE),
+        (43, Decision.OWNED),
+    ]
+
+
+def test_performance_measures():
+    order = Order((42, 43, 44), 0.05, 900, max_price_microalgo=400_000)
+    evidence = MakeEvidence((300_000, 320_000, 340_000))
+    buy, make, owned = decide(order, [OwnedMap(44, 1, 0.05, 950)], [listing(250_000)], evidence)
+    p_buy = measure_performance(order, buy, CellOutcome(42, 250_000, 0.05, 950, elapsed_s=4.0))
+    assert p_buy.cost_saving_microalgo == 70_000 and p_buy.saving_fraction == pytest.approx(0.21875)
+    assert p_buy.quality_met and p_buy.within_budget
+    # The auction came in at 330 000 and the map missed the coverage ordered.
+    p_make = measure_performance(order, make, CellOutcome(43, 330_000, 0.05, 850, elapsed_s=95.0))
+    assert p_make.alternative_microalgo is None and p_make.cost_saving_microalgo is None
+    assert p_make.expected_microalgo == 320_000
+    assert not p_make.quality_met
+    assert p_make.quality_notes == ("coverage 850‰ is below the 900‰ ordered",)
+    p_owned = measure_performance(order, owned, CellOutcome(44, 0, 0.05, 950, elapsed_s=0.0))
+    assert p_owned.cost_saving_microalgo == 320_000  # the cheaper of buy (none) and make
+    total = summarize([p_buy, p_make, p_owned])
+    assert total.paid_microalgo == 580_000
+    assert total.cost_saving_microalgo == 390_000 and total.cells_with_alternative == 2
+    assert (total.quality_met, total.within_budget, total.elapsed_s) == (2, 3, 95.0)
+    assert total.by_decision == {"buy": 1, "make": 1, "owned": 1}
+    nothing = measure_performance(order, make, CellOutcome(43, 0, None, None, elapsed_s=200.0))
+    assert nothing.quality_notes == ("no map was obtained",)
+    with pytest.raises(ValueError, match="outcome of cell 42 given for cell 43"):
+        measure_performance(order, make, CellOutcome(42, 0, None, None, 0.0))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"cells": ()}, "at least one cell"),
+        ({"cells": (1, 1)}, "each cell once"),
+        ({"cells": (-3,)}, "cell ids are integers >= 0"),
+        ({"resolution_m": 0}, "resolution must be > 0"),
+        ({"min_coverage_permille": 1200}, "per mille, 0..1000"),
+        ({"max_price_microalgo": -1}, "budget must be >= 0"),
+    ],
+)
+def test_bad_orders_are_clear_errors(kwargs, message):
+    base = {"cells": (1,), "resolution_m": 0.05, "min_coverage_permille": 900}
+    with pytest.raises(ValueError, match=message):
+        Order(**{**base, **kwargs})
+
+
+listing_strategy = st.builds(
+    lambda i, price, res, cov: listing(price, res, cov, listing_id=i),
+    st.integers(1, 50),
+    st.integers(0, 2_000_000),
+    st.sampled_from([0.02, 0.05, 0.1]),
+    st.integers(800, 1000),
+)
+
+
+@given(
+    st.lists(listing_strategy, max_size=6),
+    st.lists(st.integers(1, 2_000_000), max_size=5),
+    st.one_of(st.none(), st.integers(0, 2_000_000)),
+)
+def test_decisions_respect_budget_and_pick_the_cheapest(listings, prices, budget):
+    order = Order((42,), 0.05, 900, max_price_microalgo=budget)
+    d = decide_cell(order, 42, [], listings, MakeEvidence(tuple(prices)))
+    suitable = [ls for ls in listings if ls.resolution_m <= 0.05 and ls.coverage_permille >= 900]
+    if d.decision is Decision.BUY:
+        assert d.expected_cost_microalgo == min(ls.price_microalgo for ls in suitable)
+    if budget is not None and d.expected_cost_microalgo is not None:
+        assert d.expected_cost_microalgo <= budget
+    if d.decision is Decision.NONE:
+        assert budget is not None and d.make_estimate.price_microalgo > budget
+        assert all(ls.price_microalgo > budget for ls in suitable)
+    assert d.reasons[-1].startswith(f"decision: {d.decision.value}")
