@@ -114,9 +114,10 @@ def test_price_is_monotone_in_distance(params, a, b):
 def test_price_covers_the_planned_job_with_margin_and_buffer(params, distance):
     b = paper_cost(params, distance)
     assert b.uncertainty >= 1.0 and b.lifespan_use >= 1.0
+    assert b.price_microalgo >= b.cost_microalgo * (1 + params.margin) - 1e-6  # rounded up
+    # If the job goes as planned, its real cost is C without the uncertainty buffer.
     planned = real_cost(params, b.energy_j, b.time_s)
-    # The bid is never below cost * (1 + margin) of the job as planned (up to rounding).
-    assert b.price_microalgo >= planned.cost_microalgo * (1 + params.margin) - 1
+    assert abs(planned.cost_microalgo - b.cost_microalgo / b.uncertainty) <= 0.5 + 1e-6
 
 
 @pytest.mark.parametrize(
