@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
+import socket
 import threading
 import urllib.parse
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -167,8 +168,11 @@ def test_kubo_missing_content(kubo):
 
 
 def test_kubo_unreachable_node_is_one_clear_error():
-    with pytest.raises(ContentStoreError, match=r"cannot reach IPFS node at http://127\.0\.0\.1:9"):
-        KuboContentStore("http://127.0.0.1:9", timeout_s=2).get(raw_cid(b"x"))
+    with socket.socket() as probe:  # a port nobody listens on
+        probe.bind(("127.0.0.1", 0))
+        url = f"http://127.0.0.1:{probe.getsockname()[1]}"
+    with pytest.raises(ContentStoreError, match=f"cannot reach IPFS node at {url}"):
+        KuboContentStore(url, timeout_s=2).get(raw_cid(b"x"))
 
 
 def test_kubo_token_from_environment_is_sent_and_never_shown(kubo, monkeypatch):
