@@ -189,8 +189,8 @@ class MappingMarket(ARC4Contract):
     @arc4.abimethod(create="require")
     def create(self, bond: UInt64, grid: Grid) -> None:
         """Open a market over one Goldberg grid, with a fixed bid bond."""
-        assert grid.m.native >= 1, "grid needs m >= 1"
-        assert grid.radius_m.native >= 1, "grid needs a radius"
+        assert grid.m.as_uint64() >= 1, "grid needs m >= 1"
+        assert grid.radius_m.as_uint64() >= 1, "grid needs a radius"
         self.bond.value = bond
         self.grid.value = grid.copy()
         self.job_count.value = UInt64(0)
@@ -235,11 +235,11 @@ class MappingMarket(ARC4Contract):
         the mint reserve (the NFT's and the registry entry's minimum balance). Returns the id."""
         assert grid == self.grid.value, "not this market's grid"
         assert max_price > 0, "max_price must be positive"
-        assert pricing.native <= SECOND_PRICE, "pricing must be 0 (first) or 1 (second price)"
+        assert pricing.as_uint64() <= SECOND_PRICE, "pricing must be 0 (first) or 1 (second price)"
         assert commit_rounds >= 1 and reveal_rounds >= 1, "windows must be at least one round"
         assert delivery_rounds >= 1 and accept_rounds >= 1, "windows must be at least one round"
-        assert detail.resolution_mm.native >= 1, "resolution must be positive"
-        assert detail.min_coverage.native <= MAX_COVERAGE, "coverage is per mille"
+        assert detail.resolution_mm.as_uint64() >= 1, "resolution must be positive"
+        assert detail.min_coverage.as_uint64() <= MAX_COVERAGE, "coverage is per mille"
         escrow = max_price + self._mint_reserve()
         check_payment(pay, escrow + job_box_mbr())
 
@@ -301,13 +301,13 @@ class MappingMarket(ARC4Contract):
         bid bond plus the bid box's minimum balance. Returns the bid's sequence number."""
         assert Txn.sender in self.providers, "not a registered provider"
         job = self._job(job_id)
-        assert job.status.native == OPEN and Global.round <= job.commit_end.native, (
+        assert job.status.as_uint64() == OPEN and Global.round <= job.commit_end.as_uint64(), (
             "commit window closed"
         )
         key = BidKey(job_id=arc4.UInt64(job_id), bidder=arc4.Address(Txn.sender))
         assert key not in self.bids, "one bid per bidder per job"
         check_payment(bond, self.bond.value + self._bid_box_mbr())
-        seq = job.bids.native
+        seq = job.bids.as_uint64()
         self.bids[key] = Bid(
             commitment=commitment.copy(),
             seq=arc4.UInt64(seq),
@@ -315,7 +315,7 @@ class MappingMarket(ARC4Contract):
             price=arc4.UInt64(0),
         )
         job.bids = arc4.UInt64(seq + 1)
-        job.open_bids = arc4.UInt64(job.open_bids.native + 1)
+        job.open_bids = arc4.UInt64(job.open_bids.as_uint64() + 1)
         self.jobs[job_id] = job.copy()
         arc4.emit(
             BidCommitted(
@@ -328,33 +328,33 @@ class MappingMarket(ARC4Contract):
     def reveal_bid(self, job_id: UInt64, price: UInt64, salt: Hash32) -> None:
         """Open the caller's commitment in the reveal window; price must be <= max_price."""
         job = self._job(job_id)
-        assert job.status.native == OPEN, "auction closed"
-        assert Global.round > job.commit_end.native, "reveal window not open yet"
-        assert Global.round <= job.reveal_end.native, "reveal window closed"
+        assert job.status.as_uint64() == OPEN, "auction closed"
+        assert Global.round > job.commit_end.as_uint64(), "reveal window not open yet"
+        assert Global.round <= job.reveal_end.as_uint64(), "reveal window closed"
         key = BidKey(job_id=arc4.UInt64(job_id), bidder=arc4.Address(Txn.sender))
         assert key in self.bids, "no bid from the caller"
         bid = self.bids[key].copy()
         assert not bid.revealed.native, "already revealed"
         opened = op.sha256(op.itob(job_id) + Txn.sender.bytes + op.itob(price) + salt.bytes)
         assert opened == bid.commitment.bytes, "reveal does not match the commitment"
-        assert price <= job.max_price.native, "price above max_price"
+        assert price <= job.max_price.as_uint64(), "price above max_price"
 
         bid.revealed = arc4.Bool(True)  # noqa: FBT003
         bid.price = arc4.UInt64(price)
         self.bids[key] = bid.copy()
-        seq = bid.seq.native
-        if job.reveals.native == 0 or (
-            price < job.best_price.native
-            or (price == job.best_price.native and seq < job.best_seq.native)
+        seq = bid.seq.as_uint64()
+        if job.reveals.as_uint64() == 0 or (
+            price < job.best_price.as_uint64()
+            or (price == job.best_price.as_uint64() and seq < job.best_seq.as_uint64())
         ):
-            if job.reveals.native > 0:
+            if job.reveals.as_uint64() > 0:
                 job.second_price = job.best_price
             job.winner = arc4.Address(Txn.sender)
             job.best_price = arc4.UInt64(price)
             job.best_seq = arc4.UInt64(seq)
-        elif price < job.second_price.native:
+        elif price < job.second_price.as_uint64():
             job.second_price = arc4.UInt64(price)
-        job.reveals = arc4.UInt64(job.reveals.native + 1)
+        job.reveals = arc4.UInt64(job.reveals.as_uint64() + 1)
         self.jobs[job_id] = job.copy()
         arc4.emit(
             BidRevealed(
@@ -366,10 +366,10 @@ class MappingMarket(ARC4Contract):
     def close_auction(self, job_id: UInt64) -> None:
         """After the reveal window, by anyone: award the lowest revealed bid, or expire the job."""
         job = self._job(job_id)
-        assert job.status.native == OPEN, "auction already closed"
-        assert Global.round > job.reveal_end.native, "reveal window still open"
-        if job.reveals.native > 0:
-            if job.pricing.native == FIRST_PRICE:
+        assert job.status.as_uint64() == OPEN, "auction already closed"
+        assert Global.round > job.reveal_end.as_uint64(), "reveal window still open"
+        if job.reveals.as_uint64() > 0:
+            if job.pricing.as_uint64() == FIRST_PRICE:
                 job.price = job.best_price
             else:
                 job.price = job.second_price
@@ -377,7 +377,7 @@ class MappingMarket(ARC4Contract):
             arc4.emit(Awarded(job_id=arc4.UInt64(job_id), winner=job.winner, price=job.price))
         else:
             job.status = arc4.UInt8(EXPIRED)
-            arc4.emit(Expired(job_id=arc4.UInt64(job_id)))
+            arc4.emit(Expired(job_id=arc4.UInt64(job_id), orderer=job.orderer))
         self.jobs[job_id] = job.copy()
 
     @arc4.abimethod
@@ -386,13 +386,13 @@ class MappingMarket(ARC4Contract):
         back to its bidder, an unrevealed one's to the orderer; the bid box's deposit goes back
         to the bidder. The winner's bond is settled by accept, claim_payment or reclaim."""
         job = self._job(job_id)
-        assert job.status.native != OPEN, "auction not closed"
+        assert job.status.as_uint64() != OPEN, "auction not closed"
         assert arc4.Address(bidder) != job.winner, "the winner's bond is settled with the job"
         key = BidKey(job_id=arc4.UInt64(job_id), bidder=arc4.Address(bidder))
         assert key in self.bids, "no such bid"
         bid = self.bids[key].copy()
         del self.bids[key]
-        job.open_bids = arc4.UInt64(job.open_bids.native - 1)
+        job.open_bids = arc4.UInt64(job.open_bids.as_uint64() - 1)
         refunded = UInt64(0)
         forfeited = UInt64(0)
         if bid.revealed.native:
@@ -425,16 +425,18 @@ class MappingMarket(ARC4Contract):
         raw CIDv1's sha2-256 digest of the ARC-3 metadata, which is also its metadata hash),
         record it as the cell's current map, and hold it until acceptance. Returns the asset."""
         job = self._job(job_id)
-        assert job.status.native == AWARDED, "not awaiting delivery"
+        assert job.status.as_uint64() == AWARDED, "not awaiting delivery"
         assert arc4.Address(Txn.sender) == job.winner, "only the winner delivers"
-        assert Global.round <= job.delivery_end.native, "delivery deadline passed"
-        assert coverage >= job.detail.min_coverage.native, "coverage below the order"
+        assert Global.round <= job.delivery_end.as_uint64(), "delivery deadline passed"
+        assert coverage >= job.detail.min_coverage.as_uint64(), "coverage below the order"
         assert coverage <= MAX_COVERAGE, "coverage is per mille"
         assert resolution >= 1, "resolution must be positive"
-        assert resolution <= job.detail.resolution_mm.native, "resolution coarser than the order"
+        assert resolution <= job.detail.resolution_mm.as_uint64(), (
+            "resolution coarser than the order"
+        )
         assert cid_digest.bytes != op.bzero(32), "empty CID digest"
 
-        cell_id = job.cell_id.native
+        cell_id = job.cell_id.as_uint64()
         asset = (
             itxn.AssetConfig(
                 total=1,
@@ -455,13 +457,13 @@ class MappingMarket(ARC4Contract):
         if cell_id not in self.registry:
             used += box_mbr(UInt64(REGISTRY_KEY_LEN), UInt64(REGISTRY_VALUE_LEN))
         self.registry[cell_id] = asset.id
-        job.escrow = arc4.UInt64(job.escrow.native - used)
+        job.escrow = arc4.UInt64(job.escrow.as_uint64() - used)
         job.status = arc4.UInt8(DELIVERED)
         job.asset = arc4.UInt64(asset.id)
         job.content_hash = content_hash.copy()
         job.coverage = arc4.UInt64(coverage)
         job.resolution_mm = arc4.UInt64(resolution)
-        job.accept_end = arc4.UInt64(Global.round + job.accept_rounds.native)
+        job.accept_end = arc4.UInt64(Global.round + job.accept_rounds.as_uint64())
         self.jobs[job_id] = job.copy()
         arc4.emit(
             Delivered(
@@ -483,12 +485,12 @@ class MappingMarket(ARC4Contract):
         to the winner (unless already claimed), the rest of the escrow back, boxes deleted."""
         job = self._job(job_id)
         assert arc4.Address(Txn.sender) == job.orderer, "only the orderer accepts"
-        status = job.status.native
+        status = job.status.as_uint64()
         assert status == DELIVERED or status == PAID, "nothing delivered"  # noqa: SIM109
-        send_nft(Asset(job.asset.native), Txn.sender)
+        send_nft(Asset(job.asset.as_uint64()), Txn.sender)
         if status == DELIVERED:
             self._pay_winner(job_id, job)
-        refund = job.escrow.native
+        refund = job.escrow.as_uint64()
         job.escrow = arc4.UInt64(0)
         job.status = arc4.UInt8(SETTLED)
         arc4.emit(Accepted(job_id=arc4.UInt64(job_id), orderer=job.orderer, asset=job.asset))
@@ -500,11 +502,11 @@ class MappingMarket(ARC4Contract):
         the winner, the rest of the escrow to the orderer. The NFT stays for the orderer to
         collect with accept."""
         job = self._job(job_id)
-        assert job.status.native == DELIVERED, "not awaiting acceptance"
+        assert job.status.as_uint64() == DELIVERED, "not awaiting acceptance"
         assert arc4.Address(Txn.sender) == job.winner, "only the winner claims"
-        assert Global.round > job.accept_end.native, "acceptance window still open"
+        assert Global.round > job.accept_end.as_uint64(), "acceptance window still open"
         self._pay_winner(job_id, job)
-        send_algos(job.orderer.native, job.escrow.native)
+        send_algos(job.orderer.native, job.escrow.as_uint64())
         job.escrow = arc4.UInt64(0)
         job.status = arc4.UInt8(PAID)
         self.jobs[job_id] = job.copy()
@@ -515,16 +517,16 @@ class MappingMarket(ARC4Contract):
         passed without delivery, the escrow plus the winner's forfeited bond."""
         job = self._job(job_id)
         assert arc4.Address(Txn.sender) == job.orderer, "only the orderer reclaims"
-        amount = job.escrow.native
-        if job.status.native == AWARDED:
-            assert Global.round > job.delivery_end.native, "delivery deadline not passed"
+        amount = job.escrow.as_uint64()
+        if job.status.as_uint64() == AWARDED:
+            assert Global.round > job.delivery_end.as_uint64(), "delivery deadline not passed"
             winner = BidKey(job_id=arc4.UInt64(job_id), bidder=job.winner)
             del self.bids[winner]
-            job.open_bids = arc4.UInt64(job.open_bids.native - 1)
+            job.open_bids = arc4.UInt64(job.open_bids.as_uint64() - 1)
             send_algos(job.winner.native, self._bid_box_mbr())
             amount += self.bond.value
         else:
-            assert job.status.native == EXPIRED, "nothing to reclaim"
+            assert job.status.as_uint64() == EXPIRED, "nothing to reclaim"
         job.escrow = arc4.UInt64(0)
         job.status = arc4.UInt8(SETTLED)
         arc4.emit(
@@ -562,10 +564,10 @@ class MappingMarket(ARC4Contract):
         key = self._listing_key(asset)
         assert key in self.listings, "not listed"
         listing = self.listings[key].copy()
-        check_payment(pay, listing.price.native)
+        check_payment(pay, listing.price.as_uint64())
         del self.listings[key]
         send_nft(asset, Txn.sender)
-        send_algos(listing.seller.native, listing.price.native + self._listing_box_mbr())
+        send_algos(listing.seller.native, listing.price.as_uint64() + self._listing_box_mbr())
         arc4.emit(
             Sold(
                 asset=key.asset,
@@ -619,9 +621,9 @@ class MappingMarket(ARC4Contract):
     def _pay_winner(self, job_id: UInt64, job: JobRequest) -> None:
         """Price, bond and bid deposit to the winner; its bid box is deleted."""
         del self.bids[BidKey(job_id=arc4.UInt64(job_id), bidder=job.winner)]
-        job.open_bids = arc4.UInt64(job.open_bids.native - 1)
-        job.escrow = arc4.UInt64(job.escrow.native - job.price.native)
-        amount = job.price.native + self.bond.value
+        job.open_bids = arc4.UInt64(job.open_bids.as_uint64() - 1)
+        job.escrow = arc4.UInt64(job.escrow.as_uint64() - job.price.as_uint64())
+        amount = job.price.as_uint64() + self.bond.value
         send_algos(job.winner.native, amount + self._bid_box_mbr())
         arc4.emit(Paid(job_id=arc4.UInt64(job_id), winner=job.winner, amount=arc4.UInt64(amount)))
 
@@ -629,7 +631,7 @@ class MappingMarket(ARC4Contract):
     def _finish(self, job_id: UInt64, job: JobRequest, to_orderer: UInt64) -> None:
         """Store the job, or delete its box once settled with no bids left, then pay the orderer
         `to_orderer` (plus the job box's deposit when the box goes)."""
-        if job.status.native == SETTLED and job.open_bids.native == 0:
+        if job.status.as_uint64() == SETTLED and job.open_bids.as_uint64() == 0:
             del self.jobs[job_id]
             to_orderer += job_box_mbr()
         else:

@@ -136,6 +136,7 @@ class Awarded(arc4.Struct):
 
 class Expired(arc4.Struct):
     job_id: arc4.UInt64
+    orderer: arc4.Address  # who may now reclaim the escrow
 
 
 class Delivered(arc4.Struct):
