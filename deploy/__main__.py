@@ -1,0 +1,81 @@
+"""`python -m deploy`: deploy the MappingMarket to the network the environment names.
+
+The same command serves `make deploy`, `algokit project deploy localnet|testnet` and the embedded
+devnet (the default when ALGOD_SERVER is unset and the devnet is running). Running it again with
+the same contract does nothing but report the app; the app id is recorded per network.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from urllib.error import URLError
+
+from algosdk.error import AlgodHTTPError
+
+from contracts.artifacts.mapping_market.mapping_market_client import Grid
+from deploy.market import (
+    APP_NAME,
+    DEFAULT_BOND,
+    DEPLOYMENTS_FILE,
+    MOON_GRID,
+    DeployError,
+    MarketConfig,
+    deploy_market,
+    deployer_account,
+)
+from deploy.network import NetworkError, algorand_client, network_env
+
+
+def parse_grid(text: str) -> Grid:
+    try:
+        m, n, radius = (int(part) for part in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"grid must be M,N,RADIUS_M (three integers), got {text!r}"
+        ) from None
+    return Grid(m=m, n=n, radius_m=radius)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m deploy", description=__doc__.split("\n")[0])
+    parser.add_argument("--bond", type=int, default=DEFAULT_BOND, help="bid bond, microalgo")
+    parser.add_argument(
+        "--grid",
+        type=parse_grid,
+        default=MOON_GRID,
+        help="Goldberg grid M,N,RADIUS_M (default: the Moon at 4 m hexagons, "
+        f"{MOON_GRID.m},{MOON_GRID.n},{MOON_GRID.radius_m})",
+    )
+    parser.add_argument("--name", default=APP_NAME, help="app name (deploys are idempotent by it)")
+    parser.add_argument(
+        "--deployments", type=Path, default=DEPLOYMENTS_FILE, help="where app ids are recorded"
+    )
+    args = parser.parse_args(argv)
+    server = network_env().get("ALGOD_SERVER", "?")
+    try:
+        config = MarketConfig(bond=args.bond, grid=args.grid, name=args.name)
+        algorand = algorand_client()
+        deployer = deployer_account(algorand)
+        result = deploy_market(algorand, deployer, config, path=args.deployments)
+    except (DeployError, NetworkError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except (URLError, ConnectionError, TimeoutError) as exc:
+        print(f"error: cannot reach algod at {server}: {exc}", file=sys.stderr)
+        return 1
+    except AlgodHTTPError as exc:
+        print(f"error: algod at {server} refused: {exc}", file=sys.stderr)
+        return 1
+    d = result.deployment
+    print(
+        f"{d.app_name} app {d.app_id} ({d.app_address}) on {d.genesis_id}: {result.operation}"
+        + (f", funded {result.funded} microalgo" if result.funded else "")
+    )
+    print(f"recorded in {args.deployments}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
