@@ -1,0 +1,708 @@
+"""Mapping jobs: price a hexagon before bidding (`plan_job`), then map it (`map_hexagon`).
+
+`plan_job` is pure: it reads the robot's knowledge map and returns the planned distance dD
+(travel to the hexagon plus the exploration tour, from the global planner), the planned time
+and energy, and the end pose; a robot prices every open job with it (paper eq. 2).
+
+`map_hexagon` drives one robot through one hexagon in the physics world: lidar scans at the
+lidar's rate, log-odds mapping, planning and replanning, path following. `run_jobs` does the same
+for several robots at once (one lidar cast for all of them per tick), each robot taking its next
+hexagon when it has finished one. The robot's pose, odometry, knowledge map and energy counter
+carry over from one job to the next.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sim.controller import Follower, FollowParams
+from sim.explore import centroid_tour, choose_frontier, frontier_mask, frontiers
+from sim.geometry import Hexagon, Pose, wrap_angle
+from sim.metrics import MapQuality, ground_truth, map_quality
+from sim.occupancy import OccupancyGrid
+from sim.planner import Corridor, corridor, plan
+from sim.robot import Robot, RobotSpec
+from sim.scenario import MODES
+from sim.world import World
+
+# Planned time assumes turns at this share of the top turn rate (the controller ramps the rate
+# with the heading error and is limited by its angular acceleration).
+PLANNED_TURN_SHARE = 0.6
+
+
+@dataclass(frozen=True, eq=False)
+class PlannedJob:
+    """What a robot expects a job to cost, before it drives (paper eq. 2 and 3 inputs).
+
+    distance_m is dD = travel_m (pose to the first tour point) + tour_m; time_s is
+    dD / top speed + turning on the spot; energy_j follows the robot's power model.
+    For "frontier" mode the tour is not known in advance: it is priced as the centroid tour,
+    which the frontier explorer drives in full at most (measured: see the benchmark).
+    """
+
+    hexagon_id: str
+    mode: str
+    start: Pose
+    waypoints: np.ndarray  # (k, 2) the tour points that could be reached
+    path: np.ndarray  # (n, 2) the planned polyline, start to end
+    travel_m: float
+    tour_m: float
+    turn_rad: float
+    time_s: float
+    energy_j: float
+    energy_per_m_j: float  # E_d: energy per metre at top speed (power model)
+    speed_mps: float
+    end_pose: Pose
+    position_sigma_m: float  # predicted 1-sigma odometry error at the end
+    unreachable: int  # tour points the planner found no way to
+
+    @property
+    def distance_m(self) -> float:
+        return self.travel_m + self.tour_m
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "hexagon": self.hexagon_id,
+            "mode": self.mode,
+            "start_pose": self.start.as_list(),
+            "distance_m": round(self.distance_m, 4),
+            "travel_m": round(self.travel_m, 4),
+            "tour_m": round(self.tour_m, 4),
+            "turn_rad": round(self.turn_rad, 4),
+            "time_s": round(self.time_s, 3),
+            "energy_j": round(self.energy_j, 2),
+            "energy_per_m_j": round(self.energy_per_m_j, 4),
+            "speed_mps": self.speed_mps,
+            "end_pose": self.end_pose.as_list(),
+            "position_sigma_m": round(self.position_sigma_m, 4),
+            "unreachable_waypoints": self.unreachable,
+        }
+
+
+def _knowledge(world: World, robot: Robot | None) -> tuple[RobotSpec, OccupancyGrid]:
+    if robot is not None:
+        return robot.spec, robot.known
+    blank = getattr(world, "_blank_known", None)
+    if blank is None:
+        blank = OccupancyGrid.covering(world.bounds, world.scenario.nav_resolution_m)
+        world._blank_known = blank  # type: ignore[attr-defined]
+    return RobotSpec(), blank
+
+
+def plan_job(
+    world: World,
+    robot_pose: Pose | Robot | str,
+    hexagon: Hexagon | str,
+    mode: str = "centroids",
+    *,
+    robot: Robot | str | None = None,
+) -> PlannedJob:
+    """Plan a job without driving: the planned distance dD, time, energy and end pose.
+
+    robot_pose is a Pose (e.g. the end pose of the job the robot has queued before this one) or
+    a robot (its current pose). The robot, given either way, supplies the map it plans on and
+    its speed and power model; with a bare Pose and no robot, a TurtleBot3 that knows nothing
+    (straight lines) is assumed. Reads only; typically a few milliseconds per hexagon.
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if isinstance(robot_pose, (Robot, str)):
+        robot = world.robot(robot_pose)
+        pose = robot.estimate()
+    else:
+        pose = robot_pose
+        robot = world.robot(robot) if robot is not None else None
+    spec, known = _knowledge(world, robot)
+    hexagon = world.hexagon(hexagon)
+    tour = centroid_tour(hexagon, np.array(pose.xy))
+    pieces = [np.array([pose.xy])]
+    here = np.array(pose.xy)
+    reached = []
+    travel = 0.0
+    for goal in tour:
+        path = plan(known, spec.inflation_m, here, goal)
+        if path is None:
+            continue
+        pieces.append(path.points[1:])
+        if not reached:
+            travel = path.length
+        reached.append(path.end)
+        here = path.end
+    poly = np.vstack(pieces)
+    total = _polyline_length(poly)
+    turns = _turning(poly, pose.theta)
+    end_heading = pose.theta
+    if len(poly) >= 2:
+        d = poly[-1] - poly[-2]
+        end_heading = math.atan2(d[1], d[0])
+    speed = spec.max_speed_mps
+    turn_rate = PLANNED_TURN_SHARE * spec.max_turn_rate_rps
+    t = total / speed + turns / turn_rate
+    pw = spec.power
+    drive = pw.drive_w_per_mps * (
+        total + 0.5 * spec.wheel_base_m * turns
+    )  # mean wheel path * W/(m/s)
+    energy = (pw.idle_w + pw.lidar_w) * t + drive
+    return PlannedJob(
+        hexagon_id=hexagon.id,
+        mode=mode,
+        start=pose,
+        waypoints=np.array(reached).reshape(-1, 2),
+        path=poly,
+        travel_m=travel,
+        tour_m=total - travel,
+        turn_rad=turns,
+        time_s=t,
+        energy_j=energy,
+        energy_per_m_j=pw.energy_per_m_j(speed),
+        speed_mps=speed,
+        end_pose=Pose(float(poly[-1, 0]), float(poly[-1, 1]), wrap_angle(end_heading)),
+        position_sigma_m=spec.odometry.predicted_position_sigma_m(total, turns),
+        unreachable=len(tour) - len(reached),
+    )
+
+
+def _polyline_length(p: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
+
+
+def _turning(p: np.ndarray, start_heading: float) -> float:
+    """Sum of heading changes along the polyline, starting from start_heading."""
+    d = np.diff(p, axis=0)
+    d = d[np.linalg.norm(d, axis=1) > 1e-9]
+    if not len(d):
+        return 0.0
+    h = np.concatenate([[start_heading], np.arctan2(d[:, 1], d[:, 0])])
+    return float(np.abs((np.diff(h) + np.pi) % (2 * np.pi) - np.pi).sum())
+
+
+@dataclass(frozen=True)
+class Progress:
+    """A progress report from a running job (sent every few simulated seconds and at the end)."""
+
+    robot: str
+    hexagon: str
+    phase: str  # "travel", "explore" or "done"
+    sim_time_s: float  # world clock
+    job_time_s: float
+    distance_m: float
+    coverage_permille: float
+
+
+ProgressFn = Callable[[Progress], None]
+
+
+def log_progress(p: Progress) -> None:
+    """A ready-made progress callback: one line on stderr."""
+    print(
+        f"[{p.sim_time_s:8.1f} s] {p.robot} {p.hexagon}: {p.phase:7s} t={p.job_time_s:6.1f} s "
+        f"d={p.distance_m:6.2f} m coverage={p.coverage_permille:5.0f}/1000",
+        file=sys.stderr,
+        flush=True,
+    )
+
+
+@dataclass(frozen=True)
+class JobParams:
+    """Knobs of the explorer and controller; the defaults are what the benchmarks measure."""
+
+    follow: FollowParams = field(default_factory=FollowParams)
+    frontier_min_cells: int = 6  # smaller frontier clusters are speckle, not worth a trip
+    frontier_gain: float = 0.3  # metres of detour a metre of frontier is worth
+    frontier_every_s: float = 0.5
+    stuck_window_s: float = 3.0
+    stuck_motion_m: float = 0.03
+    max_stuck: int = 3  # stuck this often on one goal: give the goal up
+    max_time_s: float | None = None  # default: 4 x planned time + 120 s
+    progress_every_s: float = 10.0
+
+
+@dataclass(eq=False)
+class MappingResult:
+    """What one job measured. Distances are the true path driven (physics), energy from the
+    power model over the commands actually applied, time in simulated seconds."""
+
+    robot: str
+    hexagon: Hexagon
+    mode: str
+    resolution_m: float
+    planned: PlannedJob
+    distance_m: float
+    time_s: float
+    energy_j: float
+    quality: MapQuality
+    grid: OccupancyGrid  # the map of the hexagon's bounding box
+    inside: np.ndarray  # (ny, nx) cells whose centre is in the hexagon
+    truth: np.ndarray  # (ny, nx) ground truth occupancy at cell centres
+    trajectory: np.ndarray  # (n, 4): t, x, y, theta (true)
+    odometry: np.ndarray  # (n, 3): x, y, theta as the odometry believed
+    start_pose: Pose
+    end_pose: Pose
+    odometry_error_m: float
+    replans: int
+    unreachable_goals: int
+    contact_ticks: int  # ticks the body touched a rock, rim or wall
+    complete: bool
+    stop_reason: str
+    wall_time_s: float
+    seed: int
+
+    @property
+    def coverage_permille(self) -> float:
+        return self.quality.coverage_permille
+
+    @property
+    def accuracy(self) -> float:
+        return self.quality.accuracy
+
+    def map_trinary(self) -> np.ndarray:
+        """-1 unknown, 0 free, 100 occupied; cells outside the hexagon are unknown."""
+        t = self.grid.ros_trinary()
+        t[~self.inside] = -1
+        return t
+
+    def metrics(self) -> dict[str, Any]:
+        return {
+            "robot": self.robot,
+            "hexagon": self.hexagon.id,
+            "hexagon_polygon_m": self.hexagon.polygon.round(6).tolist(),
+            "mode": self.mode,
+            "seed": self.seed,
+            "resolution_m": self.resolution_m,
+            "distance_m": round(self.distance_m, 4),
+            "time_s": round(self.time_s, 3),
+            "energy_j": round(self.energy_j, 2),
+            **self.quality.as_dict(),
+            "planned": self.planned.as_dict(),
+            "distance_vs_planned": round(self.distance_m / max(self.planned.distance_m, 1e-9), 4),
+            "start_pose": self.start_pose.as_list(),
+            "end_pose": self.end_pose.as_list(),
+            "odometry_error_m": round(self.odometry_error_m, 4),
+            "replans": self.replans,
+            "unreachable_goals": self.unreachable_goals,
+            "contact_ticks": self.contact_ticks,
+            "complete": self.complete,
+            "stop_reason": self.stop_reason,
+            "wall_time_s": round(self.wall_time_s, 3),
+        }
+
+
+class JobRunner:
+    """One robot mapping one hexagon, advanced tick by tick by `run_jobs`."""
+
+    def __init__(
+        self,
+        world: World,
+        robot: Robot,
+        hexagon: Hexagon,
+        resolution_m: float,
+        mode: str,
+        params: JobParams,
+        progress: ProgressFn | None,
+    ) -> None:
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        self.world, self.robot, self.hexagon = world, robot, hexagon
+        self.mode, self.params, self.progress = mode, params, progress
+        self.resolution_m = resolution_m
+        self.wall0 = time.perf_counter()
+        self.planned = plan_job(world, robot, hexagon, mode)
+        known = robot.known
+        self.own_grid = not math.isclose(resolution_m, known.resolution)
+        if self.own_grid:
+            self.grid = OccupancyGrid.covering(hexagon.bbox, resolution_m)
+        else:  # the map is the robot's own knowledge map, cut to the hexagon
+            self.grid = known.crop(hexagon.bbox)
+        self.inside = hexagon.contains(self.grid.cell_centres())
+        self.t0, self.d0, self.e0 = world.time_s, robot.odometer_m, robot.energy_j
+        self.start_pose = robot.pose
+        robot.reset_odometry()  # a fix at the start of each job; drift is measured per job
+        self.max_time = params.max_time_s or (4.0 * self.planned.time_s + 120.0)
+        tour = centroid_tour(hexagon, np.array(robot.estimate().xy))
+        self.goals: list[np.ndarray] = list(tour) if mode == "centroids" else [tour[0]]
+        self.phase = "travel"
+        self.follower: Follower | None = None
+        self.corridor: Corridor | None = None
+        self.goal: np.ndarray | None = None
+        self.goal_stuck = 0
+        self.replans = 0
+        self.unreachable = 0
+        self.contacts = 0
+        self.blacklist: list[np.ndarray] = []
+        self.next_frontier_check = 0.0
+        self.next_progress = 0.0
+        self.check = (world.time_s, np.array(robot.pose.xy))
+        self.traj: list[tuple[float, float, float, float]] = []
+        self.odom: list[tuple[float, float, float]] = []
+        self.scan: np.ndarray | None = None
+        self.done = False
+        self.stop_reason = ""
+        self.wall_s = 0.0
+        self._record()
+
+    # -- the three steps of a tick ----------------------------------------------------------
+    def sense(self, ranges: np.ndarray) -> None:
+        """Fold this tick's scan into the robot's map (and the job grid if it has its own)."""
+        pose = self.robot.estimate()
+        rmax = self.robot.spec.lidar.range_max_m
+        self.robot.known.integrate(pose.xy, pose.theta, ranges, rmax)
+        if self.own_grid:
+            self.grid.integrate(pose.xy, pose.theta, ranges, rmax)
+        self.scan = ranges
+
+    def act(self, dt: float) -> None:
+        """Choose the velocity command for this tick."""
+        if self.done:
+            return
+        now = self.world.time_s - self.t0
+        if now > self.max_time:
+            self._finish("timeout")
+            return
+        pose = self.robot.estimate()
+        if (
+            self.phase == "travel"
+            and self.mode == "frontier"
+            and self.hexagon.contains(np.array(pose.xy))
+        ):
+            self._enter_explore()
+        if self.phase == "explore" and self.mode == "frontier" and now >= self.next_frontier_check:
+            self.next_frontier_check = now + self.params.frontier_every_s
+            if not self._frontier_update(pose):
+                return
+        if self.follower is None and not self._next_goal(pose):
+            return
+        assert self.follower is not None
+        if self._path_blocked():
+            self._replan(pose)
+            if self.follower is None:
+                return
+        v, omega, arrived = self.follower.command(pose, self.robot.spec)
+        if arrived:
+            self._goal_reached(pose)
+            v, omega = 0.0, 0.0
+        elif v > 0 and self._obstacle_ahead():
+            v = 0.0  # the lidar sees something right in front: stop and route around it
+            self._replan(pose)
+        self._stuck_check(now, pose)
+        self.robot.command(v, omega, dt)
+
+    def after_step(self) -> None:
+        """Bookkeeping once physics has moved."""
+        if self.world.touching_terrain(self.robot):
+            self.contacts += 1
+        self._record()
+        now = self.world.time_s - self.t0
+        if self.progress and now >= self.next_progress and not self.done:
+            self.next_progress = now + self.params.progress_every_s
+            self.progress(self._progress_event())
+
+    # -- goals ------------------------------------------------------------------------------
+    def _next_goal(self, pose: Pose) -> bool:
+        while self.goals:
+            goal = self.goals[0]
+            path = plan(self.robot.known, self.robot.spec.inflation_m, np.array(pose.xy), goal)
+            if path is not None:
+                self._follow(goal, path.points)
+                self.goal_stuck = 0
+                return True
+            self.goals.pop(0)
+            self.unreachable += 1
+        if self.mode == "frontier" and self.phase == "travel":
+            self._enter_explore()
+            return self._frontier_update(pose) and self.follower is not None
+        if self.mode == "frontier":
+            return self._frontier_update(pose) and self.follower is not None
+        self._finish("tour complete")
+        return False
+
+    def _goal_reached(self, pose: Pose) -> None:
+        self.follower = None
+        if self.goals:
+            self.goals.pop(0)
+        if self.mode == "centroids":
+            self.phase = "explore"
+        elif self.phase == "travel":
+            self._enter_explore()
+        elif self.goal is not None:
+            self.blacklist.append(self.goal)  # arrived: if a frontier stays here, it cannot clear
+            self.next_frontier_check = 0.0
+
+    def _enter_explore(self) -> None:
+        self.phase = "explore"
+        self.goals = []
+        self.follower = None
+        self.next_frontier_check = 0.0
+
+    def _frontier_update(self, pose: Pose) -> bool:
+        """Keep the current frontier goal while it is still a frontier, else pick the next one.
+        Returns False when the job has finished."""
+        mask = frontier_mask(self.grid, self.inside)
+        if (
+            self.follower is not None
+            and self.goal is not None
+            and self._mask_near(mask, self.goal, 0.3)
+        ):
+            return True
+        self.follower = None
+        res = self.grid.resolution
+        cands = [
+            f
+            for f in frontiers(self.grid, self.inside, self.params.frontier_min_cells, mask=mask)
+            if not any(np.linalg.norm(f.target - b) < 0.3 for b in self.blacklist)
+        ]
+        for f in choose_frontier(cands, np.array(pose.xy), res, self.params.frontier_gain)[:4]:
+            path = plan(self.robot.known, self.robot.spec.inflation_m, np.array(pose.xy), f.target)
+            if path is not None:
+                self._follow(f.target, path.points)
+                self.goal_stuck = 0
+                return True
+            self.blacklist.append(f.target)
+            self.unreachable += 1
+        self._finish("no frontier left" if not cands else "frontiers unreachable")
+        return False
+
+    def _mask_near(self, mask: np.ndarray, xy: np.ndarray, radius: float) -> bool:
+        row, col = self.grid.index_of(xy)
+        k = math.ceil(radius / self.grid.resolution)
+        ny, nx = mask.shape
+        win = mask[max(0, row - k) : min(ny, row + k + 1), max(0, col - k) : min(nx, col + k + 1)]
+        return bool(win.any())
+
+    # -- staying safe -----------------------------------------------------------------------
+    def _follow(self, goal: np.ndarray, points: np.ndarray) -> None:
+        self.goal = goal
+        self.follower = Follower(points, self.params.follow)
+        # Cells close enough that an obstacle there makes the path unsafe. The planner keeps path
+        # points at least the inflation radius from obstacle cell centres (up to a cell less,
+        # within a cell), so an obstacle that was already known never triggers a replan.
+        spec = self.robot.spec
+        self.corridor = corridor(
+            self.robot.known, points, spec.inflation_m - self.robot.known.resolution
+        )
+
+    def _path_blocked(self) -> bool:
+        """Has an obstacle been seen within the corridor of the next 2 m of path?"""
+        assert self.follower is not None
+        s = self.follower.progress
+        return self.corridor.blocked(self.robot.known, s, s + 2.0)
+
+    def _obstacle_ahead(self) -> bool:
+        if self.scan is None:
+            return False
+        lidar = self.robot.spec.lidar
+        front = np.abs(wrap_angles(lidar.angles)) < math.radians(40)
+        near = self.scan[front]
+        return bool((near < self.robot.spec.radius_m + 0.04).any())
+
+    def _replan(self, pose: Pose) -> None:
+        self.replans += 1
+        self.follower = None
+        if self.goal is None:
+            return
+        path = plan(self.robot.known, self.robot.spec.inflation_m, np.array(pose.xy), self.goal)
+        if path is not None:
+            self._follow(self.goal, path.points)
+            return
+        self._drop_goal()
+
+    def _drop_goal(self) -> None:
+        self.unreachable += 1
+        if self.mode == "centroids" or self.phase == "travel":
+            if self.goals:
+                self.goals.pop(0)
+        elif self.goal is not None:
+            self.blacklist.append(self.goal)
+            self.next_frontier_check = 0.0
+        self.goal = None
+        self.follower = None
+
+    def _stuck_check(self, now: float, pose: Pose) -> None:
+        t_check, xy = self.check
+        if self.world.time_s - t_check < self.params.stuck_window_s:
+            return
+        here = np.array(pose.xy)
+        moved = float(np.linalg.norm(here - xy))
+        self.check = (self.world.time_s, here)
+        if moved >= self.params.stuck_motion_m or self.follower is None:
+            return
+        self.goal_stuck += 1
+        if self.goal_stuck >= self.params.max_stuck:
+            self._drop_goal()
+        else:
+            self._replan(pose)
+
+    # -- results ----------------------------------------------------------------------------
+    def _finish(self, reason: str) -> None:
+        self.done = True
+        self.stop_reason = reason
+        self.follower = None
+        self.robot.command(0.0, 0.0, 1e9)
+        self.wall_s = time.perf_counter() - self.wall0
+        if self.progress:
+            self.progress(self._progress_event())
+
+    def _record(self) -> None:
+        p, o = self.robot.pose, self.robot.odom
+        self.traj.append((self.world.time_s, p.x, p.y, p.theta))
+        self.odom.append((o.x, o.y, o.theta))
+
+    def _progress_event(self) -> Progress:
+        q = map_quality(self.grid, self.inside, np.zeros_like(self.inside))
+        return Progress(
+            robot=self.robot.name,
+            hexagon=self.hexagon.id,
+            phase="done" if self.done else self.phase,
+            sim_time_s=self.world.time_s,
+            job_time_s=self.world.time_s - self.t0,
+            distance_m=self.robot.odometer_m - self.d0,
+            coverage_permille=q.coverage_permille,
+        )
+
+    def result(self) -> MappingResult:
+        grid = OccupancyGrid(
+            self.grid.origin, self.grid.resolution, self.grid.logodds.copy(), self.grid.params
+        )
+        truth = ground_truth(self.world.terrain, grid)
+        end, odo = self.robot.pose, self.robot.odom
+        return MappingResult(
+            robot=self.robot.name,
+            hexagon=self.hexagon,
+            mode=self.mode,
+            resolution_m=self.resolution_m,
+            planned=self.planned,
+            distance_m=self.robot.odometer_m - self.d0,
+            time_s=self.world.time_s - self.t0,
+            energy_j=self.robot.energy_j - self.e0,
+            quality=map_quality(grid, self.inside, truth),
+            grid=grid,
+            inside=self.inside,
+            truth=truth,
+            trajectory=np.array(self.traj),
+            odometry=np.array(self.odom),
+            start_pose=self.start_pose,
+            end_pose=end,
+            odometry_error_m=math.hypot(odo.x - end.x, odo.y - end.y),
+            replans=self.replans,
+            unreachable_goals=self.unreachable,
+            contact_ticks=self.contacts,
+            complete=self.stop_reason in ("tour complete", "no frontier left"),
+            stop_reason=self.stop_reason,
+            wall_time_s=self.wall_s,
+            seed=self.world.seed,
+        )
+
+
+def wrap_angles(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+JobSource = Mapping[str, Sequence[Hexagon | str]] | Callable[[Robot], Hexagon | str | None]
+
+
+def run_jobs(
+    world: World,
+    jobs: JobSource,
+    resolution_m: float | None = None,
+    mode: str | None = None,
+    *,
+    params: JobParams | None = None,
+    progress: ProgressFn | None = None,
+    on_result: Callable[[MappingResult], None] | None = None,
+) -> list[MappingResult]:
+    """Run mapping jobs for several robots at once until every robot has none left.
+
+    jobs is either {robot name: [hexagons in order]} or a function called whenever a robot is
+    free, returning its next hexagon (or None when it has nothing more to do). Results come in
+    the order the jobs finished.
+    """
+    res = resolution_m or world.scenario.resolution_m
+    mode = mode or world.scenario.mode
+    params = params or JobParams()
+    if callable(jobs):
+        next_job = jobs
+    else:
+        queues = {world.robot(name).name: list(q) for name, q in jobs.items()}
+
+        def next_job(robot: Robot) -> Hexagon | str | None:
+            q = queues.get(robot.name)
+            return q.pop(0) if q else None
+
+    robots = list(world.robots.values())
+    tick = min(1.0 / r.spec.lidar.rate_hz for r in robots)
+    runners: dict[str, JobRunner | None] = {}
+    idle: set[str] = set()
+    results: list[MappingResult] = []
+
+    def assign(robot: Robot) -> None:
+        hexagon = next_job(robot)
+        if hexagon is None:
+            runners[robot.name] = None
+            idle.add(robot.name)
+            return
+        runners[robot.name] = JobRunner(
+            world, robot, world.hexagon(hexagon), res, mode, params, progress
+        )
+
+    for r in robots:
+        assign(r)
+    while True:
+        active = [x for x in runners.values() if x is not None]
+        if not active:
+            break
+        scans = world.scan([x.robot for x in active])
+        for runner, scan in zip(active, scans, strict=True):
+            runner.sense(scan)
+            runner.act(tick)
+        world.step_physics(tick)
+        for runner in active:
+            runner.after_step()
+        for runner in active:
+            if runner.done:
+                result = runner.result()
+                results.append(result)
+                if on_result:
+                    on_result(result)
+                assign(runner.robot)
+    return results
+
+
+def map_hexagon(
+    world: World,
+    robot: Robot | str,
+    hexagon: Hexagon | str,
+    resolution_m: float | None = None,
+    mode: str | None = None,
+    *,
+    params: JobParams | None = None,
+    progress: ProgressFn | None = None,
+) -> MappingResult:
+    """Drive the robot through the hexagon and map it; the other robots stand still."""
+    robot = world.robot(robot)
+    out = run_jobs(
+        world, {robot.name: [hexagon]}, resolution_m, mode, params=params, progress=progress
+    )
+    return out[0]
+
+
+def nearest_first(
+    world: World, hexagons: Iterable[Hexagon | str], mode: str
+) -> Callable[[Robot], Hexagon | None]:
+    """A simple allocator for runs without a market: a free robot takes the open hexagon with
+    the smallest planned distance from where it stands."""
+    open_cells = [world.hexagon(h) for h in hexagons]
+
+    def next_job(robot: Robot) -> Hexagon | None:
+        if not open_cells:
+            return None
+        best = min(open_cells, key=lambda h: plan_job(world, robot, h, mode).distance_m)
+        open_cells.remove(best)
+        return best
+
+    return next_job
