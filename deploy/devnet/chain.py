@@ -1,0 +1,711 @@
+"""The devnet's chain: blocks from the evaluator, the state the REST API reads, simulate.
+
+Each accepted group becomes a block at once (dev mode), or groups gather for ``block_ms`` and go
+into one block (batch mode), where a bad group is dropped and the others are evaluated again.
+
+State the API serves comes from the evaluator's own output: after each block the binary prints
+the latest data of the accounts its outer transactions name, and every box. Accounts that only
+inner transactions touch (an app's account, an inner payment's receiver) are marked *dirty*, and
+read again on demand by evaluating zero payments to them on a throw-away copy of the ledger.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import sqlite3
+import tempfile
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import msgpack
+
+from . import genesis, jig, views
+from .codec import ZERO_ADDRESS, address, app_address, pack, txid
+from .store import Store
+
+MAX_TXN_LIFE = 1000
+BOXES = b"boxes"  # in the dirty set: the box view needs reading again
+MIN_FEE = 1000
+TXID_RE = re.compile(r"\b[A-Z2-7]{52}\b")
+UNNAMED_RESOURCE_RE = re.compile(
+    r"unavailable (Account|App|Asset|Local State|Holding)|invalid Box reference|"
+    r"invalid (Account|App|Asset) reference"
+)
+UNNAMED_HINT = (
+    " (the embedded devnet cannot discover unnamed resources in simulate: "
+    "pass this reference in the transaction's accounts, apps, assets or boxes)"
+)
+
+
+class RejectedError(Exception):
+    """A transaction group the ledger refused; the text is go-algorand's."""
+
+
+class NotFound(Exception):
+    pass
+
+
+@dataclass
+class Pending:
+    """A group waiting for its block (batch mode), or one that was refused."""
+
+    stxns: list[dict[str, Any]]
+    error: str | None = None
+
+
+@dataclass
+class ChainConfig:
+    data_dir: Path
+    block_ms: int = 0
+    n_accounts: int = 10
+    algos_each: int = 1_000_000
+
+
+@dataclass
+class _BlockEffects:
+    rows: list[tuple[str, int, int, bytes, str, int, bytes | None]] = field(default_factory=list)
+    touched: set[bytes] = field(default_factory=set)
+    created: list[tuple[int, str, bytes, int]] = field(default_factory=list)
+    deleted: list[tuple[int, int]] = field(default_factory=list)
+
+
+def full_txn(txn: dict[str, Any], stxn_in_block: dict[str, Any], block: dict[str, Any]) -> dict:
+    """A block's transaction with the genesis id and hash the block format strips."""
+    restored = dict(txn)
+    restored["gh"] = block.get("gh", genesis.GENESIS_HASH)
+    if stxn_in_block.get("hgi"):
+        restored["gen"] = block.get("gen", genesis.GENESIS_ID)
+    return restored
+
+
+def shown_signed_txn(stxn_in_block: dict[str, Any], block: dict[str, Any]) -> dict[str, Any]:
+    out = {k: stxn_in_block[k] for k in views.SIGNED_TXN_FIELDS if k in stxn_in_block}
+    out["txn"] = full_txn(stxn_in_block["txn"], stxn_in_block, block)
+    return out
+
+
+def group_txids(stxns: list[dict[str, Any]]) -> list[str]:
+    return [txid(s["txn"]) for s in stxns]
+
+
+def split_groups(stxns: list[dict[str, Any]]) -> list[list[dict[str, Any]]]:
+    """Consecutive transactions with the same group id form a group (as the binary splits)."""
+    groups: list[list[dict[str, Any]]] = []
+    for st in stxns:
+        grp = st["txn"].get("grp")
+        if groups and grp and groups[-1][0]["txn"].get("grp") == grp:
+            groups[-1].append(st)
+        else:
+            groups.append([st])
+    return groups
+
+
+class Chain:
+    """One devnet's ledger and everything the API reads from it. Thread-safe."""
+
+    def __init__(self, config: ChainConfig) -> None:
+        self.config = config
+        self.data_dir = config.data_dir
+        self.ledger_dir = self.data_dir / "ledger"
+        self.data_dir.mkdir(parents=True, exist_ok=True)
+        self._write = threading.RLock()  # the ledger files: evals and scratch copies
+        self._state = threading.Lock()  # the in-memory view below
+        self._new_block = threading.Condition(self._state)
+        self.internal = genesis.internal_key()
+        self.accounts: dict[bytes, dict[str, Any]] = {}
+        self.dirty: set[bytes] = set()
+        self.boxes: dict[tuple[int, bytes], bytes] = {}
+        self.creatables: dict[int, tuple[str, bytes, int, int | None]] = {}
+        self.last_round = 0
+        self.last_header: dict[str, Any] = {}
+        self.last_block_time = time.time()
+        self._blocks: OrderedDict[int, dict[str, Any]] = OrderedDict()
+        self._pool: OrderedDict[str, Pending] = OrderedDict()
+        self._rejected: OrderedDict[str, Pending] = OrderedDict()
+        self._queue: list[list[dict[str, Any]]] = []
+        self._queue_event = threading.Event()
+        self._stopping = threading.Event()
+        self._block_thread: threading.Thread | None = None
+        self._scratch_root = Path(
+            tempfile.mkdtemp(prefix="devnet-scratch-", dir="/dev/shm" if _shm_ok() else None)
+        )
+        self.genesis_doc: dict[str, Any] = {}
+        self.store = Store(self.data_dir / "index.sqlite")
+        self._open()
+        if config.block_ms > 0:
+            self._block_thread = threading.Thread(target=self._batch_loop, daemon=True)
+            self._block_thread.start()
+
+    # -- life cycle ----------------------------------------------------------------------------
+    def _open(self) -> None:
+        genesis_path = self.data_dir / "genesis.json"
+        if not (self.ledger_dir / jig.BLOCK_DB).exists() or not genesis_path.exists():
+            self._create()
+        self.genesis_doc = json.loads(genesis_path.read_text())
+        self.accounts = self.store.load_accounts()
+        self.dirty = self.store.load_dirty()
+        self.boxes = self.store.load_boxes()
+        self.creatables = self.store.load_creatables()
+        self.last_round = int(self.store.meta("last_round", "0") or 0)
+        self._recover()
+        header = self.block(self.last_round) if self.last_round else {}
+        self.last_header = {k: v for k, v in header.items() if k != "txns"}
+
+    def _create(self) -> None:
+        accounts = genesis.genesis_accounts(self.config.n_accounts, self.config.algos_each)
+        if self.ledger_dir.exists():
+            shutil.rmtree(self.ledger_dir)
+        output = genesis.create_ledger(self.ledger_dir, accounts)
+        doc = genesis.genesis_document(accounts, int(output.block.get("ts", time.time())))
+        seeded = {a.key.public: {"algo": a.microalgos} for a in accounts}
+        seeded.update(output.accounts)
+        self._apply(output.block, seeded, output.boxes)
+        (self.data_dir / "genesis.json").write_text(json.dumps(doc, indent=1))
+
+    def _recover(self) -> None:
+        """Index blocks the ledger has but the index missed (a kill between the two writes)."""
+        ledger_last = self._ledger_last_round()
+        for rnd in range(self.last_round + 1, ledger_last + 1):
+            self._apply(self._ledger_block(rnd), None, None)
+        if ledger_last > self.last_round:
+            raise RuntimeError("ledger recovery did not reach the ledger's last round")
+
+    def _ledger_last_round(self) -> int:
+        db = sqlite3.connect(self.ledger_dir / jig.BLOCK_DB)
+        try:
+            return int(db.execute("SELECT max(rnd) FROM blocks").fetchone()[0] or 0)
+        finally:
+            db.close()
+
+    def close(self) -> None:
+        self._stopping.set()
+        self._queue_event.set()
+        if self._block_thread is not None:
+            self._block_thread.join(timeout=30)
+        with self._write:
+            self.store.close()
+            shutil.rmtree(self._scratch_root, ignore_errors=True)
+
+    # -- blocks --------------------------------------------------------------------------------
+    def block(self, rnd: int) -> dict[str, Any]:
+        with self._state:
+            cached = self._blocks.get(rnd)
+        if cached is not None:
+            return cached
+        data = self.store.block(rnd)
+        if data is None:
+            raise NotFound(f"failed to retrieve information from the ledger: round {rnd} not found")
+        block = jig.unpack_all(data)[0]
+        self._cache_block(rnd, block)
+        return block
+
+    def _ledger_block(self, rnd: int) -> dict[str, Any]:
+        """A block read from the ledger's own database (only while no binary runs: startup)."""
+        db = sqlite3.connect(self.ledger_dir / jig.BLOCK_DB)
+        try:
+            row = db.execute("SELECT blkdata FROM blocks WHERE rnd = ?", [rnd]).fetchone()
+        finally:
+            db.close()
+        if row is None:
+            raise RuntimeError(f"the ledger has no block {rnd}")
+        return jig.unpack_all(row[0])[0]
+
+    def _cache_block(self, rnd: int, block: dict[str, Any]) -> None:
+        with self._state:
+            self._blocks[rnd] = block
+            while len(self._blocks) > 256:
+                self._blocks.popitem(last=False)
+
+    def _apply(
+        self,
+        block: dict[str, Any],
+        reported: dict[bytes, dict[str, Any]] | None,
+        boxes: dict[bytes, bytes] | None,
+    ) -> None:
+        """Take in a new block: index its transactions, refresh the view from the evaluator's
+        output (``None`` when re-indexing after a crash: everything it touched is then dirty)."""
+        rnd = block.get("rnd", 0)
+        effects = _BlockEffects()
+        for intra, stxn in enumerate(block.get("txns") or []):
+            txn = stxn["txn"]
+            tid = txid(full_txn(txn, stxn, block))
+            app = txn.get("apid") or stxn.get("apid") or 0
+            note = txn.get("note")
+            effects.rows.append((tid, rnd, intra, txn["snd"], txn["type"], app, note))
+            self._walk(stxn, rnd, effects, inner=False)
+        if block.get("txns"):
+            effects.touched.add(genesis.FEE_SINK)
+        with self._state:
+            for cid, kind, creator, created in effects.created:
+                self.creatables[cid] = (kind, creator, created, None)
+            for cid, deleted_round in effects.deleted:
+                if cid in self.creatables:
+                    kind, creator, created, _ = self.creatables[cid]
+                    self.creatables[cid] = (kind, creator, created, deleted_round)
+            fresh = dict(reported or {})
+            if boxes is None:
+                effects.touched.add(BOXES)
+                boxes_set: dict[tuple[int, bytes], bytes] = {}
+                boxes_deleted: list[tuple[int, bytes]] = []
+            else:
+                boxes_set, boxes_deleted = self._diff_boxes(boxes)
+            fresh_keys = set(fresh) | (set() if boxes is None else {BOXES})
+            newly_dirty = effects.touched - fresh_keys
+            cleared = self.dirty & fresh_keys
+            self.accounts.update(fresh)
+            self.dirty = (self.dirty - cleared) | newly_dirty
+            self.last_round = rnd
+            self.last_header = {k: v for k, v in block.items() if k != "txns"}
+            self.last_block_time = time.time()
+            self.store.write_block(
+                rnd,
+                msgpack.packb(block, use_bin_type=True, unicode_errors="surrogateescape"),
+                effects.rows,
+                fresh,
+                newly_dirty,
+                cleared,
+                boxes_set,
+                boxes_deleted,
+                effects.created,
+                effects.deleted,
+            )
+            self._new_block.notify_all()
+        self._cache_block(rnd, block)
+
+    def _diff_boxes(
+        self, boxes: dict[bytes, bytes]
+    ) -> tuple[dict[tuple[int, bytes], bytes], list[tuple[int, bytes]]]:
+        """Must hold _state. Replace the box view by the evaluator's full list."""
+        new = {(int.from_bytes(k[3:11], "big"), k[11:]): v for k, v in boxes.items()}
+        changed = {k: v for k, v in new.items() if self.boxes.get(k) != v}
+        deleted = [k for k in self.boxes if k not in new]
+        self.boxes = new
+        return changed, deleted
+
+    def _walk(self, stxn: dict[str, Any], rnd: int, fx: _BlockEffects, inner: bool) -> None:
+        txn = stxn.get("txn", {})
+        for key in views.ADDRESS_FIELDS:
+            value = txn.get(key)
+            if isinstance(value, bytes) and len(value) == 32:
+                fx.touched.add(value)
+        fx.touched.update(a for a in txn.get("apat") or [] if isinstance(a, bytes))
+        sender = txn.get("snd", ZERO_ADDRESS)
+        kind = txn.get("type")
+        if kind == "appl":
+            app = txn.get("apid") or stxn.get("apid") or 0
+            if app:
+                fx.touched.add(app_address(app))
+                if inner and app in self.creatables:
+                    fx.touched.add(self.creatables[app][1])
+            if stxn.get("apid"):
+                fx.created.append((stxn["apid"], "app", sender, rnd))
+            if txn.get("apan") == 5 and txn.get("apid"):
+                fx.deleted.append((txn["apid"], rnd))
+        elif kind == "acfg":
+            if stxn.get("caid"):
+                fx.created.append((stxn["caid"], "asset", sender, rnd))
+            asset_id = txn.get("caid")
+            if asset_id:
+                if asset_id in self.creatables:
+                    fx.touched.add(self.creatables[asset_id][1])
+                if not txn.get("apar"):
+                    fx.deleted.append((asset_id, rnd))
+        for inner_stxn in (stxn.get("dt") or {}).get("itx") or []:
+            self._walk(inner_stxn, rnd, fx, inner=True)
+
+    # -- submitting ----------------------------------------------------------------------------
+    def check_basics(self, stxns: list[dict[str, Any]]) -> None:
+        """The checks whose go-algorand message names no transaction, done before the binary."""
+        next_round = self.last_round + 1
+        for st in stxns:
+            txn = st["txn"]
+            tid = txid(txn)
+            gh = txn.get("gh")
+            if gh != genesis.GENESIS_HASH:
+                got = address(gh) if isinstance(gh, bytes) and len(gh) == 32 else "empty"
+                raise RejectedError(
+                    f"transaction {tid}: tx.GenesisHash <{got}> does not match expected "
+                    f"<{address(genesis.GENESIS_HASH)}>"
+                )
+            gen = txn.get("gen")
+            if gen and gen != genesis.GENESIS_ID:
+                raise RejectedError(
+                    f"transaction {tid}: tx.GenesisID <{gen}> does not match expected "
+                    f"<{genesis.GENESIS_ID}>"
+                )
+            fv, lv = txn.get("fv", 0), txn.get("lv", 0)
+            if lv < fv or lv - fv > MAX_TXN_LIFE:
+                raise RejectedError(
+                    f"transaction {tid}: transaction window size excessive: "
+                    f"{lv - fv} > {MAX_TXN_LIFE}"
+                    if lv >= fv
+                    else f"transaction {tid}: transaction invalid range ({fv}--{lv})"
+                )
+            if not fv <= next_round <= lv:
+                raise RejectedError(
+                    f"transaction {tid}: txn dead: round {next_round} outside of {fv}--{lv}"
+                )
+
+    def submit(self, stxns: list[dict[str, Any]]) -> str:
+        """Accept a signed group (or several): returns the first transaction's id.
+
+        Dev mode evaluates it as a block before returning and raises RejectedError with
+        go-algorand's text; batch mode queues it (its fate shows in ``pending``)."""
+        if not stxns:
+            raise RejectedError("empty transaction list")
+        try:
+            self.check_basics(stxns)
+        except RejectedError as exc:
+            raise RejectedError(f"TransactionPool.Remember: {exc}") from None
+        groups = split_groups(stxns)
+        first = txid(stxns[0]["txn"])
+        if self.config.block_ms <= 0:
+            with self._write:
+                errors = self._make_block(groups)
+            if errors:
+                raise RejectedError("TransactionPool.Remember: " + next(iter(errors.values())))
+            return first
+        with self._state:
+            for group in groups:
+                pending = Pending(group)
+                for tid in group_txids(group):
+                    if tid in self._pool:
+                        raise RejectedError(f"transaction already in pool: {tid}")
+                for tid in group_txids(group):
+                    self._pool[tid] = pending
+            self._queue.extend(groups)
+        self._queue_event.set()
+        return first
+
+    def _batch_loop(self) -> None:
+        while not self._stopping.is_set():
+            self._queue_event.wait(timeout=0.5)
+            if self._stopping.is_set():
+                break
+            time.sleep(self.config.block_ms / 1000)
+            with self._state:
+                groups, self._queue = self._queue, []
+                self._queue_event.clear()
+            if not groups:
+                continue
+            with self._write:
+                try:
+                    errors = self._make_block(groups)
+                except Exception as exc:  # the binary crashed: refuse the batch, keep serving
+                    errors = {
+                        i: f"devnet could not evaluate the block: {exc}" for i in range(len(groups))
+                    }
+            with self._state:
+                for i, group in enumerate(groups):
+                    ids = group_txids(group)
+                    pending = self._pool.get(ids[0])
+                    for tid in ids:
+                        self._pool.pop(tid, None)
+                    if i in errors and pending is not None:
+                        pending.error = errors[i]
+                        for tid in ids:
+                            self._remember_rejected(tid, pending)
+
+    def _remember_rejected(self, tid: str, pending: Pending) -> None:
+        self._rejected[tid] = pending
+        while len(self._rejected) > 10_000:
+            self._rejected.popitem(last=False)
+
+    def _make_block(self, groups: list[list[dict[str, Any]]]) -> dict[int, str]:
+        """Must hold _write. Evaluate the groups as one block, dropping any that fail;
+        returns {group index: go-algorand error} for the dropped ones."""
+        errors: dict[int, str] = {}
+        remaining = list(range(len(groups)))
+        ids = {i: group_txids(groups[i]) for i in remaining}
+        while remaining:
+            data = b"".join(pack(st) for i in remaining for st in groups[i])
+            try:
+                output = jig.evaluate(self.ledger_dir, data)
+            except jig.JigError as exc:
+                message = str(exc)
+                named = set(TXID_RE.findall(message))
+                bad = next((i for i in remaining if named & set(ids[i])), None)
+                if bad is None:
+                    if len(remaining) == 1:
+                        bad = remaining[0]
+                    else:  # the message names no transaction: one block per group
+                        for i in list(remaining):
+                            alone = self._make_block([groups[i]])
+                            if alone:
+                                errors[i] = alone[0]
+                        return errors
+                errors[bad] = self._go_error(message, groups[bad])
+                remaining.remove(bad)
+                continue
+            self._apply(output.block, output.accounts, output.boxes)
+            break
+        return errors
+
+    def _go_error(self, message: str, group: list[dict[str, Any]]) -> str:
+        """go-algorand names the app in a logic error's details (``app=<id>, pc=<n>``), which
+        algokit-utils uses to find the failing app; this build of the evaluator does not."""
+        if "Details: " not in message or "app=" in message:
+            return message
+        named = TXID_RE.findall(message)
+        for pos, st in enumerate(group):
+            if named and txid(st["txn"]) == named[0]:
+                txn = st["txn"]
+                app = txn.get("apid") or (self.last_header.get("tc", 0) + 1 + pos)
+                return message.replace("Details: ", f"Details: app={app}, ", 1)
+        return message
+
+    def advance(self, n: int) -> int:
+        """Make ``n`` empty blocks; returns the new last round."""
+        with self._write:
+            for _ in range(n):
+                output = jig.evaluate(self.ledger_dir, b"")
+                self._apply(output.block, output.accounts, output.boxes)
+        return self.last_round
+
+    # -- reads ---------------------------------------------------------------------------------
+    def wait_for_block_after(self, rnd: int, timeout: float) -> int:
+        deadline = time.time() + timeout
+        with self._new_block:
+            while self.last_round <= rnd:
+                left = deadline - time.time()
+                if left <= 0:
+                    break
+                self._new_block.wait(left)
+            return self.last_round
+
+    def account_data(self, addr: bytes) -> tuple[dict[str, Any], int]:
+        with self._state:
+            stale = addr in self.dirty
+        if stale:
+            self.refresh()
+        with self._state:
+            return dict(self.accounts.get(addr, {})), self.last_round
+
+    def app(self, app_id: int) -> tuple[bytes, dict[str, Any]]:
+        entry = self.creatables.get(app_id)
+        if entry is None or entry[0] != "app":
+            raise NotFound("application does not exist")
+        data, _ = self.account_data(entry[1])
+        params = (data.get("appp") or {}).get(app_id)
+        if params is None:
+            raise NotFound("application does not exist")
+        return entry[1], params
+
+    def asset(self, asset_id: int) -> tuple[bytes, dict[str, Any]]:
+        entry = self.creatables.get(asset_id)
+        if entry is None or entry[0] != "asset":
+            raise NotFound("asset does not exist")
+        data, _ = self.account_data(entry[1])
+        params = (data.get("apar") or {}).get(asset_id)
+        if params is None:
+            raise NotFound("asset does not exist")
+        return entry[1], params
+
+    def app_boxes(self, app_id: int) -> dict[bytes, bytes]:
+        with self._state:
+            stale = BOXES in self.dirty
+        if stale:
+            self.refresh()
+        with self._state:
+            return {name: v for (app, name), v in self.boxes.items() if app == app_id}
+
+    def pending(self, tid: str) -> dict[str, Any]:
+        """The PendingTransactionResponse of a queued, refused or confirmed transaction."""
+        with self._state:
+            waiting = self._pool.get(tid) or self._rejected.get(tid)
+        if waiting is not None:
+            stxn = next(s for s in waiting.stxns if txid(s["txn"]) == tid)
+            return {"pool-error": waiting.error or "", "txn": views.json_value(stxn)}
+        location = self.store.txn_location(tid)
+        if location is None:
+            raise NotFound("txn does not exist")
+        rnd, intra = location
+        block = self.block(rnd)
+        stxn = block["txns"][intra]
+        return views.txn_result(stxn, shown_signed_txn(stxn, block), confirmed_round=rnd)
+
+    def confirmed_txn(self, rnd: int, intra: int) -> tuple[dict[str, Any], dict[str, Any]]:
+        block = self.block(rnd)
+        return block["txns"][intra], block
+
+    # -- scratch evaluations -------------------------------------------------------------------
+    def _scratch_copy(self) -> Path:
+        scratch = Path(tempfile.mkdtemp(dir=self._scratch_root))
+        with self._write:
+            jig.copy_ledger(self.ledger_dir, scratch)
+        return scratch
+
+    def refresh(self) -> None:
+        """Read the dirty accounts (and boxes) again, by evaluating a zero payment to each on a
+        copy of the ledger."""
+        with self._write:
+            with self._state:
+                targets = sorted(a for a in self.dirty if len(a) == 32)
+                want_boxes = BOXES in self.dirty
+            if not targets and not want_boxes:
+                return
+            scratch = self._scratch_copy()
+            try:
+                fresh: dict[bytes, dict[str, Any]] = {}
+                boxes: dict[bytes, bytes] | None = None
+                for start in range(0, max(len(targets), 1), 4000):
+                    chunk = targets[start : start + 4000]
+                    output = jig.evaluate(scratch, self._probe_txns(chunk))
+                    for addr in chunk:
+                        data = output.accounts.get(addr, {})
+                        if addr == genesis.FEE_SINK:
+                            data = dict(data, algo=data.get("algo", 0) - MIN_FEE * len(chunk))
+                        fresh[addr] = data
+                    boxes = output.boxes
+            finally:
+                shutil.rmtree(scratch, ignore_errors=True)
+            with self._state:
+                fresh.pop(self.internal.public, None)
+                self.accounts.update(fresh)
+                cleared = set(fresh) | ({BOXES} if boxes is not None else set())
+                self.dirty -= cleared
+                changed, deleted = self._diff_boxes(boxes) if boxes is not None else ({}, [])
+                self.store.write_block(
+                    self.last_round, None, [], fresh, [], cleared, changed, deleted, [], []
+                )
+
+    def _probe_txns(self, targets: Iterable[bytes]) -> bytes:
+        nxt = self.last_round + 1
+        out = []
+        for i, addr in enumerate(targets):
+            txn = {
+                "fee": MIN_FEE,
+                "fv": nxt,
+                "gen": genesis.GENESIS_ID,
+                "gh": genesis.GENESIS_HASH,
+                "lv": nxt + 10,
+                "note": f"devnet probe {time.time_ns()} {i}".encode(),
+                "rcv": addr,
+                "snd": self.internal.public,
+                "type": "pay",
+            }
+            out.append(pack(self.internal.signed(txn)))
+        return b"".join(out)
+
+    def simulate(self, request: dict[str, Any]) -> dict[str, Any]:
+        """algod's simulate on a throw-away copy of the ledger. Transactions without a signature
+        are signed by the devnet's key after pointing their sender's auth address at it."""
+        groups = request.get("txn-groups") or []
+        results = [self._simulate_group(g.get("txns") or [], request) for g in groups]
+        response: dict[str, Any] = {
+            "last-round": self.last_round,
+            "txn-groups": results,
+            "version": 2,
+        }
+        overrides = {}
+        if request.get("allow-empty-signatures"):
+            overrides["allow-empty-signatures"] = True
+        if request.get("allow-unnamed-resources"):
+            overrides["allow-unnamed-resources"] = True
+        if request.get("extra-opcode-budget"):
+            overrides["extra-opcode-budget"] = request["extra-opcode-budget"]
+        if request.get("allow-more-logging"):
+            overrides["max-log-calls"] = 2048
+            overrides["max-log-size"] = 65536
+        if overrides:
+            response["eval-overrides"] = overrides
+        if request.get("exec-trace-config"):
+            response["exec-trace-config"] = request["exec-trace-config"]
+        return response
+
+    def _simulate_group(self, stxns: list[dict[str, Any]], request: dict[str, Any]) -> dict:
+        if not stxns:
+            return {"txn-results": [], "failure-message": "empty group", "failed-at": [0]}
+        ids = group_txids(stxns)
+        unsigned = [i for i, st in enumerate(stxns) if not _is_signed(st)]
+        if unsigned and not request.get("allow-empty-signatures"):
+            return _sim_failure(
+                stxns, f"transaction {ids[unsigned[0]]}: signedtxn has no sig", unsigned[0]
+            )
+        try:
+            self.check_basics(stxns)
+        except RejectedError as exc:
+            return _sim_failure(stxns, str(exc), 0)
+        evaluated = list(stxns)
+        scratch = self._scratch_copy()
+        try:
+            if unsigned:
+                senders = {stxns[i]["txn"]["snd"] for i in unsigned}
+                _point_auth(scratch, senders, self.internal.public)
+                for i in unsigned:
+                    txn = stxns[i]["txn"]
+                    signed = self.internal.signed(txn)
+                    if txn["snd"] != self.internal.public:
+                        signed["sgnr"] = self.internal.public
+                    evaluated[i] = signed
+            try:
+                output = jig.evaluate(scratch, b"".join(pack(st) for st in evaluated))
+            except jig.JigError as exc:
+                message = self._go_error(str(exc), stxns)
+                if UNNAMED_RESOURCE_RE.search(message):
+                    message = _with_hint(message, UNNAMED_HINT)
+                named = TXID_RE.findall(message)
+                failed = next((i for i, t in enumerate(ids) if t in named), 0)
+                return _sim_failure(stxns, message, failed)
+        finally:
+            shutil.rmtree(scratch, ignore_errors=True)
+        block_txns = output.block.get("txns") or []
+        txn_results = [
+            {"txn-result": views.txn_result(block_txns[i], shown_stxn=stxns[i])}
+            for i in range(len(stxns))
+        ]
+        return {"txn-results": txn_results}
+
+
+def _with_hint(message: str, hint: str) -> str:
+    """Put a hint where algokit-utils' LogicError keeps it: in the message, before the details."""
+    head, sep, tail = message.partition(". Details: ")
+    return f"{head}{hint}{sep}{tail}" if sep else message + hint
+
+
+def _is_signed(stxn: dict[str, Any]) -> bool:
+    return bool(stxn.get("sig") or stxn.get("msig") or stxn.get("lsig"))
+
+
+def _sim_failure(stxns: list[dict[str, Any]], message: str, index: int) -> dict[str, Any]:
+    return {
+        "failed-at": [index],
+        "failure-message": message,
+        "txn-results": [
+            {"txn-result": {"pool-error": "", "txn": views.json_value(st)}} for st in stxns
+        ],
+    }
+
+
+def _point_auth(ledger_dir: Path, senders: set[bytes], auth: bytes) -> None:
+    """In a scratch ledger, make ``auth`` the signer of each sender. An account newer than the
+    tracker's base round has no row yet: an empty one with the auth address is added (the
+    ledger replays the newer blocks on top of it when it opens)."""
+    db = sqlite3.connect(ledger_dir / jig.TRACKER_DB)
+    try:
+        for sender in senders:
+            row = db.execute("SELECT data FROM accountbase WHERE address = ?", [sender]).fetchone()
+            data = msgpack.unpackb(row[0], strict_map_key=False) if row and row[0] else {}
+            data["e"] = auth
+            packed = msgpack.packb(data, use_bin_type=True)
+            if row:
+                db.execute("UPDATE accountbase SET data = ? WHERE address = ?", [packed, sender])
+            else:
+                db.execute(
+                    "INSERT INTO accountbase (address, data) VALUES (?, ?)", [sender, packed]
+                )
+        db.commit()
+    finally:
+        db.close()
+
+
+def _shm_ok() -> bool:
+    return os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK)

@@ -1,0 +1,109 @@
+"""Canonical msgpack, transaction ids and signing, as go-algorand defines them.
+
+Objects here are msgpack-decoded dicts with go-algorand's short field names (``snd``, ``apid``,
+...). Strings are Python ``str`` with ``surrogateescape`` for bytes that are not UTF-8, so that
+re-encoding reproduces go-algorand's bytes exactly (a transaction id is a hash of them).
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+from typing import Any
+
+import msgpack
+from algosdk import encoding as sdk_encoding
+from nacl.signing import SigningKey
+
+from .jig import as_bytes, unpack_all
+
+ZERO_ADDRESS = bytes(32)
+
+
+def _sort_key(key: Any) -> Any:
+    return as_bytes(key) if isinstance(key, str | bytes) else key
+
+
+def canonical(obj: Any) -> Any:
+    """Sort map keys (go-algorand's canonical encoding) and drop empty values (omitempty)."""
+    if isinstance(obj, dict):
+        items = [(k, canonical(v)) for k, v in obj.items()]
+        items = [(k, v) for k, v in items if not _is_empty(v)]
+        return dict(sorted(items, key=lambda kv: _sort_key(kv[0])))
+    if isinstance(obj, list):
+        return [canonical(v) for v in obj]
+    return obj
+
+
+def _is_empty(value: Any) -> bool:
+    if value is None or value is False:
+        return True
+    if isinstance(value, int) and not isinstance(value, bool):
+        return value == 0
+    if isinstance(value, str | bytes | list | dict):
+        return len(value) == 0
+    return False
+
+
+def pack(obj: Any) -> bytes:
+    return msgpack.packb(canonical(obj), use_bin_type=True, unicode_errors="surrogateescape")
+
+
+def split_signed_txns(body: bytes) -> list[dict[str, Any]]:
+    """The concatenated msgpack SignedTxns of a ``POST /v2/transactions`` body."""
+    objs = unpack_all(body)
+    if not objs or not all(isinstance(o, dict) and isinstance(o.get("txn"), dict) for o in objs):
+        raise ValueError("body is not a sequence of msgpack-encoded signed transactions")
+    return objs
+
+
+def sha512_256(data: bytes) -> bytes:
+    return hashlib.new("sha512_256", data).digest()
+
+
+def txid(txn: dict[str, Any]) -> str:
+    return base64.b32encode(sha512_256(b"TX" + pack(txn))).decode().rstrip("=")
+
+
+def address(raw: bytes) -> str:
+    return sdk_encoding.encode_address(raw)
+
+
+def address_bytes(addr: str) -> bytes:
+    return sdk_encoding.decode_address(addr)
+
+
+def is_address(addr: str) -> bool:
+    return sdk_encoding.is_valid_address(addr)
+
+
+def app_address(app_id: int) -> bytes:
+    return sha512_256(b"appID" + app_id.to_bytes(8, "big"))
+
+
+def b64(data: bytes | str) -> str:
+    return base64.b64encode(as_bytes(data)).decode()
+
+
+class DevKey:
+    """An ed25519 key the devnet derives from a label, so genesis is the same on every machine."""
+
+    def __init__(self, label: str) -> None:
+        self.label = label
+        seed = hashlib.sha256(f"lunar-mapping-market devnet key: {label}".encode()).digest()
+        self._key = SigningKey(seed)
+        self.public = bytes(self._key.verify_key)
+        self.address = address(self.public)
+        self.private_key = base64.b64encode(seed + self.public).decode()  # algosdk's format
+
+    def sign_txn(self, txn: dict[str, Any]) -> bytes:
+        return self._key.sign(b"TX" + pack(txn)).signature
+
+    def signed(self, txn: dict[str, Any]) -> dict[str, Any]:
+        return {"sig": self.sign_txn(txn), "txn": txn}
+
+    @property
+    def mnemonic(self) -> str:
+        from algosdk import mnemonic
+
+        return mnemonic.from_private_key(self.private_key)

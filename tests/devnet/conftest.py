@@ -1,0 +1,35 @@
+"""Fixtures for the devnet tests: the Probe test contract, compiled once per session."""
+
+from __future__ import annotations
+
+import importlib.util
+import shutil
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+from contracts import build
+
+PROBE_SOURCE = Path(__file__).parent / "contracts" / "probe"
+
+
+@pytest.fixture(scope="session")
+def probe_build(tmp_path_factory: pytest.TempPathFactory) -> build.BuiltContract:
+    """Compile tests/devnet/contracts/probe with the project's pipeline (puyapy, AVM 10)."""
+    root = tmp_path_factory.mktemp("probe-project")
+    (root / "contracts").mkdir()
+    shutil.copy(build.PROJECT_ROOT / "contracts" / "__init__.py", root / "contracts")
+    shutil.copytree(PROBE_SOURCE, root / "contracts" / "probe")
+    (built,) = build.build_all(root=root)
+    return built
+
+
+@pytest.fixture(scope="session")
+def probe_client(probe_build: build.BuiltContract) -> ModuleType:
+    """The typed client algokit-client-generator wrote for Probe."""
+    spec = importlib.util.spec_from_file_location("probe_client", probe_build.client)
+    assert spec and spec.loader
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

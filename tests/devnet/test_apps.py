@@ -1,0 +1,128 @@
+"""Apps through an ARC-56 typed client (algokit-client-generator), as a user's code would."""
+
+from __future__ import annotations
+
+import algokit_utils
+import pytest
+from algokit_utils import AlgoAmount, CommonAppCallParams, PaymentParams
+from algokit_utils.errors import LogicError
+
+pytestmark = pytest.mark.devnet
+
+ONE_INNER_FEE = CommonAppCallParams(extra_fee=AlgoAmount.from_micro_algo(1000))
+
+
+@pytest.fixture
+def owner(chain) -> algokit_utils.SigningAccount:
+    return chain.new_account(20)
+
+
+@pytest.fixture
+def probe(chain, probe_client, owner):
+    factory = probe_client.ProbeFactory(
+        chain.algorand, default_sender=owner.address, default_signer=owner.signer
+    )
+    client, _ = factory.send.create.bare()
+    chain.algorand.send.payment(
+        PaymentParams(
+            sender=owner.address, receiver=client.app_address, amount=AlgoAmount.from_algo(2)
+        )
+    )
+    return client
+
+
+def test_create_call_and_read_global_state(probe) -> None:
+    assert probe.app_id > 1000
+    assert probe.send.increment(args=(5,)).abi_return == 5
+    assert probe.send.increment(args=(7,)).abi_return == 12
+    assert probe.state.global_state.count == 12
+    assert probe.send.read().abi_return == 12  # read-only: a signature-free simulate
+
+
+def test_read_only_call_makes_no_block(chain, probe) -> None:
+    before = chain.last_round()
+    assert probe.send.read().abi_return == 0
+    assert chain.last_round() == before
+
+
+def test_failed_assert_maps_to_the_teal_line(chain, probe) -> None:
+    before = chain.last_round()
+    with pytest.raises(LogicError) as caught:
+        probe.send.increment(args=(500,))
+    assert "by too large" in str(caught.value)
+    error = caught.value
+    assert error.line_no is not None, "the compile source map should give the TEAL line"
+    assert error.lines[error.line_no].strip().startswith("assert")
+    assert probe.state.global_state.count == 0
+    assert chain.last_round() == before
+
+
+def test_boxes_write_read_list_delete(chain, probe) -> None:
+    box = CommonAppCallParams(box_references=[b"nmoon"])
+    probe.send.put_note(args=("moon", "regolith"), params=box)
+    assert chain.algorand.app.get_box_value(probe.app_id, b"nmoon") == b"regolith"
+    assert chain.algorand.app.get_box_names(probe.app_id)[0].name_raw == b"nmoon"
+    assert probe.send.get_note(args=("moon",), params=box).abi_return == "regolith"
+    app_account = chain.algorand.account.get_information(probe.app_address)
+    assert app_account.total_boxes == 1
+    assert app_account.min_balance.micro_algo == 100_000 + 2500 + 400 * (5 + 8)
+    probe.send.delete_note(args=("moon",), params=box)
+    assert chain.algorand.app.get_box_names(probe.app_id) == []
+    app_account = chain.algorand.account.get_information(probe.app_address)
+    assert app_account.min_balance.micro_algo == 100_000
+
+
+def test_unnamed_box_is_refused_naming_the_box(probe) -> None:
+    with pytest.raises(Exception, match=r"invalid Box reference 0x6e7a.*pass this reference"):
+        probe.send.put_note(args=("z", "no reference"))
+
+
+def test_inner_payment_reaches_the_receiver(chain, probe) -> None:
+    receiver = chain.algorand.account.random()
+    app_before = chain.algorand.account.get_information(probe.app_address).amount.micro_algo
+    result = probe.send.pay_out(
+        args=(receiver.address, 300_000),
+        params=CommonAppCallParams(
+            account_references=[receiver.address], extra_fee=AlgoAmount.from_micro_algo(1000)
+        ),
+    )
+    inner = result.confirmation["inner-txns"]
+    assert inner[0]["txn"]["txn"]["rcv"] == receiver.address
+    assert chain.algorand.account.get_information(receiver.address).amount.micro_algo == 300_000
+    app_after = chain.algorand.account.get_information(probe.app_address).amount.micro_algo
+    assert app_before - app_after == 300_000
+
+
+def test_inner_asset_creation_is_readable(chain, probe) -> None:
+    result = probe.send.mint(args=("hex-42",), params=ONE_INNER_FEE)
+    asset_id = result.abi_return
+    assert result.confirmation["inner-txns"][0]["asset-index"] == asset_id
+    asset = chain.algorand.asset.get_by_id(asset_id)
+    assert (asset.creator, asset.total, asset.asset_name) == (probe.app_address, 1, "hex-42")
+    held = chain.algorand.asset.get_account_information(probe.app_address, asset_id)
+    assert held.balance == 1
+
+
+def test_local_state_after_opt_in(chain, probe, owner) -> None:
+    probe.send.opt_in.opt_in()
+    assert probe.send.visit().abi_return == 1
+    assert probe.send.visit().abi_return == 2
+    assert probe.state.local_state(owner.address).visits == 2
+    info = chain.algorand.account.get_information(owner.address)
+    assert info.total_apps_opted_in == 1
+
+
+def test_deploy_by_name_is_idempotent(chain, probe_client) -> None:
+    deployer = chain.new_account(10)
+
+    def deploy():
+        factory = probe_client.ProbeFactory(
+            chain.algorand, default_sender=deployer.address, default_signer=deployer.signer
+        )
+        return factory.deploy()
+
+    first, first_result = deploy()
+    second, second_result = deploy()
+    assert first_result.operation_performed == algokit_utils.OperationPerformed.Create
+    assert second_result.operation_performed == algokit_utils.OperationPerformed.Nothing
+    assert second.app_id == first.app_id
