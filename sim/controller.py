@@ -4,11 +4,15 @@ The robot steers towards a point `lookahead` metres further along the path than 
 point. If that point is far off to the side it first turns on the spot (a differential drive
 can), which keeps the driven path close to the planned polyline and away from the rocks the
 planner routed around. It slows down for the last few centimetres before the goal.
+
+Paths are short polylines (a few vertices after smoothing), so this runs in plain Python floats:
+it is called every tick for every robot and numpy's per-call overhead would dominate.
 """
 
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,65 +29,73 @@ class FollowParams:
     heading_gain: float = 3.0  # omega per rad of heading error when turning on the spot
     slow_down_m: float = 0.25  # distance to goal where it starts slowing down
 
+    def stop_overhead_s(self, speed_mps: float) -> float:
+        """Extra time each path end costs over driving it at full speed: v falls as d / slow_down
+        from slow_down_m to goal_tolerance_m, i.e. (L / v) (ln(L / tol) - 1)."""
+        big, tol = self.slow_down_m, self.goal_tolerance_m
+        return max(0.0, big / speed_mps * (math.log(big / tol) - 1.0))
 
-@dataclass
+
 class Follower:
     """Follows one path; `progress` is the arc length reached so far along it."""
 
-    points: np.ndarray
-    params: FollowParams
-    progress: float = 0.0
-
-    def __post_init__(self) -> None:
-        seg = np.diff(self.points, axis=0)
-        self._seg = seg
-        self._seglen = np.linalg.norm(seg, axis=1)
-        self._cum = np.concatenate([[0.0], np.cumsum(self._seglen)])
+    def __init__(self, points: np.ndarray, params: FollowParams) -> None:
+        self.points = np.asarray(points, dtype=float)
+        self.params = params
+        self.progress = 0.0
+        self._xy = [(float(x), float(y)) for x, y in self.points]
+        self._cum = [0.0]
+        for (x0, y0), (x1, y1) in zip(self._xy[:-1], self._xy[1:], strict=True):
+            self._cum.append(self._cum[-1] + math.hypot(x1 - x0, y1 - y0))
 
     @property
     def length(self) -> float:
-        return float(self._cum[-1])
+        return self._cum[-1]
 
-    def point_at(self, s: float) -> np.ndarray:
+    def point_at(self, s: float) -> tuple[float, float]:
+        """The path point at arc length s (clamped to the path)."""
         s = min(max(s, 0.0), self.length)
-        i = int(np.searchsorted(self._cum, s, side="right") - 1)
-        i = min(i, len(self._seglen) - 1)
-        if i < 0 or self._seglen[i] == 0:
-            return self.points[max(i + 1, 0)]
-        return self.points[i] + self._seg[i] * ((s - self._cum[i]) / self._seglen[i])
+        i = min(bisect_right(self._cum, s) - 1, len(self._xy) - 2)
+        if i < 0:
+            return self._xy[0]
+        seg = self._cum[i + 1] - self._cum[i]
+        (x0, y0), (x1, y1) = self._xy[i], self._xy[i + 1]
+        f = (s - self._cum[i]) / seg if seg > 0 else 1.0
+        return (x0 + f * (x1 - x0), y0 + f * (y1 - y0))
 
-    def _closest_arc(self, xy: np.ndarray) -> float:
-        """Arc length of the path point closest to xy, not going backwards."""
-        if len(self._seglen) == 0:
-            return 0.0
-        rel = xy - self.points[:-1]
-        t = np.clip((rel * self._seg).sum(1) / np.maximum(self._seglen**2, 1e-12), 0.0, 1.0)
-        d = np.linalg.norm(rel - self._seg * t[:, None], axis=1)
-        s = self._cum[:-1] + t * self._seglen
-        ahead = s >= self.progress - 1e-9
-        d = np.where(ahead, d, np.inf)
-        k = int(np.argmin(d))
-        return float(max(s[k], self.progress))
+    def _closest_arc(self, x: float, y: float) -> float:
+        """Arc length of the path point nearest to (x, y), never behind the progress so far."""
+        best_d, best_s = math.inf, self.progress
+        first = max(0, bisect_right(self._cum, self.progress) - 1)
+        for i in range(first, len(self._xy) - 1):
+            (x0, y0), (x1, y1) = self._xy[i], self._xy[i + 1]
+            dx, dy = x1 - x0, y1 - y0
+            seg2 = dx * dx + dy * dy
+            t = 0.0 if seg2 == 0 else min(1.0, max(0.0, ((x - x0) * dx + (y - y0) * dy) / seg2))
+            d = math.hypot(x - x0 - t * dx, y - y0 - t * dy)
+            s = self._cum[i] + t * math.sqrt(seg2)
+            if d < best_d and s >= self.progress - 1e-9:
+                best_d, best_s = d, s
+        return max(best_s, self.progress)
 
     def remaining(self) -> np.ndarray:
         """The rest of the path from the current progress."""
-        i = int(np.searchsorted(self._cum, self.progress, side="right"))
-        return np.vstack([self.point_at(self.progress)[None, :], self.points[i:]])
+        i = bisect_right(self._cum, self.progress)
+        return np.vstack([np.array(self.point_at(self.progress))[None, :], self.points[i:]])
 
     def command(self, pose: Pose, spec: RobotSpec) -> tuple[float, float, bool]:
         """(v, omega, arrived) for the robot at pose."""
-        xy = np.array([pose.x, pose.y])
-        goal = self.points[-1]
-        to_goal = float(np.linalg.norm(goal - xy))
-        self.progress = self._closest_arc(xy)
-        if to_goal < self.params.goal_tolerance_m:
-            return 0.0, 0.0, True
-        target = self.point_at(self.progress + self.params.lookahead_m)
-        if np.linalg.norm(target - xy) < 1e-6:
-            target = goal
-        bearing = math.atan2(target[1] - xy[1], target[0] - xy[0])
-        err = wrap_angle(bearing - pose.theta)
         p = self.params
+        gx, gy = self._xy[-1]
+        to_goal = math.hypot(gx - pose.x, gy - pose.y)
+        self.progress = self._closest_arc(pose.x, pose.y)
+        if to_goal < p.goal_tolerance_m:
+            return 0.0, 0.0, True
+        tx, ty = self.point_at(self.progress + p.lookahead_m)
+        dist = math.hypot(tx - pose.x, ty - pose.y)
+        if dist < 1e-6:
+            tx, ty, dist = gx, gy, to_goal
+        err = wrap_angle(math.atan2(ty - pose.y, tx - pose.x) - pose.theta)
         if abs(err) > p.turn_on_spot_rad:
             return (
                 0.0,
@@ -91,7 +103,6 @@ class Follower:
                 False,
             )
         v = spec.max_speed_mps * min(1.0, max(0.15, to_goal / p.slow_down_m))
-        dist = max(float(np.linalg.norm(target - xy)), 1e-6)
         omega = 2.0 * v * math.sin(err) / dist  # pure-pursuit curvature times speed
         omega += 0.5 * p.heading_gain * err * (1.0 - math.cos(err))  # firmer on big errors
         return v, omega, False

@@ -42,7 +42,8 @@ class PlannedJob:
     """What a robot expects a job to cost, before it drives (paper eq. 2 and 3 inputs).
 
     distance_m is dD = travel_m (pose to the first tour point) + tour_m; time_s is
-    dD / top speed + turning on the spot; energy_j follows the robot's power model.
+    dD / top speed + turning on the spot + slowing down to stop at each tour point;
+    energy_j follows the robot's power model over that time and distance.
     For "frontier" mode the tour is not known in advance: it is priced as the centroid tour,
     which the frontier explorer drives in full at most (measured: see the benchmark).
     """
@@ -103,6 +104,7 @@ def plan_job(
     mode: str = "centroids",
     *,
     robot: Robot | str | None = None,
+    follow: FollowParams | None = None,
 ) -> PlannedJob:
     """Plan a job without driving: the planned distance dD, time, energy and end pose.
 
@@ -113,6 +115,7 @@ def plan_job(
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    follow = follow or FollowParams()
     if isinstance(robot_pose, (Robot, str)):
         robot = world.robot(robot_pose)
         pose = robot.estimate()
@@ -144,7 +147,8 @@ def plan_job(
         end_heading = math.atan2(d[1], d[0])
     speed = spec.max_speed_mps
     turn_rate = PLANNED_TURN_SHARE * spec.max_turn_rate_rps
-    t = total / speed + turns / turn_rate
+    stops = len(reached) * follow.stop_overhead_s(speed)  # the robot halts at each tour point
+    t = total / speed + turns / turn_rate + stops
     pw = spec.power
     drive = pw.drive_w_per_mps * (
         total + 0.5 * spec.wheel_base_m * turns
@@ -214,9 +218,12 @@ class JobParams:
     """Knobs of the explorer and controller; the defaults are what the benchmarks measure."""
 
     follow: FollowParams = field(default_factory=FollowParams)
-    frontier_min_cells: int = 6  # smaller frontier clusters are speckle, not worth a trip
-    frontier_gain: float = 0.3  # metres of detour a metre of frontier is worth
+    frontier_min_m: float = 0.6  # shorter frontiers are speckle, not worth a trip
+    frontier_gain: float = 1.0  # metres of detour a metre of frontier is worth
     frontier_every_s: float = 0.5
+    map_min_travel_m: float = 0.1  # integrate a scan after this much driving ...
+    map_min_turn_rad: float = 0.2  # ... or turning ...
+    map_max_interval_s: float = 2.0  # ... or time since the last integrated scan
     stuck_window_s: float = 3.0
     stuck_motion_m: float = 0.03
     max_stuck: int = 3  # stuck this often on one goal: give the goal up
@@ -313,7 +320,7 @@ class JobRunner:
         self.mode, self.params, self.progress = mode, params, progress
         self.resolution_m = resolution_m
         self.wall0 = time.perf_counter()
-        self.planned = plan_job(world, robot, hexagon, mode)
+        self.planned = plan_job(world, robot, hexagon, mode, follow=params.follow)
         known = robot.known
         self.own_grid = not math.isclose(resolution_m, known.resolution)
         if self.own_grid:
@@ -321,6 +328,7 @@ class JobRunner:
         else:  # the map is the robot's own knowledge map, cut to the hexagon
             self.grid = known.crop(hexagon.bbox)
         self.inside = hexagon.contains(self.grid.cell_centres())
+        self.min_frontier_cells = max(1, math.ceil(params.frontier_min_m / resolution_m))
         self.t0, self.d0, self.e0 = world.time_s, robot.odometer_m, robot.energy_j
         self.start_pose = robot.pose
         robot.reset_odometry()  # a fix at the start of each job; drift is measured per job
@@ -342,6 +350,12 @@ class JobRunner:
         self.traj: list[tuple[float, float, float, float]] = []
         self.odom: list[tuple[float, float, float]] = []
         self.scan: np.ndarray | None = None
+        self.last_mapped: tuple[Pose, float] | None = None
+        self.scans_mapped = 0
+        angles = robot.spec.lidar.angles
+        self.front_rays = np.flatnonzero(
+            np.abs((angles + np.pi) % (2 * np.pi) - np.pi) < math.radians(40)
+        )
         self.done = False
         self.stop_reason = ""
         self.wall_s = 0.0
@@ -349,13 +363,32 @@ class JobRunner:
 
     # -- the three steps of a tick ----------------------------------------------------------
     def sense(self, ranges: np.ndarray) -> None:
-        """Fold this tick's scan into the robot's map (and the job grid if it has its own)."""
+        """Keep the scan for the safety check; fold it into the map if the robot has moved.
+
+        Like SLAM Toolbox (minimum_travel_distance / minimum_travel_heading), a scan is only
+        integrated once the robot has driven or turned enough since the last one it mapped (or
+        some time has passed), so standing still does not count the same view again and again.
+        """
+        self.scan = ranges
         pose = self.robot.estimate()
+        now = self.world.time_s
+        last = self.last_mapped
+        p = self.params
+        if last is not None:
+            moved = math.hypot(pose.x - last[0].x, pose.y - last[0].y)
+            turned = abs(wrap_angle(pose.theta - last[0].theta))
+            if (
+                moved < p.map_min_travel_m
+                and turned < p.map_min_turn_rad
+                and now - last[1] < p.map_max_interval_s
+            ):
+                return
+        self.last_mapped = (pose, now)
+        self.scans_mapped += 1
         rmax = self.robot.spec.lidar.range_max_m
         self.robot.known.integrate(pose.xy, pose.theta, ranges, rmax)
         if self.own_grid:
             self.grid.integrate(pose.xy, pose.theta, ranges, rmax)
-        self.scan = ranges
 
     def act(self, dt: float) -> None:
         """Choose the velocity command for this tick."""
@@ -454,7 +487,7 @@ class JobRunner:
         res = self.grid.resolution
         cands = [
             f
-            for f in frontiers(self.grid, self.inside, self.params.frontier_min_cells, mask=mask)
+            for f in frontiers(self.grid, self.inside, self.min_frontier_cells, mask=mask)
             if not any(np.linalg.norm(f.target - b) < 0.3 for b in self.blacklist)
         ]
         for f in choose_frontier(cands, np.array(pose.xy), res, self.params.frontier_gain)[:4]:
@@ -494,12 +527,10 @@ class JobRunner:
         return self.corridor.blocked(self.robot.known, s, s + 2.0)
 
     def _obstacle_ahead(self) -> bool:
+        """Does the latest scan show something within 4 cm of the body in the front 80 degrees?"""
         if self.scan is None:
             return False
-        lidar = self.robot.spec.lidar
-        front = np.abs(wrap_angles(lidar.angles)) < math.radians(40)
-        near = self.scan[front]
-        return bool((near < self.robot.spec.radius_m + 0.04).any())
+        return bool(self.scan[self.front_rays].min() < self.robot.spec.radius_m + 0.04)
 
     def _replan(self, pose: Pose) -> None:
         self.replans += 1
@@ -597,10 +628,6 @@ class JobRunner:
             wall_time_s=self.wall_s,
             seed=self.world.seed,
         )
-
-
-def wrap_angles(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2 * np.pi) - np.pi
 
 
 JobSource = Mapping[str, Sequence[Hexagon | str]] | Callable[[Robot], Hexagon | str | None]

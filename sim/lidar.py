@@ -2,7 +2,7 @@
 
 pymunk's segment query costs a few microseconds a ray from Python, too slow for scans of 360
 rays at 10 Hz far faster than real time. The same answer comes from intersecting the rays with
-the edges of the static polygons and with the circles (boulders and the other robots) in numpy:
+the edges of the static polygons and with the circles (the other robots' bodies) in numpy:
 only edges that face the robot and lie within range, and for each shape only the rays inside
 the angle it subtends. `cast_pymunk` keeps the pymunk query as the reference the vectorised cast
 is tested against.
@@ -40,88 +40,102 @@ class LidarSpec:
         return np.arange(self.n_rays) * (2.0 * np.pi / self.n_rays)
 
 
+@dataclass(frozen=True, eq=False)
+class Obstacles:
+    """The static polygons' edges in the form the cast wants, prepared once per world."""
+
+    ax: np.ndarray  # edge start x (S,)
+    ay: np.ndarray
+    ex: np.ndarray  # edge direction x (S,)
+    ey: np.ndarray
+    box: np.ndarray  # (4, S): xmin, xmax, ymin, ymax of each edge
+
+    @classmethod
+    def of(cls, segments: np.ndarray) -> Obstacles:
+        ax, ay, bx, by = (np.ascontiguousarray(segments[:, j], dtype=float) for j in range(4))
+        box = np.array(
+            [np.minimum(ax, bx), np.maximum(ax, bx), np.minimum(ay, by), np.maximum(ay, by)]
+        )
+        return cls(ax, ay, bx - ax, by - ay, box.reshape(4, -1))
+
+
 def cast(
     origins: np.ndarray,
     headings: np.ndarray,
     spec: LidarSpec,
-    segments: np.ndarray,
-    circles: np.ndarray,
+    obstacles: Obstacles,
+    circles: np.ndarray | None = None,
     own_circle: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Exact ranges (R, n_rays) to the first hit, np.inf where nothing is within range.
+    """Exact ranges (R, n_rays) to the first hit for R lidars at once, np.inf for no return.
 
-    origins (R, 2), headings (R,); segments (S, 4) are the edges of counter-clockwise polygons
-    (the origins outside them); circles (C, 3) are x, y, radius. own_circle[i] is the index in
-    `circles` of robot i's own body (or -1), which its rays ignore.
+    origins (R, 2), headings (R,). The obstacles' polygons are counter-clockwise with the
+    origins outside them. circles (C, 3) are round bodies (the robots: x, y, radius);
+    own_circle[i] is the row of lidar i's own body, which its rays ignore (-1 for none).
 
-    Each shape is only tested against the rays inside the angle it subtends from the origin, so
+    Each (lidar, shape) pair is only tested on the rays inside the angle the shape subtends, so
     the work grows with the shapes in range and the rays that hit them, not rays x shapes.
     """
     origins = np.asarray(origins, dtype=float).reshape(-1, 2)
     headings = np.asarray(headings, dtype=float).reshape(-1)
-    n = spec.n_rays
-    out = np.full((len(origins), n), np.inf)
+    n_lidars, n = len(origins), spec.n_rays
+    out = np.full(n_lidars * n, np.inf)
     rmax = spec.range_max_m
-    ax, ay, bx, by = (np.ascontiguousarray(segments[:, j]) for j in range(4))
-    ex, ey = bx - ax, by - ay
-    xlo, xhi, ylo, yhi = (
-        np.minimum(ax, bx),
-        np.maximum(ax, bx),
-        np.minimum(ay, by),
-        np.maximum(ay, by),
+    px, py = origins[:, 0:1], origins[:, 1:2]  # (R, 1)
+    o = obstacles
+    # Edges facing the lidar (a ray from outside a convex polygon always meets a front edge
+    # first) whose bounding box is within range: (lidar, edge) pairs.
+    lidar, edge = np.nonzero(
+        (o.ex * (py - o.ay) < o.ey * (px - o.ax))
+        & (o.box[0] <= px + rmax)
+        & (o.box[1] >= px - rmax)
+        & (o.box[2] <= py + rmax)
+        & (o.box[3] >= py - rmax)
     )
-    for i, (p, h) in enumerate(zip(origins, headings, strict=True)):
-        px, py = float(p[0]), float(p[1])
-        # Edges facing the robot (a ray from outside a convex polygon always meets a front edge
-        # first) whose bounding box is within range.
-        near = np.flatnonzero(
-            (ex * (py - ay) < ey * (px - ax))
-            & (xlo <= px + rmax)
-            & (xhi >= px - rmax)
-            & (ylo <= py + rmax)
-            & (yhi >= py - rmax)
-        )
-        if near.size:
-            pax, pay = ax[near] - px, ay[near] - py
-            fa = np.arctan2(pay, pax)
-            span = (np.arctan2(by[near] - py, bx[near] - px) - fa) % (2 * np.pi)  # a to b, ccw
-            back = span > np.pi  # seen the other way round: from b to a
-            start = np.where(back, fa + span, fa)
-            span = np.where(back, 2 * np.pi - span, span)
-            ray, k = _rays_in(start, span, h, n)
-            t = _hit_segment(pax[k], pay[k], ex[near][k], ey[near][k], h + ray * (2 * np.pi / n))
-            np.minimum.at(out[i], ray, t)
-        if len(circles):
-            mx, my = circles[:, 0] - px, circles[:, 1] - py
-            dist = np.hypot(mx, my)
-            keep = (dist <= rmax + circles[:, 2]) & (dist > circles[:, 2])
-            if own_circle is not None and own_circle[i] >= 0:
-                keep[own_circle[i]] = False
-            idx = np.flatnonzero(keep)
-            if idx.size:
-                rad = circles[idx, 2]
-                half = np.arcsin(rad / dist[idx])
-                centre = np.arctan2(my[idx], mx[idx])
-                ray, k = _rays_in(centre - half, 2 * half, h, n)
-                t = _hit_circle(-mx[idx][k], -my[idx][k], rad[k], h + ray * (2 * np.pi / n))
-                np.minimum.at(out[i], ray, t)
+    if lidar.size:
+        pax, pay = o.ax[edge] - px[lidar, 0], o.ay[edge] - py[lidar, 0]
+        ex, ey = o.ex[edge], o.ey[edge]
+        fa = np.arctan2(pay, pax)
+        span = (np.arctan2(pay + ey, pax + ex) - fa) % (2 * np.pi)  # a to b, counter-clockwise
+        back = span > np.pi  # seen the other way round: from b to a
+        start = np.where(back, fa + span, fa)
+        span = np.where(back, 2 * np.pi - span, span)
+        ray, k = _rays_in(start, span, headings[lidar], n)
+        t = _hit_segment(pax[k], pay[k], ex[k], ey[k], headings[lidar[k]] + ray * (2 * np.pi / n))
+        np.minimum.at(out, lidar[k] * n + ray, t)
+    if circles is not None and len(circles):
+        mx, my = circles[:, 0] - px, circles[:, 1] - py  # (R, C)
+        dist = np.hypot(mx, my)
+        keep = (dist <= rmax + circles[:, 2]) & (dist > circles[:, 2])
+        if own_circle is not None:
+            own = np.asarray(own_circle)
+            mine = np.flatnonzero(own >= 0)
+            keep[mine, own[mine]] = False
+        lidar, circ = np.nonzero(keep)
+        if lidar.size:
+            rad, d = circles[circ, 2], dist[lidar, circ]
+            half = np.arcsin(rad / d)
+            centre = np.arctan2(my[lidar, circ], mx[lidar, circ])
+            ray, k = _rays_in(centre - half, 2 * half, headings[lidar], n)
+            ang = headings[lidar[k]] + ray * (2 * np.pi / n)
+            t = _hit_circle(-mx[lidar[k], circ[k]], -my[lidar[k], circ[k]], rad[k], ang)
+            np.minimum.at(out, lidar[k] * n + ray, t)
     out[out > rmax] = np.inf
-    return out
+    return out.reshape(n_lidars, n)
 
 
 def _rays_in(
-    start: np.ndarray, span: np.ndarray, heading: float, n: int
+    start: np.ndarray, span: np.ndarray, heading: np.ndarray, n: int
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(ray index, shape index) pairs for every ray within [start, start + span], padded by one
-    ray either side so that rounding can never drop a ray that touches the shape."""
+    """(ray index, pair index) for every ray within [start, start + span] of each pair, padded
+    by one ray either side so that rounding can never drop a ray that touches the shape."""
     step = 2 * np.pi / n
     first = np.floor((start - heading) / step).astype(np.int64) - 1
     last = np.ceil((start + span - heading) / step).astype(np.int64) + 1
     count = np.minimum(last - first + 1, n)
-    shape = np.repeat(np.arange(len(start)), count)
-    offset = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
-    ray = (np.repeat(first, count) + offset) % n
-    return ray, shape
+    pair = np.repeat(np.arange(len(start)), count)
+    offset = np.arange(pair.size) - np.repeat(np.cumsum(count) - count, count)
+    return (first[pair] + offset) % n, pair
 
 
 def _hit_segment(

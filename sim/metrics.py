@@ -9,7 +9,7 @@ boulder, rim or wall. Only cells whose centre is inside the hexagon count.
 - accuracy: share of classified cells classified right. A cell mapped free is right if it is
   truly free. A cell mapped occupied is right if a truly occupied cell lies within one cell of it:
   a lidar return lands on a rock's outline, and the cell holding that point may have its centre
-  just outside the rock.
+  just outside the rock. `accuracy_strict` asks for the exact cell instead.
 """
 
 from __future__ import annotations
@@ -29,7 +29,8 @@ class MapQuality:
     known: int
     coverage_permille: float
     coverage_free_permille: float
-    accuracy: float  # 0..1 over known cells
+    accuracy: float  # 0..1 over known cells, occupied within one cell counts as right
+    accuracy_strict: float  # 0..1 over known cells, every cell must match exactly
     free_right: int
     free_wrong: int  # mapped free, truly occupied
     occupied_right: int
@@ -42,6 +43,7 @@ class MapQuality:
             "coverage_permille": round(self.coverage_permille, 1),
             "coverage_free_permille": round(self.coverage_free_permille, 1),
             "accuracy": round(self.accuracy, 5),
+            "accuracy_strict": round(self.accuracy_strict, 5),
             "free_right": self.free_right,
             "free_wrong": self.free_wrong,
             "occupied_right": self.occupied_right,
@@ -70,6 +72,7 @@ def map_quality(grid: OccupancyGrid, inside: np.ndarray, truth: np.ndarray) -> M
         * int((free | occ)[truly_free].sum())
         / max(int(truly_free.sum()), 1),
         accuracy=(free_right + occupied_right) / known if known else 0.0,
+        accuracy_strict=(free_right + int((occ & truth).sum())) / known if known else 0.0,
         free_right=free_right,
         free_wrong=int((free & truth).sum()),
         occupied_right=occupied_right,

@@ -79,7 +79,7 @@ class Scenario:
     mode: str = "centroids"
     margin_m: float = 3.0
     nav_resolution_m: float = 0.05  # the robots' own map, used for planning
-    physics_dt: float = 0.025
+    physics_dt: float = 0.05  # a robot moves at most 1.1 cm per step
 
     def __post_init__(self) -> None:
         if not self.hexagons:

@@ -1,8 +1,9 @@
 """Procedural lunar terrain: rocks, boulders and broken crater rims, reproducible from a seed.
 
-The terrain is pure geometry (convex polygons and circles); `World` turns it into static pymunk
-shapes for collisions, and the lidar casts rays against the same polygons' edges and circles, so
-physics, sensing and the ground-truth map all see one and the same set of obstacles.
+The terrain is pure geometry (convex polygons); `World` turns it into static pymunk shapes for
+collisions, and the lidar casts rays against the same polygons' edges, so physics, sensing and
+the ground-truth map all see one and the same set of obstacles. Round boulders are 12-sided
+polygons: close enough to a circle at lidar resolution, and one kind of shape for the ray cast.
 
 Rock diameters follow a truncated power law (many small rocks, few big ones), the usual shape of
 lunar rock size-frequency counts. Crater rims are rings of trapezoids with gaps, so a robot can
@@ -29,7 +30,7 @@ class TerrainParams:
     rock_diameter_min_m: float = 0.15
     rock_diameter_max_m: float = 0.9
     rock_size_exponent: float = 2.0  # cumulative power law N(>D) ~ D^-exponent
-    boulder_share: float = 0.3  # share of rocks that are round (circles) rather than polygons
+    boulder_share: float = 0.3  # share of rocks that are round boulders (12-gons)
     crater_density_per_m2: float = 0.004
     crater_radius_min_m: float = 0.8
     crater_radius_max_m: float = 2.2
@@ -58,12 +59,11 @@ class TerrainParams:
 
 @dataclass(frozen=True, eq=False)
 class Terrain:
-    """Static obstacles: convex polygons (rocks, rim pieces, boundary walls) and circles."""
+    """Static obstacles: convex counter-clockwise polygons (rocks, boulders, rims, walls)."""
 
     bounds: Bounds
     polygons: tuple[np.ndarray, ...]
-    kinds: tuple[str, ...]  # "rock", "rim" or "wall", one per polygon
-    circles: np.ndarray  # (M, 3): x, y, radius
+    kinds: tuple[str, ...]  # "rock", "boulder", "rim" or "wall", one per polygon
     segments: np.ndarray = field(init=False)  # (S, 4) the outline's edges, for the ray cast
 
     def __post_init__(self) -> None:
@@ -87,14 +87,11 @@ class Terrain:
             )
             if near.size:
                 out[near[_in_convex(flat[near], poly)]] = True
-        for x, y, r in self.circles:
-            d2 = (flat[:, 0] - x) ** 2 + (flat[:, 1] - y) ** 2
-            out |= d2 <= r * r
         return out.reshape(pts.shape[:-1])
 
     @property
     def obstacle_count(self) -> int:
-        return sum(k != "wall" for k in self.kinds) + len(self.circles)
+        return sum(k != "wall" for k in self.kinds)
 
 
 def _outline(edges: np.ndarray) -> np.ndarray:
@@ -135,7 +132,6 @@ def generate_terrain(
 
     polygons: list[np.ndarray] = []
     kinds: list[str] = []
-    circles: list[tuple[float, float, float]] = []
 
     n_craters = rng.poisson(params.crater_density_per_m2 * area)
     for _ in range(n_craters):
@@ -156,7 +152,8 @@ def generate_terrain(
         if not far_from_starts(x, y, d / 2):
             continue
         if rng.random() < params.boulder_share:
-            circles.append((x, y, d / 2))
+            polygons.append(_boulder(rng, x, y, d))
+            kinds.append("boulder")
         else:
             polygons.append(_ccw(_rock_polygon(rng, x, y, d)))
             kinds.append("rock")
@@ -168,7 +165,6 @@ def generate_terrain(
         bounds=bounds,
         polygons=tuple(polygons),
         kinds=tuple(kinds),
-        circles=np.array(circles, dtype=float).reshape(-1, 3),
     )
 
 
@@ -188,6 +184,12 @@ def _rock_polygon(rng: np.random.Generator, x: float, y: float, d: float) -> np.
     ex, ey = a * np.cos(angles), b * np.sin(angles)
     c, s = math.cos(rot), math.sin(rot)
     return np.column_stack([x + c * ex - s * ey, y + s * ex + c * ey])
+
+
+def _boulder(rng: np.random.Generator, x: float, y: float, d: float) -> np.ndarray:
+    """A round boulder: a regular 12-gon of diameter d, randomly turned."""
+    a = rng.uniform(0, 2 * math.pi) + np.arange(12) * (2 * math.pi / 12)
+    return np.column_stack([x + d / 2 * np.cos(a), y + d / 2 * np.sin(a)])
 
 
 def _rim_pieces(

@@ -7,11 +7,13 @@ robots are stepped in a fixed order.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pymunk
 
 from sim.geometry import Hexagon
-from sim.lidar import LidarSpec, add_noise, cast
+from sim.lidar import LidarSpec, Obstacles, add_noise, cast
 from sim.occupancy import OccupancyGrid
 from sim.robot import ROBOT_CATEGORY, TERRAIN_CATEGORY, Robot
 from sim.scenario import Scenario
@@ -31,6 +33,7 @@ class World:
         self.terrain: Terrain = generate_terrain(
             self.bounds, scenario.terrain, scenario.seed, starts
         )
+        self.obstacles = Obstacles.of(self.terrain.segments)
         self.space = pymunk.Space()
         self.space.collision_slop = 0.0005  # metres: pymunk's default (0.1) is 10 cm here
         self._add_terrain()
@@ -47,8 +50,6 @@ class World:
         shapes: list[pymunk.Shape] = []
         for poly in self.terrain.polygons:
             shapes.append(pymunk.Poly(self.space.static_body, [tuple(v) for v in poly]))
-        for x, y, r in self.terrain.circles:
-            shapes.append(pymunk.Circle(self.space.static_body, float(r), (float(x), float(y))))
         for s in shapes:
             s.friction = 0.6
             s.filter = filt
@@ -94,19 +95,19 @@ class World:
         Every robot's rays see the terrain and the other robots' bodies, not its own.
         """
         everyone = list(self.robots.values())
-        bodies = np.array([[*r.body.position, r.spec.radius_m] for r in everyone]).reshape(-1, 3)
-        circles = np.vstack([self.terrain.circles, bodies])
-        origins = np.array([tuple(r.body.position) for r in robots]).reshape(-1, 2)
-        headings = np.array([r.body.angle for r in robots])
-        own = np.array([len(self.terrain.circles) + r.index for r in robots])
         groups: dict[LidarSpec, list[int]] = {}
         for i, r in enumerate(robots):
             groups.setdefault(r.spec.lidar, []).append(i)
         rows: list[np.ndarray] = [np.empty(0)] * len(robots)
         for spec, idx in groups.items():
-            exact = cast(
-                origins[idx], headings[idx], spec, self.terrain.segments, circles, own[idx]
-            )
+            members = [robots[i] for i in idx]
+            origins = np.array([tuple(r.body.position) for r in members]).reshape(-1, 2)
+            headings = np.array([r.body.angle for r in members])
+            bodies, own = None, None
+            if _any_other_in_range(members, everyone, spec.range_max_m):
+                bodies = np.array([[*r.body.position, r.spec.radius_m] for r in everyone])
+                own = np.array([r.index for r in members])
+            exact = cast(origins, headings, spec, self.obstacles, bodies, own)
             for row, i in zip(exact, idx, strict=True):
                 rows[i] = add_noise(row, spec, robots[i].rng)
         return rows
@@ -115,6 +116,18 @@ class World:
         """Whether the robot's body is in contact with a rock, rim or wall right now."""
         hits = self.space.shape_query(robot.shape)
         return any(h.shape is not None and h.shape.body is self.space.static_body for h in hits)
+
+
+def _any_other_in_range(members: list[Robot], everyone: list[Robot], reach: float) -> bool:
+    """Could any of these lidars see another robot's body? (Skips the circle test if not.)"""
+    for m in members:
+        mx, my = m.body.position
+        for o in everyone:
+            if o is not m:
+                ox, oy = o.body.position
+                if math.hypot(ox - mx, oy - my) <= reach + o.spec.radius_m:
+                    return True
+    return False
 
 
 def build_world(scenario: Scenario) -> World:
