@@ -133,12 +133,17 @@ class GoldbergGrid:
         return nominal_edge(self.radius_m, self.T)
 
     @classmethod
-    def for_cell_size(cls, radius_m: float, edge_m: float) -> GoldbergGrid:
+    def for_cell_size(
+        cls, radius_m: float, edge_m: float, pole_centred: bool = True
+    ) -> GoldbergGrid:
         """The class I grid GP(m, 0) whose nominal hexagon edge is nearest to `edge_m`.
 
         Class I is chosen because its lattice runs along the icosahedron's edges (mirror
-        symmetric, no chirality), and T = m^2 already gives an edge within 1/(2m) relative of
-        any wanted size: 3e-6 at the Moon's 4 m hexagons."""
+        symmetric, no chirality). With `pole_centred`, m is the nearest multiple of 3 (once the
+        grid has at least 3 steps per face edge): the face centres, and so both poles, are then
+        cell centres, so each pole is the middle of one hexagon rather than a corner where
+        three meet. The edge is still within 1.5/m relative of the wanted size: 5e-6 for the
+        Moon's 4 m hexagons."""
         if not (math.isfinite(radius_m) and radius_m > 0):
             raise GridError(f"radius must be a positive number of metres, got {radius_m!r}")
         if not (math.isfinite(edge_m) and edge_m > 0):
@@ -146,11 +151,10 @@ class GoldbergGrid:
         # mean area = 4 pi R^2 / (10 m^2 + 2) = (3 sqrt 3 / 2) edge^2
         target = 4.0 * math.pi * radius_m**2 / (1.5 * math.sqrt(3.0) * edge_m**2)
         m_real = math.sqrt(max(target - 2.0, 1.0) / 10.0)
-        best = min(
-            {max(1, math.floor(m_real)), max(1, math.ceil(m_real))},
-            key=lambda m: abs(nominal_edge(radius_m, m * m) - edge_m),
-        )
-        if (best).bit_length() > MAX_COORD_BITS:
+        step = 3 if pole_centred and m_real >= 3 else 1
+        lo = max(step, math.floor(m_real / step) * step)
+        best = min((lo, lo + step), key=lambda m: abs(nominal_edge(radius_m, m * m) - edge_m))
+        if best.bit_length() > MAX_COORD_BITS:
             raise GridError(f"a {edge_m} m edge on a {radius_m} m sphere needs too fine a grid")
         return cls(best, 0, radius_m)
 
