@@ -115,6 +115,7 @@ class RobotSpec:
 
 ROBOT_CATEGORY = 0b10
 TERRAIN_CATEGORY = 0b01
+_TERRAIN_ONLY = pymunk.ShapeFilter(mask=TERRAIN_CATEGORY)
 
 
 class Robot:
@@ -141,6 +142,7 @@ class Robot:
         self.odometer_m = 0.0
         self.turned_rad = 0.0
         self.energy_j = 0.0
+        self.bumps = 0  # physics steps whose motion was cut short by a rock
 
     @property
     def pose(self) -> Pose:
@@ -161,11 +163,25 @@ class Robot:
         omega = max(w0 - dw, min(w0 + dw, omega))
         self.cmd = self.spec.limit(v, omega)
 
-    def apply(self) -> None:
-        """Set the body's velocity from the command (call before every physics step)."""
+    def apply(self, space: pymunk.Space, dt: float) -> None:
+        """Set the body's velocity from the command for one physics step of dt seconds.
+
+        The step's motion is swept against the terrain first (a segment query as wide as the
+        body) and cut short where the body would touch rock: pymunk only pushes shapes apart
+        after they overlap, which at 1 cm a step would let the robot sink into a rock.
+        """
         v, omega = self.cmd
         a = self.body.angle
-        self.body.velocity = (v * math.cos(a), v * math.sin(a))
+        c, s = math.cos(a), math.sin(a)
+        if v != 0.0:
+            x, y = self.body.position
+            reach = v * dt
+            end = (x + c * reach, y + s * reach)
+            hit = space.segment_query_first((x, y), end, self.spec.radius_m, _TERRAIN_ONLY)
+            if hit is not None:
+                v = math.copysign(max(0.0, hit.alpha * abs(reach) - 1e-4) / dt, v)
+                self.bumps += 1
+        self.body.velocity = (v * c, v * s)
         self.body.angular_velocity = omega
 
     def account(self, dt: float) -> None:

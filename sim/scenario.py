@@ -324,9 +324,7 @@ def scenario_to_dict(s: Scenario) -> dict[str, Any]:
         "nav_resolution_m": s.nav_resolution_m,
         "physics_dt": s.physics_dt,
         "terrain": plain(s.terrain),
-        "hexagons": {
-            "cells": [{"id": h.id, "polygon": h.polygon.round(6).tolist()} for h in s.hexagons]
-        },
+        "hexagons": {"cells": [{"id": h.id, "polygon": h.polygon.tolist()} for h in s.hexagons]},
         "robots": [
             {
                 "name": r.name,

@@ -82,7 +82,7 @@ class World:
         robots = list(self.robots.values())
         for _ in range(n):
             for r in robots:
-                r.apply()
+                r.apply(self.space, dt)
             self.space.step(dt)
         for r in robots:
             r.account(duration_s)
@@ -112,10 +112,12 @@ class World:
                 rows[i] = add_noise(row, spec, robots[i].rng)
         return rows
 
-    def touching_terrain(self, robot: Robot) -> bool:
-        """Whether the robot's body is in contact with a rock, rim or wall right now."""
-        hits = self.space.shape_query(robot.shape)
-        return any(h.shape is not None and h.shape.body is self.space.static_body for h in hits)
+    def touching_terrain(self, robot: Robot, tolerance_m: float = 0.002) -> bool:
+        """Whether the robot's body is within tolerance_m of a rock, rim or wall right now."""
+        x, y = robot.body.position
+        filt = pymunk.ShapeFilter(mask=TERRAIN_CATEGORY)
+        hit = self.space.point_query_nearest((x, y), robot.spec.radius_m + tolerance_m, filt)
+        return hit is not None
 
 
 def _any_other_in_range(members: list[Robot], everyone: list[Robot], reach: float) -> bool:
