@@ -71,7 +71,9 @@ def _print_grid(grid: GoldbergGrid, args: argparse.Namespace) -> None:
     t0 = time.perf_counter()
     s = measure(grid, progress=_progress if grid.cell_count > 200_000 else None)
     how = (
-        "cells (all)" if s.enumerated else "cells (sampled: near pentagons, on face edges, random)"
+        "cells (all)"
+        if s.enumerated
+        else "cells (sampled: near pentagons, face centres and edges, random)"
     )
     print(f"spread over     {s.cells:,} {how} ({time.perf_counter() - t0:.1f} s)")
     if s.hex_area_min_m2 == s.hex_area_min_m2:  # not NaN: there are hexagons

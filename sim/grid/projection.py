@@ -93,9 +93,11 @@ def plane_to_local(ux: np.ndarray, uy: np.ndarray) -> tuple[np.ndarray, np.ndarr
     ay = np.abs(yp)
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = np.where(xp > 0.0, ay / xp, 0.0)  # tan Az'
-    area = (0.5 * G2) * ratio
-    ca = np.cos(area) - COS_PM
-    sa = np.sin(area)
+    # A = (g^2 / 2) tan Az'; (cos A - c, sin A) is along (cos Az, sin Az). With t = tan(A / 2)
+    # that direction is ((1 - c) - (1 + c) t^2, 2 t): one tan instead of a sin and a cos.
+    t = np.tan((0.25 * G2) * ratio)
+    ca = (1.0 - COS_PM) - (1.0 + COS_PM) * (t * t)
+    sa = 2.0 * t
     inv = 1.0 / np.sqrt(ca * ca + sa * sa)
     cos_az = ca * inv
     sin_az = np.copysign(sa * inv, yp)
@@ -128,8 +130,7 @@ def local_to_plane_metric(cz: np.ndarray, tx: np.ndarray, ty: np.ndarray) -> tup
         d(1 - cos z) = 2 K / x' dx' + K h'(Az) / h(Az) dAz,  h = 1 - cos z_D
         ds^2 = dz^2 + sin^2 z dAz^2,  dz = d(1 - cos z) / sin z.
     """
-    ux, uy, sector, xp, yp, cos_az, sin_az, sin_d, cos_d, k, s_zd = _inverse(cz, tx, ty)
-    cos_a = cos_az * cos_d + sin_az * sin_d  # cos(Az - asin(c sin Az))
+    ux, uy, sector, xp, yp, cos_az, sin_az, cos_a, k, s_zd = _inverse(cz, tx, ty)
     r2 = 1.0 + COS_PM * COS_PM - 2.0 * COS_PM * cos_a
     alpha = (0.5 * G2) * (1.0 - COS_PM * cos_a) / r2
     yu = np.abs(yp)
@@ -160,7 +161,10 @@ def _inverse(cz: np.ndarray, tx: np.ndarray, ty: np.ndarray) -> tuple[np.ndarray
     cos_az = np.where(sz > 0.0, x * inv, 1.0)
     sin_az = ay * inv
     sin_d = COS_PM * sin_az
-    area = np.arctan2(sin_az, cos_az) - np.arcsin(sin_d)
+    cos_d = np.sqrt(1.0 - sin_d * sin_d)
+    # A = Az - asin(c sin Az), as one atan2 of sin A and cos A
+    cos_a = cos_az * cos_d + sin_d * sin_az
+    area = np.arctan2(sin_az * (cos_d - COS_PM * cos_az), cos_a)
     ratio = area * (2.0 / G2)  # tan Az'
     s_zd = np.sqrt(cos_az * cos_az + TAN_PM2)
     cos_zd = cos_az / s_zd
@@ -170,8 +174,7 @@ def _inverse(cz: np.ndarray, tx: np.ndarray, ty: np.ndarray) -> tuple[np.ndarray
     cs, sn = SECTOR_COS[sector], SECTOR_SIN[sector]
     ux = CX + (xp * cs - yp * sn) * (1.0 / EDGE_PLANAR)
     uy = CY + (xp * sn + yp * cs) * (1.0 / EDGE_PLANAR)
-    cos_d = np.sqrt(1.0 - sin_d * sin_d)
-    return ux, uy, sector, xp, yp, cos_az, sin_az, sin_d, cos_d, k, s_zd
+    return ux, uy, sector, xp, yp, cos_az, sin_az, cos_a, k, s_zd
 
 
 def to_local(face: np.ndarray, x, y, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

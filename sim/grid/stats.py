@@ -1,9 +1,10 @@
 """Spread of cell areas and side lengths: over every cell of small grids, sampled on large ones.
 
 On a grid that cannot be enumerated the sample is aimed where cells differ most: all cells within
-three steps of the 12 pentagons, cells along the 30 icosahedron edges (where the projection
-changes from face to face) and along the lines from face centres to corners (where it changes
-from one sector to the next), the 20 face centres, plus uniformly random cells.
+three steps of the 12 pentagons and of the 20 face centres (the projection's cone points: when
+3 divides m the largest hexagon sits there and the smallest ones around it), cells along the 30
+icosahedron edges (where the projection changes from face to face) and along the lines from face
+centres to corners (where it changes from one sector to the next), plus uniformly random cells.
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ def sample_cells(grid: GoldbergGrid, random: int = 20_000, seed: int = 0) -> np.
     ico = ICOSAHEDRON
     rng = np.random.default_rng(seed)
     parts = [grid.disk(p, 3) for p in grid.pentagons()]
+    parts += [grid.disk(c, 3) for c in grid.xyz_to_cell(ico.centres)]
     pts = []
     per_line = 400
     for f in range(20):
@@ -55,7 +57,6 @@ def sample_cells(grid: GoldbergGrid, random: int = 20_000, seed: int = 0) -> np.
             a, b = ico.vertices[ico.faces[f, k]], ico.vertices[ico.faces[f, (k + 1) % 3]]
             pts.append(_arc_points(a, b, per_line))  # face edge
             pts.append(_arc_points(c, a, per_line))  # centre to corner
-        pts.append(c[None])
     q = rng.normal(size=(random, 3))
     pts.append(q / np.linalg.norm(q, axis=1, keepdims=True))
     parts.append(grid.xyz_to_cell(np.concatenate(pts)))
