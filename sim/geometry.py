@@ -72,6 +72,19 @@ class Hexagon:
         """Which of the (..., 2) points lie inside the polygon."""
         return points_in_polygon(points, self.polygon)
 
+    def contains_point(self, x: float, y: float) -> bool:
+        """One point, in plain Python (called every tick, where numpy's overhead would show)."""
+        inside = False
+        pts = self._vertices
+        for (ax, ay), (bx, by) in zip(pts, pts[1:] + pts[:1], strict=True):
+            if (ay > y) != (by > y) and x < ax + (y - ay) * (bx - ax) / (by - ay):
+                inside = not inside
+        return inside
+
+    @property
+    def _vertices(self) -> list[tuple[float, float]]:
+        return [(float(px), float(py)) for px, py in self.polygon]
+
     def triangle_centroids(self) -> np.ndarray:
         """The centres of gravity of the triangles (centre, v_i, v_i+1): the paper's tour."""
         c = self.centre

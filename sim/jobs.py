@@ -338,6 +338,7 @@ class JobRunner:
         self.phase = "travel"
         self.follower: Follower | None = None
         self.corridor: Corridor | None = None
+        self.checked_version = -1
         self.goal: np.ndarray | None = None
         self.goal_stuck = 0
         self.replans = 0
@@ -402,7 +403,7 @@ class JobRunner:
         if (
             self.phase == "travel"
             and self.mode == "frontier"
-            and self.hexagon.contains(np.array(pose.xy))
+            and self.hexagon.contains_point(pose.x, pose.y)
         ):
             self._enter_explore()
         if self.phase == "explore" and self.mode == "frontier" and now >= self.next_frontier_check:
@@ -428,7 +429,8 @@ class JobRunner:
 
     def after_step(self) -> None:
         """Bookkeeping once physics has moved."""
-        if self.world.touching_terrain(self.robot):
+        near = self.scan is not None and self.scan.min() < self.robot.spec.radius_m + 0.02
+        if near and self.world.touching_terrain(self.robot):  # (the scan says when to look)
             self.contacts += 1
         self._record()
         now = self.world.time_s - self.t0
@@ -519,10 +521,16 @@ class JobRunner:
         self.corridor = corridor(
             self.robot.known, points, spec.inflation_m - self.robot.known.resolution
         )
+        self.checked_version = -1
 
     def _path_blocked(self) -> bool:
-        """Has an obstacle been seen within the corridor of the next 2 m of path?"""
-        assert self.follower is not None
+        """Has an obstacle been seen within the corridor of the next 2 m of path? (Only looked
+        at when the map has changed since the last look.)"""
+        assert self.follower is not None and self.corridor is not None
+        version = self.robot.known.version
+        if version == self.checked_version:
+            return False
+        self.checked_version = version
         s = self.follower.progress
         return self.corridor.blocked(self.robot.known, s, s + 2.0)
 

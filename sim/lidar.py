@@ -127,12 +127,12 @@ def cast(
 def _rays_in(
     start: np.ndarray, span: np.ndarray, heading: np.ndarray, n: int
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(ray index, pair index) for every ray within [start, start + span] of each pair, padded
-    by one ray either side so that rounding can never drop a ray that touches the shape."""
+    """(ray index, pair index) for every ray whose angle lies in [start, start + span] (with a
+    nanoradian of slack, so a ray through a shape's corner is never dropped by rounding)."""
     step = 2 * np.pi / n
-    first = np.floor((start - heading) / step).astype(np.int64) - 1
-    last = np.ceil((start + span - heading) / step).astype(np.int64) + 1
-    count = np.minimum(last - first + 1, n)
+    first = np.ceil((start - heading) / step - 1e-9).astype(np.int64)
+    last = np.floor((start + span - heading) / step + 1e-9).astype(np.int64)
+    count = np.clip(last - first + 1, 0, n)
     pair = np.repeat(np.arange(len(start)), count)
     offset = np.arange(pair.size) - np.repeat(np.cumsum(count) - count, count)
     return (first[pair] + offset) % n, pair
@@ -161,11 +161,13 @@ def _hit_circle(pmx: np.ndarray, pmy: np.ndarray, r: np.ndarray, ang: np.ndarray
 
 
 def add_noise(ranges: np.ndarray, spec: LidarSpec, rng: np.random.Generator) -> np.ndarray:
-    """Gaussian range noise on the hits; readings under range_min are dropped (inf)."""
+    """Gaussian range noise on the returns; readings under range_min are dropped (inf)."""
     noisy = (
-        ranges + rng.normal(0.0, spec.noise_sigma_m, ranges.shape) if spec.noise_sigma_m else ranges
+        ranges + rng.normal(0.0, spec.noise_sigma_m, ranges.shape)
+        if spec.noise_sigma_m
+        else ranges.copy()
     )
-    noisy = np.where(np.isfinite(ranges), np.clip(noisy, 0.0, spec.range_max_m), np.inf)
+    np.minimum(noisy, spec.range_max_m, out=noisy, where=np.isfinite(noisy))
     noisy[noisy < spec.range_min_m] = np.inf
     return noisy
 

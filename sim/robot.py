@@ -199,12 +199,15 @@ class Robot:
         ds = dx * math.cos(mid) + dy * math.sin(mid)
         self.odometer_m += math.hypot(dx, dy)
         self.turned_rad += abs(dtheta)
+        if ds == 0.0 and dtheta == 0.0:
+            return  # standing still: the wheels did not turn, nothing drifts
         n = self.spec.odometry
-        ds_n = ds + self.rng.normal(0.0, n.distance_sigma_per_sqrt_m * math.sqrt(abs(ds)))
+        e_d, e_th = self.rng.standard_normal(2)
+        ds_n = ds + e_d * n.distance_sigma_per_sqrt_m * math.sqrt(abs(ds))
         sd_theta = math.sqrt(
             n.heading_sigma_per_sqrt_m**2 * abs(ds) + n.turn_sigma_per_sqrt_rad**2 * abs(dtheta)
         )
-        dth_n = dtheta + self.rng.normal(0.0, sd_theta)
+        dth_n = dtheta + e_th * sd_theta
         o = self.odom
         m = o.theta + 0.5 * dth_n
         self.odom = Pose(

@@ -13,9 +13,15 @@ structure):
     rock_density_per_m2 = 0.04
 
     [hexagons]                   # either a layout ...
-    layout = "flower"            # the paper's seven adjacent hexagons
+    layout = "flower"            # the paper's seven adjacent hexagons, regular
     edge_m = 4.0
     centre = [0.0, 0.0]
+    # ... or cells of the Goldberg grid (sim.grid), in the east-north frame of their centre:
+    # layout = "grid"
+    # body = "moon"              # or radius_m = 1737400.0
+    # edge_m = 4.0               # the grid GP(m, n) with cells of about this edge
+    # near = [10.0, 20.0]        # lat, lon: seven adjacent hexagons there, or
+    # cells = [1149015056629]    # explicit cell ids
     # ... or a list of cells, each by polygon or by centre + edge:
     # [[hexagons.cells]]
     # id = "a"
@@ -237,10 +243,12 @@ def _hexagons(d: Any, source: str) -> list[Hexagon]:
     where = f"{source}: hexagons"
     if not isinstance(d, dict):
         raise ScenarioError(f"{where} must be a table with 'layout' or 'cells'")
+    if d.get("layout") == "grid":
+        return _grid_hexagons(d, where)
     _no_unknown(d, {"layout", "edge_m", "centre", "cells"}, where)
     if "layout" in d:
         if d["layout"] != "flower":
-            raise ScenarioError(f"{where}.layout must be 'flower', got {d['layout']!r}")
+            raise ScenarioError(f"{where}.layout must be 'flower' or 'grid', got {d['layout']!r}")
         edge = d.get("edge_m", 4.0)
         if not isinstance(edge, (int, float)) or edge <= 0:
             raise ScenarioError(f"{where}.edge_m must be a positive number")
@@ -273,6 +281,40 @@ def _hexagons(d: Any, source: str) -> list[Hexagon]:
         else:
             raise ScenarioError(f"{w} needs 'polygon' or both 'centre' and 'edge_m'")
     return out
+
+
+def _grid_hexagons(d: dict[str, Any], where: str) -> list[Hexagon]:
+    """Cells of the Goldberg grid, drawn in one flat frame (imported only when asked for)."""
+    _no_unknown(d, {"layout", "body", "radius_m", "edge_m", "near", "cells"}, where)
+    try:
+        from sim.grid import GoldbergGrid, GridError, body_radius_m, frame_for_cells
+    except ImportError as e:
+        raise ScenarioError(
+            f"{where}: layout 'grid' needs sim.grid, which failed to import: {e}"
+        ) from None
+    edge = d.get("edge_m", 4.0)
+    if isinstance(edge, bool) or not isinstance(edge, (int, float)) or edge <= 0:
+        raise ScenarioError(f"{where}.edge_m must be a positive number")
+    try:
+        if "radius_m" in d:
+            radius = float(d["radius_m"])
+        else:
+            radius = body_radius_m(str(d.get("body", "moon")))
+        grid = GoldbergGrid.for_cell_size(radius, float(edge))
+        if "cells" in d:
+            ids = d["cells"]
+            if not isinstance(ids, list) or not ids or not all(isinstance(i, int) for i in ids):
+                raise ScenarioError(f"{where}.cells must be a non-empty list of integer cell ids")
+            polygons = frame_for_cells(grid, ids).polygons(ids)
+        else:
+            lat, lon = _xy(d.get("near"), f"{where}.near ([lat_deg, lon_deg])")
+            patch = grid.seven_hexagons(lat, lon)
+            ids, polygons = [int(c) for c in patch.cells], patch.polygons
+    except ScenarioError:
+        raise
+    except (GridError, KeyError, ValueError) as e:
+        raise ScenarioError(f"{where}: {e.args[0] if isinstance(e, KeyError) else e}") from None
+    return [Hexagon(str(i), np.asarray(p, float)) for i, p in zip(ids, polygons, strict=True)]
 
 
 def _robots(d: Any, source: str) -> list[RobotStart]:

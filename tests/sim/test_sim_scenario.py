@@ -135,3 +135,56 @@ def test_bad_files(tmp_path: Path) -> None:
     other.write_text("a: 1")
     with pytest.raises(ScenarioError, match=".toml or .json"):
         load_scenario(other)
+
+
+SHIPPED = Path(__file__).resolve().parents[2] / "sim" / "scenarios"
+
+
+@pytest.mark.parametrize("name", ["paper", "moon_grid", "open_hexagon"])
+def test_shipped_scenarios_build_and_price(name: str) -> None:
+    from sim.jobs import plan_job
+    from sim.world import build_world
+
+    s = load_scenario(SHIPPED / f"{name}.toml")
+    world = build_world(s)
+    for h in s.hexagons:
+        job = plan_job(world, s.robots[0].name, h.id, s.mode)
+        assert job.distance_m > 0 and job.unreachable == 0
+
+
+def test_paper_file_is_the_builtin_default() -> None:
+    a, b = load_scenario(SHIPPED / "paper.toml"), default_scenario()
+    assert (a.name, a.seed, a.mode, a.robots, a.terrain) == (
+        b.name,
+        b.seed,
+        b.mode,
+        b.robots,
+        b.terrain,
+    )
+    for h1, h2 in zip(a.hexagons, b.hexagons, strict=True):
+        assert h1.id == h2.id
+        np.testing.assert_allclose(h1.polygon, h2.polygon)
+
+
+def test_grid_layout_takes_seven_goldberg_cells() -> None:
+    from sim.grid import GoldbergGrid, body_radius_m
+
+    s = load_scenario(SHIPPED / "moon_grid.toml")
+    patch = GoldbergGrid.for_cell_size(body_radius_m("moon"), 4.0).seven_hexagons(10.0, 20.0)
+    assert [h.id for h in s.hexagons] == [str(int(c)) for c in patch.cells]
+    middle = s.hexagons[0]
+    np.testing.assert_allclose(middle.centre, [0.0, 0.0], atol=1e-3)  # the frame of the middle cell
+    for h, poly in zip(s.hexagons, patch.polygons, strict=True):
+        assert len(h.polygon) == 6
+        assert 30 < h.area < 52  # about 3 sqrt(3) / 2 * 4^2 = 41.6 m^2, Goldberg cells vary
+        np.testing.assert_allclose(sorted(map(tuple, h.polygon)), sorted(map(tuple, poly)))
+    for h in s.hexagons[1:]:
+        shared = [v for v in h.polygon if np.min(np.linalg.norm(middle.polygon - v, axis=1)) < 1e-6]
+        assert len(shared) == 2
+    with pytest.raises(ScenarioError, match="unknown body"):
+        scenario_from_dict(
+            {
+                "hexagons": {"layout": "grid", "body": "pluto", "near": [0, 0]},
+                "robots": [{"start": [0, 0, 0]}],
+            }
+        )
