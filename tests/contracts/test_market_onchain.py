@@ -20,11 +20,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-from algokit_utils import AlgoAmount, AssetCreateParams, AssetTransferParams
+from algokit_utils import (
+    AlgoAmount,
+    AppDeleteParams,
+    AppUpdateParams,
+    AssetCreateParams,
+    AssetTransferParams,
+)
 from algokit_utils.errors import LogicError
 from algosdk import encoding
 from algosdk.atomic_transaction_composer import TransactionWithSigner
 from algosdk.error import AlgodHTTPError
+from algosdk.transaction import OnComplete
 
 from agents import market as mk
 from agents import nft_metadata as meta
@@ -564,3 +571,25 @@ def test_a_stale_record_is_not_trusted(chain, tmp_path: Path) -> None:
         recorded_market(chain.algorand, config.name, path)
     again = deploy_market(chain.algorand, chain.dispenser, config, path=path)
     assert recorded_market(chain.algorand, config.name, path).app_id == again.deployment.app_id
+
+
+def test_the_app_can_be_neither_updated_nor_deleted(chain, market) -> None:
+    """What Tealer's is-updatable / is-deletable findings claim, refused on chain: the creator's
+    own UpdateApplication and DeleteApplication calls fail the NoOp-only guard."""
+    creator = chain.algorand.client.algod.application_info(market.app_id)["params"]["creator"]
+    assert creator == chain.dispenser.address
+    programs = chain.algorand.client.algod.application_info(market.app_id)["params"]
+    approval = base64.b64decode(programs["approval-program"])
+    clear = base64.b64decode(programs["clear-state-program"])
+    update = AppUpdateParams(  # algokit-utils 4.2.3 leaves on_complete NoOp unless told
+        sender=creator,
+        app_id=market.app_id,
+        approval_program=approval,
+        clear_state_program=clear,
+        on_complete=OnComplete.UpdateApplicationOC,
+    )
+    with pytest.raises(Exception, match="assert failed"):
+        chain.algorand.send.app_update(update)
+    with pytest.raises(Exception, match="assert failed"):
+        chain.algorand.send.app_delete(AppDeleteParams(sender=creator, app_id=market.app_id))
+    assert chain.algorand.client.algod.application_info(market.app_id)["params"] == programs
