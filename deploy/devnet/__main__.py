@@ -81,7 +81,16 @@ def _running_pid(data_dir: Path) -> int | None:
         return None
     except PermissionError:
         return pid
-    return pid
+    return None if _is_zombie(pid) else pid
+
+
+def _is_zombie(pid: int) -> bool:
+    """A killed devnet whose parent never reaped it still answers os.kill(pid, 0)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rpartition(")")[2].split()[0] in ("Z", "X")
 
 
 def _algod_get(data_dir: Path, path: str, method: str = "GET") -> dict:
@@ -187,9 +196,13 @@ def start(args: argparse.Namespace) -> int:
         return run_foreground(cfg)
     data_dir = cfg.data_dir
     if _running_pid(data_dir):
-        print(
-            f"devnet already running from {data_dir} (round {_algod_get(data_dir, '/v2/status')['last-round']})"
-        )
+        try:
+            last = _algod_get(data_dir, "/v2/status")["last-round"]
+        except (OSError, KeyError, ValueError) as exc:
+            raise CliError(
+                f"a devnet process runs from {data_dir} but does not answer: {exc}"
+            ) from None
+        print(f"devnet already running from {data_dir} (round {last})")
         return 0
     data_dir.mkdir(parents=True, exist_ok=True)
     log_path = data_dir / LOG_FILE

@@ -32,6 +32,7 @@ from .codec import ZERO_ADDRESS, address, app_address, pack, txid
 from .store import Store
 
 MAX_TXN_LIFE = 1000
+SPECULATION_S = 10.0
 BOXES = b"boxes"  # in the dirty set: the box view needs reading again
 MIN_FEE = 1000
 TXID_RE = re.compile(r"\b[A-Z2-7]{52}\b")
@@ -59,6 +60,17 @@ class Pending:
 
     stxns: list[dict[str, Any]]
     error: str | None = None
+
+
+@dataclass
+class _Speculation:
+    """A simulated block that sending the same signed group would make."""
+
+    key: bytes
+    generation: int
+    ledger: Path
+    output: jig.EvalOutput
+    made: float = field(default_factory=time.time)
 
 
 @dataclass
@@ -137,8 +149,11 @@ class Chain:
         self._scratch_root = Path(
             tempfile.mkdtemp(prefix="devnet-scratch-", dir="/dev/shm" if _shm_ok() else None)
         )
+        self._spec_root = self.data_dir / "scratch"  # beside the ledger: can replace it
+        self._generation = 0  # counts changes of the real ledger
+        self._speculation: _Speculation | None = None
+        self.stats = {"blocks_evaluated": 0, "blocks_promoted": 0, "scratch_evals": 0}
         self.genesis_doc: dict[str, Any] = {}
-        self.store = Store(self.data_dir / "index.sqlite")
         self._open()
         if config.block_ms > 0:
             self._block_thread = threading.Thread(target=self._batch_loop, daemon=True)
@@ -146,9 +161,16 @@ class Chain:
 
     # -- life cycle ----------------------------------------------------------------------------
     def _open(self) -> None:
+        self._finish_interrupted_swap()
+        shutil.rmtree(self._spec_root, ignore_errors=True)
         genesis_path = self.data_dir / "genesis.json"
         if not (self.ledger_dir / jig.BLOCK_DB).exists() or not genesis_path.exists():
+            for name in ("index.sqlite", "index.sqlite-wal", "index.sqlite-shm"):
+                (self.data_dir / name).unlink(missing_ok=True)
+            self.store = Store(self.data_dir / "index.sqlite")
             self._create()
+        else:
+            self.store = Store(self.data_dir / "index.sqlite")
         self.genesis_doc = json.loads(genesis_path.read_text())
         self.accounts = self.store.load_accounts()
         self.dirty = self.store.load_dirty()
@@ -179,11 +201,24 @@ class Chain:
             raise RuntimeError("ledger recovery did not reach the ledger's last round")
 
     def _ledger_last_round(self) -> int:
-        db = sqlite3.connect(self.ledger_dir / jig.BLOCK_DB)
-        try:
-            return int(db.execute("SELECT max(rnd) FROM blocks").fetchone()[0] or 0)
-        finally:
-            db.close()
+        with jig.machine_lock():  # a binary left running by a killed devnet finishes first
+            db = sqlite3.connect(self.ledger_dir / jig.BLOCK_DB)
+            try:
+                return int(db.execute("SELECT max(rnd) FROM blocks").fetchone()[0] or 0)
+            finally:
+                db.close()
+
+    def _finish_interrupted_swap(self) -> None:
+        """A kill during ``_promote`` can leave the new ledger as ``ledger.next`` (or the old
+        one as ``ledger.prev``) with no ``ledger``: take the newest that is there."""
+        nxt, prev = self.data_dir / "ledger.next", self.data_dir / "ledger.prev"
+        if not self.ledger_dir.exists():
+            for candidate in (nxt, prev):
+                if (candidate / jig.BLOCK_DB).exists():
+                    os.rename(candidate, self.ledger_dir)
+                    break
+        for leftover in (nxt, prev):
+            shutil.rmtree(leftover, ignore_errors=True)
 
     def close(self) -> None:
         self._stopping.set()
@@ -192,7 +227,9 @@ class Chain:
             self._block_thread.join(timeout=30)
         with self._write:
             self.store.close()
+            self._drop_speculation()
             shutil.rmtree(self._scratch_root, ignore_errors=True)
+            shutil.rmtree(self._spec_root, ignore_errors=True)
 
     # -- blocks --------------------------------------------------------------------------------
     def block(self, rnd: int) -> dict[str, Any]:
@@ -265,6 +302,7 @@ class Chain:
             self.last_round = rnd
             self.last_header = {k: v for k, v in block.items() if k != "txns"}
             self.last_block_time = time.time()
+            self._generation += 1
             self.store.write_block(
                 rnd,
                 msgpack.packb(block, use_bin_type=True, unicode_errors="surrogateescape"),
@@ -369,6 +407,10 @@ class Chain:
         first = txid(stxns[0]["txn"])
         if self.config.block_ms <= 0:
             with self._write:
+                speculation = self._take_speculation(stxns)
+                if speculation is not None:
+                    self._promote(speculation)
+                    return first
                 errors = self._make_block(groups)
             if errors:
                 raise RejectedError("TransactionPool.Remember: " + next(iter(errors.values())))
@@ -446,6 +488,7 @@ class Chain:
                 remaining.remove(bad)
                 continue
             self._apply(output.block, output.accounts, output.boxes)
+            self.stats["blocks_evaluated"] += 1
             break
         return errors
 
@@ -472,9 +515,13 @@ class Chain:
 
     # -- reads ---------------------------------------------------------------------------------
     def wait_for_block_after(self, rnd: int, timeout: float) -> int:
+        """Wait until the chain is past ``rnd``, or until any new block: blocks come only when
+        transactions do, and py-algorand-sdk's confirmation loop asks for one round more than
+        the block its transaction is in."""
         deadline = time.time() + timeout
         with self._new_block:
-            while self.last_round <= rnd:
+            start = self.last_round
+            while self.last_round <= rnd and self.last_round == start:
                 left = deadline - time.time()
                 if left <= 0:
                     break
@@ -537,11 +584,60 @@ class Chain:
         return block["txns"][intra], block
 
     # -- scratch evaluations -------------------------------------------------------------------
-    def _scratch_copy(self) -> Path:
-        scratch = Path(tempfile.mkdtemp(dir=self._scratch_root))
+    def _scratch_copy(self, root: Path | None = None) -> tuple[Path, int]:
+        """A throw-away copy of the ledger, and the ledger generation it was copied at."""
+        root = root or self._scratch_root
+        root.mkdir(parents=True, exist_ok=True)
+        scratch = Path(tempfile.mkdtemp(dir=root))
         with self._write:
             jig.copy_ledger(self.ledger_dir, scratch)
-        return scratch
+            return scratch, self._generation
+
+    # A successful simulate of a fully signed group is the very block that sending the group
+    # next would make. Kept for a few seconds, it replaces a second evaluation: algokit-utils
+    # simulates before every app call and then sends the same signed bytes.
+    def _keep_speculation(self, speculation: _Speculation) -> None:
+        with self._write:
+            self._drop_speculation()
+            if speculation.generation == self._generation:
+                self._speculation = speculation
+            else:
+                shutil.rmtree(speculation.ledger, ignore_errors=True)
+
+    def _drop_speculation(self) -> None:
+        if self._speculation is not None:
+            shutil.rmtree(self._speculation.ledger, ignore_errors=True)
+            self._speculation = None
+
+    def _take_speculation(self, stxns: list[dict[str, Any]]) -> _Speculation | None:
+        """Must hold _write."""
+        spec = self._speculation
+        if spec is None:
+            return None
+        fresh = spec.generation == self._generation and time.time() - spec.made < SPECULATION_S
+        if fresh and spec.key == b"".join(pack(st) for st in stxns):
+            self._speculation = None
+            return spec
+        if not fresh:
+            self._drop_speculation()
+        return None
+
+    def _promote(self, spec: _Speculation) -> None:
+        """Must hold _write. Make the speculated ledger the real one, crash-safely: the swap
+        is two renames, and ``_finish_interrupted_swap`` completes a half-done one."""
+        for name in os.listdir(spec.ledger):
+            _fsync(spec.ledger / name)
+        nxt, prev = self.data_dir / "ledger.next", self.data_dir / "ledger.prev"
+        shutil.rmtree(nxt, ignore_errors=True)
+        shutil.rmtree(prev, ignore_errors=True)
+        os.rename(spec.ledger, nxt)
+        os.rename(self.ledger_dir, prev)
+        os.rename(nxt, self.ledger_dir)
+        _fsync(self.data_dir)
+        shutil.rmtree(prev, ignore_errors=True)
+        output = spec.output
+        self._apply(output.block, output.accounts, output.boxes)
+        self.stats["blocks_promoted"] += 1
 
     def refresh(self) -> None:
         """Read the dirty accounts (and boxes) again, by evaluating a zero payment to each on a
@@ -552,7 +648,7 @@ class Chain:
                 want_boxes = BOXES in self.dirty
             if not targets and not want_boxes:
                 return
-            scratch = self._scratch_copy()
+            scratch, _ = self._scratch_copy()
             try:
                 fresh: dict[bytes, dict[str, Any]] = {}
                 boxes: dict[bytes, bytes] | None = None
@@ -599,7 +695,9 @@ class Chain:
         """algod's simulate on a throw-away copy of the ledger. Transactions without a signature
         are signed by the devnet's key after pointing their sender's auth address at it."""
         groups = request.get("txn-groups") or []
-        results = [self._simulate_group(g.get("txns") or [], request) for g in groups]
+        results = [
+            self._simulate_group(g.get("txns") or [], request, len(groups) == 1) for g in groups
+        ]
         response: dict[str, Any] = {
             "last-round": self.last_round,
             "txn-groups": results,
@@ -621,7 +719,9 @@ class Chain:
             response["exec-trace-config"] = request["exec-trace-config"]
         return response
 
-    def _simulate_group(self, stxns: list[dict[str, Any]], request: dict[str, Any]) -> dict:
+    def _simulate_group(
+        self, stxns: list[dict[str, Any]], request: dict[str, Any], single_group: bool
+    ) -> dict:
         if not stxns:
             return {"txn-results": [], "failure-message": "empty group", "failed-at": [0]}
         ids = group_txids(stxns)
@@ -635,7 +735,9 @@ class Chain:
         except RejectedError as exc:
             return _sim_failure(stxns, str(exc), 0)
         evaluated = list(stxns)
-        scratch = self._scratch_copy()
+        promotable = not unsigned and single_group and self.config.block_ms <= 0
+        scratch, generation = self._scratch_copy(self._spec_root if promotable else None)
+        kept = False
         try:
             if unsigned:
                 senders = {stxns[i]["txn"]["snd"] for i in unsigned}
@@ -646,8 +748,10 @@ class Chain:
                     if txn["snd"] != self.internal.public:
                         signed["sgnr"] = self.internal.public
                     evaluated[i] = signed
+            data = b"".join(pack(st) for st in evaluated)
+            self.stats["scratch_evals"] += 1
             try:
-                output = jig.evaluate(scratch, b"".join(pack(st) for st in evaluated))
+                output = jig.evaluate(scratch, data)
             except jig.JigError as exc:
                 message = self._go_error(str(exc), stxns)
                 if UNNAMED_RESOURCE_RE.search(message):
@@ -655,8 +759,12 @@ class Chain:
                 named = TXID_RE.findall(message)
                 failed = next((i for i, t in enumerate(ids) if t in named), 0)
                 return _sim_failure(stxns, message, failed)
+            if promotable:
+                self._keep_speculation(_Speculation(data, generation, scratch, output))
+                kept = True
         finally:
-            shutil.rmtree(scratch, ignore_errors=True)
+            if not kept:
+                shutil.rmtree(scratch, ignore_errors=True)
         block_txns = output.block.get("txns") or []
         txn_results = [
             {"txn-result": views.txn_result(block_txns[i], shown_stxn=stxns[i])}
@@ -705,6 +813,14 @@ def _point_auth(ledger_dir: Path, senders: set[bytes], auth: bytes) -> None:
         db.commit()
     finally:
         db.close()
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def _shm_ok() -> bool:

@@ -1,0 +1,244 @@
+"""The devnet as a program: CLI start/stop/status, persistence across restarts and kill -9,
+two devnets on one machine, batch mode."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from algokit_utils import AlgoAmount, PaymentParams
+from algosdk import transaction
+from algosdk.error import AlgodHTTPError
+
+from deploy import network
+from deploy.devnet import read_env_file
+from deploy.devnet.session import chain_session, scratch_dir
+
+pytestmark = pytest.mark.devnet
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def devnet_cli(*args: str, check: bool = True) -> subprocess.CompletedProcess:
+    proc = subprocess.run(
+        [sys.executable, "-m", "deploy.devnet", *args],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=180,
+    )
+    if check and proc.returncode != 0:
+        raise AssertionError(f"devnet {' '.join(args)} failed: {proc.stdout}{proc.stderr}")
+    return proc
+
+
+class CliDevnet:
+    """A devnet run by the CLI in the background, on free ports, in its own data dir."""
+
+    def __init__(self, data_dir: Path) -> None:
+        self.data_dir = data_dir
+
+    def start(self) -> None:
+        devnet_cli(
+            "start",
+            "--data-dir",
+            str(self.data_dir),
+            "--port",
+            "0",
+            "--kmd-port",
+            "0",
+            "--indexer-port",
+            "0",
+            "--accounts",
+            "2",
+        )
+        self.env = read_env_file(self.data_dir / "devnet.env")
+        self.algorand = network.algorand_client(self.env)
+        self.dispenser = network.dispenser(self.algorand, self.env)
+
+    def pid(self) -> int:
+        return int((self.data_dir / "devnet.pid").read_text())
+
+    def stop(self) -> None:
+        devnet_cli("stop", "--data-dir", str(self.data_dir))
+
+    def balance(self, address: str) -> int:
+        return self.algorand.account.get_information(address).amount.micro_algo
+
+
+@pytest.fixture
+def cli_devnet():
+    data_dir = scratch_dir("devnet-cli-test-")
+    net = CliDevnet(data_dir)
+    yield net
+    devnet_cli("stop", "--data-dir", str(data_dir), check=False)
+    subprocess.run(["rm", "-rf", str(data_dir)], check=False)
+
+
+@pytest.mark.slow
+def test_stop_and_start_keep_state(cli_devnet, probe_client) -> None:
+    net = cli_devnet
+    net.start()
+    status = devnet_cli("status", "--data-dir", str(net.data_dir))
+    assert "running" in status.stdout
+    bob = net.algorand.account.random()
+    paid = net.algorand.send.payment(
+        PaymentParams(
+            sender=net.dispenser.address, receiver=bob.address, amount=AlgoAmount.from_algo(3)
+        )
+    )
+    factory = probe_client.ProbeFactory(
+        net.algorand, default_sender=net.dispenser.address, default_signer=net.dispenser.signer
+    )
+    app, _ = factory.send.create.bare()
+    app.send.increment(args=(9,))
+    round_before = network.last_round(net.algorand)
+    net.stop()
+    assert devnet_cli("status", "--data-dir", str(net.data_dir), check=False).returncode == 3
+
+    net.start()
+    assert network.last_round(net.algorand) == round_before
+    assert net.balance(bob.address) == 3_000_000
+    assert net.algorand.client.algod.pending_transaction_info(paid.tx_id)["confirmed-round"] > 0
+    reopened = probe_client.ProbeClient(
+        algorand=net.algorand, app_id=app.app_id, default_sender=net.dispenser.address
+    )
+    assert reopened.state.global_state.count == 9
+    assert reopened.send.increment(args=(1,)).abi_return == 10
+
+
+@pytest.mark.slow
+def test_kill_9_loses_nothing_confirmed(cli_devnet) -> None:
+    net = cli_devnet
+    net.start()
+    receiver = net.algorand.account.random().address
+    algod = net.algorand.client.algod
+    confirmed: list[str] = []
+    sent: dict[str, int] = {}
+    stop = threading.Event()
+    failures: list[Exception] = []
+
+    def pay(i: int) -> None:
+        sp = algod.suggested_params()
+        txn = transaction.PaymentTxn(net.dispenser.address, sp, receiver, 100_000 + i)
+        signed = net.dispenser.signer.sign_transactions([txn], [0])[0]
+        sent[txn.get_txid()] = 100_000 + i
+        algod.send_transaction(signed)  # dev mode: returns once the block is made
+        confirmed.append(txn.get_txid())
+
+    def stream() -> None:
+        i = 0
+        while not stop.is_set():
+            try:
+                pay(i)
+            except Exception as exc:
+                failures.append(exc)
+                return
+            i += 1
+
+    thread = threading.Thread(target=stream)
+    thread.start()
+    deadline = time.time() + 30
+    while len(confirmed) < 5 and time.time() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.03)  # most likely in the middle of a block now
+    os.kill(net.pid(), signal.SIGKILL)
+    stop.set()
+    thread.join(timeout=30)
+    assert len(confirmed) >= 5, f"payments failed before the kill: {failures}"
+
+    net.start()
+    landed = []
+    for txid in sent:
+        try:
+            info = net.algorand.client.algod.pending_transaction_info(txid)
+        except AlgodHTTPError:
+            continue
+        assert info["confirmed-round"] > 0
+        landed.append(txid)
+    assert set(confirmed) <= set(landed), "a confirmed payment was lost"
+    assert net.balance(receiver) == sum(sent[t] for t in landed)
+    bob = net.algorand.account.random()
+    net.algorand.send.payment(
+        PaymentParams(
+            sender=net.dispenser.address, receiver=bob.address, amount=AlgoAmount.from_algo(1)
+        )
+    )
+    assert net.balance(bob.address) == 1_000_000
+
+
+def test_two_devnets_at_once_do_not_mix() -> None:
+    with chain_session(env={}) as a, chain_session(env={}) as b:
+        a_accounts, b_accounts = [], []
+        errors: list[BaseException] = []
+
+        def work(session, out) -> None:
+            try:
+                for _ in range(4):
+                    out.append(session.new_account(3))
+            except BaseException as exc:
+                errors.append(exc)
+
+        threads = [
+            threading.Thread(target=work, args=(a, a_accounts)),
+            threading.Thread(target=work, args=(b, b_accounts)),
+        ]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        assert not errors
+        for mine, theirs, other in ((a, a_accounts, b), (b, b_accounts, a)):
+            for account in theirs:
+                assert mine.algorand.account.get_information(account.address).amount.micro_algo == (
+                    3_000_000
+                )
+                assert (
+                    other.algorand.account.get_information(account.address).amount.micro_algo == 0
+                )
+        assert a.devnet.chain.ledger_dir != b.devnet.chain.ledger_dir
+
+
+def test_batch_mode_drops_only_the_bad_group() -> None:
+    with chain_session(env={}, block_ms=300) as net:
+        algod = net.algorand.client.algod
+        senders = [net.dispenser] + [net.new_account(1) for _ in range(2)]
+        # new_account waits for its block; now queue several groups into one block
+        round_before = net.last_round()
+        sp = algod.suggested_params()
+        receiver = net.algorand.account.random().address
+        good = []
+        for i, sender in enumerate(senders):
+            txn = transaction.PaymentTxn(sender.address, sp, receiver, 200_000 + i)
+            algod.send_transaction(sender.signer.sign_transactions([txn], [0])[0])
+            good.append(txn.get_txid())
+        poor = net.algorand.account.random()
+        bad = transaction.PaymentTxn(poor.address, sp, receiver, 5_000_000)
+        algod.send_transaction(poor.signer.sign_transactions([bad], [0])[0])
+        rounds = {transaction.wait_for_confirmation(algod, t, 10)["confirmed-round"] for t in good}
+        assert len(rounds) == 1 and rounds.pop() == round_before + 1
+        with pytest.raises(Exception, match="overspend"):
+            transaction.wait_for_confirmation(algod, bad.get_txid(), 10)
+        assert net.algorand.account.get_information(receiver).amount.micro_algo == sum(
+            200_000 + i for i in range(len(senders))
+        )
+
+
+def test_cli_refuses_bad_input_with_one_line() -> None:
+    proc = devnet_cli("start", "--port", "70000", check=False)
+    assert proc.returncode == 1
+    assert proc.stderr.strip().splitlines() == [
+        "error: --port must be a port number (0-65535), not 70000"
+    ]
+    data_dir = scratch_dir("devnet-cli-none-")
+    proc = devnet_cli("advance", "3", "--data-dir", str(data_dir), check=False)
+    assert proc.returncode == 1
+    assert proc.stderr.startswith("error: no devnet running from")
+    assert "Traceback" not in proc.stderr
+    os.rmdir(data_dir)
