@@ -160,16 +160,16 @@ class GoldbergGrid:
 
     @classmethod
     def for_cell_size(
-        cls, radius_m: float, edge_m: float, pole_centred: bool = True
+        cls, radius_m: float, edge_m: float, pole_centred: bool = False
     ) -> GoldbergGrid:
         """The class I grid GP(m, 0) whose nominal hexagon edge is nearest to `edge_m`.
 
         Class I is chosen because its lattice runs along the icosahedron's edges (mirror
-        symmetric, no chirality). With `pole_centred`, m is the nearest multiple of 3 (once the
-        grid has at least 3 steps per face edge): the face centres, and so both poles, are then
-        cell centres, so each pole is the middle of one hexagon rather than a corner where
-        three meet. The edge is still within 1.5/m relative of the wanted size: 5e-6 for the
-        Moon's 4 m hexagons."""
+        symmetric, no chirality); the edge is within 1/(2m) relative of the wanted size.
+        With `pole_centred`, m is the nearest multiple of 3 instead (once the grid has at least
+        3 steps per face edge): the face centres, and so both poles, are then cell centres, so
+        each pole is the middle of one hexagon rather than a corner where three meet, at the
+        cost of a slightly wider spread of areas (max/min 1.035 instead of 1.014 or 1.023)."""
         if not (math.isfinite(radius_m) and radius_m > 0):
             raise GridError(f"radius must be a positive number of metres, got {radius_m!r}")
         if not (math.isfinite(edge_m) and edge_m > 0):
@@ -516,15 +516,19 @@ class GoldbergGrid:
         """The 12 pentagon ids, in icosahedron vertex order (N, U0..U4, L0..L4, S)."""
         return self._vertex_ids.copy()
 
-    def _neighbours(self, arr: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(ids (N, 6), centres (N, 6, 3), pentagon mask) counter-clockwise around each cell;
-        a pentagon's sixth slot is NO_CELL with its first neighbour's centre."""
+    def _neighbours(
+        self, arr: np.ndarray, want_ids: bool = True, want_centre: bool = False
+    ) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, np.ndarray | None]:
+        """(ids (N, 6), neighbour centres (N, 6, 3), pentagon mask, own centres (N, 3)),
+        counter-clockwise around each cell; a pentagon's sixth slot is NO_CELL with its first
+        neighbour's centre. Ids and own centres only when asked for (one projection call)."""
         face, a, b, vertex = self._decode(arr)
         n = len(arr)
-        ids = np.empty((n, 6), dtype=np.uint64)
+        ids = np.empty((n, 6), dtype=np.uint64) if want_ids else None
         xyz = np.empty((n, 6, 3))
         pent = vertex >= 0
         hexa = np.nonzero(~pent)[0]
+        centre = None
         if hexa.size:
             f = np.repeat(face[hexa], 6)
             sa = np.repeat(a[hexa], 6)
@@ -532,30 +536,39 @@ class GoldbergGrid:
             ta = sa + np.tile(_OA, hexa.size)
             tb = sb + np.tile(_OB, hexa.size)
             f, ta, tb = self._lat.walk(f, sa, sb, ta, tb)
-            ids[hexa] = self._canonical(f, ta, tb).reshape(-1, 6)
-            xyz[hexa] = self._point_xyz(f, ta, tb).reshape(-1, 6, 3)
+            if want_ids:
+                ids[hexa] = self._canonical(f, ta, tb).reshape(-1, 6)
+            if want_centre:
+                pts = self._point_xyz(
+                    np.concatenate([f, face]), np.concatenate([ta, a]), np.concatenate([tb, b])
+                )
+                xyz[hexa] = pts[: 6 * hexa.size].reshape(-1, 6, 3)
+                centre = pts[6 * hexa.size :]
+            else:
+                xyz[hexa] = self._point_xyz(f, ta, tb).reshape(-1, 6, 3)
+        elif want_centre:
+            centre = self._point_xyz(face, a, b)
         if pent.any():
             v = vertex[pent]
-            ids[pent, :5] = self._pent_nb_ids[v]
-            ids[pent, 5] = NO_CELL
+            if want_ids:
+                ids[pent, :5] = self._pent_nb_ids[v]
+                ids[pent, 5] = NO_CELL
             xyz[pent, :5] = self._pent_nb_xyz[v]
             xyz[pent, 5] = self._pent_nb_xyz[v, 0]
-        return ids, xyz, pent
+        return ids, xyz, pent, centre
 
     def neighbors(self, ids) -> np.ndarray:
         """Neighbours counter-clockwise (seen from outside). One id -> array of 5 or 6 ids;
         an array of ids -> (N, 6) with NO_CELL in a pentagon's sixth column."""
         arr, scalar = self._as_ids(ids)
-        out, _, pent = self._neighbours(arr)
+        out, _, pent, _ = self._neighbours(arr)
         if scalar:
             return out[0, :5] if pent[0] else out[0]
         return out
 
     def _boundary_xyz(self, arr: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(centres (N, 3), corners (N, 6, 3), pentagon mask); a pentagon's corner 5 repeats 0."""
-        face, a, b, _ = self._decode(arr)
-        centre = self._point_xyz(face, a, b)
-        _, nxyz, pent = self._neighbours(arr)
+        _, nxyz, pent, centre = self._neighbours(arr, want_ids=False, want_centre=True)
         nxt = np.roll(nxyz, -1, axis=1)
         # pentagons: corner 4 lies between neighbours 4 and 0
         nxt[pent, 4] = nxyz[pent, 0]

@@ -14,18 +14,18 @@ from sim.grid.cli import main
 def test_moon_4m(capsys) -> None:
     assert main(["--body", "moon", "--edge", "4"]) == 0
     out = capsys.readouterr().out
-    assert "GP(302079, 0), class I, T = 91,251,722,241" in out
-    assert "912,517,222,412 = 912,517,222,400 hexagons + 12 pentagons" in out
-    assert "nominal edge    3.99998" in out
+    assert "GP(302078, 0), class I, T = 91,251,118,084" in out
+    assert "912,511,180,842 = 912,511,180,830 hexagons + 12 pentagons" in out
+    assert "nominal edge    3.999997" in out
     line = next(x for x in out.splitlines() if x.startswith("hexagon area"))
     ratio = float(line.rsplit("max/min", 1)[1])
     assert 1.0 < ratio <= 1.2
 
 
 def test_cell_at_a_point_and_by_id(capsys) -> None:
-    assert main(["--at", "-90", "0", "--no-spread"]) == 0
+    assert main(["--at", "-89.5", "0", "--no-spread"]) == 0
     out = capsys.readouterr().out
-    assert "centre          lat -90.000000000" in out
+    assert "centre          lat -89.5000" in out
     cell = out.split()[1]
     assert main(["--cell", cell]) == 0
     again = capsys.readouterr().out
@@ -65,7 +65,7 @@ def test_module_entry_point() -> None:
     ok = subprocess.run(
         [sys.executable, "-m", "sim.grid", "--no-spread"], capture_output=True, text=True
     )
-    assert ok.returncode == 0 and "GP(302079, 0)" in ok.stdout
+    assert ok.returncode == 0 and "GP(302078, 0)" in ok.stdout
     bad = subprocess.run(
         [sys.executable, "-m", "sim.grid", "--at", "x", "0"], capture_output=True, text=True
     )

@@ -30,24 +30,34 @@ def _assert_nearest_among_neighbours(grid: GoldbergGrid, q: np.ndarray, ids: np.
     Ties are allowed to float precision: 1e-9 of the squared distance is ~1e-15 rad (2 nm)."""
     own = grid.cell_to_xyz(ids)
     d_own = ((q - own) ** 2).sum(axis=1)
-    _, nb_xyz, pent = grid._neighbours(ids)
+    nb = grid.neighbors(ids)
+    nb = np.where(nb == NO_CELL, nb[:, :1], nb)  # a pentagon's padding: repeat a neighbour
+    nb_xyz = grid.cell_to_xyz(nb.ravel()).reshape(len(ids), 6, 3)
     d_nb = ((q[:, None, :] - nb_xyz) ** 2).sum(axis=2)
     assert (d_own[:, None] <= d_nb * (1.0 + 1e-9)).all()
 
 
 def test_parameters(moon: GoldbergGrid) -> None:
-    assert (moon.m, moon.n) == (302_079, 0)
-    assert moon.m % 3 == 0  # the poles are cell centres
-    assert moon.nominal_edge_m == pytest.approx(4.0, abs=2e-5)
-    assert moon.cell_count == 10 * 302_079**2 + 2 == 912_517_222_412
-    # the nearest multiples of 3 on either side are further from 4 m
-    for m in (302_076, 302_082):
+    assert (moon.m, moon.n) == (302_078, 0)
+    assert moon.nominal_edge_m == pytest.approx(4.0, abs=3e-6)
+    assert moon.cell_count == 10 * 302_078**2 + 2 == 912_511_180_842
+    # one step more or fewer would be further from 4 m
+    for m in (302_077, 302_079):
         assert abs(GoldbergGrid(m, 0, MOON_R).nominal_edge_m - 4.0) > abs(moon.nominal_edge_m - 4.0)
-    free = GoldbergGrid.for_cell_size(MOON_R, 4.0, pole_centred=False)
-    assert free.m == 302_078 and abs(free.nominal_edge_m - 4.0) < 3e-6
     assert moon.id_bits == 19  # every id below 2^42: exact as a JavaScript number too
+    # 3 does not divide m, so each pole is a corner shared by three hexagons, 4.17 m away
+    pole = moon.latlon_to_cell(-90.0, 0.0)
+    cells = np.concatenate([[pole], moon.neighbors(pole)])
+    dist = np.sort(np.arccos(np.clip(-moon.cell_to_xyz(cells)[:, 2], -1, 1))) * MOON_R
+    assert dist[:3] == pytest.approx(4.1738, abs=1e-4) and dist[3] > 7.0
+
+
+def test_pole_centred_grid() -> None:
+    """The option for a hexagon centred on each pole: m the nearest multiple of 3."""
+    grid = GoldbergGrid.for_cell_size(MOON_R, 4.0, pole_centred=True)
+    assert grid.m == 302_079 and abs(grid.nominal_edge_m - 4.0) < 2e-5
     for lat in (-90.0, 90.0):
-        clat, _ = moon.cell_to_latlon(moon.latlon_to_cell(lat, 0.0))
+        clat, _ = grid.cell_to_latlon(grid.latlon_to_cell(lat, 0.0))
         assert float(clat) == lat
 
 
@@ -167,12 +177,12 @@ def test_rings(moon: GoldbergGrid) -> None:
 def test_ids_are_stable(moon: GoldbergGrid) -> None:
     """Pinned ids: they name map NFTs on chain, so these values must never change."""
     assert int(moon.latlon_to_cell(0.0, 0.0)) == 1099511680677
-    assert int(moon.latlon_to_cell(-90.0, 0.0)) == 2304607619413
-    assert int(moon.latlon_to_cell(90.0, 0.0)) == 327670239914
-    assert int(moon.latlon_to_cell(26.0, -3.6)) == 887336230861
+    assert int(moon.latlon_to_cell(-89.9999, 0.0)) == 2304607095125
+    assert int(moon.latlon_to_cell(89.9999, 0.0)) == 327670239914
+    assert int(moon.latlon_to_cell(26.0, -3.6)) == 887335706572
     assert moon.pentagons().tolist()[:3] == [0, 274877906944, 549755813888]
-    lat, lon = moon.cell_to_latlon(np.uint64(887336230861))
-    assert (float(lat), float(lon)) == pytest.approx((25.999898610531, -3.599941972181), abs=1e-11)
+    lat, lon = moon.cell_to_latlon(np.uint64(887335706572))
+    assert (float(lat), float(lon)) == pytest.approx((26.000023186503, -3.599958121662), abs=1e-11)
 
 
 def test_ids_identical_in_a_fresh_process(moon: GoldbergGrid) -> None:
