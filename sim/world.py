@@ -44,6 +44,7 @@ class World:
             self.space.add(robot.body, robot.shape)
             self.robots[r.name] = robot
         self.time_s = 0.0
+        self._unknown: OccupancyGrid | None = None
 
     def _add_terrain(self) -> None:
         filt = pymunk.ShapeFilter(categories=TERRAIN_CATEGORY)
@@ -54,6 +55,12 @@ class World:
             s.friction = 0.6
             s.filter = filt
         self.space.add(*shapes)
+
+    def unknown_map(self) -> OccupancyGrid:
+        """An all-unknown map at the robots' planning resolution (pricing with no robot given)."""
+        if self._unknown is None:
+            self._unknown = OccupancyGrid.covering(self.bounds, self.scenario.nav_resolution_m)
+        return self._unknown
 
     def hexagon(self, hexagon: Hexagon | str) -> Hexagon:
         if isinstance(hexagon, Hexagon):
