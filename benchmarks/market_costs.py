@@ -1,0 +1,342 @@
+"""What one MappingMarket job costs, for n bidders, and each method's opcode budget headroom.
+
+    python benchmarks/market_costs.py [--bidders 1,2,4,8]
+
+Runs on the network the environment names (a private embedded devnet when ALGOD_SERVER is
+unset): deploys a market, runs one complete job per n (every bidder commits and reveals, the
+winner delivers, the orderer accepts, the losers' bonds are settled) plus the other paths
+(expiry, missed delivery, claim, listings), and prints two tables:
+
+1. per job: transactions, fees, what the orderer and the bidders pay in (escrow, bonds, box
+   deposits) and what the app keeps for good (the NFT's and the registry entry's minimum balance);
+2. per method: transactions in its group, fee, opcodes used and headroom against the 700-opcode
+   budget of its one app call.
+
+Opcodes come from simulate's `app-budget-consumed` where the network reports it. The embedded
+devnet's simulate does not, so there the figure is measured by exhaustion: a burner app call that
+loops until the group's pooled budget runs out is appended to the group, and the method's cost is
+the pool minus the burner's cost at failure, which go-algorand reports ("local program cost was
+N"); the burner's own cost is exact by construction, so the figure is exact too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from algokit_utils import AppCallParams, AppCreateParams  # noqa: E402
+from algosdk.transaction import OnComplete  # noqa: E402
+
+from agents import market as mk  # noqa: E402
+from deploy.devnet.session import ChainSession, chain_session  # noqa: E402
+from deploy.market import MarketConfig, deploy_market  # noqa: E402
+
+BUDGET_PER_APP_CALL = 700
+BURNER = """#pragma version 10
+txn ApplicationID
+bz done
+txna ApplicationArgs 0
+btoi
+loop:
+dup
+bz done
+pushint 1
+-
+b loop
+done:
+pushint 1
+return
+"""
+DETAIL = mk.Detail(resolution_mm=50, min_coverage=900)
+MAX_PRICE = 5_000_000
+
+
+@dataclass
+class MethodCost:
+    txns: int
+    fee: int
+    opcodes: int
+
+
+@dataclass
+class Meter:
+    """Sends market groups, measuring each kind of call (once) on the way."""
+
+    chain: ChainSession
+    market: mk.Market
+    burner: int
+    methods: dict[str, MethodCost] = field(default_factory=dict)
+
+    def send(self, label: str, compose: Callable[[], mk.MappingMarketComposer]) -> mk.CallResult:
+        if label not in self.methods:
+            opcodes = self.opcodes(compose)
+            result = self.market.send(compose())
+            self.methods[label] = MethodCost(len(result.tx_ids), result.fees, opcodes)
+            return result
+        return self.market.send(compose())
+
+    def opcodes(self, compose: Callable[[], mk.MappingMarketComposer]) -> int:
+        group = compose()
+        sender = group.composer().build_transactions().transactions[-1].sender
+        group.add_transaction(
+            self.market.algorand.create_transaction.app_call(
+                AppCallParams(
+                    sender=sender,
+                    app_id=self.burner,
+                    args=[(10**6).to_bytes(8, "big")],
+                    on_complete=OnComplete.NoOpOC,
+                )
+            )
+        )
+        try:
+            response = group.simulate(allow_more_logs=True).simulate_response
+        except Exception as exc:  # the burner always exhausts the pool
+            found = re.search(r"local program cost was (\d+)", str(exc))
+            if found is None:
+                raise
+            return 2 * BUDGET_PER_APP_CALL - int(found.group(1))
+        results = response["txn-groups"][0]["txn-results"]
+        consumed = [r.get("app-budget-consumed") for r in results]
+        if consumed[-2] is None:
+            raise RuntimeError("simulate reported neither a budget failure nor the cost")
+        return int(consumed[-2])
+
+
+@dataclass
+class JobCost:
+    bidders: int
+    txns: int
+    rounds: int
+    fees: int
+    orderer_in: int
+    bidders_in: int
+    kept: int
+    seconds: float
+
+
+def min_balance(chain: ChainSession, address: str) -> int:
+    return int(chain.algorand.client.algod.account_info(address)["min-balance"])
+
+
+def land_at(chain: ChainSession, target: int) -> None:
+    gap = target - 1 - chain.last_round()
+    if gap > 0:
+        chain.advance_rounds(gap)
+
+
+def one_job(meter: Meter, orderer, robots, cell: int, pricing: mk.Pricing) -> JobCost:
+    chain, market = meter.chain, meter.market
+    start, first_round = time.perf_counter(), chain.last_round()
+    kept_before = min_balance(chain, market.address)
+    n = len(robots)
+    results = []
+    windows = mk.Windows(commit=max(1, n), reveal=max(1, n), delivery=3, accept=3)
+    created = meter.send(
+        "create_job",
+        lambda: market.compose_create_job(
+            orderer.address, cell, MAX_PRICE, DETAIL, windows, pricing
+        ),
+    )
+    results.append(created)
+    job_id = created.value
+    salts = {r.address: mk.new_salt() for r in robots}
+    prices = {r.address: 1_000_000 + 10_000 * i for i, r in enumerate(robots)}
+    for r in robots:
+        results.append(
+            meter.send(
+                "commit_bid",
+                lambda r=r: market.compose_commit_bid(
+                    r.address, job_id, prices[r.address], salts[r.address]
+                ),
+            )
+        )
+    job = market.job(job_id)
+    land_at(chain, job.commit_end + 1)
+    for r in robots:
+        results.append(
+            meter.send(
+                "reveal_bid",
+                lambda r=r: market.compose_reveal_bid(
+                    r.address, job_id, prices[r.address], salts[r.address]
+                ),
+            )
+        )
+    land_at(chain, job.reveal_end + 1)
+    results.append(
+        meter.send("close_auction", lambda: market.compose_close_auction(orderer.address, job_id))
+    )
+    winner = market.job(job_id).winner
+    results.append(
+        meter.send(
+            "deliver",
+            lambda: market.compose_deliver(winner, job_id, b"\x01" * 32, b"\x02" * 32, 950, 40),
+        )
+    )
+    for r in robots:
+        if r.address != winner:
+            results.append(
+                meter.send(
+                    "settle_bid (revealed)",
+                    lambda r=r: market.compose_settle_bid(r.address, job_id, r.address),
+                )
+            )
+    results.append(
+        meter.send(
+            "accept (with opt-in, last box)",
+            lambda: market.compose_accept(orderer.address, job_id),
+        )
+    )
+    return JobCost(
+        bidders=n,
+        txns=sum(len(r.tx_ids) for r in results),
+        rounds=chain.last_round() - first_round,
+        fees=sum(r.fees for r in results),
+        orderer_in=mk.job_payment(MAX_PRICE),
+        bidders_in=n * mk.bid_payment(market.bond),
+        kept=min_balance(chain, market.address) - kept_before,
+        seconds=time.perf_counter() - start,
+    )
+
+
+def awarded(meter: Meter, orderer, robot, cell: int, windows: mk.Windows) -> int:
+    """A job with one revealed bid, awarded."""
+    chain, market = meter.chain, meter.market
+    job_id = market.create_job(orderer.address, cell, MAX_PRICE, DETAIL, windows).value
+    salt = mk.new_salt()
+    market.commit_bid(robot.address, job_id, 7, salt)
+    land_at(chain, market.job(job_id).commit_end + 1)
+    market.reveal_bid(robot.address, job_id, 7, salt)
+    land_at(chain, market.job(job_id).reveal_end + 1)
+    market.close_auction(orderer.address, job_id)
+    return job_id
+
+
+def other_paths(meter: Meter, orderer, robots) -> None:
+    """Expiry, unrevealed bonds, missed delivery, claim, listings, unregistering."""
+    chain, market = meter.chain, meter.market
+    robot, other = robots[0], robots[1]
+    w = mk.Windows(2, 1, 2, 2)
+    # Expired, with an unrevealed bid.
+    job_id = market.create_job(orderer.address, 1, MAX_PRICE, DETAIL, w).value
+    market.commit_bid(other.address, job_id, 5, mk.new_salt())
+    land_at(chain, market.job(job_id).reveal_end + 1)
+    market.close_auction(orderer.address, job_id)
+    meter.send("reclaim (expired)", lambda: market.compose_reclaim(orderer.address, job_id))
+    meter.send(
+        "settle_bid (unrevealed, last box)",
+        lambda: market.compose_settle_bid(orderer.address, job_id, other.address),
+    )
+    # A missed delivery.
+    job_id = awarded(meter, orderer, robot, cell=2, windows=w)
+    land_at(chain, market.job(job_id).delivery_end + 1)
+    meter.send("reclaim (missed delivery)", lambda: market.compose_reclaim(orderer.address, job_id))
+    # A payment claimed after the acceptance deadline; the NFT collected later.
+    job_id = awarded(meter, orderer, robot, cell=3, windows=w)
+    asset = market.deliver(robot.address, job_id, b"\x03" * 32, b"\x04" * 32, 950, 40).value
+    land_at(chain, market.job(job_id).accept_end + 1)
+    meter.send("claim_payment", lambda: market.compose_claim_payment(robot.address, job_id))
+    meter.send(
+        "accept (after claim, collect NFT)",
+        lambda: market.compose_accept(orderer.address, job_id),
+    )
+    # Listings.
+    meter.send("list_map", lambda: market.compose_list_map(orderer.address, asset, 2_000_000))
+    meter.send("buy_map (with opt-in)", lambda: market.compose_buy_map(robot.address, asset))
+    market.list_map(robot.address, asset, 3_000_000)
+    meter.send("delist_map", lambda: market.compose_delist_map(robot.address, asset))
+    # Providers.
+    fresh = chain.new_account(1)
+    meter.send(
+        "register_provider",
+        lambda: market.compose_register_provider(fresh.address, "Selene Robotics"),
+    )
+    meter.send("unregister_provider", lambda: market.compose_unregister_provider(fresh.address))
+
+
+def parse_bidders(text: str) -> list[int]:
+    try:
+        values = [int(x) for x in text.split(",") if x]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--bidders wants integers like 1,2,4, got {text!r}"
+        ) from None
+    if not values or min(values) < 1 or max(values) > 12:
+        raise argparse.ArgumentTypeError("--bidders: each n must be between 1 and 12")
+    return values
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="benchmarks/market_costs.py", description=__doc__)
+    parser.add_argument("--bidders", type=parse_bidders, default=[1, 2, 4, 8])
+    args = parser.parse_args(argv)
+    with chain_session() as chain:
+        print(f"network: {chain.algorand.client.network().genesis_id}", flush=True)
+        deployed = deploy_market(
+            chain.algorand,
+            chain.dispenser,
+            MarketConfig(),
+            path=Path(tempfile.mkdtemp()) / "deployments.json",
+        )
+        market = mk.Market(chain.algorand, deployed.deployment.app_id)
+        burner = chain.algorand.send.app_create(
+            AppCreateParams(
+                sender=chain.dispenser.address,
+                approval_program=BURNER,
+                clear_state_program="#pragma version 10\npushint 1\n",
+            )
+        ).app_id
+        meter = Meter(chain, market, burner)
+        orderer = chain.new_account(200)
+        robots = [chain.new_account(20) for _ in range(max(args.bidders))]
+        for i, r in enumerate(robots):
+            meter.send(
+                "register_provider",
+                lambda r=r, i=i: market.compose_register_provider(r.address, f"Company {i}"),
+            )
+        jobs = []
+        for k, n in enumerate(args.bidders):
+            print(f"job with {n} bidder(s) ...", flush=True)
+            jobs.append(one_job(meter, orderer, robots[:n], 10_000 + k, mk.Pricing.SECOND))
+        print("other paths ...", flush=True)
+        other_paths(meter, orderer, robots)
+
+    print()
+    print(
+        f"One job (second-price, all reveal, delivered, accepted, bonds settled); "
+        f"max_price {MAX_PRICE}, bond {market.bond} microalgo"
+    )
+    head = ("bidders", "txns", "rounds", "fees", "SO pays in", "bidders pay in", "kept", "secs")
+    print(" | ".join(head))
+    print(" | ".join("---" for _ in head))
+    for j in jobs:
+        print(
+            f"{j.bidders} | {j.txns} | {j.rounds} | {j.fees} | {j.orderer_in} | {j.bidders_in} | "
+            f"{j.kept} | {j.seconds:.1f}"
+        )
+    print(
+        "(microalgo; pay-ins come back except the price, the fees, and `kept`: the NFT's "
+        f"{mk.ASSET_MBR} and a new cell's registry entry {mk.REGISTRY_BOX_MBR}; box deposits: "
+        f"job {mk.JOB_BOX_MBR}, bid {mk.BID_BOX_MBR}, listing {mk.LISTING_BOX_MBR})"
+    )
+    print()
+    print("Per method (worst case measured: the fullest path)")
+    head = ("method", "txns", "fee", "opcodes", "headroom of 700")
+    print(" | ".join(head))
+    print(" | ".join("---" for _ in head))
+    for name, cost in sorted(meter.methods.items()):
+        headroom = BUDGET_PER_APP_CALL - cost.opcodes
+        print(f"{name} | {cost.txns} | {cost.fee} | {cost.opcodes} | {headroom}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
