@@ -8,10 +8,13 @@ each other at every size.
 
 Nothing is enumerated: a point's cell is found in O(1) from geometry. The face holding the point
 is the one with the nearest centre; the inverse projection gives its planar position; the lattice
-triangle around it gives three candidate centres, and the nearest of those (exact squared chord
-distances) is the cell. This is the true nearest centre because the projected lattice triangles
-stay acute (angles within about 60 +- 17 degrees), so every Voronoi cell lies in the star of
-lattice triangles around its centre; the tests check it against brute force.
+triangle around it gives three candidate centres, and the nearest of those is the cell (see
+_locate for the three ways of deciding which is nearest, cheapest first). This is the true
+nearest centre because the projected lattice triangles stay acute (angles within about
+60 +- 17 degrees), so every Voronoi cell lies in the star of lattice triangles around its centre;
+the tests check it against brute force and against the convex hull of the centres.
+
+Cell ids: see ids.py (bit layout) and icosahedron.py (which diamond owns which edge and corner).
 """
 
 from __future__ import annotations
@@ -43,7 +46,6 @@ _CHUNK = 1 << 15  # points per vectorised batch: large enough for numpy, small e
 _OA = np.array([p[0] for p in OMEGA_POWERS], dtype=np.int64)
 _OB = np.array([p[1] for p in OMEGA_POWERS], dtype=np.int64)
 SQRT3_2 = math.sqrt(3.0) / 2.0
-INV_SQRT3 = 1.0 / math.sqrt(3.0)
 _FACE_TURN_F = ICOSAHEDRON.face_turn.astype(np.float64)
 _FACE_TILE_F = (1 + ICOSAHEDRON.face_diamond).astype(np.float64)
 #: the metric's measured relative error is below 0.4 h / rho; trust it with 2.5 times that
@@ -89,40 +91,51 @@ def xyz_to_latlon(xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.degrees(np.arctan2(z, np.hypot(x, y))), np.degrees(np.arctan2(y, x))
 
 
-@dataclass
+@dataclass(frozen=True)
 class GoldbergGrid:
-    """GP(m, n) on a sphere of `radius_m` metres. Class I: n = 0; II: m = n; III: otherwise."""
+    """GP(m, n) on a sphere of `radius_m` metres. Class I: n = 0; II: m = n; III: otherwise.
+
+    Immutable (equal and hashable by m, n and radius); the tables built at construction are
+    small (the 12 pentagons and their neighbours), so grids are cheap to create."""
 
     m: int
     n: int
     radius_m: float
-    _lat: FaceLattice = field(init=False, repr=False)
-    _ids: IdLayout = field(init=False, repr=False)
+    _lat: FaceLattice = field(init=False, repr=False, compare=False)
+    _ids: IdLayout = field(init=False, repr=False, compare=False)
+
+    def _set(self, **values) -> None:
+        for name, value in values.items():
+            object.__setattr__(self, name, value)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.m, int | np.integer) and isinstance(self.n, int | np.integer)):
             raise GridError(f"m and n must be integers, got {self.m!r}, {self.n!r}")
-        self.m, self.n = int(self.m), int(self.n)
+        self._set(m=int(self.m), n=int(self.n))
         if self.m < 1 or self.n < 0:
             raise GridError(f"GP(m, n) needs m >= 1 and n >= 0, got ({self.m}, {self.n})")
         if (self.m + 2 * self.n).bit_length() > MAX_COORD_BITS:
             raise GridError(f"GP({self.m}, {self.n}) is too fine: m + 2n must be < 2^28")
         if not (math.isfinite(self.radius_m) and self.radius_m > 0):
             raise GridError(f"radius must be a positive number of metres, got {self.radius_m!r}")
-        self.radius_m = float(self.radius_m)
-        self._lat = FaceLattice(self.m, self.n)
-        self._ids = IdLayout(self.m, self.n)
+        self._set(
+            radius_m=float(self.radius_m),
+            _lat=FaceLattice(self.m, self.n),
+            _ids=IdLayout(self.m, self.n),
+        )
         # one lattice step in planar face units, widened so rounding never lets a candidate
         # that touches an edge take the fast path
-        self._one_step = (1.0 + 1e-9) / math.hypot(self.m + 0.5 * self.n, SQRT3_2 * self.n)
-        self._step_planar = self._one_step * EDGE_PLANAR
+        one_step = (1.0 + 1e-9) / math.hypot(self.m + 0.5 * self.n, SQRT3_2 * self.n)
+        self._set(_one_step=one_step, _step_planar=one_step * EDGE_PLANAR)
         # the lattice steps 1 and omega in the planar frame of each sector (along, across)
         w = complex(self.m + 0.5 * self.n, SQRT3_2 * self.n)
         turn = np.exp(-1j * SECTOR_ANGLE)  # into each sector's frame
         step1 = EDGE_PLANAR / w * turn
         step2 = EDGE_PLANAR * complex(0.5, SQRT3_2) / w * turn
-        self._step1 = (step1.real.copy(), step1.imag.copy())
-        self._step2 = (step2.real.copy(), step2.imag.copy())
+        self._set(
+            _step1=(step1.real.copy(), step1.imag.copy()),
+            _step2=(step2.real.copy(), step2.imag.copy()),
+        )
         self._build_vertex_tables()
 
     # -- sizes -----------------------------------------------------------------------------------
@@ -196,8 +209,7 @@ class GoldbergGrid:
         for d in range(10):
             tiles[ico.diamonds[d, 0]] = 1 + d
             ii[ico.diamonds[d, 0]] = n
-        self._vertex_ids = self._ids.encode(tiles, ii, np.zeros(12, dtype=np.int64))
-        self._vertex_of_id = {int(v): k for k, v in enumerate(self._vertex_ids)}
+        self._set(_vertex_ids=self._ids.encode(tiles, ii, np.zeros(12, dtype=np.int64)))
         # a face and corner for every vertex, and its point in that face's frame
         rep_face = np.zeros(12, dtype=np.int64)
         rep_corner = np.zeros(12, dtype=np.int64)
@@ -205,10 +217,11 @@ class GoldbergGrid:
             for c in range(3):
                 rep_face[ico.faces[f, c]] = f
                 rep_corner[ico.faces[f, c]] = c
-        self._vertex_face = rep_face
+        self._set(_vertex_face=rep_face)
         ca = np.array([FACE_CORNERS[c][0] for c in rep_corner])
         cb = np.array([FACE_CORNERS[c][1] for c in rep_corner])
-        self._vertex_a, self._vertex_b = mul(ca, cb, m, n)
+        va, vb = mul(ca, cb, m, n)
+        self._set(_vertex_a=va, _vertex_b=vb)
 
         nb_face = np.zeros((12, 5), dtype=np.int64)
         nb_a = np.zeros((12, 5), dtype=np.int64)
@@ -232,11 +245,10 @@ class GoldbergGrid:
                 g2 = int(ico.adj_face[g, (c + 2) % 3])
                 c = int(np.nonzero(ico.faces[g2] == ico.faces[g, c])[0][0])
                 g = g2
-        self._pent_nb_ids = self._canonical(nb_face.ravel(), nb_a.ravel(), nb_b.ravel()).reshape(
-            12, 5
-        )
-        self._pent_nb_xyz = self._point_xyz(nb_face.ravel(), nb_a.ravel(), nb_b.ravel()).reshape(
-            12, 5, 3
+        flat = (nb_face.ravel(), nb_a.ravel(), nb_b.ravel())
+        self._set(
+            _pent_nb_ids=self._canonical(*flat).reshape(12, 5),
+            _pent_nb_xyz=self._point_xyz(*flat).reshape(12, 5, 3),
         )
 
     def _canonical(self, face: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -325,7 +337,7 @@ class GoldbergGrid:
             out[s : s + _CHUNK] = self._locate(q[:, 0].copy(), q[:, 1].copy(), q[:, 2].copy())
 
         _chunked(len(flat), run, workers)
-        return out.reshape(xyz.shape[:-1])
+        return out[0] if xyz.ndim == 1 else out.reshape(xyz.shape[:-1])
 
     def latlon_to_cell(self, lat_deg, lon_deg, workers: int = 1) -> np.ndarray:
         """Cell ids (uint64, the broadcast shape of the inputs) of points in degrees.

@@ -79,6 +79,26 @@ def test_million_random_points_round_trip(moon: GoldbergGrid) -> None:
     assert len(np.unique(centres, axis=0)) == len(uniq)
 
 
+def test_shapes_scalars_and_longitude_wrap(moon: GoldbergGrid) -> None:
+    lat, lon = _random_latlon(10_000, seed=6)
+    ids = moon.latlon_to_cell(lat, lon)
+    assert np.array_equal(moon.latlon_to_cell(lat, lon + 360.0), ids)
+    assert np.array_equal(moon.latlon_to_cell(lat, lon - 720.0), ids)
+    one = moon.latlon_to_cell(float(lat[0]), float(lon[0]))
+    assert isinstance(one, np.uint64) and one == ids[0]
+    assert moon.latlon_to_cell(lat[:6].reshape(2, 3), lon[:6].reshape(2, 3)).shape == (2, 3)
+    assert moon.latlon_to_cell(10.0, np.array([1.0, 2.0])).shape == (2,)
+    xyz = grid_module._latlon_to_xyz(lat[:5], lon[:5]) * MOON_R  # metres work too
+    assert np.array_equal(moon.xyz_to_cell(xyz), ids[:5])
+    assert moon.xyz_to_cell(xyz[0]) == ids[0]
+    assert np.array_equal(moon.latlon_to_cell(lat, lon, workers=2), ids)
+    for bad in [(np.nan, 0.0), (0.0, np.inf), (90.5, 0.0)]:
+        with pytest.raises(ValueError):
+            moon.latlon_to_cell(*bad)
+    with pytest.raises(ValueError, match="zero"):
+        moon.xyz_to_cell(np.zeros(3))
+
+
 def test_fast_lookup_equals_exact_lookup(moon: GoldbergGrid, monkeypatch) -> None:
     """The metric shortcut must never change an answer: compare with the exact tier alone."""
     lat, lon = _random_latlon(200_000, seed=2)
