@@ -144,6 +144,9 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         _print_grid(grid, args)
         return 0
+    except BrokenPipeError:  # e.g. piped into `head`
+        sys.stderr.close()
+        return 0
     except (GridError, KeyError, OSError) as exc:
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"error: {msg}", file=sys.stderr)
