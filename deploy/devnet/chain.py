@@ -28,7 +28,7 @@ from typing import Any
 import msgpack
 
 from . import genesis, jig, views
-from .codec import ZERO_ADDRESS, address, app_address, pack, txid
+from .codec import ZERO_ADDRESS, SignedTxn, address, app_address, pack, txid
 from .store import Store
 
 MAX_TXN_LIFE = 1000
@@ -58,7 +58,7 @@ class NotFound(Exception):
 class Pending:
     """A group waiting for its block (batch mode), or one that was refused."""
 
-    stxns: list[dict[str, Any]]
+    stxns: list[SignedTxn]
     error: str | None = None
 
 
@@ -104,16 +104,16 @@ def shown_signed_txn(stxn_in_block: dict[str, Any], block: dict[str, Any]) -> di
     return out
 
 
-def group_txids(stxns: list[dict[str, Any]]) -> list[str]:
-    return [txid(s["txn"]) for s in stxns]
+def group_txids(stxns: list[SignedTxn]) -> list[str]:
+    return [s.txid for s in stxns]
 
 
-def split_groups(stxns: list[dict[str, Any]]) -> list[list[dict[str, Any]]]:
+def split_groups(stxns: list[SignedTxn]) -> list[list[SignedTxn]]:
     """Consecutive transactions with the same group id form a group (as the binary splits)."""
-    groups: list[list[dict[str, Any]]] = []
+    groups: list[list[SignedTxn]] = []
     for st in stxns:
-        grp = st["txn"].get("grp")
-        if groups and grp and groups[-1][0]["txn"].get("grp") == grp:
+        grp = st.obj["txn"].get("grp")
+        if groups and grp and groups[-1][0].obj["txn"].get("grp") == grp:
             groups[-1].append(st)
         else:
             groups.append([st])
@@ -266,14 +266,19 @@ class Chain:
         block: dict[str, Any],
         reported: dict[bytes, dict[str, Any]] | None,
         boxes: dict[bytes, bytes] | None,
+        txids: list[str] | None = None,
     ) -> None:
         """Take in a new block: index its transactions, refresh the view from the evaluator's
-        output (``None`` when re-indexing after a crash: everything it touched is then dirty)."""
+        output (``None`` when re-indexing after a crash: everything it touched is then dirty).
+        ``txids``: the block's transaction ids when the caller knows them."""
         rnd = block.get("rnd", 0)
         effects = _BlockEffects()
-        for intra, stxn in enumerate(block.get("txns") or []):
+        block_txns = block.get("txns") or []
+        if txids is None or len(txids) != len(block_txns):
+            txids = [txid(full_txn(st["txn"], st, block)) for st in block_txns]
+        for intra, stxn in enumerate(block_txns):
             txn = stxn["txn"]
-            tid = txid(full_txn(txn, stxn, block))
+            tid = txids[intra]
             app = txn.get("apid") or stxn.get("apid") or 0
             note = txn.get("note")
             effects.rows.append((tid, rnd, intra, txn["snd"], txn["type"], app, note))
@@ -360,12 +365,12 @@ class Chain:
             self._walk(inner_stxn, rnd, fx, inner=True)
 
     # -- submitting ----------------------------------------------------------------------------
-    def check_basics(self, stxns: list[dict[str, Any]]) -> None:
+    def check_basics(self, stxns: list[SignedTxn]) -> None:
         """The checks whose go-algorand message names no transaction, done before the binary."""
         next_round = self.last_round + 1
         for st in stxns:
-            txn = st["txn"]
-            tid = txid(txn)
+            txn = st.obj["txn"]
+            tid = st.txid
             gh = txn.get("gh")
             if gh != genesis.GENESIS_HASH:
                 got = address(gh) if isinstance(gh, bytes) and len(gh) == 32 else "empty"
@@ -392,7 +397,7 @@ class Chain:
                     f"transaction {tid}: txn dead: round {next_round} outside of {fv}--{lv}"
                 )
 
-    def submit(self, stxns: list[dict[str, Any]]) -> str:
+    def submit(self, stxns: list[SignedTxn]) -> str:
         """Accept a signed group (or several): returns the first transaction's id.
 
         Dev mode evaluates it as a block before returning and raises RejectedError with
@@ -404,7 +409,7 @@ class Chain:
         except RejectedError as exc:
             raise RejectedError(f"TransactionPool.Remember: {exc}") from None
         groups = split_groups(stxns)
-        first = txid(stxns[0]["txn"])
+        first = stxns[0].txid
         if self.config.block_ms <= 0:
             with self._write:
                 speculation = self._take_speculation(stxns)
@@ -461,14 +466,14 @@ class Chain:
         while len(self._rejected) > 10_000:
             self._rejected.popitem(last=False)
 
-    def _make_block(self, groups: list[list[dict[str, Any]]]) -> dict[int, str]:
+    def _make_block(self, groups: list[list[SignedTxn]]) -> dict[int, str]:
         """Must hold _write. Evaluate the groups as one block, dropping any that fail;
         returns {group index: go-algorand error} for the dropped ones."""
         errors: dict[int, str] = {}
         remaining = list(range(len(groups)))
         ids = {i: group_txids(groups[i]) for i in remaining}
         while remaining:
-            data = b"".join(pack(st) for i in remaining for st in groups[i])
+            data = b"".join(st.raw for i in remaining for st in groups[i])
             try:
                 output = jig.evaluate(self.ledger_dir, data)
             except jig.JigError as exc:
@@ -487,20 +492,21 @@ class Chain:
                 errors[bad] = self._go_error(message, groups[bad])
                 remaining.remove(bad)
                 continue
-            self._apply(output.block, output.accounts, output.boxes)
+            known = [st.txid for i in remaining for st in groups[i]]
+            self._apply(output.block, output.accounts, output.boxes, known)
             self.stats["blocks_evaluated"] += 1
             break
         return errors
 
-    def _go_error(self, message: str, group: list[dict[str, Any]]) -> str:
+    def _go_error(self, message: str, group: list[SignedTxn]) -> str:
         """go-algorand names the app in a logic error's details (``app=<id>, pc=<n>``), which
         algokit-utils uses to find the failing app; this build of the evaluator does not."""
         if "Details: " not in message or "app=" in message:
             return message
         named = TXID_RE.findall(message)
         for pos, st in enumerate(group):
-            if named and txid(st["txn"]) == named[0]:
-                txn = st["txn"]
+            if named and st.txid == named[0]:
+                txn = st.obj["txn"]
                 app = txn.get("apid") or (self.last_header.get("tc", 0) + 1 + pos)
                 return message.replace("Details: ", f"Details: app={app}, ", 1)
         return message
@@ -569,8 +575,8 @@ class Chain:
         with self._state:
             waiting = self._pool.get(tid) or self._rejected.get(tid)
         if waiting is not None:
-            stxn = next(s for s in waiting.stxns if txid(s["txn"]) == tid)
-            return {"pool-error": waiting.error or "", "txn": views.json_value(stxn)}
+            stxn = next(s for s in waiting.stxns if s.txid == tid)
+            return {"pool-error": waiting.error or "", "txn": views.json_value(stxn.obj)}
         location = self.store.txn_location(tid)
         if location is None:
             raise NotFound("txn does not exist")
@@ -609,13 +615,13 @@ class Chain:
             shutil.rmtree(self._speculation.ledger, ignore_errors=True)
             self._speculation = None
 
-    def _take_speculation(self, stxns: list[dict[str, Any]]) -> _Speculation | None:
+    def _take_speculation(self, stxns: list[SignedTxn]) -> _Speculation | None:
         """Must hold _write."""
         spec = self._speculation
         if spec is None:
             return None
         fresh = spec.generation == self._generation and time.time() - spec.made < SPECULATION_S
-        if fresh and spec.key == b"".join(pack(st) for st in stxns):
+        if fresh and spec.key == b"".join(st.raw for st in stxns):
             self._speculation = None
             return spec
         if not fresh:
@@ -724,17 +730,20 @@ class Chain:
     ) -> dict:
         if not stxns:
             return {"txn-results": [], "failure-message": "empty group", "failed-at": [0]}
-        ids = group_txids(stxns)
+        if not all(isinstance(st, dict) and isinstance(st.get("txn"), dict) for st in stxns):
+            return _sim_failure([], "simulate request holds something that is not a signed txn", 0)
+        signed_txns = [SignedTxn.of(st) for st in stxns]
+        ids = group_txids(signed_txns)
         unsigned = [i for i, st in enumerate(stxns) if not _is_signed(st)]
         if unsigned and not request.get("allow-empty-signatures"):
             return _sim_failure(
                 stxns, f"transaction {ids[unsigned[0]]}: signedtxn has no sig", unsigned[0]
             )
         try:
-            self.check_basics(stxns)
+            self.check_basics(signed_txns)
         except RejectedError as exc:
             return _sim_failure(stxns, str(exc), 0)
-        evaluated = list(stxns)
+        evaluated = [st.raw for st in signed_txns]
         promotable = not unsigned and single_group and self.config.block_ms <= 0
         scratch, generation = self._scratch_copy(self._spec_root if promotable else None)
         kept = False
@@ -747,13 +756,13 @@ class Chain:
                     signed = self.internal.signed(txn)
                     if txn["snd"] != self.internal.public:
                         signed["sgnr"] = self.internal.public
-                    evaluated[i] = signed
-            data = b"".join(pack(st) for st in evaluated)
+                    evaluated[i] = pack(signed)
+            data = b"".join(evaluated)
             self.stats["scratch_evals"] += 1
             try:
                 output = jig.evaluate(scratch, data)
             except jig.JigError as exc:
-                message = self._go_error(str(exc), stxns)
+                message = self._go_error(str(exc), signed_txns)
                 if UNNAMED_RESOURCE_RE.search(message):
                     message = _with_hint(message, UNNAMED_HINT)
                 named = TXID_RE.findall(message)

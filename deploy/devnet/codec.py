@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import base64
 import hashlib
+from dataclasses import dataclass
 from typing import Any
 
 import msgpack
 from algosdk import encoding as sdk_encoding
 from nacl.signing import SigningKey
 
-from .jig import as_bytes, unpack_all
+from .jig import as_bytes
 
 ZERO_ADDRESS = bytes(32)
 
@@ -49,12 +50,40 @@ def pack(obj: Any) -> bytes:
     return msgpack.packb(canonical(obj), use_bin_type=True, unicode_errors="surrogateescape")
 
 
-def split_signed_txns(body: bytes) -> list[dict[str, Any]]:
-    """The concatenated msgpack SignedTxns of a ``POST /v2/transactions`` body."""
-    objs = unpack_all(body)
-    if not objs or not all(isinstance(o, dict) and isinstance(o.get("txn"), dict) for o in objs):
+@dataclass(frozen=True)
+class SignedTxn:
+    """A signed transaction as decoded (``obj``), as sent (``raw`` msgpack) and its id."""
+
+    obj: dict[str, Any]
+    raw: bytes
+    txid: str
+
+    @classmethod
+    def of(cls, obj: dict[str, Any]) -> SignedTxn:
+        return cls(obj, pack(obj), txid(obj["txn"]))
+
+
+def split_signed_txns(body: bytes) -> list[SignedTxn]:
+    """The concatenated msgpack SignedTxns of a ``POST /v2/transactions`` body, each with the
+    bytes it came as (the evaluator gets those, unchanged)."""
+    unpacker = msgpack.Unpacker(
+        raw=False, strict_map_key=False, unicode_errors="surrogateescape", max_buffer_size=0
+    )
+    unpacker.feed(body)
+    out = []
+    start = 0
+    try:
+        for obj in unpacker:
+            end = unpacker.tell()
+            if not isinstance(obj, dict) or not isinstance(obj.get("txn"), dict):
+                raise ValueError
+            out.append(SignedTxn(obj, body[start:end], txid(obj["txn"])))
+            start = end
+    except (ValueError, msgpack.UnpackException):
+        raise ValueError("body is not a sequence of msgpack-encoded signed transactions") from None
+    if not out or start != len(body):
         raise ValueError("body is not a sequence of msgpack-encoded signed transactions")
-    return objs
+    return out
 
 
 def sha512_256(data: bytes) -> bytes:
@@ -62,7 +91,14 @@ def sha512_256(data: bytes) -> bytes:
 
 
 def txid(txn: dict[str, Any]) -> str:
-    return base64.b32encode(sha512_256(b"TX" + pack(txn))).decode().rstrip("=")
+    """go-algorand's transaction id. The fields below the top level come from canonical
+    encoders (the SDKs, the evaluator), so only the top level is put in order here."""
+    if all(isinstance(k, str) and k.isascii() for k in txn):
+        top = {k: v for k, v in sorted(txn.items()) if v}
+    else:
+        top = canonical(txn)
+    data = msgpack.packb(top, use_bin_type=True, unicode_errors="surrogateescape")
+    return base64.b32encode(sha512_256(b"TX" + data)).decode().rstrip("=")
 
 
 def address(raw: bytes) -> str:
