@@ -548,12 +548,11 @@ class Market:
     def compose_settle_bid(self, sender: str, job_id: int, bidder: str) -> MappingMarketComposer:
         job = self._require_job(job_id)
         bid = self.bid(job_id, bidder)
-        inner = 1  # the bid box's deposit back to the bidder
-        if bid is not None and not bid.revealed and self.bond > 0:
-            inner_orderer = True
-        else:
-            inner_orderer = job.status == Status.SETTLED and job.open_bids == 1
-        inner += int(inner_orderer)
+        forfeited = self.bond if bid is not None and not bid.revealed else 0
+        box_goes = job.status == Status.SETTLED and job.open_bids == 1
+        owes_nothing = job.status in (Status.SETTLED, Status.PAID)
+        # The bidder's refund, and the orderer's share once the job owes nothing more.
+        inner = 1 + int(box_goes or (owes_nothing and job.escrow + forfeited > 0))
         params = self._params(
             sender,
             inner=inner,

@@ -165,9 +165,17 @@ def check_nft_in(axfer: gtxn.AssetTransferTransaction) -> None:
 
 
 @subroutine
+def can_receive(account: Account, amount: UInt64) -> bool:
+    """A payment fails only to an account closed to zero, and then only below the minimum
+    balance (the amount must reopen the account). An open account holds at least the minimum
+    balance, so one comparison says both."""
+    balance = op.AcctParamsGet.acct_balance(account)[0]  # (not `.balance`: it fails if closed)
+    return balance + amount >= Global.min_balance
+
+
+@subroutine
 def send_algos(receiver: Account, amount: UInt64) -> None:
-    if amount > 0:
-        itxn.Payment(receiver=receiver, amount=amount, fee=0).submit()
+    itxn.Payment(receiver=receiver, amount=amount, fee=0).submit()
 
 
 @subroutine
@@ -387,8 +395,9 @@ class MappingMarket(ARC4Contract):
     @arc4.abimethod
     def settle_bid(self, job_id: UInt64, bidder: Account) -> None:
         """After the auction, by anyone, for a bid that did not win: a revealed bid's bond goes
-        back to its bidder, an unrevealed one's to the orderer; the bid box's deposit goes back
-        to the bidder. The winner's bond is settled by accept, claim_payment or reclaim."""
+        back to its bidder, an unrevealed one's to the job's escrow (the orderer's); the bid box's
+        deposit goes back to the bidder. The winner's bond is settled by accept, claim_payment or
+        reclaim."""
         job = self._job(job_id)
         assert job.status.as_uint64() != OPEN, "auction not closed"
         assert arc4.Address(bidder) != job.winner, "the winner's bond is settled with the job"
@@ -403,8 +412,10 @@ class MappingMarket(ARC4Contract):
             refunded = self.bond.value
         else:
             forfeited = self.bond.value
-        send_algos(bidder, refunded + self._bid_box_mbr())
-        self._finish(job_id, job, forfeited)
+        job.escrow = arc4.UInt64(job.escrow.as_uint64() + forfeited)
+        if not self._pay_or_keep(job, bidder, refunded + self._bid_box_mbr()):
+            refunded = UInt64(0)
+        self._finish(job_id, job)
         arc4.emit(
             BidSettled(
                 job_id=arc4.UInt64(job_id),
@@ -486,7 +497,8 @@ class MappingMarket(ARC4Contract):
     @arc4.abimethod
     def accept(self, job_id: UInt64) -> None:
         """By the orderer, grouped after its opt-in to the NFT: NFT to the orderer, price and bond
-        to the winner (unless already claimed), the rest of the escrow back, boxes deleted."""
+        to the winner (unless already claimed), the rest of the escrow back; the job box goes
+        once no bid is left to settle."""
         job = self._job(job_id)
         assert arc4.Address(Txn.sender) == job.orderer, "only the orderer accepts"
         status = job.status.as_uint64()
@@ -494,11 +506,9 @@ class MappingMarket(ARC4Contract):
         send_nft(Asset(job.asset.as_uint64()), Txn.sender)
         if status == DELIVERED:
             self._pay_winner(job_id, job)
-        refund = job.escrow.as_uint64()
-        job.escrow = arc4.UInt64(0)
         job.status = arc4.UInt8(SETTLED)
         arc4.emit(Accepted(job_id=arc4.UInt64(job_id), orderer=job.orderer, asset=job.asset))
-        self._finish(job_id, job, refund)
+        self._finish(job_id, job)
 
     @arc4.abimethod
     def claim_payment(self, job_id: UInt64) -> None:
@@ -510,10 +520,8 @@ class MappingMarket(ARC4Contract):
         assert arc4.Address(Txn.sender) == job.winner, "only the winner claims"
         assert Global.round > job.accept_end.as_uint64(), "acceptance window still open"
         self._pay_winner(job_id, job)
-        send_algos(job.orderer.native, job.escrow.as_uint64())
-        job.escrow = arc4.UInt64(0)
         job.status = arc4.UInt8(PAID)
-        self.jobs[job_id] = job.copy()
+        self._finish(job_id, job)
 
     @arc4.abimethod
     def reclaim(self, job_id: UInt64) -> None:
@@ -521,22 +529,18 @@ class MappingMarket(ARC4Contract):
         passed without delivery, the escrow plus the winner's forfeited bond."""
         job = self._job(job_id)
         assert arc4.Address(Txn.sender) == job.orderer, "only the orderer reclaims"
-        amount = job.escrow.as_uint64()
         if job.status.as_uint64() == AWARDED:
             assert Global.round > job.delivery_end.as_uint64(), "delivery deadline not passed"
             winner = BidKey(job_id=arc4.UInt64(job_id), bidder=job.winner)
             del self.bids[winner]
             job.open_bids = arc4.UInt64(job.open_bids.as_uint64() - 1)
-            send_algos(job.winner.native, self._bid_box_mbr())
-            amount += self.bond.value
+            job.escrow = arc4.UInt64(job.escrow.as_uint64() + self.bond.value)
+            _paid = self._pay_or_keep(job, job.winner.native, self._bid_box_mbr())
         else:
             assert job.status.as_uint64() == EXPIRED, "nothing to reclaim"
-        job.escrow = arc4.UInt64(0)
         job.status = arc4.UInt8(SETTLED)
-        arc4.emit(
-            Reclaimed(job_id=arc4.UInt64(job_id), orderer=job.orderer, amount=arc4.UInt64(amount))
-        )
-        self._finish(job_id, job, amount)
+        arc4.emit(Reclaimed(job_id=arc4.UInt64(job_id), orderer=job.orderer, amount=job.escrow))
+        self._finish(job_id, job)
 
     # ----------------------------------------------------------------- listings (the "buy" side)
 
@@ -626,16 +630,35 @@ class MappingMarket(ARC4Contract):
         job.open_bids = arc4.UInt64(job.open_bids.as_uint64() - 1)
         job.escrow = arc4.UInt64(job.escrow.as_uint64() - job.price.as_uint64())
         amount = job.price.as_uint64() + self.bond.value
-        send_algos(job.winner.native, amount + self._bid_box_mbr())
+        if not self._pay_or_keep(job, job.winner.native, amount + self._bid_box_mbr()):
+            amount = UInt64(0)
         arc4.emit(Paid(job_id=arc4.UInt64(job_id), winner=job.winner, amount=arc4.UInt64(amount)))
 
     @subroutine
-    def _finish(self, job_id: UInt64, job: JobRequest, to_orderer: UInt64) -> None:
-        """Store the job, or delete its box once settled with no bids left, then pay the orderer
-        `to_orderer` (plus the job box's deposit when the box goes)."""
-        if job.status.as_uint64() == SETTLED and job.open_bids.as_uint64() == 0:
+    def _pay_or_keep(self, job: JobRequest, receiver: Account, amount: UInt64) -> bool:
+        """Pay a bidder; if its account cannot take the payment (closed, and the amount below
+        the minimum balance), the amount joins the job's escrow instead, so that nobody can
+        block a job's settlement by closing an account. Returns whether it was paid."""
+        if can_receive(receiver, amount):
+            send_algos(receiver, amount)
+            return True
+        job.escrow = arc4.UInt64(job.escrow.as_uint64() + amount)
+        return False
+
+    @subroutine
+    def _finish(self, job_id: UInt64, job: JobRequest) -> None:
+        """Store the job, or delete its box once settled with no bids left. The orderer gets the
+        escrow once the job owes nothing more (claimed or settled), and the job box's deposit
+        with the last of it: that payment is at least the deposit, more than the minimum
+        balance, so even a closed orderer account takes it."""
+        status = job.status.as_uint64()
+        owed = job.escrow.as_uint64()
+        if status == SETTLED and job.open_bids.as_uint64() == 0:
             del self.jobs[job_id]
-            to_orderer += job_box_mbr()
-        else:
-            self.jobs[job_id] = job.copy()
-        send_algos(job.orderer.native, to_orderer)
+            send_algos(job.orderer.native, owed + job_box_mbr())
+            return
+        owes_nothing = status == SETTLED or status == PAID  # noqa: SIM109
+        if owes_nothing and owed > 0 and can_receive(job.orderer.native, owed):
+            send_algos(job.orderer.native, owed)
+            job.escrow = arc4.UInt64(0)
+        self.jobs[job_id] = job.copy()

@@ -21,6 +21,8 @@ from contracts.mapping_market.contract import MappingMarket
 from contracts.mapping_market.types import Detail, Grid, Hash32
 
 ASSET_CREATE_MBR = 100_000  # the consensus value (the emulator's default differs)
+ACCOUNT_MIN_BALANCE = 100_000
+FUNDS = 1_000_000_000  # every test account's balance (the emulator does not move algos)
 BOND = 250_000
 GRID = Grid(m=arc4.UInt64(3), n=arc4.UInt64(1), radius_m=arc4.UInt64(1_737_400))
 DETAIL = Detail(resolution_mm=arc4.UInt64(50), min_coverage=arc4.UInt64(900))
@@ -53,8 +55,11 @@ class OfflineMarket:
         self.ctx = ctx
         self.round = START_ROUND
         ctx.ledger.patch_global_fields(
-            asset_create_min_balance=UInt64(ASSET_CREATE_MBR), round=UInt64(self.round)
+            asset_create_min_balance=UInt64(ASSET_CREATE_MBR),
+            min_balance=UInt64(ACCOUNT_MIN_BALANCE),
+            round=UInt64(self.round),
         )
+        self.bond = bond
         self.contract = MappingMarket()
         self.contract.create(UInt64(bond), GRID.copy())
         self.app = ctx.ledger.get_app(self.contract)
@@ -68,7 +73,11 @@ class OfflineMarket:
         self.ctx.ledger.patch_global_fields(round=UInt64(round_))
 
     def account(self) -> Account:
-        return self.ctx.any.account()
+        return self.ctx.any.account(balance=UInt64(FUNDS))
+
+    def close_account(self, account: Account) -> None:
+        """Make `account` look closed to zero (as after a close-remainder-to payment)."""
+        self.ctx.ledger.update_account(account, balance=UInt64(0))
 
     # ---- transactions the caller groups in
 
@@ -147,10 +156,10 @@ class OfflineMarket:
         return int(result.value)
 
     def commit(
-        self, robot: Account, job_id: int, price: int, salt: bytes, bond: int = BOND
+        self, robot: Account, job_id: int, price: int, salt: bytes, bond: int | None = None
     ) -> Call:
         sealed = client.commitment(job_id, str(robot), price, salt)
-        pay = self.pay(robot, client.bid_payment(bond))
+        pay = self.pay(robot, client.bid_payment(self.bond if bond is None else bond))
         return self.call(robot, "commit_bid", UInt64(job_id), h32(sealed), pay)
 
     def reveal(self, robot: Account, job_id: int, price: int, salt: bytes) -> Call:

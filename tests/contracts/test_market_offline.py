@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import pytest
 from algopy import Account, UInt64, arc4
+from algopy_testing import algopy_testing_context
 from offline_market import (
     BOND,
     DETAIL,
@@ -348,12 +349,88 @@ def test_settle_bid_refunds_revealed_and_forfeits_unrevealed_bonds(market: Offli
         "refunded": BOND,
         "forfeited": 0,
     }
+    escrow = market.job(job_id).escrow
     call = market.settle(so, job_id, silent)
-    assert call.flow.payments == [(str(silent), client.BID_BOX_MBR), (str(so), BOND)]
+    # The forfeited bond joins the escrow: the orderer gets it with the rest once the job is done.
+    assert call.flow.payments == [(str(silent), client.BID_BOX_MBR)]
+    assert market.job(job_id).escrow == escrow + BOND
     registration = client.provider_deposit("Selene Robotics")
     assert market.net[str(silent)] == -BOND - registration
     assert market.net[str(loser)] == -registration
     assert market.box_value(client.bid_box(job_id, str(loser))) is None
+    market.deliver(winner, job_id)
+    call = market.call(so, "accept", UInt64(job_id))
+    refund = escrow - client.MINT_RESERVE - 100 + BOND + client.JOB_BOX_MBR
+    assert call.flow.payments[-1] == (str(so), refund)
+
+
+def test_a_closed_bidder_account_cannot_block_the_settlement(market: OfflineMarket) -> None:
+    """A bidder that never reveals and closes its account: its deposit refund could not be paid
+    (below the minimum balance), so it goes to the orderer with the forfeited bond."""
+    so, silent = market.account(), market.account()
+    market.register(silent)
+    start = market.round
+    job_id = market.create_job(so, windows=W)
+    market.commit(silent, job_id, 10, SALT)
+    market.at(start + W.commit + W.reveal + 1)
+    market.close(so, job_id)
+    market.call(so, "reclaim", UInt64(job_id))
+    market.close_account(silent)
+    call = market.settle(so, job_id, silent)
+    assert call.flow.payments == [(str(so), BOND + client.BID_BOX_MBR + client.JOB_BOX_MBR)]
+    assert call.events[0].args["refunded"] == 0 and call.events[0].args["forfeited"] == BOND
+    assert not market.has_job(job_id)
+
+
+def test_a_closed_winner_account_cannot_block_the_reclaim(market: OfflineMarket) -> None:
+    so, robot = market.account(), market.account()
+    market.register(robot)
+    job_id = market.awarded_job(so, [(robot, 1_000)])
+    market.close_account(robot)
+    market.at(market.job(job_id).delivery_end + 1)
+    call = market.call(so, "reclaim", UInt64(job_id))
+    escrow = 5_000_000 + client.MINT_RESERVE
+    assert call.flow.payments == [
+        (str(so), escrow + BOND + client.BID_BOX_MBR + client.JOB_BOX_MBR)
+    ]
+    assert not market.has_job(job_id)
+
+
+def test_a_winner_that_cannot_be_paid_leaves_the_money_to_the_orderer() -> None:
+    """With no bond and a tiny price, a closed winner account cannot take its payment; accept
+    still completes and the orderer gets it back."""
+    with algopy_testing_context() as ctx:
+        market = OfflineMarket(ctx, bond=0)
+        so, robot = market.account(), market.account()
+        market.register(robot)
+        job_id = market.awarded_job(so, [(robot, 1_000)])
+        market.deliver(robot, job_id)
+        market.close_account(robot)
+        call = market.call(so, "accept", UInt64(job_id))
+        assert call.events[0] == client.Event(
+            "Paid", {"job_id": job_id, "winner": str(robot), "amount": 0}
+        )
+        assert call.flow.payments == [
+            (str(so), 5_000_000 + client.BID_BOX_MBR + client.JOB_BOX_MBR)
+        ]
+
+
+def test_an_orderer_that_closed_its_account_gets_its_refund_later() -> None:
+    """claim_payment never fails on the orderer's side: a refund a closed orderer account could
+    not take stays in escrow and comes with the job box's deposit when the NFT is collected."""
+    with algopy_testing_context() as ctx:
+        market = OfflineMarket(ctx)
+        so, robot = market.account(), market.account()
+        market.register(robot)
+        job_id = market.awarded_job(so, [(robot, 4_950_000)])
+        market.deliver(robot, job_id)
+        market.close_account(so)
+        market.at(market.job(job_id).accept_end + 1)
+        call = market.call(robot, "claim_payment", UInt64(job_id))
+        assert call.flow.payments == [(str(robot), 4_950_000 + BOND + client.BID_BOX_MBR)]
+        assert market.job(job_id).escrow == 50_000
+        call = market.call(so, "accept", UInt64(job_id))
+        assert call.flow.payments == [(str(so), 50_000 + client.JOB_BOX_MBR)]
 
 
 # ------------------------------------------------------------------ delivery and payment

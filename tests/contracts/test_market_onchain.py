@@ -26,6 +26,7 @@ from algokit_utils import (
     AppUpdateParams,
     AssetCreateParams,
     AssetTransferParams,
+    PaymentParams,
 )
 from algokit_utils.errors import LogicError
 from algosdk import encoding
@@ -331,6 +332,55 @@ def test_acceptance_timeout_and_claim(chain, market, orderer, robots) -> None:
     holding = chain.algorand.client.algod.account_asset_info(orderer.address, delivered.value)
     assert holding["asset-holding"]["amount"] == 1
     assert market.job(auction.job_id) is None
+    books.check_conserved()
+
+
+def close_account(chain, account, sink: str) -> int:
+    """Close `account` to `sink`; returns the fee paid."""
+    result = chain.algorand.send.payment(
+        PaymentParams(
+            sender=account.address,
+            receiver=sink,
+            amount=AlgoAmount(micro_algo=0),
+            close_remainder_to=sink,
+        )
+    )
+    return int(result.transaction.payment.fee)
+
+
+def test_a_bidder_closing_its_account_cannot_block_the_orderer(chain, market, orderer) -> None:
+    """A bid that is never revealed, from an account then closed: the bid box's deposit cannot
+    be refunded to it (below the minimum balance), so it goes to the orderer with the bond."""
+    silent, sink = chain.new_account(2), chain.new_account(1)
+    market.register_provider(silent.address, "Gone Tomorrow")
+    books = Books(chain, market, [orderer.address, silent.address, sink.address])
+    auction = run_auction(market, chain, books, orderer, [(silent, 100, False)])
+    books.fees[silent.address] = books.fees.get(silent.address, 0) + close_account(
+        chain, silent, sink.address
+    )
+    books(market.reclaim(orderer.address, auction.job_id), orderer.address)
+    settled = books(
+        market.settle_bid(orderer.address, auction.job_id, silent.address), orderer.address
+    )
+    assert settled.event("BidSettled").args["refunded"] == 0
+    assert market.job(auction.job_id) is None
+    assert books.delta(orderer.address) == market.bond + mk.BID_BOX_MBR
+    assert balance(chain, silent.address) == 0
+    books.check_conserved()
+
+
+def test_a_winner_closing_its_account_cannot_block_the_reclaim(chain, market, orderer) -> None:
+    winner, sink = chain.new_account(2), chain.new_account(1)
+    market.register_provider(winner.address, "Gone Tomorrow Too")
+    books = Books(chain, market, [orderer.address, winner.address, sink.address])
+    auction = run_auction(market, chain, books, orderer, [(winner, 100, True)])
+    books.fees[winner.address] = books.fees.get(winner.address, 0) + close_account(
+        chain, winner, sink.address
+    )
+    land_at(chain, auction.job.delivery_end + 1)
+    books(market.reclaim(orderer.address, auction.job_id), orderer.address)
+    assert market.job(auction.job_id) is None
+    assert books.delta(orderer.address) == market.bond + mk.BID_BOX_MBR
     books.check_conserved()
 
 
