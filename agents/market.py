@@ -57,6 +57,7 @@ __all__ = [
     "JobRequest",
     "Listing",
     "Market",
+    "MarketEvent",
     "Pricing",
     "Provider",
     "Status",
@@ -290,6 +291,13 @@ def events_of_confirmation(confirmation: dict[str, Any]) -> list[Event]:
 
 
 @dataclass(frozen=True)
+class MarketEvent:
+    round: int
+    tx_id: str
+    event: Event
+
+
+@dataclass(frozen=True)
 class CallResult:
     """What a wrapper call did: its ABI return value, events, fees paid and round."""
 
@@ -380,6 +388,38 @@ class Market:
                 if raw is not None:
                     found[int.from_bytes(name[9:], "big")] = decode_struct("Listing", raw)
         return found
+
+    def bids_of_job(self, job_id: int) -> dict[str, Bid]:
+        """The bids of a job not yet settled, by bidder (found from the box names)."""
+        prefix = BID_PREFIX + job_id.to_bytes(8, "big")
+        found = {}
+        for name in self.box_names():
+            if len(name) == 41 and name.startswith(prefix):
+                raw = self._box(name)
+                if raw is not None:
+                    found[encoding.encode_address(name[9:])] = decode_struct("Bid", raw)
+        return found
+
+    def events(self, min_round: int = 0, max_round: int | None = None) -> list[MarketEvent]:
+        """Every market event since `min_round`, in chain order, from the indexer: what an agent
+        needs to follow the market from the chain alone."""
+        indexer = self.algorand.client.indexer
+        out: list[MarketEvent] = []
+        token = None
+        while True:
+            page = indexer.search_transactions(
+                application_id=self.app_id,
+                min_round=min_round or None,
+                max_round=max_round,
+                next_page=token,
+                limit=1000,
+            )
+            for txn in page.get("transactions", []):
+                for event in events_of_confirmation(txn):
+                    out.append(MarketEvent(int(txn["confirmed-round"]), txn["id"], event))
+            token = page.get("next-token")
+            if not token or not page.get("transactions"):
+                return out
 
     def cell_of_asset(self, asset_id: int) -> int:
         """The cell of a map NFT this market minted (from its on-chain name)."""
@@ -563,6 +603,16 @@ class Market:
 
     def settle_bid(self, sender: str, job_id: int, bidder: str) -> CallResult:
         return self.send(self.compose_settle_bid(sender, job_id, bidder))
+
+    def settle_all(self, sender: str, job_id: int) -> list[CallResult]:
+        """Settle every bid of a closed job but the winner's (anyone may): the losers' bonds go
+        back, unrevealed ones to the orderer, and the last settlement releases the job box."""
+        job = self._require_job(job_id)
+        return [
+            self.settle_bid(sender, job_id, bidder)
+            for bidder in self.bids_of_job(job_id)
+            if bidder != job.winner
+        ]
 
     # ---- delivery and payment
 

@@ -191,6 +191,7 @@ def metadata_for(market: mk.Market, job_id: int, cell_id: int, robot, company: s
 def test_full_job_first_price(chain, market, orderer, robots) -> None:
     books = Books(chain, market, [orderer.address, *(r.address for r in robots)])
     app_min_before = int(chain.algorand.client.algod.account_info(market.address)["min-balance"])
+    start = chain.last_round() + 1
     cell = 123_456_789
     bids = [(robots[0], 900_000, True), (robots[1], 700_000, True), (robots[2], 800_000, True)]
     auction = run_auction(market, chain, books, orderer, bids, cell_id=cell)
@@ -233,6 +234,22 @@ def test_full_job_first_price(chain, market, orderer, robots) -> None:
     app_min_after = int(chain.algorand.client.algod.account_info(market.address)["min-balance"])
     assert app_min_after - app_min_before == mk.MINT_RESERVE
     books.check_conserved()
+    # The whole story, from the chain alone (the indexer's view of the app's logs).
+    story = [
+        e.event.name
+        for e in market.events(min_round=start)
+        if e.event.args.get("job_id") == auction.job_id
+    ]
+    assert story == [
+        "JobCreated",
+        *["BidCommitted"] * 3,
+        *["BidRevealed"] * 3,
+        "Awarded",
+        "Delivered",
+        "Paid",
+        "Accepted",
+        *["BidSettled"] * 2,
+    ]
 
 
 def test_second_price_pays_the_runner_up_price(chain, market, orderer, robots) -> None:
@@ -245,7 +262,10 @@ def test_second_price_pays_the_runner_up_price(chain, market, orderer, robots) -
         robots[0].address,
     )
     books(market.accept(orderer.address, auction.job_id), orderer.address)
-    settle_losers(market, books, auction, robots[:2])
+    assert set(market.bids_of_job(auction.job_id)) == {robots[1].address}
+    for result in market.settle_all(orderer.address, auction.job_id):
+        books(result, orderer.address)
+    assert market.job(auction.job_id) is None
     assert books.delta(robots[0].address) == 650_000
     assert books.delta(robots[1].address) == 0
     books.check_conserved()
