@@ -1,27 +1,420 @@
-"""The main job, `make demo`.
+"""The main job, `make demo`: the whole market, end to end, on the embedded devnet.
 
-Until the end-to-end market demo lands (agents issue), this runs the parts that are real:
-it compiles every contract and reports what the build produced.
+1. start a private embedded devnet (free ports, under out/demo/devnet) and deploy the market;
+2. two companies each fund a robot account; a service orderer funds its own; every robot agent
+   runs as its own OS process with its own key (`robot-agent run --config ...`);
+3. the orderer (`orderer order --seven LAT,LON`) orders the paper's seven adjacent hexagons:
+   sequential sealed-bid auctions, escrow, mapping in the pymunk simulation, ARC-19 NFTs,
+   validation by CID, acceptance and payment;
+4. the orderer lists one of its maps for sale and a second orderer, needing that cell, buys it
+   instead of having it made;
+5. a table per cell, totals, map PNGs and an allocation picture under out/demo/, and
+   out/demo/summary.json with the same figures and a check that every microalgo is accounted for.
 """
 
 from __future__ import annotations
 
+import argparse
+import json
+import shutil
+import socket
+import subprocess
 import sys
+import time
+from pathlib import Path
+from typing import Any
 
-from contracts import build
+from agents.chain_events import fetch_block, sender
+from agents.durable import read_json
+from agents.errors import UserError, run_cli
+from agents.fleet import (
+    BlockClock,
+    MarketFolder,
+    RobotSpecEntry,
+    SiteSpec,
+    orderer_process,
+    prepare,
+    robot_process,
+)
+from agents.market import Market
+from deploy.devnet.node import read_env_file
+from deploy.market import MarketConfig, deploy_market
+from deploy.network import advance_rounds, algorand_client, dispenser
+
+PROJECT_ROOT = Path(__file__).resolve().parent.parent
+LAT, LON = 10.0, 20.0  # Mare Tranquillitatis' western edge: where the demo's site lies
+
+ROBOTS = (
+    RobotSpecEntry(
+        "alpha-1", "Alpha Robotics", (-11.0, 0.0, 0.0), cost={"margin": 1.0, "energy_j_per_m": 40.0}
+    ),
+    RobotSpecEntry(
+        "beta-1",
+        "Beta Mapping",
+        (11.0, 0.0, 180.0),
+        spec={"max_speed_mps": 0.18, "power": {"idle_w": 2.5, "drive_w_per_mps": 11.0}},
+        cost={"margin": 1.1, "energy_j_per_m": 32.0, "speed_m_per_s": 0.18},
+    ),
+)
+ORDER_DEFAULTS = {
+    "resolution_m": 0.05,
+    "min_coverage_permille": 900,
+    "max_price_algo": 1.0,
+    "pricing": "first",
+    "mode": "sequential",
+    "commit_rounds": 10,
+    "reveal_rounds": 10,
+    "delivery_rounds": 400,
+    "accept_rounds": 100,
+}
 
 
-def main() -> int:
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def say(text: str) -> None:
+    print(text, flush=True)
+
+
+class Devnet:
+    """The embedded devnet as a background process of its own (as a user would run it)."""
+
+    def __init__(self, data_dir: Path) -> None:
+        self.data_dir = data_dir
+        self.ports = [_free_port() for _ in range(3)]
+
+    def start(self) -> dict[str, str]:
+        cmd = [
+            sys.executable, "-m", "deploy.devnet", "start", "--data-dir", str(self.data_dir),
+            "--port", str(self.ports[0]), "--kmd-port", str(self.ports[1]),
+            "--indexer-port", str(self.ports[2]), "--accounts", "2",
+        ]  # fmt: skip
+        done = subprocess.run(cmd, cwd=PROJECT_ROOT, capture_output=True, text=True)
+        if done.returncode != 0:
+            raise UserError(f"the devnet did not start: {done.stderr.strip() or done.stdout}")
+        return read_env_file(self.data_dir / "devnet.env")
+
+    def stop(self) -> None:
+        subprocess.run(
+            [sys.executable, "-m", "deploy.devnet", "stop", "--data-dir", str(self.data_dir)],
+            cwd=PROJECT_ROOT,
+            capture_output=True,
+        )
+
+
+def balances(algorand, addresses: list[str]) -> dict[str, int]:
+    return {a: int(algorand.client.algod.account_info(a)["amount"]) for a in addresses}
+
+
+def fees_paid(algorand, addresses: set[str], first: int, last: int) -> int:
+    """Fees of every transaction the given accounts sent in rounds [first, last], from blocks."""
+    total = 0
+    for rnd in range(first, last + 1):
+        for stxn in fetch_block(algorand, rnd).get("txns", []) or []:
+            if sender(stxn) in addresses:
+                total += int(stxn["txn"].get("fee", 0))
+    return total
+
+
+def wait_for(predicate, timeout_s: float, what: str, poll_s: float = 0.2) -> None:
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        if predicate():
+            return
+        time.sleep(poll_s)
+    raise UserError(f"timed out after {timeout_s:.0f} s waiting for {what}")
+
+
+def printer(prefix_width: int = 8):
+    keep = ("WON", "delivered", "paid", "claimed", "registered", "lost", "error", "Traceback")
+
+    def on_line(name: str, line: str) -> None:
+        text = line.split(": ", 1)[-1] if ": " in line else line
+        if name.startswith("so-") or any(k in line for k in keep):
+            print(f"  [{name:<{prefix_width}}] {text}", flush=True)
+
+    return on_line
+
+
+def collect(folder: MarketFolder, market: Market) -> list[dict[str, Any]]:
+    """Per cell of the first order: who mapped it, for how much, at what real cost."""
+    so = read_json(folder.root / "state" / "so-1" / "state.json")
+    robot_jobs: dict[int, tuple[str, dict]] = {}
+    for r in folder.robots:
+        state = read_json(folder.root / "state" / r.name / "state.json") or {"jobs": {}}
+        for job_id, entry in state["jobs"].items():
+            if entry["phase"] in ("delivered", "done"):
+                robot_jobs[int(job_id)] = (r.name, entry)
+    rows = []
+    order = so["orders"][0]
+    for cell in order["cells"]:
+        job_id = order["jobs"].get(str(cell))
+        job = so["jobs"].get(str(job_id)) if job_id else None
+        robot, entry = robot_jobs.get(job_id, ("-", {})) if job_id else ("-", {})
+        result = entry.get("result", {})
+        rows.append(
+            {
+                "cell_id": cell,
+                "job_id": job_id,
+                "state": job["state"] if job else "-",
+                "winner": robot,
+                "price_microalgo": job["price"] if job else 0,
+                "real_cost_microalgo": result.get("real_cost_microalgo"),
+                "distance_m": result.get("distance_m"),
+                "time_s": result.get("time_s"),
+                "energy_j": result.get("energy_j"),
+                "coverage_permille": result.get("coverage_permille"),
+                "nft": job["asset"] if job else 0,
+                "metadata_cid": entry.get("metadata_cid", ""),
+                "map_png": str(Path(entry["map_dir"]) / "preview.png")
+                if entry.get("map_dir")
+                else "",
+                "path": result.get("path", []),
+                "bids": job["bids"] if job else 0,
+            }
+        )
+    return rows
+
+
+def print_table(rows: list[dict[str, Any]]) -> None:
+    say(
+        f"\n{'cell':>14} {'job':>4} {'winner':<8} {'price':>9} {'real cost':>9} {'ratio':>5} "
+        f"{'dist m':>7} {'time s':>7} {'NFT':>6}  CID"
+    )
+    for r in rows:
+        price, real = r["price_microalgo"] / 1e6, (r["real_cost_microalgo"] or 0) / 1e6
+        ratio = f"{price / real:.2f}" if real else "-"
+        say(
+            f"{r['cell_id']:>14} {r['job_id'] or '-':>4} {r['winner']:<8} {price:>9.6f} "
+            f"{real:>9.6f} {ratio:>5} {r['distance_m'] or 0:>7.2f} {r['time_s'] or 0:>7.1f} "
+            f"{r['nft'] or '-':>6}  {r['metadata_cid'][:24]}..."
+        )
+
+
+def draw_allocation(folder: MarketFolder, rows: list[dict[str, Any]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Polygon
+
+    from agents.site import load_site
+
+    site = load_site(folder.site_path)
+    colours = {
+        r.name: c for r, c in zip(folder.robots, ("tab:red", "tab:blue", "tab:green"), strict=False)
+    }
+    by_cell = {str(r["cell_id"]): r for r in rows}
+    fig, ax = plt.subplots(figsize=(9, 8))
+    for hexagon in site.scenario.hexagons:
+        row = by_cell.get(hexagon.id)
+        colour = colours.get(row["winner"], "white") if row else "#eeeeee"
+        ax.add_patch(
+            Polygon(
+                hexagon.polygon,
+                closed=True,
+                facecolor=colour,
+                alpha=0.25 if row else 0.6,
+                edgecolor="grey",
+                lw=0.8,
+            )
+        )
+        cx, cy = hexagon.polygon.mean(axis=0)
+        if row:
+            ax.text(
+                cx,
+                cy,
+                f"…{hexagon.id[-4:]}\n{row['winner']}\n{row['price_microalgo'] / 1e6:.3f} A",
+                ha="center",
+                va="center",
+                fontsize=7,
+            )
+    for r in rows:
+        if r["path"]:
+            xs, ys = zip(*r["path"], strict=True)
+            ax.plot(xs, ys, color=colours.get(r["winner"], "black"), lw=1.2)
+    for robot in site.scenario.robots:
+        ax.plot(robot.pose.x, robot.pose.y, "o", color=colours.get(robot.name, "k"), ms=9)
+        ax.annotate(
+            robot.name, (robot.pose.x, robot.pose.y), textcoords="offset points", xytext=(6, 6)
+        )
+    ax.set_aspect("equal")
+    ax.autoscale_view()
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
+    ax.set_title("Who mapped what: the seven ordered hexagons, winners' paths and prices")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m agents.demo", description=__doc__.split("\n")[0]
+    )
+    parser.add_argument("--out", type=Path, default=PROJECT_ROOT / "out" / "demo")
+    parser.add_argument("--mode", choices=("sequential", "parallel"), default="sequential")
+    args = parser.parse_args(argv)
+    started = time.time()
+    out: Path = args.out
+    if out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+
+    devnet = Devnet(out / "devnet")
+    say("1. starting the embedded devnet (go-algorand's ledger and AVM, no Docker)")
+    env = devnet.start()
+    processes = []
     try:
-        built = build.build_all()
-    except build.BuildError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    print(f"compiled {len(built)} contract(s) for AVM {build.TARGET_AVM_VERSION}:")
-    for contract in built:
-        print(f"  {contract.app_name}: {contract.arc56.relative_to(build.PROJECT_ROOT)}")
-    return 0
+        algorand = algorand_client(env)
+        funder = dispenser(algorand, env)
+        deployed = deploy_market(algorand, funder, MarketConfig(), path=out / "deployments.json")
+        app_id = deployed.deployment.app_id
+        market = Market(algorand, app_id)
+        say(
+            f"   algod {env['ALGOD_SERVER']}:{env['ALGOD_PORT']}; MappingMarket app {app_id} deployed"
+        )
+
+        from sim.grid import GoldbergGrid
+
+        g = market.grid
+        grid = GoldbergGrid(int(g.m), int(g.n), float(g.radius_m))
+        seven = [int(c) for c in grid.seven_hexagons(LAT, LON).cells]
+        site_cells = [int(c) for c in grid.disk(seven[0], 2)]
+        folder = prepare(
+            out, algorand, app_id, SiteSpec(cells=site_cells), ROBOTS, ("so-1", "so-2"),
+            order_defaults=ORDER_DEFAULTS,
+        )  # fmt: skip
+        say(
+            f"2. site of {len(site_cells)} cells of GP({g.m}, {g.n}) near {LAT} N {LON} E; "
+            f"robots {', '.join(r.name for r in folder.robots)} and orderers so-1, so-2 funded"
+        )
+        everyone = [p.account.address for p in folder.robots + folder.orderers] + [market.address]
+        start_round = int(algorand.client.algod.status()["last-round"]) + 1
+        before = balances(algorand, everyone)
+
+        with BlockClock(lambda: advance_rounds(algorand, 1), interval_s=0.25):
+            on_line = printer()
+            for r in folder.robots:
+                processes.append(robot_process(folder, r.name, env, on_line).start())
+            wait_for(
+                lambda: all(market.provider(p.account.address) for p in folder.robots),
+                60,
+                "the robots to register",
+            )
+            say(f"3. so-1 orders the paper's seven hexagons ({args.mode} sealed-bid auctions)")
+            t_order = time.time()
+            so1 = orderer_process(
+                folder, "so-1", ["order", "--seven", f"{LAT},{LON}", "--mode", args.mode], env,
+                on_line,
+            ).start()  # fmt: skip
+            so1.proc.wait(timeout=240)
+            so1.stop()
+            order_s = time.time() - t_order
+            if so1.proc.returncode != 0:
+                raise UserError(f"so-1's order did not finish (exit {so1.proc.returncode})")
+            rows = collect(folder, market)
+
+            say("4. so-1 lists one of its maps; so-2 needs that cell and buys instead of making")
+            resale = next(r for r in rows if r["nft"])
+            listed = orderer_process(
+                folder, "so-1", ["sell", "--asset", str(resale["nft"]), "--price", "0.05"], env,
+                on_line,
+            ).start()  # fmt: skip
+            listed.proc.wait(timeout=60)
+            listed.stop()
+            so2 = orderer_process(
+                folder, "so-2", ["order", "--cells", str(resale["cell_id"])], env, on_line
+            ).start()
+            so2.proc.wait(timeout=120)
+            so2.stop()
+            so2_state = read_json(out / "state" / "so-2" / "state.json")
+            bought = so2_state["orders"][0]["purchases"].get(str(resale["cell_id"]))
+        for p in processes:
+            p.stop()
+        last_round = int(algorand.client.algod.status()["last-round"])
+        after = balances(algorand, everyone)
+        fees = fees_paid(algorand, set(everyone), start_round, last_round)
+        conservation = {
+            "accounts": len(everyone),
+            "before_microalgo": sum(before.values()),
+            "after_microalgo": sum(after.values()),
+            "fees_microalgo": fees,
+            "difference_microalgo": sum(before.values()) - sum(after.values()) - fees,
+        }
+        app_info = algorand.client.algod.account_info(market.address)
+        conservation["app_balance_microalgo"] = int(app_info["amount"])
+        conservation["app_min_balance_microalgo"] = int(app_info["min-balance"])
+        conservation["stranded_in_app_microalgo"] = int(app_info["amount"]) - int(
+            app_info["min-balance"]
+        )
+        conservation["ok"] = conservation["difference_microalgo"] == 0
+
+        print_table(rows)
+        made = [r for r in rows if r["state"] == "accepted"]
+        total_price = sum(r["price_microalgo"] for r in made)
+        total_real = sum(r["real_cost_microalgo"] or 0 for r in made)
+        total_dist = sum(r["distance_m"] or 0 for r in made)
+        say(
+            f"\n{len(made)} of {len(rows)} cells mapped and accepted; paid {total_price / 1e6:.6f} "
+            f"ALGO for a real cost of {total_real / 1e6:.6f} ALGO "
+            f"(ratio {total_price / total_real if total_real else 0:.2f}); "
+            f"{total_dist:.1f} m driven"
+        )
+        if bought:
+            say(
+                f"so-2 bought cell {resale['cell_id']} (NFT {bought['asset']}) for "
+                f"{bought['price'] / 1e6:.6f} ALGO instead of having it made"
+            )
+        say(
+            f"escrow conservation: {conservation['before_microalgo']} before = "
+            f"{conservation['after_microalgo']} after + {fees} fees: "
+            f"{'OK' if conservation['ok'] else 'MISMATCH ' + str(conservation['difference_microalgo'])}"
+            f"; {conservation['stranded_in_app_microalgo']} microalgo above the app's minimum"
+        )
+        pictures = out / "pictures"
+        pictures.mkdir(exist_ok=True)
+        for r in made:
+            if r["map_png"]:
+                shutil.copy(r["map_png"], pictures / f"cell-{r['cell_id']}.png")
+        draw_allocation(folder, rows, out / "allocation.png")
+        summary = {
+            "app_id": app_id,
+            "site_cells": site_cells,
+            "ordered_cells": seven,
+            "mode": args.mode,
+            "cells": [{k: v for k, v in r.items() if k != "path"} for r in rows],
+            "totals": {
+                "cells_accepted": len(made),
+                "price_microalgo": total_price,
+                "real_cost_microalgo": total_real,
+                "contracted_to_real_cost_ratio": total_price / total_real if total_real else None,
+                "distance_m": round(total_dist, 3),
+                "order_wall_s": round(order_s, 1),
+            },
+            "resale": {"cell_id": resale["cell_id"], "bought": bought},
+            "conservation": conservation,
+            "wall_s": round(time.time() - started, 1),
+        }
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        say(
+            f"wrote {out / 'summary.json'}, {out / 'allocation.png'} and map pictures in {pictures}"
+        )
+        say(f"demo finished in {time.time() - started:.0f} s")
+        ok = conservation["ok"] and len(made) == len(rows) and bool(bought)
+        return 0 if ok else 1
+    finally:
+        for p in processes:
+            p.stop()
+        devnet.stop()
+
+
+def entry_point() -> None:
+    sys.exit(run_cli(main))
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    entry_point()

@@ -144,6 +144,17 @@ class Robot:
         self.energy_j = 0.0
         self.bumps = 0  # physics steps whose motion was cut short by a rock
 
+    def reset_pose(self, pose: Pose) -> None:
+        """Put the robot at `pose`, at rest, its odometry agreeing (e.g. an agent restarted
+        where its last job left it)."""
+        self.body.position = (pose.x, pose.y)
+        self.body.angle = pose.theta
+        self.body.velocity = (0.0, 0.0)
+        self.body.angular_velocity = 0.0
+        self.cmd = (0.0, 0.0)
+        self.odom = pose
+        self._last_true = pose
+
     @property
     def pose(self) -> Pose:
         """The true pose (physics)."""

@@ -1,0 +1,1 @@
+"""The service orderer's agent: quotes (make or buy), orders, validation and acceptance."""

@@ -1,0 +1,273 @@
+"""`orderer`: a service orderer on the market (make or buy maps of lunar hexagons).
+
+    orderer quote  --config so.toml --seven 10,20          # make-or-buy per cell, with reasons
+    orderer order  --config so.toml --cells 123,456         # buy listed maps, open jobs, follow
+    orderer order  --config so.toml --near 10,20 --radius-m 8 --mode parallel --no-wait
+    orderer follow --config so.toml                         # resume following open orders
+    orderer status --config so.toml                         # every order and job
+    orderer accept --config so.toml JOB_ID                  # validate a delivery and accept it
+
+Cells are the market's Goldberg grid cells: by id (--cells), the cells whose centre lies within
+--radius-m of a point (--near LAT,LON), or the paper's seven adjacent hexagons (--seven LAT,LON).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import sys
+
+from agents.accounts import load_account
+from agents.content import content_store_from_config
+from agents.cost import format_algo
+from agents.errors import ConfigError, UserError, run_cli
+from agents.make_or_buy import Order
+from agents.market import Market, Status, Windows
+from agents.market_view import owned_maps
+from agents.orderer.agent import OrdererAgent
+from agents.orderer.config import MODES, PRICINGS, load_orderer_config
+from deploy.network import algorand_client
+
+log = logging.getLogger("orderer")
+
+
+def _latlon(text: str) -> tuple[float, float]:
+    try:
+        lat, lon = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON in degrees, got {text!r}") from None
+    if not (-90 <= lat <= 90 and -180 <= lon <= 360):
+        raise argparse.ArgumentTypeError(f"latitude/longitude out of range: {text!r}")
+    return lat, lon
+
+
+def _cells(text: str) -> list[int]:
+    try:
+        cells = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"cell ids are integers, got {text!r}") from None
+    if not cells or any(c < 0 for c in cells):
+        raise argparse.ArgumentTypeError("give at least one cell id >= 0")
+    return cells
+
+
+def select_cells(market: Market, args: argparse.Namespace) -> list[int]:
+    from sim.grid import GoldbergGrid, GridError
+
+    g = market.grid
+    grid = GoldbergGrid(int(g.m), int(g.n), float(g.radius_m))
+    try:
+        if args.cells:
+            bad = [c for c in args.cells if not grid.is_valid(c)]
+            if bad:
+                raise UserError(f"cell {bad[0]} is not a cell of the market's grid GP({g.m}, {g.n})")
+            return list(dict.fromkeys(args.cells))
+        if args.seven:
+            return [int(c) for c in grid.seven_hexagons(*args.seven).cells]
+        lat, lon = args.near
+        centre = int(grid.latlon_to_cell(lat, lon))
+        radius = args.radius_m or 0.0
+        k = math.ceil(radius / (1.5 * grid.nominal_edge_m)) + 1
+        candidates = grid.disk(centre, k)
+        clat, clon = grid.cell_to_latlon(candidates)
+        dist = _great_circle_m(lat, lon, clat, clon, float(g.radius_m))
+        chosen = [int(c) for c, d in zip(candidates, dist, strict=True) if d <= radius]
+        return chosen or [centre]
+    except GridError as exc:
+        raise UserError(str(exc)) from None
+
+
+def _great_circle_m(lat, lon, lats, lons, radius_m):
+    import numpy as np
+
+    p1, p2 = np.radians(lat), np.radians(lats)
+    dl = np.radians(lons - lon)
+    c = np.sin(p1) * np.sin(p2) + np.cos(p1) * np.cos(p2) * np.cos(dl)
+    return radius_m * np.arccos(np.clip(c, -1.0, 1.0))
+
+
+def build_agent(config_path: str) -> OrdererAgent:
+    config = load_orderer_config(config_path)
+    try:
+        store = content_store_from_config(config.content, base_dir=config.content_base)
+    except ValueError as exc:
+        raise ConfigError(f"{config.path} [content]: {exc}") from None
+    algorand = algorand_client()
+    account = load_account(config.account, algorand)
+    app_id = config.app_id
+    if app_id is None:
+        from deploy.market import DeployError, recorded_market
+
+        try:
+            app_id = recorded_market(algorand).app_id
+        except DeployError as exc:
+            raise UserError(str(exc)) from None
+    return OrdererAgent(config, algorand, account, Market(algorand, app_id), store)
+
+
+def _order_from_args(agent: OrdererAgent, args: argparse.Namespace) -> Order:
+    d = agent.config.order
+    cells = select_cells(agent.market, args)
+    max_price = d.max_price_microalgo if args.max_price is None else round(args.max_price * 1e6)
+    try:
+        return Order(
+            cells=tuple(cells),
+            resolution_m=args.resolution if args.resolution is not None else d.resolution_m,
+            min_coverage_permille=(
+                args.min_coverage if args.min_coverage is not None else d.min_coverage_permille
+            ),
+            max_price_microalgo=max_price,
+        )
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+
+
+def print_decisions(decisions) -> None:
+    print(f"{'cell':>14}  {'decision':<8}  {'buy':>12}  {'make (est.)':>12}  reasons")
+    for d in decisions:
+        buy = format_algo(d.listing.price_microalgo) if d.listing else "-"
+        make = format_algo(d.make_estimate.price_microalgo) if d.make_estimate else "-"
+        print(f"{d.cell_id:>14}  {str(d.decision):<8}  {buy:>12}  {make:>12}  {d.reasons[-1]}")
+        for reason in d.reasons[:-1]:
+            print(f"{'':>54}  {reason}")
+
+
+def print_status(agent: OrdererAgent) -> None:
+    if not agent.state.orders:
+        print(f"{agent.config.name}: no orders yet")
+        return
+    for order in agent.state.orders:
+        state = "done" if order.done else "open"
+        print(
+            f"order {order.order_id} ({state}, {order.mode}, {order.pricing} price): "
+            f"{len(order.cells)} cells"
+        )
+        for cell in order.cells:
+            key = str(cell)
+            if key in order.purchases:
+                p = order.purchases[key]
+                print(f"  cell {cell}: bought NFT {p['asset']} for {format_algo(p['price'])}")
+            elif key in order.jobs:
+                j = agent.state.jobs[str(order.jobs[key])]
+                price = f" at {format_algo(j.price)}" if j.price else ""
+                nft = f", NFT {j.asset}" if j.asset else ""
+                notes = f" ({'; '.join(j.notes)})" if j.notes else ""
+                print(f"  cell {cell}: job {j.job_id} {j.state}{price}{nft}{notes}")
+            elif cell in order.to_make:
+                print(f"  cell {cell}: job not open yet")
+            else:
+                decision = next((d for d in order.decisions if d["cell_id"] == cell), None)
+                why = decision["reasons"][-1] if decision else ""
+                print(f"  cell {cell}: {decision['decision'] if decision else '?'} ({why})")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="orderer", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    def add(name: str, help_text: str) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help_text)
+        p.add_argument("--config", required=True, help="the orderer's TOML config")
+        return p
+
+    for name in ("quote", "order"):
+        p = add(name, "make-or-buy per cell" if name == "quote" else "order maps of cells")
+        where = p.add_mutually_exclusive_group(required=True)
+        where.add_argument("--cells", type=_cells, help="cell ids, comma separated")
+        where.add_argument("--near", type=_latlon, help="LAT,LON: cells around this point")
+        where.add_argument("--seven", type=_latlon, help="LAT,LON: the paper's 7 hexagons there")
+        p.add_argument("--radius-m", type=float, default=None, help="with --near: radius, m")
+        p.add_argument("--resolution", type=float, default=None, help="metres per map cell")
+        p.add_argument("--min-coverage", type=int, default=None, help="per mille of the cell")
+        p.add_argument("--max-price", type=float, default=None, help="budget per cell, ALGO")
+        if name == "order":
+            p.add_argument("--mode", choices=MODES, default=None)
+            p.add_argument("--pricing", choices=PRICINGS, default=None)
+            p.add_argument("--no-wait", action="store_true", help="return once the order is placed")
+            p.add_argument("--timeout", type=float, default=None, help="stop following after S s")
+    p = add("follow", "follow open orders until they finish")
+    p.add_argument("--timeout", type=float, default=None)
+    add("status", "every order and job")
+    p = add("sell", "list a map NFT we hold for sale on the market")
+    p.add_argument("--asset", type=int, required=True)
+    p.add_argument("--price", type=float, required=True, help="ALGO")
+    p = add("delist", "take a listed map NFT back")
+    p.add_argument("--asset", type=int, required=True)
+    p = add("accept", "validate a delivered job and accept it")
+    p.add_argument("job_id", type=int)
+    p.add_argument("--force", action="store_true", help="accept even if validation fails")
+    args = parser.parse_args(argv)
+    if getattr(args, "radius_m", None) is not None and args.radius_m < 0:
+        parser.error("--radius-m must be >= 0")
+
+    logging.basicConfig(
+        level=logging.INFO, format="%(asctime)s orderer: %(message)s", datefmt="%H:%M:%S",
+        stream=sys.stdout,
+    )
+    agent = build_agent(args.config)
+    if args.command == "quote":
+        print_decisions(agent.quote(_order_from_args(agent, args)))
+        return 0
+    if args.command == "order":
+        d = agent.config.order
+        order = _order_from_args(agent, args)
+        windows = Windows(d.commit_rounds, d.reveal_rounds, d.delivery_rounds, d.accept_rounds)
+        record, decisions = agent.place_order(
+            order, args.mode or d.mode, args.pricing or d.pricing, windows
+        )
+        print_decisions(decisions)
+        print(f"order {record.order_id} placed: {len(record.to_make)} job(s) to open, "
+              f"{len(record.purchases)} map(s) bought")
+        if args.no_wait:
+            agent.step()
+            return 0
+        finished = agent.follow(timeout_s=args.timeout)
+        print_status(agent)
+        return 0 if finished else 3
+    if args.command == "follow":
+        finished = agent.follow(timeout_s=args.timeout)
+        print_status(agent)
+        return 0 if finished else 3
+    if args.command == "status":
+        print_status(agent)
+        return 0
+    if args.command == "sell":
+        if args.price <= 0:
+            raise UserError("--price must be > 0 ALGO")
+        held = {m.asset_id: m for m in owned_maps(agent.algorand, agent.market, agent.store,
+                                                   agent.address)}
+        if args.asset not in held:
+            raise UserError(f"{agent.config.name} holds no map NFT {args.asset} of this market")
+        agent.market.list_map(agent.address, args.asset, round(args.price * 1e6))
+        print(f"listed NFT {args.asset} (cell {held[args.asset].cell_id}) for {args.price} ALGO")
+        return 0
+    if args.command == "delist":
+        listing = agent.market.listings_for_cell(agent.market.cell_of_asset(args.asset))
+        if args.asset not in listing or str(listing[args.asset].seller) != agent.address:
+            raise UserError(f"NFT {args.asset} is not listed by {agent.config.name}")
+        agent.market.delist_map(agent.address, args.asset)
+        print(f"NFT {args.asset} delisted and back with {agent.config.name}")
+        return 0
+    # accept
+    job = agent.state.jobs.get(str(args.job_id))
+    if job is None:
+        raise UserError(f"job {args.job_id} is not one of {agent.config.name}'s jobs")
+    onchain = agent.market.job(args.job_id)
+    if onchain is None or onchain.status not in (Status.DELIVERED, Status.PAID):
+        raise UserError(f"job {args.job_id} has no delivery waiting for acceptance")
+    job.asset = int(onchain.asset)
+    problems = agent.validate(job, onchain)
+    if problems and not args.force:
+        raise UserError(f"job {args.job_id} fails validation: {'; '.join(problems)} (--force)")
+    print(agent.accept_delivery(job))
+    agent.save()
+    return 0
+
+
+def entry_point() -> None:
+    sys.exit(run_cli(main))
+
+
+if __name__ == "__main__":
+    entry_point()

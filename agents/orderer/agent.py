@@ -1,0 +1,480 @@
+"""The service orderer's agent: make-or-buy per cell, jobs with escrow, validation, acceptance.
+
+An order names cells. For each, the paper's adapted make-or-buy steps decide (agents.make_or_buy):
+a map the orderer already holds, a listed map to buy, or a job to have one made. Jobs open either
+one after another, each when the previous one is awarded (sequential single-item auctions: robots
+then price the marginal cost of adding the cell to what they have won), or all at once.
+
+Then the agent follows its jobs to the end, from the chain: it closes auctions whose reveal window
+is over, collects unrevealed bonds, validates each delivery (metadata and map fetched by CID and
+hashed, coverage and resolution as ordered) and accepts it, or records why not; it reclaims the
+escrow of expired jobs and of jobs whose winner did not deliver in time.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from algokit_utils import AlgorandClient, SigningAccount
+from algosdk import encoding
+
+from agents.chain_events import EventFollower
+from agents.content import ContentStore
+from agents.durable import read_json, write_json_atomic
+from agents.make_or_buy import (
+    CellDecision,
+    Decision,
+    MakeEvidence,
+    Order,
+    decide_cell,
+)
+from agents.market import BID_PREFIX, Detail, Market, Pricing, Status, Windows
+from agents.market_view import fetch_map, listings_for_cell, owned_maps, verify_map_content
+from agents.orderer.config import OrdererConfig
+
+log = logging.getLogger("orderer")
+
+# Job states in the orderer's ledger.
+OPEN, AWARDED, DELIVERED, ACCEPTED, REJECTED, RECLAIMED, EXPIRED, COLLECTED = (
+    "open",
+    "awarded",
+    "delivered",
+    "accepted",
+    "rejected",  # a delivery that failed validation: not accepted, the winner may claim later
+    "reclaimed",
+    "expired",
+    "collected",  # the winner claimed after the deadline; we took the NFT and closed the job
+)
+FINAL = {ACCEPTED, RECLAIMED, COLLECTED}
+
+
+def _short(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines() or [type(exc).__name__]
+    for line in lines:
+        if "logic eval error" in line:
+            return line[:300]
+    return lines[0][:300]
+
+
+@dataclass
+class OrderedJob:
+    job_id: int
+    cell_id: int
+    order_id: int
+    state: str = OPEN
+    winner: str = ""
+    price: int = 0
+    asset: int = 0
+    max_price: int = 0
+    created_round: int = 0
+    created_time: float = 0.0
+    awarded_round: int = 0
+    finished_time: float = 0.0
+    bids: int = 0
+    reveals: int = 0
+    notes: list[str] = field(default_factory=list)
+    bids_settled: bool = False
+
+
+@dataclass
+class OrderRecord:
+    order_id: int
+    cells: list[int]
+    mode: str
+    pricing: str
+    resolution_m: float
+    min_coverage_permille: int
+    max_price_microalgo: int
+    windows: dict[str, int]
+    created_time: float
+    decisions: list[dict[str, Any]] = field(default_factory=list)
+    to_make: list[int] = field(default_factory=list)  # cells whose job is not open yet
+    creating: dict[str, int] = field(default_factory=dict)  # cell -> round: create_job sent
+    jobs: dict[str, int] = field(default_factory=dict)  # cell -> job id
+    purchases: dict[str, dict[str, int]] = field(default_factory=dict)  # cell -> asset, price
+    done: bool = False
+
+
+@dataclass
+class OrdererState:
+    address: str
+    app_id: int
+    orders: list[OrderRecord] = field(default_factory=list)
+    jobs: dict[str, OrderedJob] = field(default_factory=dict)
+    events_round: int = 0  # the next block to read for events (0: not started)
+    award_prices: list[int] = field(default_factory=list)  # the market's recent winning prices
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> OrdererState:
+        data = dict(data)
+        orders = [OrderRecord(**o) for o in data.pop("orders", [])]
+        jobs = {k: OrderedJob(**v) for k, v in data.pop("jobs", {}).items()}
+        return cls(orders=orders, jobs=jobs, **data)
+
+
+class OrdererAgent:
+    def __init__(
+        self,
+        config: OrdererConfig,
+        algorand: AlgorandClient,
+        account: SigningAccount,
+        market: Market,
+        store: ContentStore,
+    ) -> None:
+        self.config = config
+        self.algorand = algorand
+        self.account = account
+        self.address = account.address
+        self.market = market
+        self.store = store
+        self.path = config.state_dir / "state.json"
+        data = read_json(self.path)
+        if data is not None and (data.get("address"), data.get("app_id")) == (
+            self.address,
+            market.app_id,
+        ):
+            self.state = OrdererState.from_json(data)
+        else:
+            self.state = OrdererState(self.address, market.app_id)
+        self.events = EventFollower(algorand, market.app_id, self.state.events_round)
+
+    def save(self) -> None:
+        self.state.events_round = self.events.next_round
+        write_json_atomic(self.path, self.state.to_json())
+
+    def round(self) -> int:
+        return int(self.algorand.client.algod.status()["last-round"])
+
+    # ------------------------------------------------------------------ make or buy
+
+    def learn_prices(self) -> None:
+        """Winning prices of the market's auctions, from its Awarded events (anyone's jobs)."""
+        for ev in self.events.poll():
+            if ev.name == "Awarded":
+                self.state.award_prices.append(int(ev.args["price"]))
+        self.state.award_prices = self.state.award_prices[-50:]
+
+    def quote(self, order: Order) -> list[CellDecision]:
+        """Steps 2-5 of make-or-buy for every cell of the order, from the chain and the store."""
+        self.learn_prices()
+        owned = owned_maps(self.algorand, self.market, self.store, self.address)
+        evidence = MakeEvidence(recent_prices_microalgo=tuple(self.state.award_prices))
+        decisions = []
+        for cell in order.cells:
+            offers = listings_for_cell(self.algorand, self.market, self.store, cell)
+            offers = [o for o in offers if o.seller != self.address]
+            decisions.append(decide_cell(order, cell, owned, offers, evidence))
+        return decisions
+
+    def place_order(
+        self, order: Order, mode: str, pricing: str, windows: Windows
+    ) -> tuple[OrderRecord, list[CellDecision]]:
+        """Record the order and its decisions; buy the listed maps now. Jobs open in `step`."""
+        decisions = self.quote(order)
+        record = OrderRecord(
+            order_id=len(self.state.orders) + 1,
+            cells=list(order.cells),
+            mode=mode,
+            pricing=pricing,
+            resolution_m=order.resolution_m,
+            min_coverage_permille=order.min_coverage_permille,
+            max_price_microalgo=order.max_price_microalgo or self.config.order.max_price_microalgo,
+            windows=asdict(windows),
+            created_time=time.time(),
+            decisions=[_decision_dict(d) for d in decisions],
+            to_make=[d.cell_id for d in decisions if d.decision is Decision.MAKE],
+        )
+        self.state.orders.append(record)
+        self.save()
+        for d in decisions:
+            if d.decision is Decision.BUY and d.listing is not None:
+                self._buy(record, d)
+        return record, decisions
+
+    def _buy(self, record: OrderRecord, decision: CellDecision) -> None:
+        listing = decision.listing
+        try:
+            self.market.buy_map(self.address, listing.asset_id)
+        except Exception as exc:  # sold meanwhile, or delisted: have it made instead
+            log.info("cell %d: buying NFT %d failed (%s); making it", decision.cell_id,
+                     listing.asset_id, _short(exc))
+            record.to_make.append(decision.cell_id)
+            self.save()
+            return
+        record.purchases[str(decision.cell_id)] = {
+            "asset": listing.asset_id,
+            "price": listing.price_microalgo,
+            "seller": listing.seller,
+        }
+        self.save()
+        log.info("cell %d: bought map NFT %d for %d microalgo", decision.cell_id,
+                 listing.asset_id, listing.price_microalgo)
+
+    # ------------------------------------------------------------------ following the jobs
+
+    def step(self) -> list[str]:
+        """One pass over every open order and job; returns what it did."""
+        actions: list[str] = []
+        current = self.round()
+        self.learn_prices()
+        for record in self.state.orders:
+            if not record.done:
+                actions.extend(self._open_jobs(record, current))
+        for job in self.state.jobs.values():
+            if job.state not in FINAL or not job.bids_settled:
+                action = self._step_job(job, current)
+                if action:
+                    actions.append(action)
+        for record in self.state.orders:
+            if not record.done and self._order_finished(record):
+                record.done = True
+                actions.append(f"order {record.order_id} finished")
+        self.save()
+        return actions
+
+    def open_jobs(self) -> list[OrderedJob]:
+        return [j for j in self.state.jobs.values() if j.state not in FINAL]
+
+    def _order_finished(self, record: OrderRecord) -> bool:
+        if record.to_make or record.creating:
+            return False
+        return all(
+            self.state.jobs[str(job_id)].state in FINAL and self.state.jobs[str(job_id)].bids_settled
+            for job_id in record.jobs.values()
+        )
+
+    def _open_jobs(self, record: OrderRecord, current: int) -> list[str]:
+        actions = []
+        for cell_key, since in list(record.creating.items()):  # a create sent before a restart?
+            job_id = self._find_created(int(cell_key), since)
+            if job_id is not None:
+                self._track(record, int(cell_key), job_id, current)
+                actions.append(f"cell {cell_key}: found job {job_id} created before a restart")
+            del record.creating[cell_key]
+            if job_id is None:
+                record.to_make.insert(0, int(cell_key))
+        while record.to_make:
+            if record.mode == "sequential" and any(
+                self.state.jobs[str(j)].state == OPEN for j in record.jobs.values()
+            ):
+                break  # the next job opens once the previous one is awarded
+            cell = record.to_make.pop(0)
+            record.creating[str(cell)] = current
+            self.save()
+            w = record.windows
+            try:
+                result = self.market.create_job(
+                    self.address,
+                    cell,
+                    record.max_price_microalgo,
+                    Detail(
+                        resolution_mm=round(record.resolution_m * 1000),
+                        min_coverage=record.min_coverage_permille,
+                    ),
+                    Windows(w["commit"], w["reveal"], w["delivery"], w["accept"]),
+                    Pricing.SECOND if record.pricing == "second" else Pricing.FIRST,
+                )
+            except Exception as exc:
+                del record.creating[str(cell)]
+                record.to_make.insert(0, cell)
+                self.save()
+                actions.append(f"cell {cell}: create_job failed, will retry ({_short(exc)})")
+                break
+            del record.creating[str(cell)]
+            self._track(record, cell, int(result.value), current)
+            actions.append(
+                f"cell {cell}: job {result.value} open, {record.max_price_microalgo} microalgo "
+                f"escrowed ({record.pricing} price)"
+            )
+            if record.mode == "sequential":
+                break
+        return actions
+
+    def _track(self, record: OrderRecord, cell: int, job_id: int, current: int) -> None:
+        record.jobs[str(cell)] = job_id
+        self.state.jobs[str(job_id)] = OrderedJob(
+            job_id=job_id,
+            cell_id=cell,
+            order_id=record.order_id,
+            max_price=record.max_price_microalgo,
+            created_round=current,
+            created_time=time.time(),
+        )
+        self.save()
+
+    def _find_created(self, cell: int, since_round: int) -> int | None:
+        known = {int(k) for k in self.state.jobs}
+        for job_id in range(self.market.job_count(), 0, -1):
+            if job_id in known:
+                continue
+            job = self.market.job(job_id)
+            if job is None:
+                continue
+            if job.created_round < since_round:
+                break
+            if job.orderer == self.address and int(job.cell_id) == cell:
+                return job_id
+        return None
+
+    def _step_job(self, job: OrderedJob, current: int) -> str | None:
+        onchain = self.market.job(job.job_id)
+        if onchain is None:  # box deleted: everything about the job is settled
+            job.bids_settled = True
+            if job.state not in FINAL:
+                job.state = ACCEPTED if job.asset else RECLAIMED
+                job.finished_time = job.finished_time or time.time()
+            return None
+        job.bids, job.reveals = int(onchain.bids), int(onchain.reveals)
+        status = Status(onchain.status)
+        if status == Status.OPEN:
+            if current >= onchain.reveal_end:
+                try:
+                    self.market.close_auction(self.address, job.job_id)
+                except Exception as exc:
+                    if "already closed" not in str(exc):
+                        return f"job {job.job_id}: close failed ({_short(exc)})"
+                return f"job {job.job_id}: auction closed"
+            return None
+        if job.state == OPEN:
+            self._settle_losing_bids(job, onchain)
+            if status == Status.EXPIRED:
+                job.state = EXPIRED
+                job.notes.append("no valid bid")
+            else:
+                job.state = AWARDED
+                job.winner = str(onchain.winner)
+                job.price = int(onchain.price)
+                job.awarded_round = current
+                return (
+                    f"job {job.job_id}: cell {job.cell_id} awarded to {job.winner[:8]}... at "
+                    f"{job.price} microalgo ({job.reveals} of {job.bids} bids revealed)"
+                )
+        if status == Status.EXPIRED or (
+            status == Status.AWARDED and current >= onchain.delivery_end
+        ):
+            if status == Status.AWARDED:
+                job.notes.append("the winner did not deliver in time")
+            try:
+                self.market.reclaim(self.address, job.job_id)
+            except Exception as exc:
+                return f"job {job.job_id}: reclaim failed ({_short(exc)})"
+            job.state = RECLAIMED
+            job.finished_time = time.time()
+            self._settle_losing_bids(job, None)
+            return f"job {job.job_id}: escrow reclaimed ({job.notes[-1]})"
+        if status in (Status.DELIVERED, Status.PAID) and job.state in (AWARDED, OPEN):
+            job.asset = int(onchain.asset)
+            job.state = DELIVERED
+            problems = self.validate(job, onchain)
+            if problems:
+                job.state = REJECTED
+                job.notes.extend(problems)
+                return f"job {job.job_id}: delivery NOT accepted: {'; '.join(problems)}"
+            return self.accept_delivery(job)
+        if status == Status.PAID and job.state in (REJECTED, DELIVERED):
+            try:  # the winner was paid by its claim; collect the NFT so the job can close
+                self.market.accept(self.address, job.job_id)
+            except Exception as exc:
+                return f"job {job.job_id}: collecting the NFT failed ({_short(exc)})"
+            job.state = COLLECTED
+            job.finished_time = time.time()
+            job.notes.append("the winner claimed payment after the acceptance deadline")
+            return f"job {job.job_id}: {job.notes[-1]}; NFT {job.asset} collected"
+        if status == Status.DELIVERED and job.state == DELIVERED:
+            return self.accept_delivery(job)  # an earlier acceptance did not land
+        if status == Status.SETTLED:
+            job.state = job.state if job.state in FINAL else ACCEPTED
+            self._settle_losing_bids(job, onchain)
+        return None
+
+    def accept_delivery(self, job: OrderedJob) -> str:
+        try:
+            self.market.accept(self.address, job.job_id)
+        except Exception as exc:
+            return f"job {job.job_id}: accept failed, will retry ({_short(exc)})"
+        job.state = ACCEPTED
+        job.finished_time = time.time()
+        return f"job {job.job_id}: delivery validated and accepted: NFT {job.asset} is ours"
+
+    def validate(self, job: OrderedJob, onchain: Any) -> list[str]:
+        """Check a delivery before paying for it: the NFT's ARC-19 metadata and the map itself,
+        both fetched by CID, and the ordered detail."""
+        info = fetch_map(self.algorand, self.market, self.store, int(onchain.asset))
+        if info is None:
+            return [f"asset {onchain.asset} is not a map NFT of this market"]
+        problems = list(info.problems)
+        if info.metadata is not None:
+            meta = info.metadata
+            problems += verify_map_content(self.store, info, bytes(onchain.content_hash))
+            if meta.cell_id != job.cell_id:
+                problems.append(f"the map is of cell {meta.cell_id}, not {job.cell_id}")
+            if meta.job_id != job.job_id or meta.app_id != self.market.app_id:
+                problems.append("the metadata names another job or market")
+            need_mm = int(onchain.detail.resolution_mm)
+            if round(meta.quality.resolution_m * 1000) > need_mm:
+                problems.append(f"resolution {meta.quality.resolution_m} m is coarser than ordered")
+            if meta.quality.coverage_permille < int(onchain.detail.min_coverage):
+                problems.append(f"coverage {meta.quality.coverage_permille} per mille is too low")
+        return problems
+
+    def _settle_losing_bids(self, job: OrderedJob, onchain: Any) -> None:
+        """Settle every non-winning bid once the auction is closed: unrevealed bonds come to us,
+        revealed ones go back to their bidders (anyone may do this; we want the forfeits)."""
+        if job.bids_settled:
+            return
+        prefix = BID_PREFIX + job.job_id.to_bytes(8, "big")
+        winner = str(onchain.winner) if onchain is not None else job.winner
+        remaining = 0
+        for name in self.market.box_names():
+            if len(name) == 41 and name.startswith(prefix):
+                bidder = encoding.encode_address(name[9:])
+                if bidder == winner and onchain is not None and onchain.status != Status.EXPIRED:
+                    continue  # the winner's bid is settled with the job
+                try:
+                    self.market.settle_bid(self.address, job.job_id, bidder)
+                except Exception as exc:
+                    remaining += 1
+                    log.info("job %d: settling %s's bid failed (%s)", job.job_id, bidder[:8],
+                             _short(exc))
+        job.bids_settled = remaining == 0 and job.state in FINAL
+
+    # ------------------------------------------------------------------ running
+
+    def follow(self, until_done: bool = True, timeout_s: float | None = None) -> bool:
+        """Step until every order is finished (or the timeout); True if all finished."""
+        deadline = None if timeout_s is None else time.time() + timeout_s
+        while True:
+            try:
+                for action in self.step():
+                    log.info(action)
+            except (OSError, ConnectionError, TimeoutError) as exc:
+                log.warning("chain unreachable (%s); retrying", _short(exc))
+                time.sleep(1.0)
+                continue
+            if all(o.done for o in self.state.orders):
+                return True
+            if not until_done or (deadline is not None and time.time() > deadline):
+                return False
+            time.sleep(self.config.poll_s)
+
+
+def _decision_dict(d: CellDecision) -> dict[str, Any]:
+    return {
+        "cell_id": d.cell_id,
+        "decision": str(d.decision),
+        "reasons": list(d.reasons),
+        "expected_microalgo": d.expected_cost_microalgo,
+        "listing_price": d.listing.price_microalgo if d.listing else None,
+        "make_estimate": d.make_estimate.price_microalgo if d.make_estimate else None,
+    }
+
+
+def state_path(config: OrdererConfig) -> Path:
+    return config.state_dir / "state.json"

@@ -1,0 +1,108 @@
+"""The orderer's configuration file.
+
+    name = "so-1"
+    site = "site.toml"               # optional: names cells near a place; the grid is the market's
+
+    [account]
+    mnemonic_file = "so-1.mnemonic"  # or mnemonic_env = "SO_MNEMONIC"
+
+    [market]
+    app_id = 1002                    # optional: else the deployment recorded for the network
+
+    [content]
+    dir = "content"
+
+    [order]                          # defaults of every order (the CLI can override them)
+    resolution_m = 0.05              # detail: metres per map cell, at most
+    min_coverage_permille = 950
+    max_price_algo = 1.0             # budget per cell, escrowed per job
+    pricing = "first"                # or "second" (Vickrey)
+    mode = "sequential"              # or "parallel": every job opened at once
+    commit_rounds = 8
+    reveal_rounds = 8
+    delivery_rounds = 600
+    accept_rounds = 200
+
+    [agent]
+    state_dir = "state/so-1"
+    poll_s = 0.25
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from agents.config import REQUIRED, Table, root_table
+
+MODES = ("sequential", "parallel")
+PRICINGS = ("first", "second")
+
+
+@dataclass(frozen=True)
+class OrderDefaults:
+    resolution_m: float
+    min_coverage_permille: int
+    max_price_microalgo: int
+    pricing: str
+    mode: str
+    commit_rounds: int
+    reveal_rounds: int
+    delivery_rounds: int
+    accept_rounds: int
+
+
+@dataclass(frozen=True)
+class OrdererConfig:
+    path: Path
+    name: str
+    site_path: Path | None
+    account: Table
+    app_id: int | None
+    content: dict[str, Any]
+    content_base: Path
+    order: OrderDefaults
+    state_dir: Path
+    poll_s: float
+
+
+def load_orderer_config(path: str | Path) -> OrdererConfig:
+    root = root_table(path).only("name", "site", "account", "market", "content", "order", "agent")
+    market = root.sub("market").only("app_id")
+    agent = root.sub("agent").only("state_dir", "poll_s")
+    order = root.sub("order").only(
+        "resolution_m",
+        "min_coverage_permille",
+        "max_price_algo",
+        "pricing",
+        "mode",
+        "commit_rounds",
+        "reveal_rounds",
+        "delivery_rounds",
+        "accept_rounds",
+    )
+    name = root.text("name", REQUIRED)
+    defaults = OrderDefaults(
+        resolution_m=order.number("resolution_m", 0.05, minimum=0.001),
+        min_coverage_permille=order.integer("min_coverage_permille", 950, minimum=0),
+        max_price_microalgo=round(order.number("max_price_algo", 1.0, minimum=0.000001) * 1e6),
+        pricing=order.choice("pricing", PRICINGS, "first"),
+        mode=order.choice("mode", MODES, "sequential"),
+        commit_rounds=order.integer("commit_rounds", 8, minimum=1),
+        reveal_rounds=order.integer("reveal_rounds", 8, minimum=1),
+        delivery_rounds=order.integer("delivery_rounds", 600, minimum=1),
+        accept_rounds=order.integer("accept_rounds", 200, minimum=1),
+    )
+    return OrdererConfig(
+        path=Path(path),
+        name=name,
+        site_path=root.path("site", None),
+        account=root.sub("account"),
+        app_id=market.integer("app_id", None, minimum=1),
+        content=dict(root.data.get("content", {})),
+        content_base=root.base_dir,
+        order=defaults,
+        state_dir=agent.path("state_dir", f"state/{name}"),
+        poll_s=agent.number("poll_s", 0.25, minimum=0.01),
+    )

@@ -1,0 +1,125 @@
+"""`robot-agent`: run one robot of one company on the market.
+
+robot-agent run --config robots/alpha-1.toml      # until stopped (Ctrl-C or SIGTERM)
+robot-agent check --config robots/alpha-1.toml    # validate the config, show the account
+robot-agent status --config robots/alpha-1.toml   # what the robot's ledger holds
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import time
+
+from agents.accounts import load_account
+from agents.content import content_store_from_config
+from agents.errors import ConfigError, UserError, run_cli
+from agents.market import Market
+from agents.robot.config import load_robot_config
+from agents.robot.state import StateStore
+from agents.site import load_site
+from deploy.network import algorand_client
+
+
+def _market_app_id(config, algorand) -> int:
+    if config.app_id is not None:
+        return config.app_id
+    from deploy.market import DeployError, recorded_market
+
+    try:
+        return recorded_market(algorand).app_id
+    except DeployError as exc:
+        raise UserError(str(exc)) from None
+
+
+def build_agent(config_path: str):
+    from agents.robot.agent import RobotAgent
+
+    config = load_robot_config(config_path)
+    site = load_site(config.site_path)
+    site.depot(config.name)
+    try:
+        store = content_store_from_config(config.content, base_dir=config.content_base)
+    except ValueError as exc:
+        raise ConfigError(f"{config.path} [content]: {exc}") from None
+    algorand = algorand_client()
+    account = load_account(config.account, algorand)
+    market = Market(algorand, _market_app_id(config, algorand))
+    return RobotAgent(config, algorand, account, market, store, site)
+
+
+def _configure_logging(name: str) -> None:
+    logging.basicConfig(
+        level=logging.INFO,
+        format=f"%(asctime)s {name}: %(message)s",
+        datefmt="%H:%M:%S",
+        stream=sys.stdout,
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="robot-agent", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, help_text in (
+        ("run", "run the robot until stopped"),
+        ("check", "validate the config and show the account"),
+        ("status", "show the robot's ledger"),
+    ):
+        p = sub.add_parser(name, help=help_text)
+        p.add_argument("--config", required=True, help="the robot's TOML config")
+        if name == "run":
+            p.add_argument("--for-seconds", type=float, default=None, help="stop after this long")
+    args = parser.parse_args(argv)
+
+    if args.command == "status":
+        config = load_robot_config(args.config)
+        data = StateStore(config.state_dir / "state.json").path
+        if not data.exists():
+            print(f"{config.name}: no ledger yet ({data})")
+            return 0
+        from agents.durable import read_json
+
+        state = read_json(data)
+        print(f"{config.name} ({state['address']}) on app {state['app_id']}")
+        for job_id, entry in sorted(state["jobs"].items(), key=lambda kv: int(kv[0])):
+            print(
+                f"  job {job_id:>4}  cell {entry['cell_id']}  {entry['phase']:<10}"
+                f"  price {entry['price']}  {entry['reason']}"
+            )
+        return 0
+
+    agent = build_agent(args.config)
+    if args.command == "check":
+        print(
+            f"{agent.config.name} of {agent.config.company}: account {agent.address}, "
+            f"market app {agent.market.app_id}, site {agent.site.path} "
+            f"({len(agent.site.cell_ids)} cells)"
+        )
+        return 0
+
+    _configure_logging(agent.config.name)
+    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    logging.getLogger("robot").info(
+        "%s of %s starting: account %s, market app %d, %d jobs in its ledger",
+        agent.config.name,
+        agent.config.company,
+        agent.address,
+        agent.market.app_id,
+        len(agent.state.jobs),
+    )
+    until = None if args.for_seconds is None else time.time() + args.for_seconds
+    try:
+        agent.run(until)
+    except KeyboardInterrupt:
+        logging.getLogger("robot").info("stopping; the ledger is saved")
+    return 0
+
+
+def entry_point() -> None:
+    sys.exit(run_cli(main))
+
+
+if __name__ == "__main__":
+    entry_point()

@@ -1,0 +1,89 @@
+"""A robot agent's configuration file.
+
+    name = "alpha-1"                 # the robot's name in the site file (its depot)
+    company = "Alpha Robotics"
+    site = "site.toml"               # the shared operating area (sim scenario, grid cells)
+
+    [account]                        # the company's key for this robot: one of
+    mnemonic_file = "alpha-1.mnemonic"
+    # mnemonic_env = "ALPHA_1_MNEMONIC"
+
+    [market]
+    app_id = 1002                    # optional: else the deployment recorded for the network
+
+    [cost]                           # agents.cost.CostParams fields; function = "pkg.mod:fn"
+    margin = 1.0
+
+    [mapping]
+    mode = "centroids"               # or "frontier"
+
+    [content]                        # agents.content: store = "local" (dir) or "kubo" (api_url)
+    dir = "content"
+
+    [agent]
+    state_dir = "state/alpha-1"      # crash-safe state: open bids' salts, won jobs, pose
+    out_dir = "maps/alpha-1"         # the map files of each delivered job
+    poll_s = 0.25
+    max_queue = 8                    # stop bidding while this many won jobs wait to be mapped
+
+The network comes from the environment (ALGOD_SERVER ... or the devnet's devnet.env).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from agents.config import REQUIRED, Table, root_table
+from agents.cost import CostModel
+from agents.errors import ConfigError
+from sim.scenario import MODES
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    path: Path
+    name: str
+    company: str
+    site_path: Path
+    account: Table
+    app_id: int | None
+    cost: CostModel
+    mode: str
+    content: dict[str, Any]
+    content_base: Path
+    state_dir: Path
+    out_dir: Path
+    poll_s: float
+    max_queue: int
+
+
+def load_robot_config(path: str | Path) -> RobotConfig:
+    root = root_table(path).only(
+        "name", "company", "site", "account", "market", "cost", "mapping", "content", "agent"
+    )
+    market = root.sub("market").only("app_id")
+    mapping = root.sub("mapping").only("mode")
+    agent = root.sub("agent").only("state_dir", "out_dir", "poll_s", "max_queue")
+    name = root.text("name", REQUIRED)
+    try:
+        cost = CostModel.from_config(dict(root.data.get("cost", {})))
+    except ValueError as exc:
+        raise ConfigError(f"{root.where} [cost]: {exc}") from None
+    return RobotConfig(
+        path=Path(path),
+        name=name,
+        company=root.text("company", REQUIRED),
+        site_path=root.path("site", REQUIRED),
+        account=root.sub("account"),
+        app_id=market.integer("app_id", None, minimum=1),
+        cost=cost,
+        mode=mapping.choice("mode", MODES, "centroids"),
+        content=dict(root.data.get("content", {})),
+        content_base=root.base_dir,
+        state_dir=agent.path("state_dir", f"state/{name}"),
+        out_dir=agent.path("out_dir", f"maps/{name}"),
+        poll_s=agent.number("poll_s", 0.25, minimum=0.01),
+        max_queue=agent.integer("max_queue", 8, minimum=1),
+    )

@@ -1,0 +1,95 @@
+"""What a robot agent must remember across restarts, written before every transaction.
+
+Above all the salt and price of each committed bid: without them the robot cannot reveal, and an
+unrevealed bid's bond goes to the orderer. Also the jobs it won (in the order it will map them),
+where its last job left it, and what it earned.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from agents.durable import read_json, write_json_atomic
+
+STATE_VERSION = 1
+
+# Phases of a job in the robot's ledger.
+PASSED = "passed"  # looked at, not bid on (reason recorded)
+COMMITTING = "committing"  # salt and price saved; the commit may or may not have landed
+COMMITTED = "committed"
+REVEALED = "revealed"
+WON = "won"  # queued for mapping
+DELIVERED = "delivered"
+DONE = "done"  # paid (accepted or claimed)
+LOST = "lost"  # another bid won; bond settled back
+FORFEITED = "forfeited"  # not revealed in time: the bond went to the orderer
+FAILED = "failed"  # won but could not deliver a map that meets the order
+TERMINAL = {PASSED, DONE, LOST, FORFEITED, FAILED}
+
+
+@dataclass
+class JobEntry:
+    cell_id: int
+    phase: str
+    price: int = 0
+    salt: str = ""  # hex
+    reason: str = ""
+    quote: dict[str, Any] = field(default_factory=dict)
+    asset: int = 0
+    metadata_cid: str = ""
+    paid: int = 0
+    map_dir: str = ""
+    result: dict[str, Any] = field(default_factory=dict)
+    bid_settled: bool = False
+
+
+@dataclass
+class RobotState:
+    robot: str
+    address: str
+    app_id: int
+    pose: list[float] | None = None  # where the last mapped job left the robot
+    scan_from: int = 1  # jobs below this id need no more attention
+    jobs: dict[str, JobEntry] = field(default_factory=dict)
+    queue: list[int] = field(default_factory=list)  # won jobs, in mapping order
+    registered: bool = False
+
+    def entry(self, job_id: int) -> JobEntry | None:
+        return self.jobs.get(str(job_id))
+
+    def set(self, job_id: int, entry: JobEntry) -> JobEntry:
+        self.jobs[str(job_id)] = entry
+        return entry
+
+    def to_json(self) -> dict[str, Any]:
+        data = asdict(self)
+        data["version"] = STATE_VERSION
+        return data
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> RobotState:
+        data = dict(data)
+        data.pop("version", None)
+        jobs = {k: JobEntry(**v) for k, v in data.pop("jobs", {}).items()}
+        return cls(jobs=jobs, **data)
+
+
+class StateStore:
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def load(self, robot: str, address: str, app_id: int) -> RobotState:
+        data = read_json(self.path)
+        if data is None:
+            return RobotState(robot=robot, address=address, app_id=app_id)
+        state = RobotState.from_json(data)
+        if state.address != address or state.app_id != app_id:
+            # Another account or another market: this ledger is not about them. Keep it aside.
+            self.path.rename(self.path.with_suffix(f".{state.app_id}.{state.address[:8]}.json"))
+            return RobotState(robot=robot, address=address, app_id=app_id)
+        return state
+
+    def save(self, state: RobotState) -> None:
+        write_json_atomic(self.path, state.to_json())
