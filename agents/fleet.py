@@ -72,8 +72,12 @@ def toml_text(data: Mapping[str, Any]) -> str:
     lines: list[str] = []
 
     def emit(table: Mapping[str, Any], prefix: str) -> None:
-        scalars = {k: v for k, v in table.items() if not isinstance(v, Mapping | list) or (
-            isinstance(v, list) and not (v and isinstance(v[0], Mapping)))}
+        scalars = {
+            k: v
+            for k, v in table.items()
+            if not isinstance(v, Mapping | list)
+            or (isinstance(v, list) and not (v and isinstance(v[0], Mapping)))
+        }
         for k, v in scalars.items():
             lines.append(f"{k} = {_toml_value(v)}")
         for k, v in table.items():

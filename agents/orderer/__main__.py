@@ -61,7 +61,9 @@ def select_cells(market: Market, args: argparse.Namespace) -> list[int]:
         if args.cells:
             bad = [c for c in args.cells if not grid.is_valid(c)]
             if bad:
-                raise UserError(f"cell {bad[0]} is not a cell of the market's grid GP({g.m}, {g.n})")
+                raise UserError(
+                    f"cell {bad[0]} is not a cell of the market's grid GP({g.m}, {g.n})"
+                )
             return list(dict.fromkeys(args.cells))
         if args.seven:
             return [int(c) for c in grid.seven_hexagons(*args.seven).cells]
@@ -202,7 +204,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--radius-m must be >= 0")
 
     logging.basicConfig(
-        level=logging.INFO, format="%(asctime)s orderer: %(message)s", datefmt="%H:%M:%S",
+        level=logging.INFO,
+        format="%(asctime)s orderer: %(message)s",
+        datefmt="%H:%M:%S",
         stream=sys.stdout,
     )
     agent = build_agent(args.config)
@@ -217,8 +221,10 @@ def main(argv: list[str] | None = None) -> int:
             order, args.mode or d.mode, args.pricing or d.pricing, windows
         )
         print_decisions(decisions)
-        print(f"order {record.order_id} placed: {len(record.to_make)} job(s) to open, "
-              f"{len(record.purchases)} map(s) bought")
+        print(
+            f"order {record.order_id} placed: {len(record.to_make)} job(s) to open, "
+            f"{len(record.purchases)} map(s) bought"
+        )
         if args.no_wait:
             agent.step()
             return 0
@@ -235,8 +241,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "sell":
         if args.price <= 0:
             raise UserError("--price must be > 0 ALGO")
-        held = {m.asset_id: m for m in owned_maps(agent.algorand, agent.market, agent.store,
-                                                   agent.address)}
+        held = {
+            m.asset_id: m
+            for m in owned_maps(agent.algorand, agent.market, agent.store, agent.address)
+        }
         if args.asset not in held:
             raise UserError(f"{agent.config.name} holds no map NFT {args.asset} of this market")
         agent.market.list_map(agent.address, args.asset, round(args.price * 1e6))

@@ -203,8 +203,12 @@ class OrdererAgent:
         try:
             self.market.buy_map(self.address, listing.asset_id)
         except Exception as exc:  # sold meanwhile, or delisted: have it made instead
-            log.info("cell %d: buying NFT %d failed (%s); making it", decision.cell_id,
-                     listing.asset_id, _short(exc))
+            log.info(
+                "cell %d: buying NFT %d failed (%s); making it",
+                decision.cell_id,
+                listing.asset_id,
+                _short(exc),
+            )
             record.to_make.append(decision.cell_id)
             self.save()
             return
@@ -214,8 +218,12 @@ class OrdererAgent:
             "seller": listing.seller,
         }
         self.save()
-        log.info("cell %d: bought map NFT %d for %d microalgo", decision.cell_id,
-                 listing.asset_id, listing.price_microalgo)
+        log.info(
+            "cell %d: bought map NFT %d for %d microalgo",
+            decision.cell_id,
+            listing.asset_id,
+            listing.price_microalgo,
+        )
 
     # ------------------------------------------------------------------ following the jobs
 
@@ -246,7 +254,8 @@ class OrdererAgent:
         if record.to_make or record.creating:
             return False
         return all(
-            self.state.jobs[str(job_id)].state in FINAL and self.state.jobs[str(job_id)].bids_settled
+            self.state.jobs[str(job_id)].state in FINAL
+            and self.state.jobs[str(job_id)].bids_settled
             for job_id in record.jobs.values()
         )
 
@@ -441,8 +450,9 @@ class OrdererAgent:
                     self.market.settle_bid(self.address, job.job_id, bidder)
                 except Exception as exc:
                     remaining += 1
-                    log.info("job %d: settling %s's bid failed (%s)", job.job_id, bidder[:8],
-                             _short(exc))
+                    log.info(
+                        "job %d: settling %s's bid failed (%s)", job.job_id, bidder[:8], _short(exc)
+                    )
         job.bids_settled = remaining == 0 and job.state in FINAL
 
     # ------------------------------------------------------------------ running

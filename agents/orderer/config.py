@@ -1,31 +1,31 @@
 """The orderer's configuration file.
 
-    name = "so-1"
-    site = "site.toml"               # optional: names cells near a place; the grid is the market's
+name = "so-1"
+site = "site.toml"               # optional: names cells near a place; the grid is the market's
 
-    [account]
-    mnemonic_file = "so-1.mnemonic"  # or mnemonic_env = "SO_MNEMONIC"
+[account]
+mnemonic_file = "so-1.mnemonic"  # or mnemonic_env = "SO_MNEMONIC"
 
-    [market]
-    app_id = 1002                    # optional: else the deployment recorded for the network
+[market]
+app_id = 1002                    # optional: else the deployment recorded for the network
 
-    [content]
-    dir = "content"
+[content]
+dir = "content"
 
-    [order]                          # defaults of every order (the CLI can override them)
-    resolution_m = 0.05              # detail: metres per map cell, at most
-    min_coverage_permille = 950
-    max_price_algo = 1.0             # budget per cell, escrowed per job
-    pricing = "first"                # or "second" (Vickrey)
-    mode = "sequential"              # or "parallel": every job opened at once
-    commit_rounds = 8
-    reveal_rounds = 8
-    delivery_rounds = 600
-    accept_rounds = 200
+[order]                          # defaults of every order (the CLI can override them)
+resolution_m = 0.05              # detail: metres per map cell, at most
+min_coverage_permille = 950
+max_price_algo = 1.0             # budget per cell, escrowed per job
+pricing = "first"                # or "second" (Vickrey)
+mode = "sequential"              # or "parallel": every job opened at once
+commit_rounds = 8
+reveal_rounds = 8
+delivery_rounds = 600
+accept_rounds = 200
 
-    [agent]
-    state_dir = "state/so-1"
-    poll_s = 0.25
+[agent]
+state_dir = "state/so-1"
+poll_s = 0.25
 """
 
 from __future__ import annotations
