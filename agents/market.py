@@ -544,9 +544,20 @@ class Market:
         boxes = [job_box(first + i) for i in range(lookahead)]
         return self._group().create_job(args, self._params(sender, boxes=boxes))
 
-    def create_job(self, sender: str, *args: Any, **kw: Any) -> CallResult:
+    def create_job(
+        self,
+        sender: str,
+        cell_id: int,
+        max_price: int,
+        detail: Detail,
+        windows: Windows,
+        pricing: Pricing = Pricing.FIRST,
+        **kw: Any,
+    ) -> CallResult:
         """Returns the job id as `value`."""
-        return self.send(self.compose_create_job(sender, *args, **kw))
+        return self.send(
+            self.compose_create_job(sender, cell_id, max_price, detail, windows, pricing, **kw)
+        )
 
     # ---- sealed bids
 
@@ -630,9 +641,19 @@ class Market:
         args = (job_id, cid_digest, content_hash, coverage, resolution_mm)
         return self._group().deliver(args, self._params(sender, inner=1, boxes=boxes))
 
-    def deliver(self, sender: str, job_id: int, *args: Any) -> CallResult:
+    def deliver(
+        self,
+        sender: str,
+        job_id: int,
+        cid_digest: bytes,
+        content_hash: bytes,
+        coverage: int,
+        resolution_mm: int,
+    ) -> CallResult:
         """Returns the minted NFT's asset id as `value`."""
-        return self.send(self.compose_deliver(sender, job_id, *args))
+        return self.send(
+            self.compose_deliver(sender, job_id, cid_digest, content_hash, coverage, resolution_mm)
+        )
 
     def compose_accept(self, sender: str, job_id: int) -> MappingMarketComposer:
         """The orderer's opt-in to the NFT is grouped in front when it is missing."""
