@@ -1,12 +1,12 @@
 """``python -m deploy.devnet`` (also the ``devnet`` console script): run the embedded devnet.
 
-devnet start   [--data-dir .devnet] [--port 4001] [--kmd-port 4002] [--indexer-port 8980]
+devnet start   [--data-dir DIR] [--port 4001] [--kmd-port 4002] [--indexer-port 8980]
                [--block-ms 0] [--accounts 10] [--foreground]
-devnet stop    [--data-dir .devnet]
-devnet status  [--data-dir .devnet]
-devnet reset   [--data-dir .devnet]       wipe the chain (restarts it if it was running)
-devnet advance N [--data-dir .devnet]     make N empty blocks
-devnet accounts [--data-dir .devnet]      the funded dev accounts and their mnemonics
+devnet stop    [--data-dir DIR]
+devnet status  [--data-dir DIR]
+devnet reset   [--data-dir DIR]       wipe the chain (restarts it if it was running)
+devnet advance N [--data-dir DIR]     make N empty blocks
+devnet accounts [--data-dir DIR]      the funded dev accounts and their mnemonics
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ from pathlib import Path
 from . import genesis
 from .node import ENV_FILE, Devnet, DevnetConfig, DevnetError, read_env_file
 
+DEFAULT_DATA_DIR = Path(__file__).resolve().parents[2] / ".devnet"  # the project's, git-ignored
 PID_FILE = "devnet.pid"
 LOG_FILE = "devnet.log"
 CONFIG_FILE = "devnet.json"
@@ -43,7 +44,12 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def with_dir(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
-        p.add_argument("--data-dir", type=Path, default=Path(".devnet"), help="default: .devnet")
+        p.add_argument(
+            "--data-dir",
+            type=Path,
+            default=DEFAULT_DATA_DIR,
+            help=f"where the chain lives (default: {DEFAULT_DATA_DIR})",
+        )
         return p
 
     start = with_dir(sub.add_parser("start", help="start the devnet (in the background)"))

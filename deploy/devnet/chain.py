@@ -146,9 +146,7 @@ class Chain:
         self._queue_event = threading.Event()
         self._stopping = threading.Event()
         self._block_thread: threading.Thread | None = None
-        self._scratch_root = Path(
-            tempfile.mkdtemp(prefix="devnet-scratch-", dir="/dev/shm" if _shm_ok() else None)
-        )
+        self._scratch_root = new_temp_dir("devnet-scratch-")
         self._spec_root = self.data_dir / "scratch"  # beside the ledger: can replace it
         self._generation = 0  # counts changes of the real ledger
         self._speculation: _Speculation | None = None
@@ -834,3 +832,27 @@ def _fsync(path: Path) -> None:
 
 def _shm_ok() -> bool:
     return os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK)
+
+
+def new_temp_dir(prefix: str) -> Path:
+    """A temporary directory in memory (/dev/shm) where there is one, named after this
+    process; directories of processes that died without cleaning up are removed first."""
+    base = Path("/dev/shm") if _shm_ok() else Path(tempfile.gettempdir())
+    for old in base.glob(f"{prefix}*"):
+        pid = old.name[len(prefix) :].split("-")[0]
+        if pid.isdigit() and not _alive(int(pid)):
+            shutil.rmtree(old, ignore_errors=True)
+    return Path(tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}-", dir=base))
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0] != "Z"
+    except OSError:
+        return True

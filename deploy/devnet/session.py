@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import tempfile
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -16,6 +15,7 @@ from algokit_utils import AlgorandClient
 
 from deploy import network
 
+from .chain import new_temp_dir
 from .node import Devnet, DevnetConfig
 
 
@@ -39,9 +39,8 @@ class ChainSession:
 
 def scratch_dir(prefix: str) -> Path:
     """A temporary directory, in memory (/dev/shm) where there is one: the ledger's fsyncs
-    are then free."""
-    base = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
-    return Path(tempfile.mkdtemp(prefix=prefix, dir=base))
+    are then free. Left-overs of processes that were killed are removed."""
+    return new_temp_dir(prefix)
 
 
 @contextmanager

@@ -126,3 +126,38 @@ def test_deploy_by_name_is_idempotent(chain, probe_client) -> None:
     assert first_result.operation_performed == algokit_utils.OperationPerformed.Create
     assert second_result.operation_performed == algokit_utils.OperationPerformed.Nothing
     assert second.app_id == first.app_id
+
+
+def test_inner_app_call_updates_the_other_apps_state(chain, probe, probe_client) -> None:
+    other_owner = chain.new_account(5)
+    other, _ = probe_client.ProbeFactory(
+        chain.algorand, default_sender=other_owner.address, default_signer=other_owner.signer
+    ).send.create.bare()
+    result = probe.send.poke(
+        args=(other.app_id, 4),
+        params=CommonAppCallParams(
+            app_references=[other.app_id], extra_fee=AlgoAmount.from_micro_algo(1000)
+        ),
+    )
+    assert result.abi_return == 4
+    assert other.state.global_state.count == 4  # read back through algod, not the return value
+
+
+def test_logic_error_from_send_without_simulate(chain, probe) -> None:
+    """With resource population off, the failure comes from POST /v2/transactions."""
+    with pytest.raises(LogicError) as caught:
+        probe.send.increment(
+            args=(101,), send_params=algokit_utils.SendParams(populate_app_call_resources=False)
+        )
+    error = caught.value
+    assert "logic eval error" in error.logic_error_str
+    assert error.line_no is not None
+    assert error.lines[error.line_no].strip().startswith("assert")
+
+
+def test_compile_refuses_avm_above_10(chain) -> None:
+    with pytest.raises(Exception, match="AVM version 11 is not supported"):
+        chain.algorand.app.compile_teal("#pragma version 11\nint 1\n")
+    compiled = chain.algorand.app.compile_teal("#pragma version 10\nint 1\n")
+    assert compiled.compiled_base64_to_bytes == b"\x0a\x81\x01"
+    assert compiled.source_map is not None

@@ -3,6 +3,7 @@ inner payments and asset creation, an assert with a message, read-only methods."
 
 from algopy import (
     Account,
+    Application,
     ARC4Contract,
     BoxMap,
     GlobalState,
@@ -53,6 +54,12 @@ class Probe(ARC4Contract):
             total=1, decimals=0, asset_name=name, unit_name="MAP", fee=0
         ).submit()
         return created.created_asset.id
+
+    @arc4.abimethod
+    def poke(self, other: Application, by: UInt64) -> UInt64:
+        """Call ``increment`` on another Probe: an inner app call."""
+        result, _call = arc4.abi_call(Probe.increment, by, app_id=other, fee=0)
+        return result
 
     @arc4.abimethod(allow_actions=["OptIn"])
     def opt_in(self) -> None:
