@@ -254,9 +254,13 @@ class Chain:
         return jig.unpack_all(row[0])[0]
 
     def _cache_block(self, rnd: int, block: dict[str, Any]) -> None:
+        """Keep recent decoded blocks (pending lookups read them), up to a transaction budget."""
         with self._state:
             self._blocks[rnd] = block
-            while len(self._blocks) > 256:
+            while len(self._blocks) > 1 and (
+                len(self._blocks) > 256
+                or sum(len(b.get("txns") or []) for b in self._blocks.values()) > 20_000
+            ):
                 self._blocks.popitem(last=False)
 
     def _apply(

@@ -95,3 +95,13 @@ def test_transactions_stay_valid_across_many_blocks(chain) -> None:
     assert txn["fv"] >= chain.last_round() - 1
     if network.is_local_url(chain.algorand.client.algod.algod_address):
         assert txn["lv"] - txn["fv"] == network.LOCAL_VALIDITY_WINDOW
+
+
+@pytest.mark.devnet
+def test_time_offset_is_refused_clearly(chain) -> None:
+    if not chain.is_devnet:
+        pytest.skip("LocalNet and TestNet handle time offsets their own way")
+    algod = chain.algorand.client.algod
+    assert algod.get_timestamp_offset() == {"offset": 0}
+    with pytest.raises(Exception, match="cannot shift block timestamps"):
+        algod.set_timestamp_offset(3600)
