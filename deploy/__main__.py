@@ -53,10 +53,17 @@ def main(argv: list[str] | None = None) -> int:
         "--deployments", type=Path, default=DEPLOYMENTS_FILE, help="where app ids are recorded"
     )
     args = parser.parse_args(argv)
-    server = network_env().get("ALGOD_SERVER", "?")
+    settings = network_env()
+    server = settings.get("ALGOD_SERVER", "?") + (
+        f":{settings['ALGOD_PORT']}" if settings.get("ALGOD_PORT") else ""
+    )
     try:
         config = MarketConfig(bond=args.bond, grid=args.grid, name=args.name)
         algorand = algorand_client()
+        try:
+            algorand.client.algod.status()
+        except Exception as exc:  # any failure to talk to algod is the same news for the user
+            raise DeployError(f"cannot reach algod at {server}: {exc}") from None
         deployer = deployer_account(algorand)
         result = deploy_market(algorand, deployer, config, path=args.deployments)
     except (DeployError, NetworkError) as exc:
