@@ -59,3 +59,25 @@ def test_an_abi_return_log_is_not_an_event() -> None:
 def test_default_grid_is_the_grid_modules_4m_moon_grid() -> None:
     grid = GoldbergGrid.for_cell_size(1_737_400.0, 4.0)
     assert (grid.m, grid.n, grid.radius_m) == (MOON_GRID.m, MOON_GRID.n, MOON_GRID.radius_m)
+
+
+def test_deploy_without_a_network_says_so_in_one_line(tmp_path) -> None:
+    import os
+    import socket
+    import subprocess
+    import sys
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = dict(os.environ, ALGOD_SERVER="http://127.0.0.1", ALGOD_PORT=str(port), ALGOD_TOKEN="")
+    proc = subprocess.run(
+        [sys.executable, "-m", "deploy", "--deployments", str(tmp_path / "d.json")],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
+    assert proc.returncode == 1
+    assert proc.stderr.count("\n") == 1
+    assert proc.stderr.startswith(f"error: cannot reach algod at http://127.0.0.1:{port}")
