@@ -2,7 +2,8 @@
 
 The binary's genesis holds only the rewards pool and the fee sink. Funding accounts means adding
 their rows to the tracker database (and their amounts to the offline totals, or the ledger's
-totals check fails) before the first block is evaluated. Then one block of zero payments moves
+totals check fails, and emptying the accounts' merkle trie so that it is rebuilt with them)
+before the first block is evaluated. Then one block of zero payments moves
 the transaction counter to 1000, so that the first app or asset id is 1001 as on LocalNet (the
 AVM refuses lookups of ids up to 255).
 """
@@ -105,6 +106,10 @@ def fund_accounts(ledger_dir: Path, accounts: list[GenesisAccount]) -> None:
             "UPDATE accounttotals SET offline = offline + ?, offlinerewardunits = offlinerewardunits + ?",
             [total, units],
         )
+        # The catchpoint tracker's merkle trie of accounts was built by `init` without these
+        # rows; emptied, it is rebuilt from accountbase when the ledger next opens (otherwise
+        # every later change to these accounts logs "failed to delete hash").
+        db.execute("DELETE FROM accounthashes")
         db.commit()
     finally:
         db.close()

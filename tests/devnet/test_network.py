@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+from algosdk import account
 
 from deploy import network
 from deploy.devnet.node import LOCALNET_TOKEN
@@ -105,3 +106,19 @@ def test_time_offset_is_refused_clearly(chain) -> None:
     assert algod.get_timestamp_offset() == {"offset": 0}
     with pytest.raises(Exception, match="cannot shift block timestamps"):
         algod.set_timestamp_offset(3600)
+
+
+@pytest.mark.devnet
+def test_kmd_wallet_holds_the_genesis_accounts(chain) -> None:
+    kmd = chain.algorand.client.kmd
+    wallets = {w["name"]: w["id"] for w in kmd.list_wallets()}
+    assert network.DEFAULT_WALLET in wallets
+    handle = kmd.init_wallet_handle(wallets[network.DEFAULT_WALLET], "")
+    addresses = kmd.list_keys(handle)
+    assert chain.dispenser.address in addresses
+    if chain.is_devnet:
+        assert len(addresses) == 11  # the dispenser and 10 dev accounts
+    new_address = kmd.generate_key(handle)
+    assert new_address in kmd.list_keys(handle)
+    exported = kmd.export_key(handle, "", new_address)
+    assert account.address_from_private_key(exported) == new_address
