@@ -14,6 +14,7 @@ import dataclasses
 import hashlib
 import itertools
 import os
+import secrets
 import subprocess
 import sys
 from dataclasses import dataclass, field
@@ -46,10 +47,16 @@ NAMES = ("Selene Robotics", "Tranquility Rovers", "Mare Works")
 FRESH_CELLS = itertools.count(1_000_000)
 
 
+def unique(name: str) -> str:
+    """An app name no earlier run used (LocalNet and TestNet keep their apps)."""
+    return f"{name}-{secrets.token_hex(4)}"
+
+
 @pytest.fixture(scope="module")
 def market(chain, tmp_path_factory) -> mk.Market:
     path = tmp_path_factory.mktemp("deploy") / "deployments.json"
-    result = deploy_market(chain.algorand, chain.dispenser, MarketConfig(), path=path)
+    config = MarketConfig(name=unique("MappingMarketTest"))
+    result = deploy_market(chain.algorand, chain.dispenser, config, path=path)
     return mk.Market(chain.algorand, result.deployment.app_id)
 
 
@@ -584,7 +591,7 @@ def test_deploy_is_idempotent_and_records_the_app(chain, tmp_path: Path) -> None
     from deploy.market import read_records, recorded_market
 
     path = tmp_path / "deployments.json"
-    config = MarketConfig(name="MappingMarketDeployTest")
+    config = MarketConfig(name=unique("MappingMarketDeployTest"))
     first = deploy_market(chain.algorand, chain.dispenser, config, path=path)
     again = deploy_market(chain.algorand, chain.dispenser, config, path=path)
     assert first.operation == "created" and again.operation == "reused"
@@ -610,10 +617,11 @@ def _cli(chain, *args: str) -> subprocess.CompletedProcess:
 
 def test_deploy_command(chain, tmp_path: Path) -> None:
     path = str(tmp_path / "deployments.json")
-    first = _cli(chain, "--name", "MappingMarketCli", "--deployments", path)
+    name = unique("MappingMarketCli")
+    first = _cli(chain, "--name", name, "--deployments", path)
     assert first.returncode == 0, first.stderr
-    assert "MappingMarketCli app" in first.stdout and ": created" in first.stdout
-    second = _cli(chain, "--name", "MappingMarketCli", "--deployments", path)
+    assert f"{name} app" in first.stdout and ": created" in first.stdout
+    second = _cli(chain, "--name", name, "--deployments", path)
     assert second.returncode == 0 and ": reused" in second.stdout
     bad = _cli(chain, "--bond", "-1", "--deployments", path)
     assert bad.returncode == 1
@@ -626,7 +634,7 @@ def test_a_stale_record_is_not_trusted(chain, tmp_path: Path) -> None:
     from deploy.market import DeployError, recorded_market
 
     path = tmp_path / "deployments.json"
-    config = MarketConfig(name="MappingMarketStale")
+    config = MarketConfig(name=unique("MappingMarketStale"))
     result = deploy_market(chain.algorand, chain.dispenser, config, path=path)
     records = json.loads(path.read_text())
     (genesis_hash,) = records
