@@ -36,14 +36,6 @@ SPECULATION_S = 10.0
 BOXES = b"boxes"  # in the dirty set: the box view needs reading again
 MIN_FEE = 1000
 TXID_RE = re.compile(r"\b[A-Z2-7]{52}\b")
-UNNAMED_RESOURCE_RE = re.compile(
-    r"unavailable (Account|App|Asset|Local State|Holding)|invalid Box reference|"
-    r"invalid (Account|App|Asset) reference"
-)
-UNNAMED_HINT = (
-    " (the embedded devnet cannot discover unnamed resources in simulate: "
-    "pass this reference in the transaction's accounts, apps, assets or boxes)"
-)
 
 
 class RejectedError(Exception):
@@ -63,7 +55,7 @@ class Pending:
 
 
 @dataclass
-class _Speculation:
+class Speculation:
     """A simulated block that sending the same signed group would make."""
 
     key: bytes
@@ -147,9 +139,9 @@ class Chain:
         self._stopping = threading.Event()
         self._block_thread: threading.Thread | None = None
         self._scratch_root = new_temp_dir("devnet-scratch-")
-        self._spec_root = self.data_dir / "scratch"  # beside the ledger: can replace it
+        self.speculation_root = self.data_dir / "scratch"  # beside the ledger: can replace it
         self._generation = 0  # counts changes of the real ledger
-        self._speculation: _Speculation | None = None
+        self._speculation: Speculation | None = None
         self.stats = {"blocks_evaluated": 0, "blocks_promoted": 0, "scratch_evals": 0}
         self.genesis_doc: dict[str, Any] = {}
         self._open()
@@ -160,7 +152,7 @@ class Chain:
     # -- life cycle ----------------------------------------------------------------------------
     def _open(self) -> None:
         self._finish_interrupted_swap()
-        shutil.rmtree(self._spec_root, ignore_errors=True)
+        shutil.rmtree(self.speculation_root, ignore_errors=True)
         genesis_path = self.data_dir / "genesis.json"
         if not (self.ledger_dir / jig.BLOCK_DB).exists() or not genesis_path.exists():
             for name in ("index.sqlite", "index.sqlite-wal", "index.sqlite-shm"):
@@ -227,7 +219,7 @@ class Chain:
             self.store.close()
             self._drop_speculation()
             shutil.rmtree(self._scratch_root, ignore_errors=True)
-            shutil.rmtree(self._spec_root, ignore_errors=True)
+            shutil.rmtree(self.speculation_root, ignore_errors=True)
 
     # -- blocks --------------------------------------------------------------------------------
     def block(self, rnd: int) -> dict[str, Any]:
@@ -491,7 +483,7 @@ class Chain:
                             if alone:
                                 errors[i] = alone[0]
                         return errors
-                errors[bad] = self._go_error(message, groups[bad])
+                errors[bad] = self.go_error(message, groups[bad])
                 remaining.remove(bad)
                 continue
             known = [st.txid for i in remaining for st in groups[i]]
@@ -500,7 +492,7 @@ class Chain:
             break
         return errors
 
-    def _go_error(self, message: str, group: list[SignedTxn]) -> str:
+    def go_error(self, message: str, group: list[SignedTxn]) -> str:
         """go-algorand names the app in a logic error's details (``app=<id>, pc=<n>``), which
         algokit-utils uses to find the failing app; this build of the evaluator does not."""
         if "Details: " not in message or "app=" in message:
@@ -592,7 +584,7 @@ class Chain:
         return block["txns"][intra], block
 
     # -- scratch evaluations -------------------------------------------------------------------
-    def _scratch_copy(self, root: Path | None = None) -> tuple[Path, int]:
+    def scratch_copy(self, root: Path | None = None) -> tuple[Path, int]:
         """A throw-away copy of the ledger, and the ledger generation it was copied at."""
         root = root or self._scratch_root
         root.mkdir(parents=True, exist_ok=True)
@@ -604,7 +596,7 @@ class Chain:
     # A successful simulate of a fully signed group is the very block that sending the group
     # next would make. Kept for a few seconds, it replaces a second evaluation: algokit-utils
     # simulates before every app call and then sends the same signed bytes.
-    def _keep_speculation(self, speculation: _Speculation) -> None:
+    def keep_speculation(self, speculation: Speculation) -> None:
         with self._write:
             self._drop_speculation()
             if speculation.generation == self._generation:
@@ -617,7 +609,7 @@ class Chain:
             shutil.rmtree(self._speculation.ledger, ignore_errors=True)
             self._speculation = None
 
-    def _take_speculation(self, stxns: list[SignedTxn]) -> _Speculation | None:
+    def _take_speculation(self, stxns: list[SignedTxn]) -> Speculation | None:
         """Must hold _write."""
         spec = self._speculation
         if spec is None:
@@ -630,7 +622,7 @@ class Chain:
             self._drop_speculation()
         return None
 
-    def _promote(self, spec: _Speculation) -> None:
+    def _promote(self, spec: Speculation) -> None:
         """Must hold _write. Make the speculated ledger the real one, crash-safely: the swap
         is two renames, and ``_finish_interrupted_swap`` completes a half-done one."""
         for name in os.listdir(spec.ledger):
@@ -656,7 +648,7 @@ class Chain:
                 want_boxes = BOXES in self.dirty
             if not targets and not want_boxes:
                 return
-            scratch, _ = self._scratch_copy()
+            scratch, _ = self.scratch_copy()
             try:
                 fresh: dict[bytes, dict[str, Any]] = {}
                 boxes: dict[bytes, bytes] | None = None
@@ -700,130 +692,10 @@ class Chain:
         return b"".join(out)
 
     def simulate(self, request: dict[str, Any]) -> dict[str, Any]:
-        """algod's simulate on a throw-away copy of the ledger. Transactions without a signature
-        are signed by the devnet's key after pointing their sender's auth address at it."""
-        groups = request.get("txn-groups") or []
-        results = [
-            self._simulate_group(g.get("txns") or [], request, len(groups) == 1) for g in groups
-        ]
-        response: dict[str, Any] = {
-            "last-round": self.last_round,
-            "txn-groups": results,
-            "version": 2,
-        }
-        overrides = {}
-        if request.get("allow-empty-signatures"):
-            overrides["allow-empty-signatures"] = True
-        if request.get("allow-unnamed-resources"):
-            overrides["allow-unnamed-resources"] = True
-        if request.get("extra-opcode-budget"):
-            overrides["extra-opcode-budget"] = request["extra-opcode-budget"]
-        if request.get("allow-more-logging"):
-            overrides["max-log-calls"] = 2048
-            overrides["max-log-size"] = 65536
-        if overrides:
-            response["eval-overrides"] = overrides
-        if request.get("exec-trace-config"):
-            response["exec-trace-config"] = request["exec-trace-config"]
-        return response
+        """algod's ``POST /v2/transactions/simulate`` (see simulate.py)."""
+        from .simulate import simulate  # simulate.py builds on this module
 
-    def _simulate_group(
-        self, stxns: list[dict[str, Any]], request: dict[str, Any], single_group: bool
-    ) -> dict:
-        if not stxns:
-            return {"txn-results": [], "failure-message": "empty group", "failed-at": [0]}
-        if not all(isinstance(st, dict) and isinstance(st.get("txn"), dict) for st in stxns):
-            return _sim_failure([], "simulate request holds something that is not a signed txn", 0)
-        signed_txns = [SignedTxn.of(st) for st in stxns]
-        ids = group_txids(signed_txns)
-        unsigned = [i for i, st in enumerate(stxns) if not _is_signed(st)]
-        if unsigned and not request.get("allow-empty-signatures"):
-            return _sim_failure(
-                stxns, f"transaction {ids[unsigned[0]]}: signedtxn has no sig", unsigned[0]
-            )
-        try:
-            self.check_basics(signed_txns)
-        except RejectedError as exc:
-            return _sim_failure(stxns, str(exc), 0)
-        evaluated = [st.raw for st in signed_txns]
-        promotable = not unsigned and single_group and self.config.block_ms <= 0
-        scratch, generation = self._scratch_copy(self._spec_root if promotable else None)
-        kept = False
-        try:
-            if unsigned:
-                senders = {stxns[i]["txn"]["snd"] for i in unsigned}
-                _point_auth(scratch, senders, self.internal.public)
-                for i in unsigned:
-                    txn = stxns[i]["txn"]
-                    signed = self.internal.signed(txn)
-                    if txn["snd"] != self.internal.public:
-                        signed["sgnr"] = self.internal.public
-                    evaluated[i] = pack(signed)
-            data = b"".join(evaluated)
-            self.stats["scratch_evals"] += 1
-            try:
-                output = jig.evaluate(scratch, data)
-            except jig.JigError as exc:
-                message = self._go_error(str(exc), signed_txns)
-                if UNNAMED_RESOURCE_RE.search(message):
-                    message = _with_hint(message, UNNAMED_HINT)
-                named = TXID_RE.findall(message)
-                failed = next((i for i, t in enumerate(ids) if t in named), 0)
-                return _sim_failure(stxns, message, failed)
-            if promotable:
-                self._keep_speculation(_Speculation(data, generation, scratch, output))
-                kept = True
-        finally:
-            if not kept:
-                shutil.rmtree(scratch, ignore_errors=True)
-        block_txns = output.block.get("txns") or []
-        txn_results = [
-            {"txn-result": views.txn_result(block_txns[i], shown_stxn=stxns[i])}
-            for i in range(len(stxns))
-        ]
-        return {"txn-results": txn_results}
-
-
-def _with_hint(message: str, hint: str) -> str:
-    """Put a hint where algokit-utils' LogicError keeps it: in the message, before the details."""
-    head, sep, tail = message.partition(". Details: ")
-    return f"{head}{hint}{sep}{tail}" if sep else message + hint
-
-
-def _is_signed(stxn: dict[str, Any]) -> bool:
-    return bool(stxn.get("sig") or stxn.get("msig") or stxn.get("lsig"))
-
-
-def _sim_failure(stxns: list[dict[str, Any]], message: str, index: int) -> dict[str, Any]:
-    return {
-        "failed-at": [index],
-        "failure-message": message,
-        "txn-results": [
-            {"txn-result": {"pool-error": "", "txn": views.json_value(st)}} for st in stxns
-        ],
-    }
-
-
-def _point_auth(ledger_dir: Path, senders: set[bytes], auth: bytes) -> None:
-    """In a scratch ledger, make ``auth`` the signer of each sender. An account newer than the
-    tracker's base round has no row yet: an empty one with the auth address is added (the
-    ledger replays the newer blocks on top of it when it opens)."""
-    db = sqlite3.connect(ledger_dir / jig.TRACKER_DB)
-    try:
-        for sender in senders:
-            row = db.execute("SELECT data FROM accountbase WHERE address = ?", [sender]).fetchone()
-            data = msgpack.unpackb(row[0], strict_map_key=False) if row and row[0] else {}
-            data["e"] = auth
-            packed = msgpack.packb(data, use_bin_type=True)
-            if row:
-                db.execute("UPDATE accountbase SET data = ? WHERE address = ?", [packed, sender])
-            else:
-                db.execute(
-                    "INSERT INTO accountbase (address, data) VALUES (?, ?)", [sender, packed]
-                )
-        db.commit()
-    finally:
-        db.close()
+        return simulate(self, request)
 
 
 def _fsync(path: Path) -> None:
