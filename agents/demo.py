@@ -17,8 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import socket
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -29,6 +27,7 @@ from agents.durable import read_json
 from agents.errors import UserError, run_cli
 from agents.fleet import (
     BlockClock,
+    DevnetProcess,
     MarketFolder,
     RobotSpecEntry,
     SiteSpec,
@@ -37,7 +36,6 @@ from agents.fleet import (
     robot_process,
 )
 from agents.market import Market
-from deploy.devnet.node import read_env_file
 from deploy.market import MarketConfig, deploy_market
 from deploy.network import advance_rounds, algorand_client, dispenser
 
@@ -69,40 +67,8 @@ ORDER_DEFAULTS = {
 }
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def say(text: str) -> None:
     print(text, flush=True)
-
-
-class Devnet:
-    """The embedded devnet as a background process of its own (as a user would run it)."""
-
-    def __init__(self, data_dir: Path) -> None:
-        self.data_dir = data_dir
-        self.ports = [_free_port() for _ in range(3)]
-
-    def start(self) -> dict[str, str]:
-        cmd = [
-            sys.executable, "-m", "deploy.devnet", "start", "--data-dir", str(self.data_dir),
-            "--port", str(self.ports[0]), "--kmd-port", str(self.ports[1]),
-            "--indexer-port", str(self.ports[2]), "--accounts", "2",
-        ]  # fmt: skip
-        done = subprocess.run(cmd, cwd=PROJECT_ROOT, capture_output=True, text=True)
-        if done.returncode != 0:
-            raise UserError(f"the devnet did not start: {done.stderr.strip() or done.stdout}")
-        return read_env_file(self.data_dir / "devnet.env")
-
-    def stop(self) -> None:
-        subprocess.run(
-            [sys.executable, "-m", "deploy.devnet", "stop", "--data-dir", str(self.data_dir)],
-            cwd=PROJECT_ROOT,
-            capture_output=True,
-        )
 
 
 def balances(algorand, addresses: list[str]) -> dict[str, int]:
@@ -264,9 +230,12 @@ def main(argv: list[str] | None = None) -> int:
         shutil.rmtree(out)
     out.mkdir(parents=True)
 
-    devnet = Devnet(out / "devnet")
+    devnet = DevnetProcess(out / "devnet")
     say("1. starting the embedded devnet (go-algorand's ledger and AVM, no Docker)")
-    env = devnet.start()
+    try:
+        env = devnet.start()
+    except RuntimeError as exc:
+        raise UserError(str(exc)) from None
     processes = []
     try:
         algorand = algorand_client(env)

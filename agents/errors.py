@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Callable
+from urllib.error import URLError
 
 
 class UserError(Exception):
@@ -29,6 +30,19 @@ def _user_facing() -> tuple[type[BaseException], ...]:
     return (UserError, ScenarioError, NetworkError, ContentStoreError)
 
 
+def _algod_url() -> str:
+    from deploy.network import network_env
+
+    env = network_env()
+    port = env.get("ALGOD_PORT")
+    return f"{env.get('ALGOD_SERVER', '?')}{':' + port if port else ''}"
+
+
+def _reason(exc: BaseException) -> str:
+    reason = getattr(exc, "reason", exc)
+    return getattr(reason, "strerror", None) or str(reason)
+
+
 def run_cli(main: Callable[[list[str] | None], int], argv: list[str] | None = None) -> int:
     """Run a CLI entry point; turn user errors into one line and exit code 2."""
     try:
@@ -38,6 +52,12 @@ def run_cli(main: Callable[[list[str] | None], int], argv: list[str] | None = No
         return 130
     except _user_facing() as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except (URLError, ConnectionError, TimeoutError) as exc:
+        print(
+            f"error: cannot reach the Algorand node at {_algod_url()}: {_reason(exc)}",
+            file=sys.stderr,
+        )
         return 2
     except Exception as exc:
         if os.environ.get("AGENTS_DEBUG"):

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -25,6 +26,7 @@ from algokit_utils import AlgorandClient, SigningAccount
 from algosdk import mnemonic
 
 from agents.accounts import write_mnemonic_file
+from deploy.devnet.node import read_env_file
 from deploy.network import new_funded_account
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
@@ -210,6 +212,38 @@ def prepare(
 
 
 # ---------------------------------------------------------------------- processes
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class DevnetProcess:
+    """The embedded devnet as a background process of its own (as a user would run it)."""
+
+    def __init__(self, data_dir: Path) -> None:
+        self.data_dir = data_dir
+        self.ports = [free_port() for _ in range(3)]  # kept across a restart
+
+    def start(self) -> dict[str, str]:
+        cmd = [
+            sys.executable, "-m", "deploy.devnet", "start", "--data-dir", str(self.data_dir),
+            "--port", str(self.ports[0]), "--kmd-port", str(self.ports[1]),
+            "--indexer-port", str(self.ports[2]), "--accounts", "2",
+        ]  # fmt: skip
+        done = subprocess.run(cmd, cwd=PROJECT_ROOT, capture_output=True, text=True)
+        if done.returncode != 0:
+            raise RuntimeError(f"the devnet did not start: {done.stderr.strip() or done.stdout}")
+        return read_env_file(self.data_dir / "devnet.env")
+
+    def stop(self) -> None:
+        subprocess.run(
+            [sys.executable, "-m", "deploy.devnet", "stop", "--data-dir", str(self.data_dir)],
+            cwd=PROJECT_ROOT,
+            capture_output=True,
+        )
 
 
 @dataclass

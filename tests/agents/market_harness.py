@@ -1,0 +1,176 @@
+"""A small live market for the agents' end-to-end tests: robot agents as real OS processes.
+
+Every test gets its own folder of keys and configs and its own robots on one shared network (the
+`chain` fixture: a private devnet, or the network ALGOD_SERVER names) and one market app per
+session. The orderer runs in the test's process through `OrdererAgent`, so that a test can step
+it and look at its ledger between steps.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from agents.content import LocalContentStore
+from agents.durable import read_json
+from agents.fleet import (
+    AgentProcess,
+    BlockClock,
+    MarketFolder,
+    RobotSpecEntry,
+    SiteSpec,
+    prepare,
+    robot_process,
+)
+from agents.market import Market
+from agents.orderer.agent import OrdererAgent
+from agents.orderer.config import load_orderer_config
+from deploy.devnet.session import ChainSession
+
+LAT, LON = -5.0, 33.0
+
+TWO_ROBOTS = (
+    RobotSpecEntry("west", "West Robotics", (-11.0, 0.0, 0.0)),
+    RobotSpecEntry("east", "East Mapping", (11.0, 0.0, 180.0)),
+)
+
+
+def network_env(chain: ChainSession) -> dict[str, str]:
+    if chain.devnet is not None:
+        return dict(chain.devnet.env())
+    keys = [k for k in os.environ if k.split("_")[0] in ("ALGOD", "INDEXER", "KMD", "DISPENSER")]
+    return {k: os.environ[k] for k in keys}
+
+
+def seven_cells(market: Market) -> list[int]:
+    from sim.grid import GoldbergGrid
+
+    g = market.grid
+    grid = GoldbergGrid(int(g.m), int(g.n), float(g.radius_m))
+    return [int(c) for c in grid.seven_hexagons(LAT, LON).cells]
+
+
+@dataclass
+class LiveMarket:
+    chain: ChainSession
+    market: Market
+    folder: MarketFolder
+    env: dict[str, str]
+    cells: list[int]
+    processes: dict[str, AgentProcess] = field(default_factory=dict)
+
+    # ---- robots
+
+    def start_robot(self, name: str) -> AgentProcess:
+        proc = robot_process(self.folder, name, self.env).start()
+        self.processes[name] = proc
+        return proc
+
+    def kill_robot(self, name: str) -> None:
+        self.processes[name].kill()
+
+    def stop_all(self) -> None:
+        for proc in self.processes.values():
+            proc.stop()
+
+    def robot_ledger(self, name: str) -> dict:
+        return read_json(self.folder.root / "state" / name / "state.json") or {"jobs": {}}
+
+    def robot_job(self, name: str, job_id: int) -> dict | None:
+        return self.robot_ledger(name)["jobs"].get(str(job_id))
+
+    def log(self, name: str) -> str:
+        path = self.folder.root / "logs" / f"{name}.log"
+        return path.read_text() if path.exists() else ""
+
+    # ---- the orderer, in process
+
+    def orderer(self, name: str = "so-1") -> OrdererAgent:
+        participant = self.folder.orderer(name)
+        config = load_orderer_config(participant.config_path)
+        store = LocalContentStore(self.folder.content_dir)
+        self.chain.algorand.account.set_signer_from_account(participant.account)
+        return OrdererAgent(config, self.chain.algorand, participant.account, self.market, store)
+
+    # ---- accounting
+
+    def addresses(self) -> list[str]:
+        people = [p.account.address for p in self.folder.robots + self.folder.orderers]
+        return people + [self.market.address]
+
+    def balances(self) -> dict[str, int]:
+        algod = self.chain.algorand.client.algod
+        return {a: int(algod.account_info(a)["amount"]) for a in self.addresses()}
+
+
+def wait_until(predicate: Callable[[], object], timeout_s: float, what: str) -> object:
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+def step_until(
+    agent: OrdererAgent, predicate: Callable[[], object], timeout_s: float, what: str
+) -> None:
+    def stepped() -> object:
+        agent.step()
+        return predicate()
+
+    wait_until(stepped, timeout_s, what)
+
+
+def fees_since(chain: ChainSession, addresses: set[str], first_round: int) -> int:
+    from agents.chain_events import fetch_block, sender
+
+    total = 0
+    for rnd in range(first_round, chain.last_round() + 1):
+        for stxn in fetch_block(chain.algorand, rnd).get("txns", []) or []:
+            if sender(stxn) in addresses:
+                total += int(stxn["txn"].get("fee", 0))
+    return total
+
+
+@contextmanager
+def live_market(
+    chain: ChainSession,
+    market: Market,
+    root: Path,
+    robots=TWO_ROBOTS,
+    order: dict | None = None,
+    clock_s: float = 0.2,
+) -> Iterator[LiveMarket]:
+    """Accounts, configs and a block clock; robots are started by the test."""
+    cells = seven_cells(market)
+    defaults = {
+        "resolution_m": 0.05,
+        "min_coverage_permille": 900,
+        "max_price_algo": 1.0,
+        "commit_rounds": 12,
+        "reveal_rounds": 12,
+        "delivery_rounds": 300,
+        "accept_rounds": 100,
+    } | (order or {})
+    folder = prepare(
+        root,
+        chain.algorand,
+        market.app_id,
+        SiteSpec(cells=cells, seed=5),
+        robots,
+        ("so-1",),
+        order_defaults=defaults,
+        poll_s=0.1,
+    )
+    live = LiveMarket(chain, market, folder, network_env(chain), cells)
+    with BlockClock(lambda: chain.advance_rounds(1), interval_s=clock_s):
+        try:
+            yield live
+        finally:
+            live.stop_all()

@@ -1,0 +1,155 @@
+"""The robot and orderer agents under faults, as separate processes on a live chain.
+
+A robot killed with SIGKILL at the worst moments, a robot away for a whole auction, and (in
+test_agents_devnet_restart.py) the chain itself restarted: after each, the jobs end as the rules
+say and every microalgo of every account involved is accounted for (balances plus fees constant).
+"""
+
+from __future__ import annotations
+
+import pytest
+from market_harness import fees_since, live_market, step_until, wait_until
+
+from agents.make_or_buy import Order
+from agents.market import Status, Windows
+
+pytestmark = [pytest.mark.devnet, pytest.mark.slow, pytest.mark.timeout(240)]
+
+
+def _order(agent, cells, **windows):
+    w = {"commit": 12, "reveal": 12, "delivery": 300, "accept": 100} | windows
+    record, decisions = agent.place_order(
+        Order(tuple(cells), resolution_m=0.05, min_coverage_permille=900,
+              max_price_microalgo=1_000_000),
+        "sequential",
+        "first",
+        Windows(w["commit"], w["reveal"], w["delivery"], w["accept"]),
+    )  # fmt: skip
+    assert [d.decision.value for d in decisions] == ["make"] * len(cells)
+    return record
+
+
+def _conserved(live, before: dict[str, int], first_round: int) -> None:
+    after = live.balances()
+    fees = fees_since(live.chain, set(live.addresses()), first_round)
+    assert sum(before.values()) == sum(after.values()) + fees, (before, after, fees)
+
+
+def _registered(live) -> bool:
+    return all(live.market.provider(p.account.address) for p in live.folder.robots)
+
+
+def test_robot_killed_in_the_commit_window_reveals_after_restart(chain, market, tmp_path):
+    with live_market(chain, market, tmp_path) as live:
+        for name in ("west", "east"):
+            live.start_robot(name)
+        wait_until(lambda: _registered(live), 60, "both robots to register")
+        first_round, before = chain.last_round() + 1, live.balances()
+        so = live.orderer()
+        record = _order(so, live.cells[:1], commit=40, reveal=20)
+        so.step()
+        job_id = record.jobs[str(live.cells[0])]
+        wait_until(
+            lambda: (live.robot_job("west", job_id) or {}).get("phase") == "committed",
+            30,
+            "west to commit",
+        )
+        live.kill_robot("west")  # SIGKILL: the salt lives only in its ledger file now
+        assert market.job(job_id).status == Status.OPEN
+        live.start_robot("west")
+        step_until(so, lambda: so.state.orders[0].done, 120, "the order to finish")
+        west = live.robot_job("west", job_id)
+        assert west["phase"] in ("done", "lost"), west
+        assert "revealed" in live.log("west")
+        job = so.state.jobs[str(job_id)]
+        assert job.state == "accepted" and job.reveals == 2, job
+        live.stop_all()
+        _conserved(live, before, first_round)
+
+
+def test_robot_killed_while_mapping_delivers_after_restart(chain, market, tmp_path):
+    with live_market(chain, market, tmp_path) as live:
+        live.start_robot("west")
+        wait_until(lambda: market.provider(live.folder.robot("west").account.address), 60,
+                   "west to register")  # fmt: skip
+        first_round, before = chain.last_round() + 1, live.balances()
+        so = live.orderer()
+        record = _order(so, live.cells[:1])
+        job_id = None
+
+        def won() -> bool:
+            nonlocal job_id
+            so.step()
+            job_id = record.jobs.get(str(live.cells[0]))
+            return bool(job_id) and (live.robot_job("west", job_id) or {}).get("phase") == "won"
+
+        wait_until(won, 90, "west to win the only bid")
+        live.kill_robot("west")  # mid-mapping (or just before): nothing delivered yet
+        assert market.job(job_id).status == Status.AWARDED
+        live.start_robot("west")
+        step_until(so, lambda: so.state.orders[0].done, 120, "the delivery after restart")
+        assert so.state.jobs[str(job_id)].state == "accepted"
+        assert live.robot_job("west", job_id)["phase"] == "done"
+        live.stop_all()
+        _conserved(live, before, first_round)
+
+
+def test_winner_that_never_delivers_loses_its_bond_to_the_orderer(chain, market, tmp_path):
+    with live_market(chain, market, tmp_path) as live:
+        live.start_robot("west")
+        wait_until(lambda: market.provider(live.folder.robot("west").account.address), 60,
+                   "west to register")  # fmt: skip
+        first_round, before = chain.last_round() + 1, live.balances()
+        so = live.orderer()
+        record = _order(so, live.cells[:1], delivery=30)
+        job_id = None
+
+        def won() -> bool:
+            nonlocal job_id
+            so.step()
+            job_id = record.jobs.get(str(live.cells[0]))
+            return bool(job_id) and (live.robot_job("west", job_id) or {}).get("phase") == "won"
+
+        wait_until(won, 90, "west to win")
+        live.kill_robot("west")  # and it never comes back
+        so_address = live.folder.orderer("so-1").account.address
+        step_until(so, lambda: so.state.orders[0].done, 120, "the orderer to reclaim")
+        job = so.state.jobs[str(job_id)]
+        assert job.state == "reclaimed" and "did not deliver" in " ".join(job.notes)
+        after = live.balances()
+        fees_so = fees_since(chain, {so_address}, first_round)
+        # The orderer got its whole escrow back and the winner's bond on top.
+        assert after[so_address] + fees_so - before[so_address] == market.bond
+        _conserved(live, before, first_round)
+
+
+def test_robot_offline_for_a_whole_auction_loses_nothing_but_that_job(chain, market, tmp_path):
+    with live_market(chain, market, tmp_path) as live:
+        for name in ("west", "east"):
+            live.start_robot(name)
+        wait_until(lambda: _registered(live), 60, "both robots to register")
+        live.processes["east"].stop()  # away (a clean stop; its ledger is intact)
+        east = live.folder.robot("east").account.address
+        first_round, before = chain.last_round() + 1, live.balances()
+        so = live.orderer()
+        _order(so, live.cells[:2])  # sequential: the second opens once the first is awarded
+        first_job = None
+
+        def first_awarded() -> bool:
+            nonlocal first_job
+            so.step()
+            first_job = so.state.orders[0].jobs.get(str(live.cells[0]))
+            return bool(first_job) and so.state.jobs[str(first_job)].state != "open"
+
+        wait_until(first_awarded, 90, "the first auction to close")
+        assert live.balances()[east] == before[east]  # east did nothing, paid nothing
+        live.start_robot("east")
+        step_until(so, lambda: so.state.orders[0].done, 150, "the order to finish")
+        jobs = so.state.orders[0].jobs
+        second_job = jobs[str(live.cells[1])]
+        assert so.state.jobs[str(first_job)].winner == live.folder.robot("west").account.address
+        assert live.robot_job("east", first_job) is None  # never saw it open
+        assert live.robot_job("east", second_job)["phase"] in ("done", "lost")
+        assert so.state.jobs[str(second_job)].bids == 2
+        live.stop_all()
+        _conserved(live, before, first_round)

@@ -1,0 +1,151 @@
+"""The agents' pure parts: marginal-cost pricing, the award rule, the site, the robot's ledger."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from agents.auction import PricingRule, SealedBid, award
+from agents.cost import CostModel
+from agents.durable import StateFileError, read_json, write_json_atomic
+from agents.errors import ConfigError
+from agents.pricing import RobotPlanner
+from agents.robot.state import COMMITTED, JobEntry, RobotState, StateStore
+from agents.site import load_site, robot_world
+from sim.pricing import plan_job
+from sim.scenario import default_scenario
+from sim.world import build_world
+
+# ---------------------------------------------------------------- pricing
+
+
+@pytest.fixture(scope="module")
+def world():
+    return build_world(default_scenario(seed=7))
+
+
+def test_a_quote_is_the_cost_function_of_the_planned_distance(world) -> None:
+    cost = CostModel.from_config({})
+    planner = RobotPlanner(world, "r1", cost)
+    quote = planner.quote("h4")
+    planned = plan_job(world, "r1", "h4", "centroids")
+    assert quote.breakdown.distance_m == pytest.approx(planned.distance_m)
+    assert quote.price_microalgo == cost.price(planned.distance_m).price_microalgo
+    assert quote.reachable
+
+
+def test_pricing_is_marginal_from_where_the_won_jobs_leave_the_robot(world) -> None:
+    planner = RobotPlanner(world, "r1", CostModel.from_config({}))
+    from_depot = planner.quote("h3")
+    won = planner.quote("h4")
+    planner.won(won)
+    assert planner.future_pose == won.planned.end_pose
+    after = planner.quote("h3")
+    # h3 is next to h4: adding it after h4 costs less than going there from the depot ...
+    assert after.price_microalgo < from_depot.price_microalgo
+    # ... and the quote is exactly the plan from h4's end pose.
+    expected = plan_job(world, won.planned.end_pose, "h3", "centroids", robot="r1")
+    assert after.breakdown.distance_m == pytest.approx(expected.distance_m)
+    planner.mapped("h4")
+    assert planner.queue == [] and planner.future_pose == world.robot("r1").estimate()
+
+
+# ---------------------------------------------------------------- the award rule
+
+
+def bids(*prices: int) -> list[SealedBid]:
+    return [SealedBid(f"b{i}", p, i) for i, p in enumerate(prices)]
+
+
+def test_lowest_price_wins_and_ties_go_to_the_earliest_commitment() -> None:
+    assert award(bids(300, 200, 200, 500), 1_000).winner == "b1"
+    assert award(bids(300, 200, 200, 500), 1_000).paid_microalgo == 200
+
+
+def test_second_price_pays_the_runner_up_or_max_price_alone() -> None:
+    assert award(bids(300, 200, 500), 1_000, PricingRule.SECOND_PRICE).paid_microalgo == 300
+    assert award(bids(200, 200), 1_000, PricingRule.SECOND_PRICE).paid_microalgo == 200
+    assert award(bids(400), 1_000, PricingRule.SECOND_PRICE).paid_microalgo == 1_000
+
+
+def test_bids_above_max_price_do_not_count() -> None:
+    assert award(bids(1_200, 900), 1_000).winner == "b1"
+    assert award(bids(1_200), 1_000) is None
+
+
+# ---------------------------------------------------------------- the site
+
+
+def write_site(path: Path, layout: str = "grid") -> Path:
+    hexagons = (
+        '[hexagons]\nlayout = "grid"\nbody = "moon"\nedge_m = 4.0\nnear = [10.0, 20.0]\n'
+        if layout == "grid"
+        else '[hexagons]\nlayout = "flower"\n'
+    )
+    path.write_text(
+        f'name = "t"\nseed = 3\n{hexagons}'
+        '[[robots]]\nname = "a"\nstart = [-11.0, 0.0, 0.0]\n'
+        '[[robots]]\nname = "b"\nstart = [11.0, 0.0, 180.0]\n'
+    )
+    return path
+
+
+def test_every_robot_process_simulates_the_same_moon(tmp_path: Path) -> None:
+    site = load_site(write_site(tmp_path / "site.toml"))
+    assert len(site.cell_ids) == 7 and site.hexagon_of(site.cell_ids[0]) == str(site.cell_ids[0])
+    assert site.hexagon_of(12345) is None
+    world_a, world_b = robot_world(site, "a"), robot_world(site, "b")
+    assert list(world_a.robots) == ["a"] and list(world_b.robots) == ["b"]
+    terrain_a = [p.tolist() for p in world_a.terrain.polygons]
+    assert terrain_a == [p.tolist() for p in world_b.terrain.polygons]
+    assert len(world_a.space.shapes) == len(world_b.space.shapes)
+
+
+def test_a_restarted_robot_starts_where_its_last_job_left_it(tmp_path: Path) -> None:
+    from sim.geometry import Pose
+
+    site = load_site(write_site(tmp_path / "site.toml"))
+    world = robot_world(site, "a", Pose(1.5, -2.0, 0.5))
+    assert world.robot("a").pose == Pose(1.5, -2.0, 0.5)
+
+
+def test_a_site_must_be_grid_cells(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="layout = 'grid'"):
+        load_site(write_site(tmp_path / "site.toml", layout="flower"))
+    with pytest.raises(ConfigError, match="no robot named 'c'"):
+        load_site(write_site(tmp_path / "s2.toml")).depot("c")
+
+
+# ---------------------------------------------------------------- the robot's ledger
+
+
+def test_the_ledger_round_trips_and_belongs_to_one_account(tmp_path: Path) -> None:
+    store = StateStore(tmp_path / "state.json")
+    state = store.load("r1", "ADDR1", 1001)
+    state.set(7, JobEntry(cell_id=42, phase=COMMITTED, price=1234, salt="ab" * 32))
+    state.queue.append(7)
+    store.save(state)
+    again = store.load("r1", "ADDR1", 1001)
+    assert again == state
+    other = store.load("r1", "ADDR2", 1001)  # another key: a fresh ledger, the old one kept aside
+    assert other.jobs == {} and list(tmp_path.glob("state.1001.ADDR1*.json"))
+
+
+def test_state_files_are_replaced_whole(tmp_path: Path) -> None:
+    path = tmp_path / "s.json"
+    write_json_atomic(path, {"a": 1})
+    write_json_atomic(path, {"a": 2})
+    assert read_json(path) == {"a": 2}
+    assert [p.name for p in tmp_path.iterdir()] == ["s.json"]  # no temporary left behind
+    path.write_text('{"a": ')
+    with pytest.raises(StateFileError, match="corrupt"):
+        read_json(path)
+
+
+def test_robot_state_json_is_plain(tmp_path: Path) -> None:
+    state = RobotState("r1", "ADDR", 5)
+    state.set(1, JobEntry(cell_id=9, phase="won"))
+    data = json.loads(json.dumps(state.to_json()))
+    assert RobotState.from_json(data) == state
