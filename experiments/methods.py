@@ -1,0 +1,256 @@
+"""The allocation methods compared: the market's auctions and the baselines.
+
+- `random`: the paper's baseline, each requested hexagon to a uniformly random robot; each robot
+  then maps its hexagons nearest first (`random_given_order`: in the SO's order instead; the
+  paper does not say which, so both are reported).
+- `greedy_nearest`: no market; whenever a robot is free (by planned time) it takes the open
+  hexagon with the shortest planned job from where it stands (`sim.jobs.nearest_first`, decided
+  up front on the plan so that it can be executed like every other allocation).
+- `auction_sequential`: the market's default: one sealed-bid auction per hexagon in the SO's
+  order; every robot bids its marginal price from where it will be after the jobs it already won
+  (`agents.pricing.RobotPlanner`), the market awards with `agents.auction.award` (the rule the
+  MappingMarket contract applies), and each robot maps in the order it won.
+- `auction_all_at_once`: every hexagon auctioned at the same time; each robot prices each job
+  from its start, not knowing what else it will win; each maps what it won nearest first.
+- `optimal`, `optimal_makespan`: the exact optimum of the plan (`experiments.optimal`).
+
+Methods other than the auctions pay each robot its own marginal quote in its mapping order
+(what it would have bid for exactly that route), so contracted totals are comparable.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+from agents.auction import PricingRule, SealedBid, award
+from agents.pricing import Quote, RobotPlanner
+from experiments.allocation import Allocation, AuctionRecord, Contract, Method
+from experiments.optimal import optimal_routes
+from experiments.problem import STREAM_COMMIT_ORDER, STREAM_RANDOM_ALLOCATION, Planning, Problem
+
+
+def robot_planners(problem: Problem, planning: Planning) -> dict[str, RobotPlanner]:
+    """Each robot's own pricing view (the one its agent bids with), at time zero."""
+    return {
+        r: RobotPlanner(planning.world, r, problem.costs[r], problem.mode) for r in problem.robots
+    }
+
+
+def priced_routes(
+    problem: Problem, planning: Planning, routes: Mapping[str, Sequence[str]]
+) -> tuple[Contract, ...]:
+    """Contracts for fixed routes: each robot paid its marginal quote in its mapping order."""
+    planners = robot_planners(problem, planning)
+    contracts = []
+    for robot in problem.robots:
+        planner = planners[robot]
+        for h in routes.get(robot, ()):
+            q = planner.quote(h)
+            planner.won(q)
+            contracts.append(Contract(h, robot, q.price_microalgo, q.breakdown))
+    order = {h: i for i, h in enumerate(problem.hexagons)}
+    return tuple(sorted(contracts, key=lambda c: order[c.hexagon]))
+
+
+def _all_routes(problem: Problem, routes: Mapping[str, Sequence[str]]) -> dict[str, tuple]:
+    return {r: tuple(routes.get(r, ())) for r in problem.robots}
+
+
+@dataclass(frozen=True)
+class RandomAllocation:
+    """Each hexagon to a uniformly random robot (the paper's baseline)."""
+
+    order: str = "nearest"  # "nearest": nearest first per robot; "given": the SO's order
+    name: str = "random"
+
+    def allocate(self, problem: Problem, planning: Planning) -> Allocation:
+        t0 = time.perf_counter()
+        rng = problem.rng(STREAM_RANDOM_ALLOCATION)
+        picks = rng.integers(0, len(problem.robots), size=len(problem.hexagons))
+        sets: dict[str, list[str]] = {r: [] for r in problem.robots}
+        for h, i in zip(problem.hexagons, picks, strict=True):
+            sets[problem.robots[int(i)]].append(h)
+        if self.order == "nearest":
+            routes = {r: planning.nearest_first(r, s) for r, s in sets.items()}
+        elif self.order == "given":
+            routes = {r: tuple(s) for r, s in sets.items()}
+        else:
+            raise ValueError(f"random allocation order must be 'nearest' or 'given': {self.order}")
+        return Allocation(
+            self.name,
+            _all_routes(problem, routes),
+            priced_routes(problem, planning, routes),
+            wall_s=time.perf_counter() - t0,
+            notes={"order": self.order},
+        )
+
+
+@dataclass(frozen=True)
+class GreedyNearest:
+    """The free robot (earliest by planned time) takes the open hexagon nearest to it."""
+
+    name: str = "greedy_nearest"
+
+    def allocate(self, problem: Problem, planning: Planning) -> Allocation:
+        t0 = time.perf_counter()
+        free_at = {r: 0.0 for r in problem.robots}
+        pose = {r: planning.start(r) for r in problem.robots}
+        routes: dict[str, list[str]] = {r: [] for r in problem.robots}
+        left = list(problem.hexagons)
+        while left:
+            robot = min(problem.robots, key=lambda r: free_at[r])  # ties: the first robot
+            jobs = [planning.job(robot, pose[robot], h) for h in left]
+            best = min(range(len(left)), key=lambda i: jobs[i].distance_m)
+            routes[robot].append(left.pop(best))
+            free_at[robot] += jobs[best].time_s
+            pose[robot] = jobs[best].end_pose
+        return Allocation(
+            self.name,
+            _all_routes(problem, routes),
+            priced_routes(problem, planning, routes),
+            wall_s=time.perf_counter() - t0,
+        )
+
+
+def _sealed_bids(quotes: Mapping[str, Quote], commit_order: Sequence[str]) -> tuple[SealedBid, ...]:
+    """The bids as the market sees them: reachable jobs only, in commitment order."""
+    return tuple(
+        SealedBid(r, quotes[r].price_microalgo, i)
+        for i, r in enumerate(commit_order)
+        if quotes[r].reachable
+    )
+
+
+@dataclass(frozen=True)
+class SequentialAuction:
+    """One auction per hexagon in the SO's order, priced by marginal cost (the market default)."""
+
+    rule: PricingRule | None = None  # None: the problem's rule
+    name: str = "auction_sequential"
+
+    def allocate(self, problem: Problem, planning: Planning) -> Allocation:
+        t0 = time.perf_counter()
+        rule = problem.rule if self.rule is None else self.rule
+        rng = problem.rng(STREAM_COMMIT_ORDER)
+        planners = robot_planners(problem, planning)
+        contracts, auctions, unallocated = [], [], []
+        for h in problem.hexagons:
+            quotes = {r: p.quote(h) for r, p in planners.items()}
+            commit_order = [problem.robots[i] for i in rng.permutation(len(problem.robots))]
+            bids = _sealed_bids(quotes, commit_order)
+            won = award(bids, problem.max_price_microalgo, rule)
+            auctions.append(AuctionRecord(h, bids, won))
+            if won is None:
+                unallocated.append(h)
+                continue
+            planners[won.winner].won(quotes[won.winner])
+            contracts.append(
+                Contract(h, won.winner, won.paid_microalgo, quotes[won.winner].breakdown)
+            )
+        routes = {r: tuple(p.queue) for r, p in planners.items()}
+        return Allocation(
+            self.name,
+            routes,
+            tuple(contracts),
+            tuple(auctions),
+            tuple(unallocated),
+            wall_s=time.perf_counter() - t0,
+            notes={"rule": rule.name.lower()},
+        )
+
+
+@dataclass(frozen=True)
+class AllAtOnceAuction:
+    """Every hexagon auctioned at once; each robot prices each job from its start pose."""
+
+    rule: PricingRule | None = None
+    name: str = "auction_all_at_once"
+
+    def allocate(self, problem: Problem, planning: Planning) -> Allocation:
+        t0 = time.perf_counter()
+        rule = problem.rule if self.rule is None else self.rule
+        rng = problem.rng(STREAM_COMMIT_ORDER)
+        planners = robot_planners(problem, planning)
+        won_sets: dict[str, list[str]] = {r: [] for r in problem.robots}
+        contracts, auctions, unallocated = [], [], []
+        for h in problem.hexagons:
+            quotes = {r: p.quote(h) for r, p in planners.items()}  # nobody has won anything yet
+            commit_order = [problem.robots[i] for i in rng.permutation(len(problem.robots))]
+            bids = _sealed_bids(quotes, commit_order)
+            won = award(bids, problem.max_price_microalgo, rule)
+            auctions.append(AuctionRecord(h, bids, won))
+            if won is None:
+                unallocated.append(h)
+                continue
+            won_sets[won.winner].append(h)
+            contracts.append(
+                Contract(h, won.winner, won.paid_microalgo, quotes[won.winner].breakdown)
+            )
+        routes = {r: planning.nearest_first(r, s) for r, s in won_sets.items()}
+        return Allocation(
+            self.name,
+            routes,
+            tuple(contracts),
+            tuple(auctions),
+            tuple(unallocated),
+            wall_s=time.perf_counter() - t0,
+            notes={"rule": rule.name.lower()},
+        )
+
+
+@dataclass(frozen=True)
+class Optimal:
+    """The exact optimum of the plan: minimum total distance, or minimum makespan."""
+
+    objective: str = "distance"  # or "makespan"
+    max_k: int = 10  # above this the DP over subsets is too slow: the method is skipped
+    name: str = "optimal"
+
+    def allocate(self, problem: Problem, planning: Planning) -> Allocation:
+        t0 = time.perf_counter()
+        routes = optimal_routes(planning, problem.robots, problem.hexagons, self.objective)
+        return Allocation(
+            self.name,
+            _all_routes(problem, routes),
+            priced_routes(problem, planning, routes),
+            wall_s=time.perf_counter() - t0,
+            notes={"objective": self.objective},
+        )
+
+    def applies(self, problem: Problem) -> bool:
+        return len(problem.hexagons) <= self.max_k
+
+
+METHODS: dict[str, Callable[[], Method]] = {
+    "random": lambda: RandomAllocation("nearest", "random"),
+    "random_given_order": lambda: RandomAllocation("given", "random_given_order"),
+    "greedy_nearest": GreedyNearest,
+    "auction_sequential": SequentialAuction,
+    "auction_sequential_2nd_price": lambda: SequentialAuction(
+        PricingRule.SECOND_PRICE, "auction_sequential_2nd_price"
+    ),
+    "auction_all_at_once": AllAtOnceAuction,
+    "optimal": lambda: Optimal("distance", name="optimal"),
+    "optimal_makespan": lambda: Optimal("makespan", name="optimal_makespan"),
+}
+
+
+def make_methods(names: Sequence[str], optimal_max_k: int = 10) -> list[Method]:
+    """Methods by name (see `METHODS`); one ValueError naming the first unknown name."""
+    out: list[Method] = []
+    for n in names:
+        if n not in METHODS:
+            raise ValueError(f"unknown method {n!r} (known: {', '.join(METHODS)})")
+        m = METHODS[n]()
+        if isinstance(m, Optimal):
+            m = Optimal(m.objective, optimal_max_k, m.name)
+        out.append(m)
+    return out
+
+
+def applies(method: Method, problem: Problem) -> bool:
+    """Whether a method can run on this problem (the optimum only for small k)."""
+    check = getattr(method, "applies", None)
+    return True if check is None else bool(check(problem))

@@ -1,0 +1,200 @@
+"""Beyond the paper: more robots, more hexagons, compact against sparse sets, mixed fleets.
+
+    python -m experiments.sweep [--quick] [--only robots,hexagons,layout,fleet] [--draws 3]
+                                [--out out/experiments/sweep]
+
+Every configuration requests all of its cells, listed in a random order per draw (the auction
+order); cells are Goldberg-grid cells of the Moon at 4 m (`experiments.layouts`). Sparse draws
+also draw a new set of cells each time. The optimum is computed up to 8 hexagons; above that,
+ratios are to the best method of the draw. Writes runs.csv, allocations.jsonl, table.md,
+summary.json and one PNG per sweep to --out.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from experiments import plots
+from experiments.analysis import group, markdown_table, method_table, select
+from experiments.cli import Parser, name_list, positive_int, run_cli, write_json, write_results
+from experiments.layouts import grid_scenario
+from experiments.protocol import Progress, Trial, default_workers, run_trials, subset_trials
+
+SWEEP_METHODS = (
+    "random",
+    "random_given_order",
+    "greedy_nearest",
+    "auction_sequential",
+    "auction_all_at_once",
+    "optimal",
+)
+OPTIMAL_MAX_K = 8
+
+
+@dataclass(frozen=True)
+class Config:
+    """One point of a sweep."""
+
+    sweep: str
+    n_cells: int
+    n_robots: int
+    layout: str = "compact"
+    fleet: str = "homogeneous"
+
+    @property
+    def label(self) -> str:
+        return f"{self.n_robots} robots, {self.n_cells} {self.layout}, {self.fleet}"
+
+
+def configs(sweep: str, quick: bool) -> list[Config]:
+    """The sweep's configurations (`quick`: a small version of each, for a smoke run)."""
+    if sweep == "robots":
+        return [
+            Config(sweep, 6 if quick else 16, r) for r in ((2, 4) if quick else (2, 3, 4, 6, 8))
+        ]
+    if sweep == "hexagons":
+        ns = (4, 8) if quick else (7, 14, 28, 50)
+        return [
+            Config(sweep, n, 2 if quick else 4, lay) for lay in ("compact", "sparse") for n in ns
+        ]
+    if sweep == "layout":
+        return [Config(sweep, 4 if quick else 7, 2, lay) for lay in ("compact", "sparse")]
+    if sweep == "fleet":
+        shapes = ((2, 4),) if quick else ((2, 7), (4, 7), (4, 16))
+        return [
+            Config(sweep, n, r, "compact", f)
+            for r, n in shapes
+            for f in ("homogeneous", "heterogeneous")
+        ]
+    raise ValueError(f"unknown sweep {sweep!r} (known: {', '.join(SWEEPS)})")  # fmt: skip
+
+
+SWEEPS = ("robots", "hexagons", "layout", "fleet")
+DEFAULT_DRAWS = {"robots": 3, "hexagons": 3, "layout": 6, "fleet": 3}
+
+
+def trials_for(config: Config, draws: int, seed: int) -> list[Trial]:
+    """`draws` trials: a new random request order each (sparse: also a new set of cells)."""
+    out = []
+    for d in range(draws):
+        scenario, costs = grid_scenario(
+            config.n_cells, config.n_robots, config.layout, config.fleet, layout_seed=seed + d
+        )
+        [trial] = subset_trials(
+            config.sweep, scenario, costs, [config.n_cells], 1, seed * 1000 + d,
+            layout=config.layout, fleet=config.fleet,
+        )  # fmt: skip
+        out.append(Trial(config.sweep, config.label, d, trial.problem, config.layout, config.fleet))
+    return out
+
+
+def sweep_summary(rows: Sequence[dict[str, Any]], methods: Sequence[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for (sweep,), srows in group(rows, "experiment").items():
+        out[sweep] = {
+            config: {t["method"]: t for t in method_table(crows, methods)}
+            for (config,), crows in group(srows, "config").items()
+        }
+    return out
+
+
+def sweep_tables(summary: dict[str, Any]) -> str:
+    text = ""
+    for sweep, configs_ in summary.items():
+        text += f"## {sweep}\n\n"
+        lines = []
+        for config, by_method in configs_.items():
+            for m, t in by_method.items():
+                lines.append(
+                    [config, m, t["runs"], t["distance_m"], t["makespan_s"],
+                     t["improvement_vs_random_pct"], t["makespan_vs_random_pct"],
+                     t["ratio_to_optimal_planned"], t["ratio_to_best_planned"],
+                     t["real_cost_microalgo"] / 1e6, t["contracted_microalgo"] / 1e6, t["contracted_to_real"]]
+                )  # fmt: skip
+        text += markdown_table(
+            ["config", "method", "runs", "distance (m)", "time (s)", "less distance than random %",
+             "less time than random %", "planned / opt", "planned / best", "real cost (ALGO)",
+             "contracted (ALGO)", "contracted / real"],
+            lines,
+        )  # fmt: skip
+        text += "\n"
+    return text
+
+
+def plot_sweeps(rows: Sequence[dict[str, Any]], out: Path, methods: Sequence[str]) -> list[Path]:
+    shown = [m for m in methods if m not in ("optimal",)]
+    made = []
+    specs = {
+        "robots": ("n_robots", "robots", None, "More robots (16 compact cells, all requested)"),
+        "hexagons": ("n_cells", "hexagons requested", {"column": "layout", "values": ["compact", "sparse"]}, "More hexagons, compact (solid) and sparse (dashed), 4 robots"),
+        "layout": ("n_cells", "hexagons requested", {"column": "layout", "values": ["compact", "sparse"]}, "The paper's two robots, 7 cells: compact (solid) vs sparse (dashed)"),
+        "fleet": ("n_robots", "robots", {"column": "fleet", "values": ["homogeneous", "heterogeneous"]}, "Homogeneous (solid) vs heterogeneous (dashed) fleets"),
+    }  # fmt: skip
+    for sweep, (x, xlabel, series, title) in specs.items():
+        srows = select(rows, experiment=sweep)
+        if not srows:
+            continue
+        if sweep == "fleet":
+            for n in sorted({r["n_cells"] for r in srows}):
+                path = out / f"fleet_{n}_cells.png"
+                sub = [r for r in srows if r["n_cells"] == n]
+                plots.sweep_panels(sub, path, x, xlabel, series, shown, f"{title}, {n} cells")
+                made.append(path)
+            continue
+        path = out / f"{sweep}.png"
+        plots.sweep_panels(srows, path, x, xlabel, series, shown, title)
+        made.append(path)
+    return made
+
+
+def build_parser() -> Parser:
+    p = Parser(prog="python -m experiments.sweep", description=__doc__.split("\n\n")[0])
+    p.add_argument("--quick", action="store_true", help="a small version of every sweep")
+    p.add_argument("--only", type=name_list, default=list(SWEEPS), help=f"of: {', '.join(SWEEPS)}")
+    p.add_argument("--draws", type=positive_int, default=None, help="draws per configuration")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--workers", type=positive_int, default=default_workers())
+    p.add_argument("--out", type=Path, default=Path("out/experiments/sweep"))
+    p.add_argument("--methods", type=name_list, default=list(SWEEP_METHODS))
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    unknown = [s for s in args.only if s not in SWEEPS]
+    if unknown:
+        raise ValueError(f"unknown sweep {unknown[0]!r} (known: {', '.join(SWEEPS)})")
+    trials: list[Trial] = []
+    for sweep in args.only:
+        draws = args.draws or (1 if args.quick else DEFAULT_DRAWS[sweep])
+        for c in configs(sweep, args.quick):
+            trials += trials_for(c, draws, args.seed)
+    progress = Progress(None if args.quiet else sys.stderr)
+    progress.say(f"sweeps {', '.join(args.only)}: {len(trials)} draws, {args.workers} workers")
+    t0 = time.perf_counter()
+    results = run_trials(
+        trials, args.methods, workers=args.workers, optimal_max_k=OPTIMAL_MAX_K, progress=progress
+    )
+    rows = write_results(args.out, results)
+    summary = sweep_summary(rows, args.methods)
+    runtime = time.perf_counter() - t0
+    meta = {"sweeps": args.only, "draws": len(trials), "sim_runs": results.sim_runs,
+            "methods": args.methods, "workers": args.workers, "cpus": os.cpu_count(),
+            "quick": args.quick, "seed": args.seed, "runtime_s": runtime}  # fmt: skip
+    write_json(args.out / "summary.json", {"setup": meta, **summary})
+    (args.out / "table.md").write_text(sweep_tables(summary))
+    made = plot_sweeps(rows, args.out, args.methods)
+    print(f"{len(rows)} runs ({results.sim_runs} simulations) in {runtime:.0f} s -> {args.out}: "
+          f"runs.csv, table.md, summary.json, {', '.join(p.name for p in made)}")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(run_cli(main, sys.argv[1:]))
