@@ -671,3 +671,24 @@ def test_the_app_can_be_neither_updated_nor_deleted(chain, market) -> None:
     with pytest.raises(Exception, match="assert failed"):
         chain.algorand.send.app_delete(AppDeleteParams(sender=creator, app_id=market.app_id))
     assert chain.algorand.client.algod.application_info(market.app_id)["params"] == programs
+
+
+def test_deploy_without_an_indexer_trusts_only_a_checked_record(chain, tmp_path: Path) -> None:
+    """On an algod-only network the factory cannot look the app up: the record stands in for
+    the indexer, and only once the chain confirms it."""
+    from deploy.network import algorand_client
+
+    env = dict(chain.devnet.env()) if chain.devnet is not None else dict(os.environ)
+    env = {k: v for k, v in env.items() if not k.startswith("INDEXER_")}
+    algod_only = algorand_client(env)
+    assert algod_only.client.indexer_if_present is None
+    algod_only.account.set_signer_from_account(chain.dispenser)
+    path = tmp_path / "deployments.json"
+    config = MarketConfig(name=unique("MappingMarketAlgodOnly"))
+    first = deploy_market(algod_only, chain.dispenser, config, path=path)
+    again = deploy_market(algod_only, chain.dispenser, config, path=path)
+    assert (first.operation, again.operation) == ("created", "reused")
+    assert again.deployment.app_id == first.deployment.app_id
+    path.unlink()  # no record: nothing to trust, so a new app
+    third = deploy_market(algod_only, chain.dispenser, config, path=path)
+    assert third.operation == "created" and third.deployment.app_id != first.deployment.app_id
