@@ -153,3 +153,33 @@ def test_robot_offline_for_a_whole_auction_loses_nothing_but_that_job(chain, mar
         assert so.state.jobs[str(second_job)].bids == 2
         live.stop_all()
         _conserved(live, before, first_round)
+
+
+def test_winner_claims_payment_when_the_orderer_does_not_accept(chain, market, tmp_path):
+    with live_market(chain, market, tmp_path) as live:
+        live.start_robot("west")
+        wait_until(lambda: market.provider(live.folder.robot("west").account.address), 60,
+                   "west to register")  # fmt: skip
+        first_round, before = chain.last_round() + 1, live.balances()
+        so = live.orderer()
+        record = _order(so, live.cells[:1], accept=20)
+        job_id = None
+
+        def delivered() -> bool:
+            nonlocal job_id
+            job_id = record.jobs.get(str(live.cells[0]))
+            if not job_id or so.state.jobs[str(job_id)].state != "awarded":
+                so.step()  # the orderer runs until the award, then goes silent
+                return False
+            job = market.job(job_id)
+            return job is not None and job.status == Status.DELIVERED
+
+        wait_until(delivered, 90, "the delivery")
+        west = live.robot_job
+        wait_until(lambda: west("west", job_id)["phase"] == "done", 60, "west to claim")
+        assert "claimed" in west("west", job_id)["reason"]
+        assert market.job(job_id).status == Status.PAID
+        step_until(so, lambda: so.state.orders[0].done, 60, "the orderer to collect the NFT")
+        assert so.state.jobs[str(job_id)].state in ("collected", "accepted")
+        live.stop_all()
+        _conserved(live, before, first_round)
