@@ -9,17 +9,22 @@
 3. the raw evaluator: payments per second in one block, no HTTP (the ceiling);
 4. what a long run costs: ledger and index sizes, the copy a simulate makes.
 
-Each part starts its own devnet on free ports in a temporary directory.
+Each part starts its own devnet (a separate process, as `devnet start` runs it) on free ports,
+with its data in memory (/dev/shm), and stops it at the end.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import statistics
+import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -29,13 +34,34 @@ import algokit_utils  # noqa: E402
 from algokit_utils import AlgoAmount, AppCallParams, AppCreateParams, PaymentParams  # noqa: E402
 from algosdk import transaction  # noqa: E402
 
-from deploy.devnet import genesis, jig  # noqa: E402
+from deploy import network  # noqa: E402
+from deploy.devnet import genesis, jig, read_env_file  # noqa: E402
 from deploy.devnet.codec import DevKey, pack  # noqa: E402
-from deploy.devnet.session import ChainSession, chain_session  # noqa: E402
+from deploy.devnet.session import ChainSession, chain_session, scratch_dir  # noqa: E402
 
 APPROVAL = b"#pragma version 10\ntxn ApplicationID\nbz ok\nbyte 0x151f7c75\nlog\nok:\nint 1\n"
 CLEAR = b"#pragma version 10\nint 1\n"
 NOOP = transaction.OnComplete.NoOpOC
+
+
+@contextmanager
+def devnet_process(block_ms: int = 0) -> Iterator[ChainSession]:
+    """A devnet started by the CLI, in its own process, on free ports."""
+    data_dir = scratch_dir("devnet-bench-")
+    cli = [sys.executable, "-m", "deploy.devnet"]
+    subprocess.run(
+        [*cli, "start", "--data-dir", str(data_dir), "--port", "0", "--kmd-port", "0"]
+        + ["--indexer-port", "0", "--accounts", "0", "--block-ms", str(block_ms)],
+        check=True,
+        capture_output=True,
+    )
+    try:
+        env = read_env_file(data_dir / "devnet.env")
+        algorand = network.algorand_client(env)
+        yield ChainSession(algorand, network.dispenser(algorand, env), True)
+    finally:
+        subprocess.run([*cli, "stop", "--data-dir", str(data_dir)], capture_output=True)
+        shutil.rmtree(data_dir, ignore_errors=True)
 
 
 def percentiles(samples: list[float]) -> str:
@@ -96,9 +122,11 @@ def dev_mode_latency(net: ChainSession, n: int) -> None:
     print(f"  app call, simulate + send (algokit) {percentiles(calls)}")
     print(f"  simulate, signed                    {percentiles(sims)}")
     print(f"  simulate, no signatures (read-only) {percentiles(reads)}")
-    stats = net.devnet.chain.stats if net.devnet else {}
-    print(f"  blocks made from a simulate: {stats.get('blocks_promoted')}, evaluated anew: "
-          f"{stats.get('blocks_evaluated')}")  # fmt: skip
+    stats = net.algorand.client.algod.algod_request("GET", "/devnet/stats")
+    print(
+        f"  blocks made from a kept simulate: {stats['blocks_promoted']}, evaluated anew: "
+        f"{stats['blocks_evaluated']}, scratch evaluations: {stats['scratch_evals']}"
+    )
 
 
 def presign_payments(net: ChainSession, n: int, senders: int) -> list[list[bytes]]:
@@ -134,7 +162,7 @@ def presign_payments(net: ChainSession, n: int, senders: int) -> list[list[bytes
 
 
 def batch_throughput(n: int, block_ms: int, threads: int) -> None:
-    with chain_session(env={}, block_ms=block_ms) as net:
+    with devnet_process(block_ms) as net:
         groups = presign_payments(net, n, senders=8)
         algod = net.algorand.client.algod
         queue = list(range(len(groups)))
@@ -198,7 +226,7 @@ def raw_evaluator(n: int) -> None:
             )
             for i in range(n)
         )
-        scratch, _ = chain._scratch_copy()
+        scratch, _ = chain.scratch_copy()
         t0 = time.perf_counter()
         output = jig.evaluate(scratch, data)
         elapsed = time.perf_counter() - t0
@@ -207,7 +235,7 @@ def raw_evaluator(n: int) -> None:
 
 
 def long_run_costs(blocks: int) -> None:
-    with chain_session(env={}) as net:
+    with chain_session(env={}) as net:  # in-process: to look at its files
         chain = net.devnet.chain
         t0 = time.perf_counter()
         for i in range(blocks):
@@ -229,7 +257,7 @@ def long_run_costs(blocks: int) -> None:
         copies = []
         for _ in range(10):
             t1 = time.perf_counter()
-            scratch, _ = chain._scratch_copy()
+            scratch, _ = chain.scratch_copy()
             copies.append(time.perf_counter() - t1)
         print(f"  after {chain.last_round} rounds ({per_block * 1000:.0f} ms per payment block):")
         print(
@@ -250,7 +278,7 @@ def main() -> int:
     args = parser.parse_args()
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
     print("1. dev mode (a block per group)")
-    with chain_session(env={}) as net:
+    with devnet_process() as net:
         dev_mode_latency(net, args.payments)
     print(f"2. batch mode (--block-ms {args.block_ms})")
     batch_throughput(args.batch_txns, args.block_ms, args.threads)

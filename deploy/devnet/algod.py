@@ -242,6 +242,9 @@ def algod_router(chain: Chain) -> Router:
     r.add("GET", "/v2/devmode/blocks/offset", offset_get)
     r.add("POST", "/v2/devmode/blocks/offset/{offset}", offset_set)
     r.add("POST", "/v2/devnet/advance/{rounds}", advance)
+    r.add(
+        "GET", "/v2/devnet/stats", lambda _: dict(chain.stats, **{"last-round": chain.last_round})
+    )
     return r
 
 
