@@ -122,10 +122,20 @@ def dev_mode_latency(net: ChainSession, n: int) -> None:
     print(f"  app call, simulate + send (algokit) {percentiles(calls)}")
     print(f"  simulate, signed                    {percentiles(sims)}")
     print(f"  simulate, no signatures (read-only) {percentiles(reads)}")
+    same = []
+    for _ in range(10):
+        composer = net.algorand.new_group().add_app_call(
+            AppCallParams(sender=sender.address, app_id=app_id, on_complete=NOOP, note=b"same")
+        )
+        t0 = time.perf_counter()
+        composer.simulate(skip_signatures=True, allow_unnamed_resources=True)
+        same.append(time.perf_counter() - t0)
+    print(f"  the same read-only call again       {percentiles(same)}")
     stats = net.algorand.client.algod.algod_request("GET", "/devnet/stats")
     print(
         f"  blocks made from a kept simulate: {stats['blocks_promoted']}, evaluated anew: "
-        f"{stats['blocks_evaluated']}, scratch evaluations: {stats['scratch_evals']}"
+        f"{stats['blocks_evaluated']}, scratch evaluations: {stats['scratch_evals']}, "
+        f"simulate answers reused: {stats['simulate_cache_hits']}"
     )
 
 

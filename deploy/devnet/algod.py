@@ -184,7 +184,7 @@ def algod_router(chain: Chain) -> Router:
             raise ApiError(400, "simulate request body is not valid msgpack") from None
         if not isinstance(request, dict) or not isinstance(request.get("txn-groups"), list):
             raise ApiError(400, "simulate request has no txn-groups")
-        return chain.simulate(request)
+        return chain.simulate(request, req.body)
 
     def block(req: Request) -> Any:
         rnd = req.int_param("round")

@@ -11,6 +11,8 @@ read again on demand by evaluating zero payments to them on a throw-away copy of
 
 from __future__ import annotations
 
+import copy
+import hashlib
 import json
 import os
 import re
@@ -142,7 +144,13 @@ class Chain:
         self.speculation_root = self.data_dir / "scratch"  # beside the ledger: can replace it
         self._generation = 0  # counts changes of the real ledger
         self._speculation: Speculation | None = None
-        self.stats = {"blocks_evaluated": 0, "blocks_promoted": 0, "scratch_evals": 0}
+        self.stats = {
+            "blocks_evaluated": 0,
+            "blocks_promoted": 0,
+            "scratch_evals": 0,
+            "simulate_cache_hits": 0,
+        }
+        self._simulated: OrderedDict[tuple[int, bytes], dict[str, Any]] = OrderedDict()
         self.genesis_doc: dict[str, Any] = {}
         self._open()
         if config.block_ms > 0:
@@ -691,11 +699,26 @@ class Chain:
             out.append(pack(self.internal.signed(txn)))
         return b"".join(out)
 
-    def simulate(self, request: dict[str, Any]) -> dict[str, Any]:
-        """algod's ``POST /v2/transactions/simulate`` (see simulate.py)."""
+    def simulate(self, request: dict[str, Any], body: bytes | None = None) -> dict[str, Any]:
+        """algod's ``POST /v2/transactions/simulate`` (see simulate.py). The same request
+        against the same ledger gives the same answer, so answers are kept per ledger state
+        (read-only calls that agents poll are then free)."""
         from .simulate import simulate  # simulate.py builds on this module
 
-        return simulate(self, request)
+        key = (self._generation, hashlib.sha256(body).digest()) if body is not None else None
+        if key is not None:
+            with self._state:
+                cached = self._simulated.get(key)
+            if cached is not None:
+                self.stats["simulate_cache_hits"] += 1
+                return copy.deepcopy(cached)
+        response = simulate(self, request)
+        if key is not None and key[0] == self._generation:
+            with self._state:
+                self._simulated[key] = copy.deepcopy(response)
+                while len(self._simulated) > 256:
+                    self._simulated.popitem(last=False)
+        return response
 
 
 def _fsync(path: Path) -> None:

@@ -161,3 +161,12 @@ def test_compile_refuses_avm_above_10(chain) -> None:
     compiled = chain.algorand.app.compile_teal("#pragma version 10\nint 1\n")
     assert compiled.compiled_base64_to_bytes == b"\x0a\x81\x01"
     assert compiled.source_map is not None
+
+
+def test_repeated_read_only_calls_follow_the_state(chain, probe) -> None:
+    """Identical simulate requests are answered once per ledger state."""
+    assert [probe.send.read().abi_return for _ in range(3)] == [0, 0, 0]
+    probe.send.increment(args=(2,))
+    assert [probe.send.read().abi_return for _ in range(2)] == [2, 2]
+    if chain.devnet is not None:
+        assert chain.devnet.chain.stats["simulate_cache_hits"] >= 3
