@@ -140,6 +140,11 @@ def build_all(
     return [build_contract(source, root, out_root) for source in sources]
 
 
+def _artifact_names(folder: Path) -> set[str]:
+    """The files a build writes (not the bytecode caches that importing a client leaves)."""
+    return {p.name for p in folder.iterdir() if p.is_file() and p.suffix != ".pyc"}
+
+
 def stale_artifacts(root: Path = PROJECT_ROOT) -> list[str]:
     """Rebuild every contract in a scratch copy of the tree; list what differs from ``root``'s
     committed artifacts (an empty list means the shipped TEAL is the TEAL the sources give)."""
@@ -159,8 +164,8 @@ def stale_artifacts(root: Path = PROJECT_ROOT) -> list[str]:
         stale = []
         for contract in fresh:
             shipped = committed / contract.name
-            fresh_files = {p.name for p in contract.out_dir.iterdir()}
-            shipped_files = {p.name for p in shipped.iterdir()} if shipped.is_dir() else set()
+            fresh_files = _artifact_names(contract.out_dir)
+            shipped_files = _artifact_names(shipped) if shipped.is_dir() else set()
             for name in sorted(fresh_files | shipped_files):
                 new, old = contract.out_dir / name, shipped / name
                 if not (new.exists() and old.exists()) or new.read_bytes() != old.read_bytes():
