@@ -54,6 +54,7 @@ from .types import (
     Paid,
     Provider,
     ProviderRegistered,
+    Published,
     Reclaimed,
     Sold,
 )
@@ -452,26 +453,8 @@ class MappingMarket(ARC4Contract):
         assert cid_digest.bytes != op.bzero(32), "empty CID digest"
 
         cell_id = job.cell_id.as_uint64()
-        asset = (
-            itxn.AssetConfig(
-                total=1,
-                decimals=0,
-                default_frozen=False,
-                unit_name=UNIT_NAME,
-                asset_name=map_name(cell_id),
-                url=ARC19_URL,
-                metadata_hash=cid_digest.bytes,
-                manager=Global.current_application_address,
-                reserve=Account(cid_digest.bytes),
-                fee=0,
-            )
-            .submit()
-            .created_asset
-        )
-        used = UInt64(ASSET_MBR)
-        if cell_id not in self.registry:
-            used += box_mbr(UInt64(REGISTRY_KEY_LEN), UInt64(REGISTRY_VALUE_LEN))
-        self.registry[cell_id] = asset.id
+        used = self._mint_cost(cell_id)
+        asset = self._mint(cell_id, cid_digest)
         job.escrow = arc4.UInt64(job.escrow.as_uint64() - used)
         job.status = arc4.UInt8(DELIVERED)
         job.asset = arc4.UInt64(asset.id)
@@ -598,7 +581,82 @@ class MappingMarket(ARC4Contract):
         send_algos(Txn.sender, self._listing_box_mbr())
         arc4.emit(Delisted(asset=key.asset, cell_id=key.cell_id, seller=listing.seller))
 
+    @arc4.abimethod
+    def publish_map(
+        self,
+        pay: gtxn.PaymentTransaction,
+        cell_id: UInt64,
+        cid_digest: Hash32,
+        content_hash: Hash32,
+        coverage: UInt64,
+        resolution: UInt64,
+        price: UInt64,
+    ) -> UInt64:
+        """By a registered provider: mint the NFT of a map it made on its own initiative (a
+        survey, not a job) and list it for `price` in the same call; the NFT waits in the app
+        for a buyer (`delist_map` hands it to the provider). `pay` covers the NFT's minimum
+        balance, the cell's registry entry if it is new, and the listing box. Returns the asset."""
+        assert Txn.sender in self.providers, "not a registered provider"
+        assert coverage <= MAX_COVERAGE, "coverage is per mille"
+        assert resolution >= 1, "resolution must be positive"
+        assert cid_digest.bytes != op.bzero(32), "empty CID digest"
+        check_payment(pay, self._mint_cost(cell_id) + self._listing_box_mbr())
+        asset = self._mint(cell_id, cid_digest)
+        key = ListingKey(cell_id=arc4.UInt64(cell_id), asset=arc4.UInt64(asset.id))
+        self.listings[key] = Listing(seller=arc4.Address(Txn.sender), price=arc4.UInt64(price))
+        arc4.emit(
+            Published(
+                asset=key.asset,
+                cell_id=key.cell_id,
+                publisher=arc4.Address(Txn.sender),
+                cid_digest=cid_digest,
+                content_hash=content_hash,
+                coverage=arc4.UInt64(coverage),
+                resolution_mm=arc4.UInt64(resolution),
+            )
+        )
+        arc4.emit(
+            Listed(
+                asset=key.asset,
+                cell_id=key.cell_id,
+                seller=arc4.Address(Txn.sender),
+                price=arc4.UInt64(price),
+            )
+        )
+        return asset.id
+
     # ----------------------------------------------------------------- helpers
+
+    @subroutine
+    def _mint_cost(self, cell_id: UInt64) -> UInt64:
+        """What minting a map of `cell_id` locks for good: the NFT's minimum balance (the app
+        stays its creator) and, for a cell mapped for the first time, its registry entry."""
+        used = UInt64(ASSET_MBR)
+        if cell_id not in self.registry:
+            used += box_mbr(UInt64(REGISTRY_KEY_LEN), UInt64(REGISTRY_VALUE_LEN))
+        return used
+
+    @subroutine
+    def _mint(self, cell_id: UInt64, cid_digest: Hash32) -> Asset:
+        """Mint the hex-map NFT of a cell (ARC-19 + ARC-3) and make it the cell's current map."""
+        asset = (
+            itxn.AssetConfig(
+                total=1,
+                decimals=0,
+                default_frozen=False,
+                unit_name=UNIT_NAME,
+                asset_name=map_name(cell_id),
+                url=ARC19_URL,
+                metadata_hash=cid_digest.bytes,
+                manager=Global.current_application_address,
+                reserve=Account(cid_digest.bytes),
+                fee=0,
+            )
+            .submit()
+            .created_asset
+        )
+        self.registry[cell_id] = asset.id
+        return asset
 
     @subroutine
     def _job(self, job_id: UInt64) -> JobRequest:

@@ -175,6 +175,18 @@ class BidSettled(arc4.Struct):
     forfeited: arc4.UInt64  # bond paid to the orderer (the bid was never revealed)
 
 
+class Published(arc4.Struct):
+    """A provider's own survey minted as a map NFT (and listed in the same call)."""
+
+    asset: arc4.UInt64
+    cell_id: arc4.UInt64
+    publisher: arc4.Address
+    cid_digest: Hash32
+    content_hash: Hash32
+    coverage: arc4.UInt64
+    resolution_mm: arc4.UInt64
+
+
 class Listed(arc4.Struct):
     asset: arc4.UInt64
     cell_id: arc4.UInt64

@@ -53,7 +53,8 @@ def test_deposits_follow_the_box_sizes_in_the_spec() -> None:
 def test_an_abi_return_log_is_not_an_event() -> None:
     assert mk.decode_event(bytes.fromhex("151f7c75") + (5).to_bytes(8, "big")) is None
     assert mk.decode_events([]) == []
-    assert "Awarded" in mk.EVENT_NAMES and len(mk.EVENT_NAMES) == 14
+    assert "Awarded" in mk.EVENT_NAMES and "Published" in mk.EVENT_NAMES
+    assert len(mk.EVENT_NAMES) == 15
 
 
 def test_default_grid_is_the_grid_modules_4m_moon_grid() -> None:

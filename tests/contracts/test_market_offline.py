@@ -700,6 +700,39 @@ def test_listing_deposit_is_exact(market: OfflineMarket) -> None:
         market.call(seller, "list_map", pay, market.axfer(seller, asset), UInt64(5))
 
 
+def test_publish_map_mints_and_lists_a_providers_own_survey(market: OfflineMarket) -> None:
+    surveyor, stranger = market.account(), market.account()
+    market.register(surveyor)
+    cell, digest, content = 77, h32(b"d" * 32), h32(b"c" * 32)
+    cost = client.ASSET_MBR + client.REGISTRY_BOX_MBR + client.LISTING_BOX_MBR
+
+    def publish(who: Account, amount: int = cost) -> Call:
+        args = (UInt64(cell), digest, content, UInt64(990), UInt64(40), UInt64(800_000))
+        return market.call(who, "publish_map", market.pay(who, amount), *args)
+
+    with reject("not a registered provider"):
+        publish(stranger)
+    with reject("wrong payment amount"):
+        publish(surveyor, cost - 1)
+    call = publish(surveyor)
+    asset_id = call.value
+    assert call.flow.created == [asset_id]
+    asset = market.ctx.ledger.get_asset(asset_id)
+    assert bytes(asset.url.value) == client.ARC19_URL.encode()
+    assert bytes(asset.reserve.bytes.value) == b"d" * 32
+    assert bytes(asset.metadata_hash.value) == b"d" * 32
+    assert int(asset.total) == 1 and int(asset.decimals) == 0
+    assert [e.name for e in call.events] == ["Published", "Listed"]
+    listing = client.decode_struct("Listing", market.box_value(client.listing_box(cell, asset_id)))
+    assert (listing.seller, listing.price) == (str(surveyor), 800_000)
+    registry = market.box_value(client.registry_box(cell))
+    assert int.from_bytes(registry, "big") == asset_id
+    # A second survey of the same cell needs no new registry entry.
+    with reject("wrong payment amount"):
+        publish(surveyor)
+    assert publish(surveyor, cost - client.REGISTRY_BOX_MBR).value != asset_id
+
+
 def test_commitment_matches_the_contracts_hash(market: OfflineMarket) -> None:
     """The client's commitment is what reveal_bid recomputes (a wrong byte order would fail)."""
     so, robot = market.account(), market.account()

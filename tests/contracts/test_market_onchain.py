@@ -573,6 +573,50 @@ def test_listing_buying_and_delisting(chain, market, orderer, robots) -> None:
     books.check_conserved()
 
 
+def test_a_provider_publishes_its_own_survey_for_sale(chain, market, orderer, robots) -> None:
+    """The make-or-buy market's supply side: a robot maps a cell on its own initiative, the
+    market mints the NFT and lists it; a buyer gets it; an unsold one goes back to its maker."""
+    surveyor, buyer = robots[0], chain.new_account(10)
+    cell = next(FRESH_CELLS)
+    books = Books(chain, market, [surveyor.address, buyer.address])
+    digest = hashlib.sha256(b"survey metadata").digest()
+    with rejected("not a registered provider"):
+        market.publish_map(buyer.address, cell, digest, b"\x01" * 32, 990, 40, 700_000)
+    with rejected("wrong payment amount"):
+        market.publish_map(
+            surveyor.address, cell, digest, b"\x01" * 32, 990, 40, 700_000,
+            payment=market._payment(surveyor.address, market.publish_payment(cell) - 1),
+        )  # fmt: skip
+    published = books(
+        market.publish_map(surveyor.address, cell, digest, b"\x01" * 32, 990, 40, 700_000),
+        surveyor.address,
+    )
+    asset_id = published.value
+    assert published.event("Published").args["publisher"] == surveyor.address
+    assert published.event("Listed").args == {
+        "asset": asset_id, "cell_id": cell, "seller": surveyor.address, "price": 700_000,
+    }  # fmt: skip
+    params = chain.algorand.client.algod.asset_info(asset_id)["params"]
+    assert params["url"] == mk.ARC19_URL and params["total"] == 1 and params["decimals"] == 0
+    assert encoding.decode_address(params["reserve"]) == digest
+    assert base64.b64decode(params["metadata-hash"]) == digest
+    assert market.map_of_cell(cell) == asset_id
+    assert list(market.listings_for_cell(cell)) == [asset_id]
+    books(market.buy_map(buyer.address, asset_id), buyer.address)
+    assert books.delta(surveyor.address) == 700_000 - mk.MINT_RESERVE
+    assert books.delta(buyer.address) == -700_000
+
+    unsold = books(
+        market.publish_map(surveyor.address, cell, digest, b"\x02" * 32, 990, 40, 900_000),
+        surveyor.address,
+    ).value
+    assert market.map_of_cell(cell) == unsold  # the newest map of the cell
+    books(market.delist_map(surveyor.address, unsold), surveyor.address)  # opt-in grouped in
+    holding = chain.algorand.client.algod.account_asset_info(surveyor.address, unsold)
+    assert holding["asset-holding"]["amount"] == 1
+    books.check_conserved()
+
+
 def test_unregister_returns_the_deposit(chain, market) -> None:
     robot = chain.new_account(2)
     books = Books(chain, market, [robot.address])
