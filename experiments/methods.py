@@ -12,6 +12,8 @@
   MappingMarket contract applies), and each robot maps in the order it won.
 - `auction_all_at_once`: every hexagon auctioned at the same time; each robot prices each job
   from its start, not knowing what else it will win; each maps what it won nearest first.
+- `auction_ssi`: the literature's sequential single-item auction (every round, every open
+  hexagon is bid on and only the cheapest is awarded): a market variant, for comparison.
 - `optimal`, `optimal_makespan`: the exact optimum of the plan (`experiments.optimal`).
 
 Methods other than the auctions pay each robot its own marginal quote in its mapping order
@@ -29,12 +31,29 @@ from agents.pricing import Quote, RobotPlanner
 from experiments.allocation import Allocation, AuctionRecord, Contract, Method
 from experiments.optimal import optimal_routes
 from experiments.problem import STREAM_COMMIT_ORDER, STREAM_RANDOM_ALLOCATION, Planning, Problem
+from sim.pricing import PlannedJob
+
+
+@dataclass
+class SharedPlanRobotPlanner(RobotPlanner):
+    """`agents.pricing.RobotPlanner` (the robot agent's pricing, unchanged) whose planned jobs
+    come from the shared time-zero cache: the same `plan_job` call with the same arguments, made
+    once (the SSI auction asks for the same job many times)."""
+
+    planning: Planning | None = None
+
+    def plan(self, hexagon_id: str) -> PlannedJob:
+        assert self.planning is not None and self.future_pose is not None
+        return self.planning.job(self.robot_name, self.future_pose, hexagon_id)
 
 
 def robot_planners(problem: Problem, planning: Planning) -> dict[str, RobotPlanner]:
     """Each robot's own pricing view (the one its agent bids with), at time zero."""
     return {
-        r: RobotPlanner(planning.world, r, problem.costs[r], problem.mode) for r in problem.robots
+        r: SharedPlanRobotPlanner(
+            planning.world, r, problem.costs[r], problem.mode, planning=planning
+        )
+        for r in problem.robots
     }
 
 
@@ -201,6 +220,56 @@ class AllAtOnceAuction:
 
 
 @dataclass(frozen=True)
+class SsiAuction:
+    """Sequential single-item auctions as in the multi-robot routing literature: in each round
+    every robot bids its marginal price on every open hexagon, and only the hexagon with the
+    cheapest winning bid is awarded (with `award` on that hexagon's bids); the others are bid
+    on again next round, from the winners' new future poses. Not what MappingMarket does (one
+    auction per job, in the SO's order): it shows what a market that let the cheapest job close
+    first would gain. Each robot maps in the order it won."""
+
+    rule: PricingRule | None = None
+    name: str = "auction_ssi"
+
+    def allocate(self, problem: Problem, planning: Planning) -> Allocation:
+        t0 = time.perf_counter()
+        rule = problem.rule if self.rule is None else self.rule
+        rng = problem.rng(STREAM_COMMIT_ORDER)
+        planners = robot_planners(problem, planning)
+        left = list(problem.hexagons)
+        contracts, auctions = [], []
+        while left:
+            best = None
+            for h in left:  # in the SO's order: ties go to the job listed first
+                quotes = {r: p.quote(h) for r, p in planners.items()}
+                commit_order = [problem.robots[i] for i in rng.permutation(len(problem.robots))]
+                bids = _sealed_bids(quotes, commit_order)
+                won = award(bids, problem.max_price_microalgo, rule)
+                if won is not None and (best is None or won.winning_bid_microalgo < best[0]):
+                    best = (won.winning_bid_microalgo, h, won, bids, quotes)
+            if best is None:
+                break
+            _, h, won, bids, quotes = best
+            auctions.append(AuctionRecord(h, bids, won))
+            planners[won.winner].won(quotes[won.winner])
+            contracts.append(
+                Contract(h, won.winner, won.paid_microalgo, quotes[won.winner].breakdown)
+            )
+            left.remove(h)
+        for h in left:
+            auctions.append(AuctionRecord(h, (), None))
+        return Allocation(
+            self.name,
+            {r: tuple(p.queue) for r, p in planners.items()},
+            tuple(contracts),
+            tuple(auctions),
+            tuple(left),
+            wall_s=time.perf_counter() - t0,
+            notes={"rule": rule.name.lower()},
+        )
+
+
+@dataclass(frozen=True)
 class Optimal:
     """The exact optimum of the plan: minimum total distance, or minimum makespan."""
 
@@ -232,6 +301,7 @@ METHODS: dict[str, Callable[[], Method]] = {
         PricingRule.SECOND_PRICE, "auction_sequential_2nd_price"
     ),
     "auction_all_at_once": AllAtOnceAuction,
+    "auction_ssi": SsiAuction,
     "optimal": lambda: Optimal("distance", name="optimal"),
     "optimal_makespan": lambda: Optimal("makespan", name="optimal_makespan"),
 }

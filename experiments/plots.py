@@ -28,6 +28,7 @@ STYLE = {
     "auction_sequential": ("tab:blue", "auction (sequential, marginal cost)"),
     "auction_sequential_2nd_price": ("tab:cyan", "auction, second price"),
     "auction_all_at_once": ("tab:purple", "auction (all at once)"),
+    "auction_ssi": ("tab:green", "auction (SSI: cheapest job first)"),
     "optimal": ("black", "optimum (min total distance)"),
     "optimal_makespan": ("tab:gray", "optimum (min makespan)"),
 }
@@ -167,7 +168,8 @@ def sweep_panels(
 ) -> None:
     """Three panels against a sweep parameter: improvement over random, total distance,
     makespan; one line per method (and per layout/fleet when `series` names the column)."""
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.6))
+    methods = [m for m in methods if any(r["method"] == m for r in rows)]
     split = series["column"] if series else None
     values = series["values"] if series else [None]
     dashes = ["-", "--", ":", "-."]
@@ -176,7 +178,7 @@ def sweep_panels(
         xs = sorted({r[x] for r in sub})
         for m in methods:
             color, name = _style(m)
-            label = name if sv is None else f"{name}, {sv}"
+            label = name if si == 0 else None
             pts = [[r for r in sub if r[x] == v] for v in xs]
             imp = [improvement_pct(p, m, "random", "distance_m") for p in pts]
             dist = [stats(r["distance_m"] for r in p if r["method"] == m)["mean"] for p in pts]
@@ -193,8 +195,49 @@ def sweep_panels(
     for ax in axes:
         ax.set_xlabel(xlabel)
         ax.grid(alpha=0.3)
-    axes[1].legend(fontsize=7)
+    handles, labels = axes[1].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 6), fontsize=8)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def grouped_bars(
+    rows: Sequence[Row],
+    path: Path,
+    groups: Sequence[tuple[str, Mapping[str, Any]]],
+    methods: Sequence[str],
+    metrics: Sequence[tuple[str, str, float]],
+    title: str,
+) -> None:
+    """One panel per metric (column, label, scale); per group of rows (label, column filter)
+    one cluster of bars, one bar per method (mean over draws, whisker = min..max)."""
+    fig, axes = plt.subplots(1, len(metrics), figsize=(4.6 * len(metrics), 4.2))
+    axes = np.atleast_1d(axes)
+    width = 0.8 / max(len(methods), 1)
+    for ax, (col, label, scale) in zip(axes, metrics, strict=True):
+        for j, m in enumerate(methods):
+            means, lo, hi = [], [], []
+            for _, flt in groups:
+                vals = [
+                    r[col] / scale
+                    for r in rows
+                    if r["method"] == m and all(r[k] == v for k, v in flt.items())
+                ]
+                s = stats(vals)
+                means.append(s["mean"])
+                lo.append(s["mean"] - s["min"])
+                hi.append(s["max"] - s["mean"])
+            xs = np.arange(len(groups)) + (j - (len(methods) - 1) / 2) * width
+            color, name = _style(m)
+            ax.bar(xs, means, width, color=color, label=name, yerr=[lo, hi], capsize=2, lw=0)
+        ax.set_xticks(range(len(groups)), [g for g, _ in groups], fontsize=8)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3, axis="y")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 7), fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
     fig.savefig(path, dpi=130)
     plt.close(fig)

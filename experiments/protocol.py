@@ -57,6 +57,7 @@ class Trial:
     layout: str = "flower"
     fleet: str = "homogeneous"
     n_cells: int = 0  # the set T the subsets are drawn from (0: all the scenario's hexagons)
+    methods: tuple[str, ...] | None = None  # None: the methods given to run_trials
 
     def labels(self) -> dict[str, Any]:
         s = self.problem.scenario
@@ -251,8 +252,8 @@ def run_trials(
     """Run every method on every trial (see the module docstring for the phases)."""
     progress = progress or Progress(None)
     t0 = time.perf_counter()
-    make_methods(methods, optimal_max_k)  # fail early on unknown names
-    names = tuple(methods)
+    for names in {tuple(t.methods or methods) for t in trials}:
+        make_methods(names, optimal_max_k)  # fail early on unknown names
 
     # 1. decide
     sizes = [len(t.problem.hexagons) ** 2 + 1.0 for t in trials]
@@ -263,7 +264,10 @@ def run_trials(
         tally.done(i, f"{t.experiment} {t.config} draw {t.draw}")
 
     decisions: list[list[Decision]] = _pool_map(
-        _decide_task, [(t.problem, names, optimal_max_k) for t in trials], workers, decided
+        _decide_task,
+        [(t.problem, tuple(t.methods or methods), optimal_max_k) for t in trials],
+        workers,
+        decided,
     )
 
     # 2. drive each distinct (scenario, routes) once, the biggest first

@@ -28,12 +28,14 @@ from experiments.protocol import Progress, Trial, default_workers, run_trials, s
 
 SWEEP_METHODS = (
     "random",
-    "random_given_order",
     "greedy_nearest",
     "auction_sequential",
     "auction_all_at_once",
+    "auction_ssi",
     "optimal",
 )
+# where the visiting order of the random baseline matters most, it is reported both ways
+LAYOUT_METHODS = ("random", "random_given_order", *SWEEP_METHODS[1:])
 OPTIMAL_MAX_K = 8
 
 
@@ -55,18 +57,16 @@ class Config:
 def configs(sweep: str, quick: bool) -> list[Config]:
     """The sweep's configurations (`quick`: a small version of each, for a smoke run)."""
     if sweep == "robots":
-        return [
-            Config(sweep, 6 if quick else 16, r) for r in ((2, 4) if quick else (2, 3, 4, 6, 8))
-        ]
+        return [Config(sweep, 6 if quick else 12, r) for r in ((2, 4) if quick else (2, 4, 6, 8))]
     if sweep == "hexagons":
-        ns = (4, 8) if quick else (7, 14, 28, 50)
+        ns = (4, 8) if quick else (7, 20, 50)
         return [
             Config(sweep, n, 2 if quick else 4, lay) for lay in ("compact", "sparse") for n in ns
         ]
     if sweep == "layout":
         return [Config(sweep, 4 if quick else 7, 2, lay) for lay in ("compact", "sparse")]
     if sweep == "fleet":
-        shapes = ((2, 4),) if quick else ((2, 7), (4, 7), (4, 16))
+        shapes = ((2, 4),) if quick else ((2, 7), (4, 12))
         return [
             Config(sweep, n, r, "compact", f)
             for r, n in shapes
@@ -76,11 +76,15 @@ def configs(sweep: str, quick: bool) -> list[Config]:
 
 
 SWEEPS = ("robots", "hexagons", "layout", "fleet")
-DEFAULT_DRAWS = {"robots": 3, "hexagons": 3, "layout": 6, "fleet": 3}
+DEFAULT_DRAWS = {"robots": 2, "hexagons": 2, "layout": 6, "fleet": 3}
 
 
-def trials_for(config: Config, draws: int, seed: int) -> list[Trial]:
+def trials_for(
+    config: Config, draws: int, seed: int, methods: Sequence[str] | None = None
+) -> list[Trial]:
     """`draws` trials: a new random request order each (sparse: also a new set of cells)."""
+    if methods is None:
+        methods = LAYOUT_METHODS if config.sweep == "layout" else SWEEP_METHODS
     out = []
     for d in range(draws):
         scenario, costs = grid_scenario(
@@ -90,7 +94,12 @@ def trials_for(config: Config, draws: int, seed: int) -> list[Trial]:
             config.sweep, scenario, costs, [config.n_cells], 1, seed * 1000 + d,
             layout=config.layout, fleet=config.fleet,
         )  # fmt: skip
-        out.append(Trial(config.sweep, config.label, d, trial.problem, config.layout, config.fleet))
+        out.append(
+            Trial(
+                config.sweep, config.label, d, trial.problem, config.layout, config.fleet,
+                methods=tuple(methods),
+            )
+        )  # fmt: skip
     return out
 
 
@@ -127,28 +136,46 @@ def sweep_tables(summary: dict[str, Any]) -> str:
     return text
 
 
+BAR_METRICS = (
+    ("distance_m", "total distance travelled (m)", 1.0),
+    ("makespan_s", "time to map all (s)", 1.0),
+    ("real_cost_microalgo", "real cost to the robots (ALGO)", 1e6),
+    ("contracted_microalgo", "paid by the SO (ALGO)", 1e6),
+)
+
+
 def plot_sweeps(rows: Sequence[dict[str, Any]], out: Path, methods: Sequence[str]) -> list[Path]:
-    shown = [m for m in methods if m not in ("optimal",)]
+    """robots.png and hexagons.png (lines against the swept number), layout.png and fleet.png
+    (bars per configuration)."""
+    shown = [m for m in methods if m != "optimal"]
     made = []
-    specs = {
-        "robots": ("n_robots", "robots", None, "More robots (16 compact cells, all requested)"),
-        "hexagons": ("n_cells", "hexagons requested", {"column": "layout", "values": ["compact", "sparse"]}, "More hexagons, compact (solid) and sparse (dashed), 4 robots"),
-        "layout": ("n_cells", "hexagons requested", {"column": "layout", "values": ["compact", "sparse"]}, "The paper's two robots, 7 cells: compact (solid) vs sparse (dashed)"),
-        "fleet": ("n_robots", "robots", {"column": "fleet", "values": ["homogeneous", "heterogeneous"]}, "Homogeneous (solid) vs heterogeneous (dashed) fleets"),
-    }  # fmt: skip
-    for sweep, (x, xlabel, series, title) in specs.items():
+    robots = select(rows, experiment="robots")
+    if robots:
+        n = robots[0]["n_cells"]
+        path = out / "robots.png"
+        plots.sweep_panels(robots, path, "n_robots", "robots", None, shown,
+                           f"More robots ({n} compact cells, all requested)")  # fmt: skip
+        made.append(path)
+    hexagons = select(rows, experiment="hexagons")
+    if hexagons:
+        r = hexagons[0]["n_robots"]
+        path = out / "hexagons.png"
+        series = {"column": "layout", "values": ["compact", "sparse"]}
+        plots.sweep_panels(hexagons, path, "n_cells", "hexagons requested", series, shown,
+                           f"More hexagons, compact (solid) and sparse (dashed), {r} robots")  # fmt: skip
+        made.append(path)
+    for sweep, title in (
+        ("layout", "The paper's two robots and 7 cells: compact vs sparse (one in four) sets"),
+        ("fleet", "Homogeneous vs heterogeneous fleets (TurtleBot + slower, cheaper crawler)"),
+    ):
         srows = select(rows, experiment=sweep)
         if not srows:
             continue
-        if sweep == "fleet":
-            for n in sorted({r["n_cells"] for r in srows}):
-                path = out / f"fleet_{n}_cells.png"
-                sub = [r for r in srows if r["n_cells"] == n]
-                plots.sweep_panels(sub, path, x, xlabel, series, shown, f"{title}, {n} cells")
-                made.append(path)
-            continue
+        groups = [(c, {"config": c}) for c in dict.fromkeys(r["config"] for r in srows)]
+        labels = [(c.replace(", ", "\n"), f) for c, f in groups]
         path = out / f"{sweep}.png"
-        plots.sweep_panels(srows, path, x, xlabel, series, shown, title)
+        present = [m for m in methods if any(r["method"] == m for r in srows)]
+        plots.grouped_bars(srows, path, labels, present, BAR_METRICS, title)
         made.append(path)
     return made
 
@@ -161,7 +188,7 @@ def build_parser() -> Parser:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--workers", type=positive_int, default=default_workers())
     p.add_argument("--out", type=Path, default=Path("out/experiments/sweep"))
-    p.add_argument("--methods", type=name_list, default=list(SWEEP_METHODS))
+    p.add_argument("--methods", type=name_list, default=None, help="override every sweep's methods")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     return p
 
@@ -175,22 +202,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     for sweep in args.only:
         draws = args.draws or (1 if args.quick else DEFAULT_DRAWS[sweep])
         for c in configs(sweep, args.quick):
-            trials += trials_for(c, draws, args.seed)
+            trials += trials_for(c, draws, args.seed, args.methods)
     progress = Progress(None if args.quiet else sys.stderr)
     progress.say(f"sweeps {', '.join(args.only)}: {len(trials)} draws, {args.workers} workers")
     t0 = time.perf_counter()
+    methods = list(args.methods or LAYOUT_METHODS)
     results = run_trials(
-        trials, args.methods, workers=args.workers, optimal_max_k=OPTIMAL_MAX_K, progress=progress
+        trials, methods, workers=args.workers, optimal_max_k=OPTIMAL_MAX_K, progress=progress
     )
     rows = write_results(args.out, results)
-    summary = sweep_summary(rows, args.methods)
+    summary = sweep_summary(rows, methods)
     runtime = time.perf_counter() - t0
     meta = {"sweeps": args.only, "draws": len(trials), "sim_runs": results.sim_runs,
-            "methods": args.methods, "workers": args.workers, "cpus": os.cpu_count(),
+            "methods": methods, "workers": args.workers, "cpus": os.cpu_count(),
             "quick": args.quick, "seed": args.seed, "runtime_s": runtime}  # fmt: skip
     write_json(args.out / "summary.json", {"setup": meta, **summary})
     (args.out / "table.md").write_text(sweep_tables(summary))
-    made = plot_sweeps(rows, args.out, args.methods)
+    made = plot_sweeps(rows, args.out, methods)
     print(f"{len(rows)} runs ({results.sim_runs} simulations) in {runtime:.0f} s -> {args.out}: "
           f"runs.csv, table.md, summary.json, {', '.join(p.name for p in made)}")  # fmt: skip
     return 0

@@ -13,6 +13,7 @@ from experiments.methods import (
     GreedyNearest,
     RandomAllocation,
     SequentialAuction,
+    SsiAuction,
     make_methods,
 )
 
@@ -39,6 +40,25 @@ def test_sequential_auction_reproduces_award_and_marginal_quotes(problem_of, pap
             expected.paid_microalgo,
         )
         planners[expected.winner].won(quotes[expected.winner])
+    assert {r: tuple(p.queue) for r, p in planners.items()} == dict(alloc.routes)
+
+
+def test_ssi_awards_the_cheapest_open_job_each_round(problem_of, paper_scenario):
+    problem, planning = problem_of(paper_scenario, T7, seed=4)
+    alloc = SsiAuction().allocate(problem, planning)
+    assert sorted(a.hexagon for a in alloc.auctions) == sorted(T7) and not alloc.unallocated
+    planners = {r: RobotPlanner(planning.world, r, problem.costs[r]) for r in problem.robots}
+    left = list(T7)
+    for a in alloc.auctions:  # in award order
+        # every open job's cheapest bid this round; the awarded one is the cheapest of all
+        cheapest = {h: min(p.quote(h).price_microalgo for p in planners.values()) for h in left}
+        assert a.award.winning_bid_microalgo == min(cheapest.values())
+        assert a.award == award(a.bids, problem.max_price_microalgo)
+        assert {b.bidder: b.price_microalgo for b in a.bids} == {
+            r: p.quote(a.hexagon).price_microalgo for r, p in planners.items()
+        }
+        planners[a.award.winner].won(a.hexagon)
+        left.remove(a.hexagon)
     assert {r: tuple(p.queue) for r, p in planners.items()} == dict(alloc.routes)
 
 

@@ -49,7 +49,7 @@ def test_layouts_compact_is_a_disk_and_sparse_spreads_out():
 
 def test_csv_and_summary_agree(tmp_path, open_paper_scenario):
     costs = default_costs(["r1", "r2"])
-    trials = subset_trials("paper", open_paper_scenario, costs, [1, 3], 1, seed=4)
+    trials = subset_trials("paper", open_paper_scenario, costs, [1, 2], 1, seed=4)
     methods = ["random", "auction_sequential", "optimal"]
     results = run_trials(trials, methods, workers=1, progress=Progress(None))
     rows = write_results(tmp_path, results)
