@@ -1,0 +1,616 @@
+"""The dashboard's service: one orderer agent, the market's history, the robots' status files.
+
+A background thread does what the `orderer follow` command does (the agent's `step`: open the
+next job of a sequential order, close auctions, validate deliveries, reclaim) and reads the
+market's new events from the chain into a `MarketHistory`. Web requests read snapshots of both
+and never wait for the chain except when they act (quote, order, accept), which take the agent's
+lock: the agent is one object with one state file, and only one thread works it at a time.
+
+Everything shown comes from the chain (boxes, blocks, asset parameters), the content store
+(fetched by CID and verified) or the robots' own status files.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import threading
+import time
+from collections import deque
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from agents.chain_events import EventFollower
+from agents.content import ContentStoreError
+from agents.make_or_buy import CellDecision, Order
+from agents.market import Status, Windows
+from agents.market_view import MapInfo, fetch_map, verify_map_content
+from agents.orderer.agent import ACCEPTED, DELIVERED, REJECTED, OrderRecord
+from agents.site import Site
+from sim.grid import GoldbergGrid, LocalFrame
+from ui.area import Area, area_around, site_area, site_frame
+from ui.cells import STATES, cell_states
+from ui.history import ACTIVE, MarketHistory
+from ui.orderer import DashboardOrderer
+from ui.robots import STALE_S, read_robots
+
+log = logging.getLogger("ui")
+
+MICRO = 1_000_000
+
+
+class ActionError(Exception):
+    """An action the market or the orderer refused; `status` is the HTTP status to answer."""
+
+    def __init__(self, status: int, message: str, details: list[str] | None = None) -> None:
+        super().__init__(message)
+        self.status = status
+        self.details = details or []
+
+
+@dataclass(frozen=True)
+class OrderRequest:
+    order: Order
+    mode: str
+    pricing: str
+    windows: Windows
+    auto_accept: bool
+
+
+class Dashboard:
+    def __init__(
+        self,
+        agent: DashboardOrderer,
+        site: Site | None = None,
+        robots_dir: Path | None = None,
+        network: dict[str, Any] | None = None,
+        history_rounds: int = 5000,
+        poll_s: float = 0.3,
+    ) -> None:
+        self.agent = agent
+        self.market = agent.market
+        self.algorand = agent.algorand
+        self.store = agent.store
+        self.site = site
+        self.robots_dir = robots_dir
+        self.network = dict(network or {})
+        self.poll_s = poll_s
+        self.default_centre: int | None = None  # the area's centre when there is no site
+        g = self.market.grid
+        self.grid = GoldbergGrid(int(g.m), int(g.n), float(g.radius_m))
+        self.site_cells = sorted(site.cell_ids) if site is not None else []
+        self.site_frame: LocalFrame | None = (
+            site_frame(self.grid, self.site_cells) if self.site_cells else None
+        )
+        self.lock = threading.RLock()  # the agent: one thread at a time
+        self._view = threading.Lock()  # the snapshots below
+        self.history = MarketHistory()
+        self.followed = EventFollower(
+            self.algorand, self.market.app_id, lookback_rounds=history_rounds
+        )
+        self.followed.max_blocks_per_poll = 100
+        self.history_from = self.followed.next_round
+        self.last_round = int(self.algorand.client.algod.status()["last-round"])
+        self.activity: deque[dict[str, Any]] = deque(maxlen=200)
+        self.last_error = ""
+        self._orders: list[dict[str, Any]] = []
+        self._queued: set[int] = set()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._balance: tuple[float, int] = (0.0, 0)
+        with self.lock:
+            self._snapshot_orders()
+
+    # ------------------------------------------------------------------ background work
+
+    def start(self) -> Dashboard:
+        self._thread = threading.Thread(target=self._run, name="dashboard-follow", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=10)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.refresh()
+            self._stop.wait(self.poll_s)
+
+    def refresh(self) -> None:
+        """One pass: new events into the history, then one step of the orderer agent."""
+        try:
+            self.read_events()
+            with self.lock:
+                for action in self.agent.step():
+                    self.note(action)
+                self._snapshot_orders()
+            self.last_error = ""
+        except Exception as exc:  # the chain unreachable, say: show it, keep trying
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:300]
+            if first != self.last_error:
+                log.warning("refresh failed: %s", first)
+            self.last_error = first
+
+    def read_events(self) -> int:
+        """Read blocks up to the chain's last round, a hundred at a time, each batch applied
+        as soon as it is read (a long history fills in while the page shows its progress)."""
+        seen = 0
+        while not self._stop.is_set():
+            target = int(self.algorand.client.algod.status()["last-round"])
+            events = self.followed.poll()
+            with self._view:
+                for ev in events:
+                    self.history.apply(ev.round, ev.name, ev.args)
+                self.last_round = max(self.last_round, self.followed.next_round - 1)
+            seen += len(events)
+            if self.followed.next_round > target:
+                return seen
+        return seen
+
+    def caught_up(self) -> bool:
+        """True once the history has been read up to the chain's last round."""
+        return self.followed.next_round > int(self.algorand.client.algod.status()["last-round"])
+
+    def note(self, text: str) -> None:
+        if text:
+            self.activity.appendleft({"time": time.time(), "text": text})
+
+    # ------------------------------------------------------------------ snapshots
+
+    def _snapshot_orders(self) -> None:
+        """The agent's orders as JSON (caller holds `self.lock`)."""
+        orders = [self._order_json(r) for r in reversed(self.agent.state.orders)]
+        queued = set()
+        for r in self.agent.state.orders:
+            if not r.done:
+                queued.update(r.to_make)
+                queued.update(int(c) for c in r.creating)
+        with self._view:
+            self._orders, self._queued = orders, queued
+
+    def _order_json(self, record: OrderRecord) -> dict[str, Any]:
+        decisions = {d["cell_id"]: d for d in record.decisions}
+        cells = []
+        for cell in record.cells:
+            key = str(cell)
+            entry: dict[str, Any] = {"cell_id": cell, "decision": decisions.get(cell)}
+            if key in record.purchases:
+                p = record.purchases[key]
+                entry.update(kind="bought", asset=p["asset"], price=p["price"])
+            elif key in record.jobs:
+                job = self.agent.state.jobs[str(record.jobs[key])]
+                entry.update(kind="job", job=self._job_json(job))
+            elif cell in record.to_make or key in record.creating:
+                entry.update(kind="queued")
+            else:
+                entry.update(kind=decisions.get(cell, {}).get("decision", "none"))
+            cells.append(entry)
+        return {
+            "order_id": record.order_id,
+            "mode": record.mode,
+            "pricing": record.pricing,
+            "auto_accept": not self.agent.policy.is_manual(record.order_id),
+            "resolution_m": record.resolution_m,
+            "min_coverage_permille": record.min_coverage_permille,
+            "max_price_microalgo": record.max_price_microalgo,
+            "windows": dict(record.windows),
+            "created_time": record.created_time,
+            "done": record.done,
+            "cells": cells,
+        }
+
+    def _job_json(self, job: Any) -> dict[str, Any]:
+        data = asdict(job)
+        data["awaiting_acceptance"] = self.agent.awaiting_acceptance(job)
+        return data
+
+    # ------------------------------------------------------------------ reading
+
+    def area(self, centre: int | None = None, rings: int | None = None) -> Area:
+        """The site and a ring around it by default; else the cells around `centre`."""
+        if centre is None and self.site_cells:
+            return site_area(self.grid, self.site_cells, 1 if rings is None else rings)
+        centre = self.default_centre if centre is None else centre
+        if centre is None:
+            raise ActionError(400, "this dashboard has no site: name a cell (centre=ID)")
+        return area_around(self.grid, centre, 3 if rings is None else rings, self.site_cells)
+
+    def orders(self) -> list[dict[str, Any]]:
+        """Our orders, newest first, each job with its auction phase from the chain."""
+        with self._view:
+            last = self.last_round
+            orders = copy.deepcopy(self._orders)
+            phases = {j.job_id: j.phase(last) for j in self.history.jobs.values()}
+        for order in orders:
+            for c in order["cells"]:
+                if c.get("job"):
+                    c["job"]["phase"] = phases.get(c["job"]["job_id"], c["job"]["state"])
+        return orders
+
+    def state(self, area: Area) -> dict[str, Any]:
+        with self._view:
+            last = self.last_round
+            cells = cell_states(self.history, last, self._queued)
+        return {
+            "round": last,
+            "cells": {str(k): v.to_json() for k, v in cells.items()},
+            "robots": self.robots(area),
+            "orders": self.orders(),
+            "activity": list(self.activity)[:40],
+            "error": self.last_error,
+            "history": self.history_progress(),
+        }
+
+    def history_progress(self) -> dict[str, int]:
+        try:
+            chain_round = int(self.algorand.client.algod.status()["last-round"])
+        except Exception:
+            chain_round = self.last_round
+        return {
+            "from_round": self.history_from,
+            "read_to_round": self.followed.next_round - 1,
+            "chain_round": chain_round,
+            "events": self.history.events_seen,
+        }
+
+    def robots(self, area: Area) -> dict[str, Any]:
+        report = read_robots(self.robots_dir, self.market.app_id)
+        now = time.time()
+        out = []
+        for r in report.robots:
+            entry: dict[str, Any] = {
+                "name": r.name,
+                "company": r.company,
+                "address": r.address,
+                "round": r.round,
+                "age_s": round(r.age_s(now), 1),
+                "stale": r.age_s(now) > STALE_S,
+                "queue": r.queue,
+                "heading_rad": r.heading_rad,
+                "jobs": r.jobs,
+                "visible": False,
+            }
+            if self.site_frame is not None:
+                pts = area.project_from(self.site_frame, [[r.x, r.y], *r.last_path])
+                if pts is not None:
+                    entry["visible"] = True
+                    entry["x"], entry["y"] = round(float(pts[0, 0]), 3), round(float(pts[0, 1]), 3)
+                    entry["path"] = [[round(float(x), 3), round(float(y), 3)] for x, y in pts[1:]]
+            out.append(entry)
+        problems = list(report.problems)
+        if self.robots_dir is None:
+            problems.append("no robots' status folder given (market-ui --robots-dir DIR)")
+        elif self.site_frame is None and report.robots:
+            problems.append("no site in the orderer's config: robot positions cannot be placed")
+        return {"robots": out, "problems": problems}
+
+    def network_info(self) -> dict[str, Any]:
+        now = time.time()
+        if now - self._balance[0] > 1.0:
+            try:
+                info = self.algorand.client.algod.account_info(self.agent.address)
+                self._balance = (now, int(info["amount"]))
+            except Exception:
+                pass
+        cfg = self.agent.config.order
+        return {
+            **self.network,
+            "app_id": self.market.app_id,
+            "app_address": self.market.address,
+            "round": self.last_round,
+            "grid": {"m": self.grid.m, "n": self.grid.n, "radius_m": self.grid.radius_m},
+            "orderer": {
+                "name": self.agent.config.name,
+                "address": self.agent.address,
+                "balance_microalgo": self._balance[1],
+            },
+            "defaults": {
+                "resolution_m": cfg.resolution_m,
+                "min_coverage_permille": cfg.min_coverage_permille,
+                "max_price_algo": cfg.max_price_microalgo / MICRO,
+                "pricing": cfg.pricing,
+                "mode": cfg.mode,
+                "commit_rounds": cfg.commit_rounds,
+                "reveal_rounds": cfg.reveal_rounds,
+                "delivery_rounds": cfg.delivery_rounds,
+                "accept_rounds": cfg.accept_rounds,
+            },
+            "site_cells": self.site_cells,
+            "states": STATES,
+            "robots_dir": str(self.robots_dir) if self.robots_dir else None,
+        }
+
+    def names(self) -> dict[str, str]:
+        """Address -> a name a person knows (robot and company, the orderer, the market)."""
+        with self._view:
+            names = {a: p.name for a, p in self.history.providers.items()}
+        for r in read_robots(self.robots_dir, self.market.app_id).robots:
+            names[r.address] = f"{r.name} ({r.company})" if r.company else r.name
+        names[self.agent.address] = f"{self.agent.config.name} (you)"
+        names[self.market.address] = "the market"
+        return names
+
+    def job(self, job_id: int) -> dict[str, Any]:
+        """One job of the market: its windows, its sealed then revealed bids, its outcome."""
+        box = self.market.job(job_id)
+        with self._view:
+            record = self.history.jobs.get(job_id)
+            last = self.last_round
+        if record is None and box is None:
+            raise ActionError(404, f"job {job_id} is not known (no box, no events since round "
+                              f"{self.history_from})")  # fmt: skip
+        live_bids = self.market.bids_of_job(job_id) if box is not None else {}
+        names = self.names()
+        bids = []
+        bidders = list(record.bids) if record else []
+        bidders += [b for b in live_bids if b not in bidders]
+        for bidder in bidders:
+            hist = record.bids.get(bidder) if record else None
+            live = live_bids.get(bidder)
+            revealed = (hist is not None and hist.revealed_round is not None) or bool(
+                live and live.revealed
+            )
+            price = hist.price if hist and hist.price is not None else None
+            if price is None and live is not None and live.revealed:
+                price = int(live.price)
+            bids.append(
+                {
+                    "bidder": bidder,
+                    "name": names.get(bidder, ""),
+                    "seq": hist.seq if hist else int(live.seq),
+                    "committed_round": hist.committed_round if hist else None,
+                    "commitment": bytes(live.commitment).hex() if live is not None else None,
+                    "revealed": revealed,
+                    "revealed_round": hist.revealed_round if hist else None,
+                    "price": price if revealed else None,
+                    "refunded": hist.refunded if hist else None,
+                    "forfeited": hist.forfeited if hist else None,
+                    "winner": bool(record and record.winner == bidder)
+                    or bool(box and box.status != Status.OPEN and box.winner == bidder),
+                }
+            )
+        ours = self.agent.state.jobs.get(str(job_id))
+        out: dict[str, Any] = {
+            "job_id": job_id,
+            "round": last,
+            "ours": ours is not None,
+            "bids": sorted(bids, key=lambda b: b["seq"]),
+        }
+        if record is not None:
+            out.update({k: v for k, v in asdict(record).items() if k not in ("bids",)})
+            out["phase"] = record.phase(last)
+            out["orderer_name"] = names.get(record.orderer, "")
+            out["winner_name"] = names.get(record.winner, "")
+        if box is not None:
+            out["chain"] = {
+                "status": Status(box.status).name.lower(),
+                "bids": int(box.bids),
+                "reveals": int(box.reveals),
+                "escrow": int(box.escrow),
+                "accept_end": int(box.accept_end),
+                "delivery_end": int(box.delivery_end),
+                "commit_end": int(box.commit_end),
+                "reveal_end": int(box.reveal_end),
+                "min_coverage_permille": int(box.detail.min_coverage),
+                "resolution_mm": int(box.detail.resolution_mm),
+            }
+            if record is None:
+                out["cell_id"] = int(box.cell_id)
+                out["phase"] = Status(box.status).name.lower()
+        else:
+            out["chain"] = None  # settled: the box is gone, the events remain
+        if ours is not None:
+            out["orderer_job"] = self._job_json(ours)
+        return out
+
+    def market_view(self) -> dict[str, Any]:
+        names = self.names()
+        with self._view:
+            h = self.history
+            last = self.last_round
+            providers = [
+                {**asdict(p), "display": names.get(p.address, p.name)} for p in h.providers.values()
+            ]
+            jobs = []
+            bids = []
+            for j in sorted(h.jobs.values(), key=lambda j: -j.job_id):
+                jobs.append(
+                    {
+                        "job_id": j.job_id,
+                        "cell_id": j.cell_id,
+                        "orderer": j.orderer,
+                        "orderer_name": names.get(j.orderer, ""),
+                        "phase": j.phase(last),
+                        "active": j.outcome in ACTIVE,
+                        "bids": len(j.bids),
+                        "reveals": j.reveals,
+                        "max_price": j.max_price,
+                        "pricing": j.pricing,
+                        "winner": j.winner,
+                        "winner_name": names.get(j.winner, ""),
+                        "price": j.price,
+                        "asset": j.asset,
+                        "created_round": j.created_round,
+                    }
+                )
+                for b in j.bids.values():
+                    bids.append(
+                        {
+                            "job_id": j.job_id,
+                            "bidder": b.bidder,
+                            "name": names.get(b.bidder, ""),
+                            "committed_round": b.committed_round,
+                            "revealed_round": b.revealed_round,
+                            "price": b.price,
+                            "winner": b.bidder == j.winner,
+                            "settled": b.refunded is not None,
+                        }
+                    )
+            nfts = [
+                {
+                    **asdict(a),
+                    "maker_name": names.get(a.maker, ""),
+                    "holder_name": names.get(a.holder, "") if a.holder else "the market",
+                    "listing_price": h.listings[a.asset_id].price
+                    if a.asset_id in h.listings
+                    else None,
+                }
+                for a in sorted(h.assets.values(), key=lambda a: -a.asset_id)
+            ]
+            listings = [
+                {**asdict(ls), "seller_name": names.get(ls.seller, "")}
+                for ls in sorted(h.listings.values(), key=lambda ls: (ls.cell_id, ls.price))
+            ]
+            sales = [asdict(s) for s in h.sales]
+        return {
+            "round": last,
+            "providers": providers,
+            "jobs": jobs,
+            "bids": bids,
+            "nfts": nfts,
+            "listings": listings,
+            "sales": sales,
+            "history": self.history_progress(),
+        }
+
+    def map_info(self, asset_id: int) -> tuple[MapInfo, list[str]]:
+        info = fetch_map(self.algorand, self.market, self.store, asset_id)
+        if info is None:
+            raise ActionError(
+                404, f"asset {asset_id} is not a map NFT of market {self.market.app_id}"
+            )
+        with self._view:
+            job = self.history.jobs.get(info.metadata.job_id) if info.metadata else None
+        digest = bytes.fromhex(job.content_hash) if job and job.content_hash else None
+        problems = verify_map_content(self.store, info, digest) if info.metadata else []
+        return info, problems
+
+    def map_json(self, asset_id: int) -> dict[str, Any]:
+        info, content_problems = self.map_info(asset_id)
+        meta = info.metadata
+        names = self.names()
+        out: dict[str, Any] = {
+            "asset_id": asset_id,
+            "cell_id": info.cell_id,
+            "ok": info.ok and not content_problems,
+            "problems": list(info.problems) + content_problems,
+            "url": info.params.get("url", ""),
+            "reserve": info.params.get("reserve", ""),
+            "metadata": None,
+        }
+        if meta is not None:
+            out["metadata"] = {
+                "job_id": meta.job_id,
+                "app_id": meta.app_id,
+                "company": meta.company,
+                "robot_address": meta.robot_address,
+                "robot_name": names.get(meta.robot_address, ""),
+                "grid": asdict(meta.grid),
+                "quality": asdict(meta.quality),
+                "files": {
+                    "pgm": str(meta.files.pgm),
+                    "yaml": str(meta.files.yaml),
+                    "png": str(meta.files.png),
+                    "pgm_sha256": meta.files.pgm_sha256,
+                },
+            }
+            out["preview"] = f"/api/maps/{asset_id}/preview.png"
+        return out
+
+    def map_png(self, asset_id: int) -> bytes:
+        info, _ = self.map_info(asset_id)
+        if info.metadata is None:
+            raise ActionError(502, f"map NFT {asset_id}: {'; '.join(info.problems)}")
+        try:
+            return self.store.get(info.metadata.files.png)  # verified against its CID
+        except ContentStoreError as exc:
+            raise ActionError(502, f"map NFT {asset_id}: preview not available: {exc}") from None
+
+    # ------------------------------------------------------------------ acting
+
+    def quote(self, order: Order) -> list[dict[str, Any]]:
+        with self.lock:
+            decisions = self.agent.quote(order)
+        return [self._decision_json(d) for d in decisions]
+
+    def _decision_json(self, d: CellDecision) -> dict[str, Any]:
+        notes = []
+        if self.site_cells and d.cell_id not in self.site_cells:
+            notes.append("outside the robots' site: no robot known to this dashboard works there")
+        return {
+            "cell_id": d.cell_id,
+            "decision": str(d.decision),
+            "reasons": list(d.reasons),
+            "expected_microalgo": d.expected_cost_microalgo,
+            "listing": None
+            if d.listing is None
+            else {
+                "asset_id": d.listing.asset_id,
+                "seller": d.listing.seller,
+                "price_microalgo": d.listing.price_microalgo,
+                "resolution_m": d.listing.resolution_m,
+                "coverage_permille": d.listing.coverage_permille,
+            },
+            "make_estimate": None
+            if d.make_estimate is None
+            else {
+                "price_microalgo": d.make_estimate.price_microalgo,
+                "method": d.make_estimate.method,
+            },
+            "owned_asset": d.owned.asset_id if d.owned else None,
+            "notes": notes,
+        }
+
+    def place_order(self, req: OrderRequest) -> dict[str, Any]:
+        with self.lock:
+            record, decisions = self.agent.place_order(
+                req.order, req.mode, req.pricing, req.windows
+            )
+            if not req.auto_accept:
+                self.agent.policy.hold(record.order_id)
+            self.note(
+                f"order {record.order_id}: {len(record.cells)} cell(s), {len(record.purchases)} "
+                f"bought, {len(record.to_make)} to have made ({req.mode}, {req.pricing} price, "
+                f"{'auto-accept' if req.auto_accept else 'you accept each map'})"
+            )
+            try:
+                for action in self.agent.step():  # open the first job now
+                    self.note(action)
+            except Exception as exc:  # the background thread retries
+                self.note(f"order {record.order_id}: opening its jobs will be retried ({exc})")
+            self._snapshot_orders()
+            order = self._order_json(record)
+        return {"order": order, "decisions": [self._decision_json(d) for d in decisions]}
+
+    def accept(self, job_id: int, force: bool = False) -> dict[str, Any]:
+        with self.lock:
+            job = self.agent.state.jobs.get(str(job_id))
+            if job is None:
+                raise ActionError(
+                    404, f"job {job_id} is not one of {self.agent.config.name}'s jobs"
+                )
+            if job.state == ACCEPTED:
+                raise ActionError(409, f"job {job_id} is already accepted (NFT {job.asset})")
+            onchain = self.market.job(job_id)
+            if onchain is None or onchain.status not in (Status.DELIVERED, Status.PAID):
+                raise ActionError(409, f"job {job_id} has no delivery waiting for acceptance")
+            if job.state not in (DELIVERED, REJECTED):
+                raise ActionError(409, f"job {job_id} is {job.state}: the orderer has not seen "
+                                  "its delivery yet, try again in a moment")  # fmt: skip
+            job.asset = int(onchain.asset)
+            problems = self.agent.validate(job, onchain)
+            if problems and not force:
+                raise ActionError(
+                    409,
+                    f"job {job_id} fails validation (accept with force to pay anyway)",
+                    problems,
+                )
+            message = self.agent.accept_now(job)
+            self.note(message)
+            self._snapshot_orders()
+            if job.state != ACCEPTED:
+                raise ActionError(502, message)
+            return {"job_id": job_id, "state": job.state, "asset": job.asset, "message": message}

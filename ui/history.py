@@ -1,0 +1,296 @@
+"""The market's history, rebuilt from its ARC-28 events: providers, jobs, bids, map NFTs, listings.
+
+The dashboard shows settled jobs too, whose boxes the contract has deleted; their story is only in
+the events each state change logged on chain. `MarketHistory.apply` folds one event at a time, in
+chain order, into plain records. Nothing here talks to a network: `ui.dashboard` feeds it the
+events an `agents.chain_events.EventFollower` reads from blocks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+# What became of a job, from its events (the contract's `Status`, plus how it ended).
+OPEN, AWARDED, EXPIRED, DELIVERED, PAID, ACCEPTED, RECLAIMED = (
+    "open",
+    "awarded",
+    "expired",
+    "delivered",
+    "paid",  # the winner claimed after the acceptance deadline; the NFT still waits
+    "accepted",
+    "reclaimed",
+)
+ACTIVE = {OPEN, AWARDED, DELIVERED, PAID}
+
+# Phases of an open job's auction, by round (the contract's window checks: a transaction sent
+# after round r is evaluated in round r + 1).
+COMMIT, REVEAL, CLOSING = "commit", "reveal", "closing"
+
+
+def auction_phase(last_round: int, commit_end: int, reveal_end: int) -> str:
+    """Which window an open job is in, seen from the chain's last round."""
+    if last_round < commit_end:
+        return COMMIT
+    if last_round < reveal_end:
+        return REVEAL
+    return CLOSING
+
+
+@dataclass
+class ProviderRecord:
+    address: str
+    name: str  # the company
+    registered_round: int
+
+
+@dataclass
+class BidRecord:
+    bidder: str
+    seq: int
+    committed_round: int
+    revealed_round: int | None = None
+    price: int | None = None  # known only once revealed
+    refunded: int | None = None  # set when the bid is settled
+    forfeited: int | None = None
+
+
+@dataclass
+class JobRecord:
+    job_id: int
+    orderer: str
+    cell_id: int
+    max_price: int
+    pricing: str  # "first" or "second"
+    created_round: int
+    commit_end: int
+    reveal_end: int
+    delivery_end: int
+    outcome: str = OPEN
+    bids: dict[str, BidRecord] = field(default_factory=dict)
+    winner: str = ""
+    price: int = 0
+    awarded_round: int | None = None
+    asset: int = 0
+    delivered_round: int | None = None
+    coverage_permille: int | None = None
+    resolution_mm: int | None = None
+    metadata_digest: str = ""  # hex sha256 of the metadata (the ARC-19 reserve)
+    content_hash: str = ""  # hex sha256 of the map (PGM)
+    paid_round: int | None = None
+    finished_round: int | None = None
+    refund: int | None = None  # what a reclaim returned to the orderer
+
+    def phase(self, last_round: int) -> str:
+        """The auction window for an open job, else its outcome."""
+        if self.outcome == OPEN:
+            return auction_phase(last_round, self.commit_end, self.reveal_end)
+        return self.outcome
+
+    @property
+    def reveals(self) -> int:
+        return sum(1 for b in self.bids.values() if b.revealed_round is not None)
+
+
+@dataclass
+class MapAsset:
+    asset_id: int
+    cell_id: int
+    job_id: int  # 0 for a robot's own survey (published, not ordered)
+    maker: str  # the robot that delivered or published it
+    minted_round: int
+    holder: str  # an address, or "" while the market holds it (delivered, or listed)
+    state: str  # "awaiting acceptance", "held", "listed"
+
+
+@dataclass
+class ListingRecord:
+    asset_id: int
+    cell_id: int
+    seller: str
+    price: int
+    listed_round: int
+
+
+@dataclass
+class SaleRecord:
+    asset_id: int
+    cell_id: int
+    seller: str
+    buyer: str
+    price: int
+    round: int
+
+
+@dataclass
+class MarketHistory:
+    """Everything the events have said so far; `apply` them in chain order."""
+
+    providers: dict[str, ProviderRecord] = field(default_factory=dict)
+    jobs: dict[int, JobRecord] = field(default_factory=dict)
+    assets: dict[int, MapAsset] = field(default_factory=dict)
+    listings: dict[int, ListingRecord] = field(default_factory=dict)
+    sales: list[SaleRecord] = field(default_factory=list)
+    events_seen: int = 0
+
+    def apply(self, rnd: int, name: str, args: dict[str, Any]) -> None:
+        handler = getattr(self, f"_on_{name}", None)
+        if handler is not None:
+            handler(rnd, args)
+            self.events_seen += 1
+
+    # ---- queries
+
+    def jobs_of_cell(self, cell_id: int) -> list[JobRecord]:
+        return sorted((j for j in self.jobs.values() if j.cell_id == cell_id), key=_job_id)
+
+    def latest_job_of_cell(self, cell_id: int) -> JobRecord | None:
+        jobs = self.jobs_of_cell(cell_id)
+        return jobs[-1] if jobs else None
+
+    def listings_of_cell(self, cell_id: int) -> list[ListingRecord]:
+        return sorted(
+            (ls for ls in self.listings.values() if ls.cell_id == cell_id),
+            key=lambda ls: (ls.price, ls.asset_id),
+        )
+
+    def maps_of_cell(self, cell_id: int) -> list[MapAsset]:
+        return sorted(
+            (a for a in self.assets.values() if a.cell_id == cell_id), key=lambda a: a.asset_id
+        )
+
+    def cells(self) -> set[int]:
+        """Every cell the market has seen a job or a map of."""
+        return {j.cell_id for j in self.jobs.values()} | {a.cell_id for a in self.assets.values()}
+
+    # ---- one handler per event
+
+    def _on_ProviderRegistered(self, rnd: int, a: dict[str, Any]) -> None:
+        self.providers[a["provider"]] = ProviderRecord(a["provider"], a["name"], rnd)
+
+    def _on_JobCreated(self, rnd: int, a: dict[str, Any]) -> None:
+        job_id = int(a["job_id"])
+        self.jobs[job_id] = JobRecord(
+            job_id=job_id,
+            orderer=a["orderer"],
+            cell_id=int(a["cell_id"]),
+            max_price=int(a["max_price"]),
+            pricing="second" if int(a["pricing"]) == 1 else "first",
+            created_round=rnd,
+            commit_end=int(a["commit_end"]),
+            reveal_end=int(a["reveal_end"]),
+            delivery_end=int(a["delivery_end"]),
+        )
+
+    def _job(self, a: dict[str, Any]) -> JobRecord | None:
+        return self.jobs.get(int(a["job_id"]))  # None: created before the history starts
+
+    def _on_BidCommitted(self, rnd: int, a: dict[str, Any]) -> None:
+        job = self._job(a)
+        if job is not None:
+            job.bids[a["bidder"]] = BidRecord(a["bidder"], int(a["seq"]), rnd)
+
+    def _on_BidRevealed(self, rnd: int, a: dict[str, Any]) -> None:
+        job = self._job(a)
+        if job is not None and a["bidder"] in job.bids:
+            bid = job.bids[a["bidder"]]
+            bid.revealed_round, bid.price = rnd, int(a["price"])
+
+    def _on_Awarded(self, rnd: int, a: dict[str, Any]) -> None:
+        job = self._job(a)
+        if job is not None:
+            job.outcome, job.winner, job.price = AWARDED, a["winner"], int(a["price"])
+            job.awarded_round = rnd
+
+    def _on_Expired(self, rnd: int, a: dict[str, Any]) -> None:
+        job = self._job(a)
+        if job is not None:
+            job.outcome, job.finished_round = EXPIRED, rnd
+
+    def _on_BidSettled(self, rnd: int, a: dict[str, Any]) -> None:
+        job = self._job(a)
+        if job is not None and a["bidder"] in job.bids:
+            bid = job.bids[a["bidder"]]
+            bid.refunded, bid.forfeited = int(a["refunded"]), int(a["forfeited"])
+
+    def _on_Delivered(self, rnd: int, a: dict[str, Any]) -> None:
+        asset = int(a["asset"])
+        job = self._job(a)
+        if job is not None:
+            job.outcome, job.asset, job.delivered_round = DELIVERED, asset, rnd
+            job.coverage_permille = int(a["coverage"])
+            job.resolution_mm = int(a["resolution_mm"])
+            job.metadata_digest = bytes(a["cid_digest"]).hex()
+            job.content_hash = bytes(a["content_hash"]).hex()
+        self.assets[asset] = MapAsset(
+            asset_id=asset,
+            cell_id=int(a["cell_id"]),
+            job_id=int(a["job_id"]),
+            maker=a["winner"],
+            minted_round=rnd,
+            holder="",
+            state="awaiting acceptance",
+        )
+
+    def _on_Published(self, rnd: int, a: dict[str, Any]) -> None:
+        """A robot's own survey, minted and listed at once (no job; `Listed` follows)."""
+        asset = int(a["asset"])
+        self.assets[asset] = MapAsset(
+            asset_id=asset,
+            cell_id=int(a["cell_id"]),
+            job_id=0,
+            maker=a["publisher"],
+            minted_round=rnd,
+            holder="",
+            state="listed",
+        )
+
+    def _on_Paid(self, rnd: int, a: dict[str, Any]) -> None:
+        job = self._job(a)
+        if job is not None:
+            job.paid_round = rnd
+            if job.outcome == DELIVERED:
+                job.outcome = PAID
+
+    def _on_Accepted(self, rnd: int, a: dict[str, Any]) -> None:
+        job = self._job(a)
+        if job is not None:
+            job.outcome, job.finished_round = ACCEPTED, rnd
+        asset = self.assets.get(int(a["asset"]))
+        if asset is not None:
+            asset.holder, asset.state = a["orderer"], "held"
+
+    def _on_Reclaimed(self, rnd: int, a: dict[str, Any]) -> None:
+        job = self._job(a)
+        if job is not None:
+            job.outcome, job.finished_round, job.refund = RECLAIMED, rnd, int(a["amount"])
+
+    def _on_Listed(self, rnd: int, a: dict[str, Any]) -> None:
+        asset_id = int(a["asset"])
+        self.listings[asset_id] = ListingRecord(
+            asset_id, int(a["cell_id"]), a["seller"], int(a["price"]), rnd
+        )
+        asset = self.assets.get(asset_id)
+        if asset is not None:
+            asset.holder, asset.state = "", "listed"
+
+    def _on_Sold(self, rnd: int, a: dict[str, Any]) -> None:
+        asset_id = int(a["asset"])
+        self.listings.pop(asset_id, None)
+        self.sales.append(
+            SaleRecord(asset_id, int(a["cell_id"]), a["seller"], a["buyer"], int(a["price"]), rnd)
+        )
+        asset = self.assets.get(asset_id)
+        if asset is not None:
+            asset.holder, asset.state = a["buyer"], "held"
+
+    def _on_Delisted(self, rnd: int, a: dict[str, Any]) -> None:
+        asset_id = int(a["asset"])
+        self.listings.pop(asset_id, None)
+        asset = self.assets.get(asset_id)
+        if asset is not None:
+            asset.holder, asset.state = a["seller"], "held"
+
+
+def _job_id(job: JobRecord) -> int:
+    return job.job_id

@@ -1,0 +1,181 @@
+"""A live market to try the dashboard on: `market-ui --sandbox DIR` (and the browser tests).
+
+Starts what `make demo` starts, on the network the environment names (a private embedded devnet
+when `ALGOD_SERVER` is unset): the MappingMarket deployed, two companies' robots running as
+their own processes (`robot-agent run`), blocks made every `block_s` seconds so the rounds the
+auction windows count keep moving, and two funded orderers: `so-1`, whose config the dashboard
+uses, and `so-2`, which has one cell of the site mapped and lists that map for sale, so that the
+make-or-buy quote has something to buy. Everything is written under DIR (configs, keys, the
+content store, the robots' state and status files, logs).
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from collections.abc import Callable, Iterator
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from algokit_utils import AlgorandClient
+
+from agents.errors import UserError
+from agents.fleet import (
+    BlockClock,
+    MarketFolder,
+    RobotSpecEntry,
+    SiteSpec,
+    prepare,
+    robot_process,
+)
+from agents.make_or_buy import Order
+from agents.market import Market, Windows
+from agents.orderer.agent import OrdererAgent
+from deploy.devnet.session import chain_session
+from deploy.market import MarketConfig, deploy_market
+from deploy.network import advance_rounds, network_env
+from ui.orderer import load_orderer
+
+LAT, LON = 10.0, 20.0  # the demo's site, on the western edge of Mare Tranquillitatis
+# Two companies, one robot each, with different speeds, energy use and margins (as in the demo).
+ROBOTS = (
+    RobotSpecEntry(
+        "alpha-1", "Alpha Robotics", (-11.0, 0.0, 0.0), cost={"margin": 1.0, "energy_j_per_m": 40.0}
+    ),
+    RobotSpecEntry(
+        "beta-1",
+        "Beta Mapping",
+        (11.0, 0.0, 180.0),
+        spec={"max_speed_mps": 0.18, "power": {"idle_w": 2.5, "drive_w_per_mps": 11.0}},
+        cost={"margin": 1.1, "energy_j_per_m": 32.0, "speed_m_per_s": 0.18},
+    ),
+)
+ORDER_DEFAULTS: dict[str, Any] = {
+    "resolution_m": 0.05,
+    "min_coverage_permille": 900,
+    "max_price_algo": 1.0,
+    "pricing": "first",
+    "mode": "sequential",
+    "commit_rounds": 12,  # 3 s at 4 blocks a second: robots commit within a tick or two
+    "reveal_rounds": 8,
+    "delivery_rounds": 400,
+    "accept_rounds": 2400,  # 10 minutes for a person to look at the map before accepting
+}
+LISTING_PRICE = 50_000  # microalgo: well under what an auction pays, so buying wins
+
+
+@dataclass
+class Sandbox:
+    root: Path
+    env: dict[str, str]
+    algorand: AlgorandClient
+    app_id: int
+    folder: MarketFolder
+    site_cells: list[int]
+    seven: list[int]  # the paper's seven hexagons, in the site's middle
+    listed_cell: int | None = None
+    listed_asset: int | None = None
+
+    @property
+    def orderer_config(self) -> Path:
+        return self.folder.orderer("so-1").config_path
+
+    @property
+    def robots_dir(self) -> Path:
+        return self.root / "state"
+
+
+def _wait(predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        if predicate():
+            return
+        time.sleep(0.2)
+    raise UserError(f"sandbox: timed out after {timeout_s:.0f} s waiting for {what}")
+
+
+@contextmanager
+def sandbox(
+    root: Path,
+    say: Callable[[str], None] = print,
+    block_s: float = 0.25,
+    order_defaults: dict[str, Any] | None = None,
+    seed_listing: bool = True,
+    market_name: str = "MappingMarket",
+) -> Iterator[Sandbox]:
+    """Start the sandbox market under `root` (emptied first); stop everything on exit.
+
+    On a network that outlives the sandbox (LocalNet, say) the deployment is reused by name:
+    give another `market_name` for a market of its own."""
+    if root.exists():
+        shutil.rmtree(root)
+    root.mkdir(parents=True)
+    with ExitStack() as stack:
+        say("sandbox: starting the chain (a private embedded devnet unless ALGOD_SERVER is set)")
+        session = stack.enter_context(chain_session())
+        env = session.devnet.env() if session.devnet is not None else network_env()
+        algorand = session.algorand
+        deployed = deploy_market(
+            algorand,
+            session.dispenser,
+            MarketConfig(name=market_name),
+            path=root / "deployments.json",
+        )
+        app_id = deployed.deployment.app_id
+        market = Market(algorand, app_id)
+        from sim.grid import GoldbergGrid
+
+        g = market.grid
+        grid = GoldbergGrid(int(g.m), int(g.n), float(g.radius_m))
+        seven = [int(c) for c in grid.seven_hexagons(LAT, LON).cells]
+        site_cells = [int(c) for c in grid.disk(seven[0], 2)]
+        folder = prepare(
+            root,
+            algorand,
+            app_id,
+            SiteSpec(cells=site_cells),
+            ROBOTS,
+            ("so-1", "so-2"),
+            order_defaults={**ORDER_DEFAULTS, **(order_defaults or {})},
+        )
+        say(
+            f"sandbox: MappingMarket app {app_id} at {env.get('ALGOD_SERVER')}:"
+            f"{env.get('ALGOD_PORT')}; site of {len(site_cells)} cells near {LAT} N {LON} E"
+        )
+        stack.enter_context(BlockClock(lambda: advance_rounds(algorand, 1), interval_s=block_s))
+        for r in folder.robots:
+            proc = robot_process(folder, r.name, env).start()
+            stack.callback(proc.stop)
+        say(f"sandbox: robots {', '.join(r.name for r in folder.robots)} starting")
+        _wait(
+            lambda: all(market.provider(p.account.address) for p in folder.robots),
+            90,
+            "the robots to register as providers",
+        )
+        box = Sandbox(root, dict(env), algorand, app_id, folder, site_cells, seven)
+        if seed_listing:
+            _seed_listing(box, say)
+        say("sandbox: ready")
+        yield box
+        say("sandbox: stopping the robots and the chain")
+
+
+def _seed_listing(box: Sandbox, say: Callable[[str], None]) -> None:
+    """so-2 has a cell outside the seven mapped (a real auction), then lists the map."""
+    agent = load_orderer(box.folder.orderer("so-2").config_path, box.algorand, OrdererAgent)
+    cell = next(c for c in box.site_cells if c not in box.seven)
+    for attempt in (1, 2):
+        say(f"sandbox: so-2 orders cell {cell} (auction, mapping, delivery); attempt {attempt}")
+        agent.place_order(
+            Order((cell,), 0.05, 900, 1_000_000), "sequential", "first", Windows(8, 6, 400, 200)
+        )
+        agent.follow(timeout_s=90)
+        job = next((j for j in agent.state.jobs.values() if j.cell_id == cell and j.asset), None)
+        if job is not None and job.state == "accepted":
+            agent.market.list_map(agent.address, job.asset, LISTING_PRICE)
+            box.listed_cell, box.listed_asset = cell, job.asset
+            say(f"sandbox: so-2 lists its map NFT {job.asset} of cell {cell} for 0.05 ALGO")
+            return
+    raise UserError(f"sandbox: so-2 could not get cell {cell} mapped to list it")

@@ -1,0 +1,725 @@
+// The orderer dashboard's front end: plain JavaScript, no build step, no downloads.
+// It polls the JSON API (ui/api.py), draws the area's cells as SVG polygons in metres (x east,
+// y north; SVG's y points down, so y is negated), and sends the person's actions back as JSON.
+"use strict";
+
+const SVGNS = "http://www.w3.org/2000/svg";
+const POLL_MS = 1000;
+const ROBOT_COLOURS = ["#e4572e", "#29a3ff", "#f2c14e", "#a06cd5", "#4cc9a0", "#ff7ab6"];
+const FINAL_PHASES = new Set(["accepted", "reclaimed", "expired"]);
+const JOB_TEXT = {
+  commit: "auction open: robots commit sealed bids",
+  reveal: "auction open: robots reveal their prices",
+  closing: "auction over: closing",
+  awarded: "awarded: the winner is mapping",
+  delivered: "map delivered",
+  paid: "the winner claimed payment after the deadline",
+  accepted: "accepted: the map NFT is yours",
+  expired: "no valid bid: escrow returned",
+  reclaimed: "escrow reclaimed",
+  open: "auction open",
+};
+
+const S = {
+  network: null,
+  area: null,
+  areaQuery: "",
+  state: null,
+  cells: new Map(), // id -> {g, poly, label, state, centre}
+  selected: new Set(),
+  focusId: null,
+  jobId: null, // the job shown in the auction panel
+  jobPinned: false, // the person picked it (else: follow the newest job)
+  job: null,
+  maps: new Map(), // asset -> map JSON
+  market: null,
+  rendered: {},
+  robotColour: new Map(),
+};
+
+// ---------------------------------------------------------------- helpers
+
+function $(id) { return document.getElementById(id); }
+
+function h(tag, attrs, ...children) {
+  const el = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs || {})) {
+    if (v === null || v === undefined || v === false) continue;
+    if (k === "class") el.className = v;
+    else if (k === "style") Object.assign(el.style, v); // CSSOM: allowed by the page's CSP
+    else if (k.startsWith("on")) el.addEventListener(k.slice(2), v);
+    else if (v === true) el.setAttribute(k, "");
+    else el.setAttribute(k, v);
+  }
+  for (const c of children.flat()) {
+    if (c === null || c === undefined || c === false) continue;
+    el.append(c instanceof Node ? c : document.createTextNode(String(c)));
+  }
+  return el;
+}
+
+function s(tag, attrs) {
+  const el = document.createElementNS(SVGNS, tag);
+  for (const [k, v] of Object.entries(attrs || {})) el.setAttribute(k, v);
+  return el;
+}
+
+function algo(micro) {
+  if (micro === null || micro === undefined) return "–";
+  return `${(micro / 1e6).toFixed(6)} ALGO`;
+}
+
+function short(addr) {
+  return addr ? `${addr.slice(0, 6)}…${addr.slice(-4)}` : "–";
+}
+
+function cellName(id) {
+  const t = String(id);
+  return `…${t.slice(-5)}`;
+}
+
+function who(name, addr) {
+  return name || short(addr);
+}
+
+function announce(text) {
+  const el = $("announce");
+  el.textContent = "";
+  setTimeout(() => { el.textContent = text; }, 30);
+}
+
+class ApiError extends Error {
+  constructor(message, details, status) { super(message); this.details = details || []; this.status = status; }
+}
+
+async function api(path, options) {
+  const response = await fetch(path, options);
+  let data = null;
+  try { data = await response.json(); } catch (_) { data = { error: response.statusText }; }
+  if (!response.ok) throw new ApiError(data.error || response.statusText, data.details, response.status);
+  return data;
+}
+
+function post(path, body) {
+  return api(path, { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
+}
+
+function replace(id, key, data, build) {
+  // Re-render a panel only when its data changed, so focus and scrolling survive polling.
+  const text = JSON.stringify(data);
+  if (S.rendered[key] === text) return;
+  S.rendered[key] = text;
+  const el = $(id);
+  const hadFocus = el.contains(document.activeElement) ? document.activeElement.id : null;
+  el.replaceChildren(...[build()].flat());
+  if (hadFocus && $(hadFocus)) $(hadFocus).focus();
+}
+
+// ---------------------------------------------------------------- network and legend
+
+async function loadNetwork() {
+  const n = await api("/api/network");
+  S.network = n;
+  $("net-name").textContent = `${n.is_devnet ? "embedded devnet" : n.genesis_id} (${n.algod})`;
+  $("net-app").textContent = `app ${n.app_id}`;
+  $("net-orderer").textContent = `${n.orderer.name} ${short(n.orderer.address)}`;
+  $("net-orderer").title = n.orderer.address;
+  $("net-balance").textContent = algo(n.orderer.balance_microalgo);
+  $("net-round").textContent = n.round;
+  const form = $("order-form");
+  for (const [k, v] of Object.entries(n.defaults)) {
+    const input = form.elements.namedItem(k);
+    if (input && !input.dataset.touched) input.value = v;
+  }
+  const legend = $("legend");
+  legend.replaceChildren(...Object.entries(n.states).map(([key, label]) =>
+    h("li", {}, h("span", { class: `swatch s-${key}`, "aria-hidden": "true" }), label)));
+}
+
+// ---------------------------------------------------------------- the map
+
+async function loadArea(query) {
+  S.areaQuery = query || "";
+  const area = await api(`/api/area${S.areaQuery}`);
+  S.area = area;
+  buildMap(area);
+  const pent = area.cells.filter((c) => c.pentagon).length;
+  const site = area.cells.filter((c) => c.in_site).length;
+  $("area-caption").textContent =
+    `${area.cells.length} cells of GP(${area.grid.m}, ${area.grid.n}) around ` +
+    `${area.frame.origin_lat.toFixed(5)}°, ${area.frame.origin_lon.toFixed(5)}°` +
+    (site ? `; ${site} in the robots' site` : "; outside the robots' site") +
+    (pent ? `; ${pent} pentagon${pent > 1 ? "s" : ""}` : "");
+  if (S.state) paint(S.state);
+}
+
+function centroid(poly) {
+  let x = 0, y = 0;
+  for (const [px, py] of poly) { x += px; y += py; }
+  return [x / poly.length, y / poly.length];
+}
+
+function buildMap(area) {
+  const svg = $("map");
+  const [x0, y0, x1, y1] = area.bbox;
+  const pad = 1.5;
+  svg.setAttribute("viewBox", `${x0 - pad} ${-y1 - pad} ${x1 - x0 + 2 * pad} ${y1 - y0 + 2 * pad}`);
+  svg.replaceChildren();
+  const cellLayer = s("g", { class: "cells" });
+  const robotLayer = s("g", { class: "robots", "aria-hidden": "true", id: "robot-layer" });
+  S.cells = new Map();
+  const first = area.cells.find((c) => c.in_site) || area.cells[0];
+  if (!S.focusId || !area.cells.some((c) => c.id === S.focusId)) S.focusId = first ? first.id : null;
+  for (const c of area.cells) {
+    const g = s("g", {
+      class: `cell${c.in_site ? "" : " outside"}`,
+      role: "checkbox",
+      tabindex: c.id === S.focusId ? "0" : "-1",
+      "data-cell": String(c.id),
+      "aria-checked": S.selected.has(c.id) ? "true" : "false",
+    });
+    const poly = s("polygon", { points: c.polygon.map(([x, y]) => `${x},${-y}`).join(" "), class: "s-unmapped" });
+    const [cx, cy] = centroid(c.polygon);
+    const label = s("text", { x: cx, y: -cy - 0.15 });
+    label.textContent = cellName(c.id);
+    const state = s("text", { x: cx, y: -cy + 0.85, class: "state" });
+    g.append(poly, label, state);
+    g.addEventListener("click", () => { focusCell(c.id); toggleCell(c.id); });
+    g.addEventListener("keydown", (ev) => onCellKey(ev, c.id));
+    cellLayer.append(g);
+    S.cells.set(c.id, { g, poly, state, info: c, centre: [cx, cy], stateKey: "unmapped" });
+  }
+  svg.append(cellLayer, robotLayer);
+  updateCellLabels();
+}
+
+function cellAria(id) {
+  const entry = S.cells.get(id);
+  const c = entry.info;
+  const parts = [`Cell ${id}`, c.pentagon ? "pentagon" : "hexagon", S.network ? S.network.states[entry.stateKey] : entry.stateKey];
+  if (!c.in_site) parts.push("outside the robots' site");
+  if (entry.extra) parts.push(entry.extra);
+  return parts.join(", ");
+}
+
+function updateCellLabels() {
+  for (const [id, entry] of S.cells) {
+    entry.g.setAttribute("aria-label", cellAria(id));
+    entry.g.setAttribute("aria-checked", S.selected.has(id) ? "true" : "false");
+    entry.g.classList.toggle("selected", S.selected.has(id));
+  }
+}
+
+const SHORT_STATE = {
+  unmapped: "", listed: "for sale", queued: "queued", commit: "commit", reveal: "reveal",
+  open: "closing", awarded: "awarded", delivered: "delivered", accepted: "mapped",
+};
+
+function paint(state) {
+  for (const [id, entry] of S.cells) {
+    const cs = state.cells[String(id)];
+    const key = cs ? cs.state : "unmapped";
+    entry.stateKey = key;
+    entry.poly.setAttribute("class", `s-${key}`);
+    let text = (S.selected.has(id) ? "✓ " : "") + SHORT_STATE[key];
+    if (key === "listed" && cs.listing_price) text = `${text} ${(cs.listing_price / 1e6).toFixed(3)}`;
+    entry.state.textContent = text;
+    entry.extra = cs ? [cs.job_id ? `job ${cs.job_id}` : "", cs.asset ? `map NFT ${cs.asset}` : "",
+      cs.listing_price ? `listed at ${algo(cs.listing_price)}` : "", cs.note].filter(Boolean).join(", ") : "";
+  }
+  updateCellLabels();
+  drawRobots(state.robots);
+}
+
+function robotColour(name) {
+  if (!S.robotColour.has(name)) S.robotColour.set(name, ROBOT_COLOURS[S.robotColour.size % ROBOT_COLOURS.length]);
+  return S.robotColour.get(name);
+}
+
+function drawRobots(report) {
+  const layer = $("robot-layer");
+  if (!layer) return;
+  layer.replaceChildren();
+  const legend = [];
+  for (const r of report.robots) {
+    const colour = robotColour(r.name);
+    legend.push(h("li", {}, h("span", { class: "dot", style: { background: colour }, "aria-hidden": "true" }),
+      `${r.name} (${r.company})${r.stale ? ", status stale" : ""}${r.visible ? "" : ", not in this area"}`));
+    if (!r.visible) continue;
+    if (r.path && r.path.length > 1) {
+      layer.append(s("polyline", { class: "robot-path", stroke: colour, points: r.path.map(([x, y]) => `${x},${-y}`).join(" ") }));
+    }
+    const g = s("g", { class: `robot${r.stale ? " stale" : ""}`, "data-robot": r.name });
+    const hx = r.x + Math.cos(r.heading_rad) * 1.1, hy = r.y + Math.sin(r.heading_rad) * 1.1;
+    g.append(s("circle", { cx: r.x, cy: -r.y, r: 0.65, fill: colour }), s("line", { x1: r.x, y1: -r.y, x2: hx, y2: -hy }));
+    const t = s("text", { x: r.x + 0.9, y: -r.y - 0.8 });
+    t.textContent = r.name;
+    g.append(t);
+    layer.append(g);
+  }
+  $("robot-legend").replaceChildren(...legend);
+}
+
+function focusCell(id) {
+  const prev = S.cells.get(S.focusId);
+  if (prev) prev.g.setAttribute("tabindex", "-1");
+  S.focusId = id;
+  const entry = S.cells.get(id);
+  entry.g.setAttribute("tabindex", "0");
+  entry.g.focus();
+}
+
+function toggleCell(id) {
+  if (S.selected.has(id)) S.selected.delete(id); else S.selected.add(id);
+  renderSelection();
+  if (S.state) paint(S.state); else updateCellLabels();
+  announce(`${S.selected.has(id) ? "Selected" : "Unselected"} cell ${id}; ${S.selected.size} selected`);
+}
+
+function onCellKey(ev, id) {
+  const dirs = { ArrowRight: [1, 0], ArrowLeft: [-1, 0], ArrowUp: [0, -1], ArrowDown: [0, 1] };
+  if (ev.key === " " || ev.key === "Enter") {
+    ev.preventDefault();
+    toggleCell(id);
+    return;
+  }
+  const d = dirs[ev.key];
+  if (!d) return;
+  ev.preventDefault();
+  // The nearest cell within 60 degrees of the arrow's direction (screen coordinates).
+  const [cx, cy] = S.cells.get(id).centre;
+  let best = null, bestDist = Infinity;
+  for (const [other, entry] of S.cells) {
+    if (other === id) continue;
+    const dx = entry.centre[0] - cx, dy = -(entry.centre[1] - cy);
+    const dist = Math.hypot(dx, dy);
+    const cos = (dx * d[0] + dy * d[1]) / dist;
+    if (cos < 0.5) continue;
+    const score = dist * (2 - cos);
+    if (score < bestDist) { bestDist = score; best = other; }
+  }
+  if (best !== null) focusCell(best);
+}
+
+// ---------------------------------------------------------------- selection, quotes, orders
+
+function renderSelection() {
+  const ids = [...S.selected];
+  $("selected-empty").hidden = ids.length > 0;
+  $("selected").replaceChildren(...ids.map((id) =>
+    h("li", {}, h("span", { class: "mono" }, String(id)),
+      h("button", { type: "button", "aria-label": `Remove cell ${id}`, onclick: () => toggleCell(id) }, "×"))));
+  $("btn-quote").disabled = ids.length === 0;
+  $("btn-order").disabled = ids.length === 0;
+}
+
+function formBody(withOrder) {
+  const f = $("order-form").elements;
+  const body = {
+    cells: [...S.selected],
+    resolution_m: Number(f.resolution_m.value),
+    min_coverage_permille: Number(f.min_coverage_permille.value),
+    max_price_algo: Number(f.max_price_algo.value),
+  };
+  if (withOrder) {
+    Object.assign(body, {
+      pricing: f.pricing.value,
+      mode: f.mode.value,
+      commit_rounds: Number(f.commit_rounds.value),
+      reveal_rounds: Number(f.reveal_rounds.value),
+      auto_accept: f.auto_accept.checked,
+    });
+  }
+  return body;
+}
+
+function showFormError(err) {
+  const el = $("form-error");
+  if (!err) { el.hidden = true; el.textContent = ""; return; }
+  el.hidden = false;
+  el.textContent = err.message + (err.details && err.details.length ? `: ${err.details.join("; ")}` : "");
+}
+
+function decisionView(d) {
+  const reasons = d.reasons.map((r) => h("li", {}, r));
+  for (const n of d.notes || []) reasons.push(h("li", { class: "error" }, n));
+  return h("article", { class: "quote", "data-cell": String(d.cell_id) },
+    h("h3", {}, h("span", { class: "mono" }, `cell ${d.cell_id}`),
+      h("span", { class: `badge decision-${d.decision}`, "data-decision": d.decision }, d.decision)),
+    h("p", { class: "prices" },
+      h("span", {}, "buy: ", d.listing ? `${algo(d.listing.price_microalgo)} (NFT ${d.listing.asset_id})` : "nothing listed"),
+      h("span", {}, "make: ", d.make_estimate ? `${algo(d.make_estimate.price_microalgo)} est.` : "price set by the auction"),
+      h("span", {}, "expected: ", algo(d.expected_microalgo))),
+    h("ul", { "aria-label": `Reasons for cell ${d.cell_id}` }, reasons));
+}
+
+async function getQuotes() {
+  showFormError(null);
+  $("btn-quote").disabled = true;
+  $("quotes").replaceChildren(h("p", { class: "help" }, "Asking the market…"));
+  try {
+    const q = await post("/api/quote", formBody(false));
+    $("quotes").replaceChildren(h("h3", {}, "Make or buy"), ...q.decisions.map(decisionView));
+    announce(`Quotes ready for ${q.decisions.length} cell${q.decisions.length > 1 ? "s" : ""}`);
+  } catch (err) {
+    $("quotes").replaceChildren();
+    showFormError(err);
+  } finally {
+    $("btn-quote").disabled = S.selected.size === 0;
+  }
+}
+
+async function placeOrder(ev) {
+  ev.preventDefault();
+  showFormError(null);
+  $("btn-order").disabled = true;
+  try {
+    const result = await post("/api/orders", formBody(true));
+    const o = result.order;
+    $("quotes").replaceChildren(h("h3", {}, `Order ${o.order_id} placed`), ...result.decisions.map(decisionView));
+    announce(`Order ${o.order_id} placed for ${o.cells.length} cell${o.cells.length > 1 ? "s" : ""}`);
+    S.selected.clear();
+    S.jobPinned = false;
+    renderSelection();
+    await poll();
+  } catch (err) {
+    showFormError(err);
+  } finally {
+    $("btn-order").disabled = S.selected.size === 0;
+  }
+}
+
+function cellLine(order, c) {
+  const items = [h("span", { class: "mono", title: String(c.cell_id) }, `cell ${cellName(c.cell_id)}`)];
+  if (c.kind === "bought") {
+    items.push(h("span", { class: "badge s-accepted" }, "bought"), `NFT ${c.asset} for ${algo(c.price)}`);
+  } else if (c.kind === "job") {
+    const j = c.job;
+    const phase = j.awaiting_acceptance ? "delivered" : (j.phase || j.state);
+    const key = { closing: "open", paid: "delivered", reclaimed: "unmapped", expired: "unmapped" }[phase] || phase;
+    items.push(h("span", { class: `badge s-${key}`, "data-phase": phase }, JOB_TEXT[phase] || phase));
+    if (j.state === "rejected") items.push(h("span", { class: "error" }, `not accepted: ${j.notes.join("; ")}`));
+    items.push(h("button", { type: "button", id: `watch-${j.job_id}`, onclick: () => showJob(j.job_id, true) }, `Job ${j.job_id}`));
+    if (j.awaiting_acceptance) {
+      items.push(h("button", { type: "button", class: "primary", id: `accept-${j.job_id}`, onclick: () => accept(j.job_id) },
+        `Review and accept job ${j.job_id}`));
+    }
+  } else if (c.kind === "queued") {
+    items.push(h("span", { class: "badge s-queued" }, "queued: opens after the previous auction"));
+  } else if (c.kind === "owned") {
+    items.push(h("span", { class: "badge s-accepted" }, "you already hold a map"));
+  } else {
+    items.push(h("span", { class: "badge decision-none" }, "not ordered: over budget"));
+  }
+  return h("li", { "data-cell": String(c.cell_id) }, items);
+}
+
+function renderOrders(orders) {
+  replace("orders", "orders", orders, () => {
+    if (!orders.length) return h("p", { class: "help" }, "No orders yet.");
+    return orders.map((o) => h("article", { class: "order", "data-order": String(o.order_id) },
+      h("h3", {}, `Order ${o.order_id} `, h("small", {},
+        `${o.mode}, ${o.pricing} price, ${o.auto_accept ? "accepted automatically" : "you accept each map"}, ` +
+        `${o.done ? "finished" : "in progress"}`)),
+      h("ul", {}, o.cells.map((c) => cellLine(o, c)))));
+  });
+}
+
+function newestJob(orders) {
+  for (const o of orders) {
+    const jobs = o.cells.filter((c) => c.kind === "job").map((c) => c.job);
+    const live = jobs.filter((j) => !FINAL_PHASES.has(j.phase) || j.awaiting_acceptance);
+    if (live.length) return live[live.length - 1].job_id;
+    if (jobs.length) return jobs[jobs.length - 1].job_id;
+  }
+  return null;
+}
+
+// ---------------------------------------------------------------- one job: auction and delivery
+
+async function showJob(jobId, pinned) {
+  S.jobId = jobId;
+  if (pinned) S.jobPinned = true;
+  await refreshJob();
+  if (pinned) $("job-title").scrollIntoView({ block: "nearest" });
+}
+
+async function refreshJob() {
+  if (S.jobId === null) return;
+  try {
+    S.job = await api(`/api/jobs/${S.jobId}`);
+  } catch (err) {
+    $("job").replaceChildren(h("p", { class: "error" }, err.message));
+    return;
+  }
+  const j = S.job;
+  if (j.asset && !S.maps.has(j.asset)) {
+    try { S.maps.set(j.asset, await api(`/api/maps/${j.asset}`)); } catch (err) { S.maps.set(j.asset, { error: err.message }); }
+  }
+  renderJob(j);
+}
+
+function windowItem(label, from, to, now, text) {
+  const cls = now > to ? "done" : (now >= from ? "now" : "");
+  return h("li", { class: cls }, h("strong", {}, label), h("br"), text);
+}
+
+function renderJob(j) {
+  const now = j.round;
+  const oj = j.orderer_job;
+  const phase = oj && oj.awaiting_acceptance ? "delivered" : j.phase;
+  const chain = j.chain || {};
+  const timeline = h("ol", { class: "timeline", "aria-label": "Windows of the job, in rounds" },
+    windowItem("Commit", j.created_round, j.commit_end - 1, now, `until round ${j.commit_end}`),
+    windowItem("Reveal", j.commit_end, j.reveal_end - 1, now, `rounds ${j.commit_end + 1}–${j.reveal_end}`),
+    windowItem("Delivery", j.reveal_end, j.delivered_round || j.delivery_end, now,
+      j.delivered_round ? `delivered in round ${j.delivered_round}` : `by round ${j.delivery_end}`),
+    windowItem("Acceptance", j.delivered_round || Infinity, chain.accept_end || Infinity, now,
+      chain.accept_end ? `by round ${chain.accept_end}` : (j.finished_round ? `done in round ${j.finished_round}` : "after delivery")));
+  const sealed = phase === "commit";
+  const rows = j.bids.map((b) => h("tr", { "data-bidder": b.bidder, class: b.winner ? "winner" : "" },
+    h("td", {}, who(b.name, b.bidder), b.winner ? h("strong", {}, " (winner)") : ""),
+    h("td", { class: "num" }, b.committed_round ?? "–"),
+    h("td", { class: "mono", title: b.commitment || "the bid is settled: its box, with the commitment, is gone" },
+      b.commitment ? `${b.commitment.slice(0, 16)}…` : "settled"),
+    h("td", { class: "num", "data-price": b.price ?? "" }, b.revealed ? algo(b.price) : "sealed")));
+  const table = h("div", { class: "table-wrap" }, h("table", { id: "bids-table" },
+    h("caption", {}, `${j.bids.length} sealed bid${j.bids.length === 1 ? "" : "s"}` +
+      (sealed ? ": prices stay hidden until the reveal window" : `, ${j.bids.filter((b) => b.revealed).length} revealed`)),
+    h("thead", {}, h("tr", {}, h("th", { scope: "col" }, "Bidder"), h("th", { scope: "col", class: "num" }, "Committed in round"),
+      h("th", { scope: "col" }, "Commitment (sha256)"), h("th", { scope: "col", class: "num" }, "Revealed price"))),
+    h("tbody", {}, rows.length ? rows : h("tr", {}, h("td", { colspan: "4" }, "No bid yet.")))));
+  const parts = [
+    h("h3", {}, `Job ${j.job_id}, cell `, h("span", { class: "mono" }, String(j.cell_id))),
+    h("p", { id: "job-phase", "data-phase": phase }, h("strong", {}, JOB_TEXT[phase] || phase),
+      " (round ", h("span", { id: "job-round" }, now), `; ${j.pricing || ""} price, budget ${algo(j.max_price)})`),
+    timeline, table,
+  ];
+  if (j.winner) parts.push(h("p", { id: "job-winner" }, `Awarded to ${who(j.winner_name, j.winner)} at ${algo(j.price)}.`));
+  if (j.asset) parts.push(deliveryView(j, oj));
+  if (oj && oj.notes && oj.notes.length) parts.push(h("p", { class: "help" }, `Orderer notes: ${oj.notes.join("; ")}`));
+  // The round moves every poll: show it in place, rebuild the panel only when something else
+  // changed (so that its buttons stay put under the person's pointer).
+  const key = JSON.stringify([{ ...j, round: null }, phase, S.maps.get(j.asset) || null]);
+  if (S.rendered.job === key) {
+    if ($("job-round")) $("job-round").textContent = now;
+    return;
+  }
+  S.rendered.job = key;
+  const hadFocus = document.activeElement && document.activeElement.id;
+  $("job").replaceChildren(...parts);
+  if (hadFocus && $(hadFocus)) $(hadFocus).focus();
+}
+
+function deliveryView(j, oj) {
+  const m = S.maps.get(j.asset);
+  const figure = [];
+  if (m && m.metadata) {
+    figure.push(h("img", {
+      id: "map-image", src: m.preview, width: "220",
+      alt: `Occupancy map of cell ${m.cell_id} delivered by ${m.metadata.robot_name || m.metadata.company}`,
+    }));
+  }
+  const facts = [];
+  if (m && m.metadata) {
+    const q = m.metadata.quality;
+    facts.push(h("li", {}, `Map NFT ${j.asset} by ${m.metadata.robot_name || m.metadata.company}`),
+      h("li", {}, `coverage ${q.coverage_permille}‰, ${q.resolution_m} m per map cell, ${q.distance_m.toFixed(1)} m driven`),
+      h("li", { class: "mono" }, `metadata by CID, PNG ${m.metadata.files.png.slice(0, 20)}…`),
+      m.ok ? h("li", { class: "ok", id: "map-check" }, "✓ fetched by CID and verified: metadata, map and on-chain hash agree")
+        : h("li", { class: "error", id: "map-check" }, `✗ ${m.problems.join("; ")}`));
+  } else if (m && m.error) {
+    facts.push(h("li", { class: "error" }, m.error));
+  }
+  const actions = [];
+  if (oj && oj.awaiting_acceptance) {
+    actions.push(h("button", { type: "button", class: "primary", id: "btn-accept", onclick: () => accept(j.job_id) },
+      `Accept the map and pay ${algo(j.price)}`));
+  } else if (oj && oj.state === "accepted") {
+    actions.push(h("p", { class: "ok", id: "job-accepted" }, `Accepted: NFT ${j.asset} is yours.`));
+  }
+  return h("div", { class: "delivery" }, h("div", {}, figure), h("div", {}, h("ul", {}, facts), actions,
+    h("p", { id: "accept-error", class: "error", role: "alert", hidden: true })));
+}
+
+async function accept(jobId) {
+  const btns = document.querySelectorAll(`#btn-accept, #accept-${jobId}`);
+  btns.forEach((b) => { b.disabled = true; });
+  try {
+    const r = await post(`/api/jobs/${jobId}/accept`, {});
+    announce(r.message);
+    S.jobId = jobId;
+    await poll();
+  } catch (err) {
+    const el = $("accept-error");
+    const text = err.message + (err.details.length ? `: ${err.details.join("; ")}` : "");
+    if (el) { el.hidden = false; el.textContent = text; } else { announce(text); }
+    btns.forEach((b) => { b.disabled = false; });
+  }
+}
+
+// ---------------------------------------------------------------- robots and activity
+
+function renderRobots(report) {
+  replace("robots", "robots", report, () => {
+    const out = [];
+    for (const p of report.problems) out.push(h("p", { class: "help" }, p));
+    if (!report.robots.length) { out.push(h("p", { class: "help" }, "No robot status found.")); return out; }
+    out.push(h("div", { class: "table-wrap" }, h("table", {},
+      h("thead", {}, h("tr", {}, ...["Robot", "Company", "Position (m)", "Won, to map", "Status"].map((t) => h("th", { scope: "col" }, t)))),
+      h("tbody", {}, report.robots.map((r) => h("tr", { "data-robot": r.name },
+        h("td", {}, h("span", { class: "dot", style: { background: robotColour(r.name) }, "aria-hidden": "true" }), " ", r.name),
+        h("td", {}, r.company),
+        h("td", { class: "num" }, r.visible ? `${r.x.toFixed(1)}, ${r.y.toFixed(1)}` : "not in this area"),
+        h("td", { class: "num" }, r.queue.length),
+        h("td", {}, r.stale ? `stale (${Math.round(r.age_s)} s)` : `live, round ${r.round}`)))))));
+    return out;
+  });
+}
+
+function renderActivity(items) {
+  replace("activity", "activity", items, () => items.map((a) =>
+    h("li", {}, h("time", {}, new Date(a.time * 1000).toLocaleTimeString()), a.text)));
+}
+
+// ---------------------------------------------------------------- market view
+
+function table(caption, heads, rows, id) {
+  return h("section", { class: "panel", "aria-label": caption },
+    h("div", { class: "table-wrap" }, h("table", { id },
+      h("caption", {}, `${caption} (${rows.length})`),
+      h("thead", {}, h("tr", {}, heads.map((t) => h("th", { scope: "col" }, t)))),
+      h("tbody", {}, rows.length ? rows : h("tr", {}, h("td", { colspan: String(heads.length) }, "none"))))));
+}
+
+function renderMarket(m) {
+  replace("market", "market", m, () => [
+    h("h2", {}, `Market at round ${m.round}`),
+    h("div", { class: "market-grid" },
+      table("Providers", ["Company", "Robot", "Address", "Registered"], m.providers.map((p) => h("tr", {},
+        h("td", {}, p.name), h("td", {}, p.display), h("td", { class: "mono", title: p.address }, short(p.address)),
+        h("td", { class: "num" }, `round ${p.registered_round}`))), "providers-table"),
+      table("Listings", ["NFT", "Cell", "Seller", "Price", "Listed"], m.listings.map((l) => h("tr", {},
+        h("td", {}, l.asset_id), h("td", { class: "mono" }, l.cell_id), h("td", {}, who(l.seller_name, l.seller)),
+        h("td", { class: "num" }, algo(l.price)), h("td", { class: "num" }, `round ${l.listed_round}`))), "listings-table")),
+    table("Jobs", ["Job", "Cell", "Orderer", "Phase", "Bids", "Revealed", "Budget", "Winner", "Price", "NFT"],
+      m.jobs.map((j) => h("tr", { "data-job": String(j.job_id) },
+        h("td", {}, h("button", { type: "button", onclick: () => { selectTab("order"); showJob(j.job_id, true); } }, `Job ${j.job_id}`)),
+        h("td", { class: "mono" }, j.cell_id), h("td", {}, who(j.orderer_name, j.orderer)), h("td", {}, JOB_TEXT[j.phase] || j.phase),
+        h("td", { class: "num" }, j.bids), h("td", { class: "num" }, j.reveals), h("td", { class: "num" }, algo(j.max_price)),
+        h("td", {}, j.winner ? who(j.winner_name, j.winner) : "–"), h("td", { class: "num" }, j.price ? algo(j.price) : "–"),
+        h("td", {}, j.asset || "–"))), "jobs-table"),
+    table("Bids", ["Job", "Bidder", "Committed", "Revealed", "Price", "Result"], m.bids.map((b) => h("tr", {},
+      h("td", {}, b.job_id), h("td", {}, who(b.name, b.bidder)), h("td", { class: "num" }, `round ${b.committed_round}`),
+      h("td", { class: "num" }, b.revealed_round ? `round ${b.revealed_round}` : "–"),
+      h("td", { class: "num" }, b.price !== null ? algo(b.price) : "sealed"),
+      h("td", {}, b.winner ? "won" : (b.settled ? "settled" : "open")))), "bids-table-all"),
+    table("Map NFTs", ["NFT", "Cell", "Job", "Made by", "Held by", "State", "Map"], m.nfts.map((n) => h("tr", {},
+      h("td", {}, n.asset_id), h("td", { class: "mono" }, n.cell_id), h("td", {}, n.job_id), h("td", {}, who(n.maker_name, n.maker)),
+      h("td", {}, n.holder ? who(n.holder_name, n.holder) : "the market"),
+      h("td", {}, n.state + (n.listing_price ? ` at ${algo(n.listing_price)}` : "")),
+      h("td", {}, h("a", { href: `/api/maps/${n.asset_id}/preview.png`, target: "_blank", rel: "noopener" }, `preview of NFT ${n.asset_id}`)))), "nfts-table"),
+    table("Sales", ["NFT", "Cell", "Seller", "Buyer", "Price", "Round"], m.sales.map((x) => h("tr", {},
+      h("td", {}, x.asset_id), h("td", { class: "mono" }, x.cell_id), h("td", {}, short(x.seller)), h("td", {}, short(x.buyer)),
+      h("td", { class: "num" }, algo(x.price)), h("td", { class: "num" }, x.round))), "sales-table"),
+  ]);
+}
+
+// ---------------------------------------------------------------- polling
+
+let polling = false;
+
+async function poll() {
+  if (polling) return;
+  polling = true;
+  try {
+    const st = await api(`/api/state${S.areaQuery}`);
+    S.state = st;
+    $("banner").hidden = !st.error;
+    $("banner").textContent = st.error ? `Chain problem: ${st.error} (retrying)` : "";
+    $("net-round").textContent = st.round;
+    const hist = st.history;
+    const behind = hist.chain_round - hist.read_to_round;
+    $("history-note").hidden = behind < 20;
+    $("history-note").textContent = `Reading the market's history from the chain: round ${hist.read_to_round} of ${hist.chain_round}…`;
+    paint(st);
+    renderOrders(st.orders);
+    renderRobots(st.robots);
+    renderActivity(st.activity);
+    if (!S.jobPinned) {
+      const newest = newestJob(st.orders);
+      if (newest !== null) S.jobId = newest;
+    }
+    await refreshJob();
+    if (S.tab === "market") renderMarket(await api("/api/market"));
+    if (Math.random() < 0.2) {
+      const n = await api("/api/network");
+      $("net-balance").textContent = algo(n.orderer.balance_microalgo);
+    }
+  } catch (err) {
+    $("banner").hidden = false;
+    $("banner").textContent = `Dashboard server unreachable: ${err.message}`;
+  } finally {
+    polling = false;
+  }
+}
+
+function selectTab(name) {
+  S.tab = name;
+  for (const t of ["order", "market"]) {
+    const tab = $(`tab-${t}`);
+    tab.setAttribute("aria-selected", t === name ? "true" : "false");
+    tab.tabIndex = t === name ? 0 : -1;
+    $(`view-${t}`).hidden = t !== name;
+  }
+  if (name === "market") api("/api/market").then(renderMarket).catch(() => {});
+}
+
+async function goto(ev) {
+  ev.preventDefault();
+  const text = $("goto-input").value.trim();
+  const rings = $("goto-rings").value;
+  let q;
+  if (!text) { q = ""; }
+  else if (text.includes(",")) q = `?near=${encodeURIComponent(text)}&rings=${rings}`;
+  else q = `?centre=${encodeURIComponent(text)}&rings=${rings}`;
+  try {
+    await loadArea(q);
+    announce(`Showing ${S.area.cells.length} cells`);
+  } catch (err) {
+    announce(err.message);
+    $("area-caption").textContent = err.message;
+  }
+}
+
+async function main() {
+  renderSelection();
+  $("btn-quote").addEventListener("click", getQuotes);
+  $("order-form").addEventListener("submit", placeOrder);
+  $("btn-clear").addEventListener("click", () => { S.selected.clear(); renderSelection(); if (S.state) paint(S.state); });
+  $("goto").addEventListener("submit", goto);
+  $("goto-site").addEventListener("click", () => { $("goto-input").value = ""; loadArea(""); });
+  for (const el of $("order-form").elements) el.addEventListener("input", () => { el.dataset.touched = "1"; });
+  $("tab-order").addEventListener("click", () => selectTab("order"));
+  $("tab-market").addEventListener("click", () => selectTab("market"));
+  $("view-market").hidden = true;
+  document.querySelector('[role="tablist"]').addEventListener("keydown", (ev) => {
+    if (ev.key === "ArrowRight" || ev.key === "ArrowLeft") {
+      const next = S.tab === "order" ? "market" : "order";
+      selectTab(next);
+      $(`tab-${next}`).focus();
+    }
+  });
+  S.tab = "order";
+  try {
+    await loadNetwork();
+    await loadArea("");
+  } catch (err) {
+    $("banner").hidden = false;
+    $("banner").textContent = err.message;
+  }
+  await poll();
+  setInterval(poll, POLL_MS);
+}
+
+document.addEventListener("DOMContentLoaded", main);
