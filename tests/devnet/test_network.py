@@ -84,7 +84,7 @@ def test_transactions_stay_valid_across_many_blocks(chain) -> None:
             amount=network.AlgoAmount.from_micro_algo(1),
         )
     )
-    chain.advance_rounds(30)
+    chain.advance_rounds(12)  # past algokit's default 10-round window
     result = chain.algorand.send.payment(
         network.PaymentParams(
             sender=alice.address,
