@@ -6,8 +6,8 @@
 3. the orderer (`orderer order --seven LAT,LON`) orders the paper's seven adjacent hexagons:
    sequential sealed-bid auctions, escrow, mapping in the pymunk simulation, ARC-19 NFTs,
    validation by CID, acceptance and payment;
-4. the orderer lists one of its maps for sale and a second orderer, needing that cell, buys it
-   instead of having it made;
+4. once idle, a robot surveys a cell nobody ordered, publishes the map as an NFT and lists it;
+   a second orderer, needing that cell, buys it instead of having it made;
 5. a table per cell, totals, map PNGs and an allocation picture under out/demo/, and
    out/demo/summary.json with the same figures and a check that every microalgo is accounted for.
 """
@@ -52,6 +52,7 @@ ROBOTS = (
         (11.0, 0.0, 180.0),
         spec={"max_speed_mps": 0.18, "power": {"idle_w": 2.5, "drive_w_per_mps": 11.0}},
         cost={"margin": 1.1, "energy_j_per_m": 32.0, "speed_m_per_s": 0.18},
+        survey={"enabled": True, "max_surveys": 1, "idle_s": 10.0},
     ),
 )
 ORDER_DEFAULTS = {
@@ -60,8 +61,8 @@ ORDER_DEFAULTS = {
     "max_price_algo": 1.0,
     "pricing": "first",
     "mode": "sequential",
-    "commit_rounds": 10,
-    "reveal_rounds": 10,
+    "commit_rounds": 8,
+    "reveal_rounds": 8,
     "delivery_rounds": 400,
     "accept_rounds": 100,
 }
@@ -95,7 +96,8 @@ def wait_for(predicate, timeout_s: float, what: str, poll_s: float = 0.2) -> Non
 
 
 def printer(prefix_width: int = 8):
-    keep = ("WON", "delivered", "paid", "claimed", "registered", "lost", "error", "Traceback")
+    keep = ("WON", "delivered", "paid", "claimed", "registered", "lost", "error", "Traceback",
+            "surveyed", "published")  # fmt: skip
 
     def on_line(name: str, line: str) -> None:
         text = line.split(": ", 1)[-1] if ": " in line else line
@@ -287,16 +289,19 @@ def main(argv: list[str] | None = None) -> int:
                 raise UserError(f"so-1's order did not finish (exit {so1.proc.returncode})")
             rows = collect(folder, market)
 
-            say("4. so-1 lists one of its maps; so-2 needs that cell and buys instead of making")
-            resale = next(r for r in rows if r["nft"])
-            listed = orderer_process(
-                folder, "so-1", ["sell", "--asset", str(resale["nft"]), "--price", "0.05"], env,
-                on_line,
-            ).start()  # fmt: skip
-            listed.proc.wait(timeout=60)
-            listed.stop()
+            say("4. idle, beta-1 surveys an unmapped cell on its own and lists the map for sale")
+            beta_state = out / "state" / "beta-1" / "state.json"
+
+            def survey_listed() -> dict | None:
+                surveys = (read_json(beta_state) or {}).get("surveys", {})
+                return next((s for s in surveys.values() if s["phase"] == "listed"), None)
+
+            wait_for(survey_listed, 60, "beta-1's survey to be listed")
+            survey = survey_listed()
+            resale = {"cell_id": survey["cell_id"], "nft": survey["asset"]}
+            say(f"5. so-2 needs cell {survey['cell_id']}: make or buy?")
             so2 = orderer_process(
-                folder, "so-2", ["order", "--cells", str(resale["cell_id"])], env, on_line
+                folder, "so-2", ["order", "--cells", str(survey["cell_id"])], env, on_line
             ).start()
             so2.proc.wait(timeout=120)
             so2.stop()
@@ -364,7 +369,7 @@ def main(argv: list[str] | None = None) -> int:
                 "distance_m": round(total_dist, 3),
                 "order_wall_s": round(order_s, 1),
             },
-            "resale": {"cell_id": resale["cell_id"], "bought": bought},
+            "survey_sale": {"cell_id": resale["cell_id"], "nft": resale["nft"], "bought": bought},
             "conservation": conservation,
             "wall_s": round(time.time() - started, 1),
         }

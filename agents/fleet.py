@@ -43,6 +43,7 @@ class RobotSpecEntry:
     spec: Mapping[str, Any] = field(default_factory=dict)
     cost: Mapping[str, Any] = field(default_factory=dict)
     mode: str = "centroids"
+    survey: Mapping[str, Any] = field(default_factory=dict)  # agents.robot.config [survey]
 
 
 @dataclass(frozen=True)
@@ -184,6 +185,8 @@ def prepare(
         }
         if r.cost:
             config["cost"] = dict(r.cost)
+        if r.survey:
+            config["survey"] = dict(r.survey)
         path = root / "robots" / f"{r.name}.toml"
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(toml_text(config))

@@ -18,12 +18,14 @@ import hashlib
 import json
 import logging
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from algokit_utils import AlgorandClient, SigningAccount
 
+from agents.chain_events import EventFollower
 from agents.content import ContentStore
 from agents.market import Market, Status, new_salt
 from agents.nft_metadata import GoldbergGrid, MapFiles, MapQuality, build_metadata
@@ -88,6 +90,11 @@ class RobotAgent:
             if hexagon:
                 self.planner.won(hexagon)
         self.last_path: list[list[float]] = []
+        self._open_cells: set[int] = set()
+        self._idle_since: float | None = None
+        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mapping")
+        self._mapping: tuple[str, int, Future] | None = None  # (kind, job id or cell, result)
+        self.events = EventFollower(algorand, market.app_id, self.state.events_round)
         grid = market.grid
         self.grid = GoldbergGrid(int(grid.m), int(grid.n), float(grid.radius_m))
 
@@ -117,6 +124,7 @@ class RobotAgent:
 
     def tick(self) -> Tick:
         actions: list[str] = []
+        self._open_cells: set[int] = set()
         current = self._round()
         if not self.state.registered:
             actions.append(self._register())
@@ -126,6 +134,9 @@ class RobotAgent:
             if action:
                 actions.append(action)
         action = self._map_next(current)
+        if action:
+            actions.append(action)
+        action = self._maybe_survey()
         if action:
             actions.append(action)
         self._advance_scan(job_count)
@@ -157,6 +168,8 @@ class RobotAgent:
         if entry is not None and entry.phase in st.TERMINAL:
             return None
         job = self.market.job(job_id)
+        if job is not None and job.status == Status.OPEN:
+            self._open_cells.add(int(job.cell_id))
         if entry is None:
             return self._consider(job_id, job, current)
         if job is None:  # the box is gone: the job and every bid on it are settled
@@ -366,6 +379,10 @@ class RobotAgent:
                     self.planner.mapped(hexagon)
 
     def _map_next(self, current: int) -> str | None:
+        """Map the first won job in the background (the robot keeps bidding while it drives),
+        then deliver it; a map already made and stored is delivered without driving again."""
+        if self._mapping is not None:
+            return self._collect_mapping()
         if not self.state.queue:
             return None
         job_id = self.state.queue[0]
@@ -379,89 +396,66 @@ class RobotAgent:
             self._unqueue(job_id)
             self.save()
             return f"job {job_id}: {entry.reason}"
-        hexagon = self.site.hexagon_of(entry.cell_id)
-        resolution_m = int(job.detail.resolution_mm) / 1000.0
+        if entry.metadata_cid and entry.map_dir:
+            return self._deliver(job_id, entry, job)  # mapped before: only the call is missing
+        resolution_mm = int(job.detail.resolution_mm)
         min_coverage = int(job.detail.min_coverage)
         map_dir = self.config.out_dir / f"job-{job_id}-cell-{entry.cell_id}"
-        started = time.time()
-        result = map_hexagon(self.world, self.config.name, hexagon, resolution_m, self.config.mode)
-        if result.quality.coverage_permille < min_coverage:  # one more pass, exploring frontiers
-            again = map_hexagon(self.world, self.config.name, hexagon, resolution_m, "frontier")
-            result = (
-                again
-                if again.quality.coverage_permille > result.quality.coverage_permille
-                else result
-            )
-        wall = time.time() - started
-        coverage = int(result.quality.coverage_permille)
-        self.state.pose = self.world.robots[self.config.name].pose.as_list()
-        self.last_path = [
-            [round(float(x), 3), round(float(y), 3)] for _, x, y, _ in result.trajectory[::10]
-        ]
-        paths = write_outputs(result, map_dir)
-        entry.map_dir = str(map_dir)
-        entry.result = {
-            "distance_m": round(result.distance_m, 3),
-            "time_s": round(result.time_s, 2),
-            "energy_j": round(result.energy_j, 2),
-            "coverage_permille": coverage,
-            "accuracy": round(float(result.quality.accuracy), 4),
-            "odometry_error_m": round(float(result.odometry_error_m), 4),
-            "path": self.last_path,
-            "wall_s": round(wall, 3),
-            "real_cost_microalgo": self.config.cost.real_cost(
-                result.energy_j, result.time_s
-            ).cost_microalgo,
-        }
-        if coverage < min_coverage:
+        future = self._executor.submit(
+            self._make_map, entry.cell_id, resolution_mm, min_coverage, map_dir
+        )
+        self._mapping = ("job", job_id, future)
+        return f"job {job_id}: driving to cell {entry.cell_id} to map it"
+
+    def _collect_mapping(self) -> str | None:
+        kind, key, future = self._mapping
+        if not future.done():
+            return None
+        self._mapping = None
+        try:
+            paths, figures, end_pose = future.result()
+        except Exception as exc:  # a simulation failure: try again next tick
+            log.exception("mapping %s %s failed", kind, key)
+            return f"mapping {kind} {key} failed, will retry ({_short(exc)})"
+        self.state.pose = end_pose.as_list()
+        self.last_path = figures["path"]
+        if kind == "survey":
+            return self._survey_mapped(key, paths, figures)
+        job_id, entry = key, self.state.entry(key)
+        job = self.market.job(job_id)
+        entry.result = figures
+        entry.map_dir = str(paths["pgm"].parent)
+        if job is None or job.status != Status.AWARDED:
+            self.save()
+            return None
+        coverage = figures["coverage_permille"]
+        if coverage < int(job.detail.min_coverage):
             entry.phase = st.FAILED
-            entry.reason = f"coverage {coverage} per mille below the ordered {min_coverage}"
+            entry.reason = (
+                f"coverage {coverage} per mille below the ordered {job.detail.min_coverage}"
+            )
             self._unqueue(job_id)
             self.save()
             return f"job {job_id}: {entry.reason}"
-        self.save()
-        return self._deliver(job_id, entry, paths, coverage, int(job.detail.resolution_mm))
-
-    def _deliver(
-        self,
-        job_id: int,
-        entry: JobEntry,
-        paths: dict[str, Path],
-        coverage: int,
-        resolution_mm: int,
-    ) -> str:
-        pgm, yaml, png = (paths[k].read_bytes() for k in ("pgm", "yaml", "png"))
-        for data in (pgm, yaml, png):
-            self.store.put(data)
-        files = MapFiles.from_bytes(pgm, yaml, png)
-        quality = MapQuality(
-            coverage_permille=coverage,
-            resolution_m=resolution_mm / 1000.0,
-            accuracy_m=float(entry.result.get("odometry_error_m", 0.0)),
-            distance_m=float(entry.result["distance_m"]),
-            energy_j=float(entry.result["energy_j"]),
+        metadata, cid = self._store_map(
+            paths, entry.cell_id, job_id, int(job.detail.resolution_mm), figures
         )
-        metadata = build_metadata(
-            grid=self.grid,
-            cell_id=entry.cell_id,
-            files=files,
-            robot_address=self.address,
-            company=self.config.company,
-            job_id=job_id,
-            app_id=self.market.app_id,
-            quality=quality,
-        )
-        cid = self.store.put(metadata)
         entry.metadata_cid = str(cid)
+        entry.result["metadata_sha256"] = hashlib.sha256(metadata).hexdigest()
+        entry.result["content_hash"] = hashlib.sha256(paths["pgm"].read_bytes()).hexdigest()
         self.save()
+        return self._deliver(job_id, entry, job)
+
+    def _deliver(self, job_id: int, entry: JobEntry, job: Any) -> str:
+        coverage = int(entry.result["coverage_permille"])
         try:
             result = self.market.deliver(
                 self.address,
                 job_id,
-                hashlib.sha256(metadata).digest(),
-                hashlib.sha256(pgm).digest(),
+                bytes.fromhex(entry.result["metadata_sha256"]),
+                bytes.fromhex(entry.result["content_hash"]),
                 coverage,
-                resolution_mm,
+                int(job.detail.resolution_mm),
             )
         except Exception as exc:
             return f"job {job_id}: deliver failed, will retry ({_short(exc)})"
@@ -471,8 +465,187 @@ class RobotAgent:
         self.save()
         return (
             f"job {job_id}: delivered cell {entry.cell_id} as NFT {entry.asset} "
-            f"({coverage} per mille, metadata {cid})"
+            f"({coverage} per mille, metadata {entry.metadata_cid})"
         )
+
+    def _make_map(
+        self, cell_id: int, resolution_mm: int, min_coverage: int, map_dir: Path
+    ) -> tuple[dict[str, Path], dict[str, Any], Pose]:
+        """Runs in the mapping thread: drive through the cell in the simulation (a second, frontier pass if the first one
+        misses the coverage) and write the map files; returns them and the measured figures."""
+        hexagon = self.site.hexagon_of(cell_id)
+        resolution_m = resolution_mm / 1000.0
+        started = time.time()
+        result = map_hexagon(self.world, self.config.name, hexagon, resolution_m, self.config.mode)
+        if result.quality.coverage_permille < min_coverage:
+            again = map_hexagon(self.world, self.config.name, hexagon, resolution_m, "frontier")
+            if again.quality.coverage_permille > result.quality.coverage_permille:
+                result = again
+        wall = time.time() - started
+        path = [[round(float(x), 3), round(float(y), 3)] for _, x, y, _ in result.trajectory[::10]]
+        paths = write_outputs(result, map_dir)
+        real = self.config.cost.real_cost(result.energy_j, result.time_s)
+        figures = {
+            "distance_m": round(result.distance_m, 3),
+            "time_s": round(result.time_s, 2),
+            "energy_j": round(result.energy_j, 2),
+            "coverage_permille": int(result.quality.coverage_permille),
+            "accuracy": round(float(result.quality.accuracy), 4),
+            "odometry_error_m": round(float(result.odometry_error_m), 4),
+            "path": path,
+            "wall_s": round(wall, 3),
+            "real_cost_microalgo": real.cost_microalgo,
+        }
+        return paths, figures, result.end_pose
+
+    def _store_map(
+        self,
+        paths: dict[str, Path],
+        cell_id: int,
+        job_id: int,
+        resolution_mm: int,
+        figures: dict[str, Any],
+    ) -> tuple[bytes, Any]:
+        """Put the map files and their ARC-3 metadata in the content store (by CID)."""
+        pgm, yaml, png = (paths[k].read_bytes() for k in ("pgm", "yaml", "png"))
+        for data in (pgm, yaml, png):
+            self.store.put(data)
+        quality = MapQuality(
+            coverage_permille=int(figures["coverage_permille"]),
+            resolution_m=resolution_mm / 1000.0,
+            accuracy_m=float(figures.get("odometry_error_m", 0.0)),
+            distance_m=float(figures["distance_m"]),
+            energy_j=float(figures["energy_j"]),
+        )
+        metadata = build_metadata(
+            grid=self.grid,
+            cell_id=cell_id,
+            files=MapFiles.from_bytes(pgm, yaml, png),
+            robot_address=self.address,
+            company=self.config.company,
+            job_id=job_id,
+            app_id=self.market.app_id,
+            quality=quality,
+        )
+        return metadata, self.store.put(metadata)
+
+    # ------------------------------------------------------------------ surveys (the buy side)
+
+    def _busy(self) -> bool:
+        active = (st.COMMITTING, st.COMMITTED, st.REVEALED, st.WON)
+        return bool(self.state.queue or self._open_cells) or any(
+            e.phase in active for e in self.state.jobs.values()
+        )
+
+    def _maybe_survey(self) -> str | None:
+        """When idle for a while, map a cell of the site that nobody has mapped or ordered, and
+        publish it for sale: the maps a service orderer can buy instead of having them made."""
+        policy = self.config.survey
+        if not policy.enabled:
+            return None
+        pending = [s for s in self.state.surveys.values() if s.phase == "publishing"]
+        if pending:
+            return self._publish(pending[0])
+        listed = sum(1 for s in self.state.surveys.values() if s.phase == "listed")
+        if listed >= policy.max_surveys:
+            return None
+        if self._busy() or self._mapping is not None:
+            self._idle_since = None
+            return None
+        now = time.time()
+        if self._idle_since is None:
+            self._idle_since = now
+        if now - self._idle_since < policy.idle_s:
+            return None
+        known = {e.cell_id for e in self.state.jobs.values()} | {int(k) for k in self.state.surveys}
+        candidates = [
+            c
+            for c in self.site.cell_ids
+            if c not in known and c not in self._open_cells and self.market.map_of_cell(c) is None
+        ]
+        if not candidates:
+            return None
+        quotes = [(self.planner.quote(self.site.hexagon_of(c)), c) for c in candidates]
+        quote, cell = min(
+            ((q, c) for q, c in quotes if q.reachable),
+            key=lambda qc: qc[0].price_microalgo,
+            default=(None, None),
+        )
+        if cell is None:
+            return None
+        resolution_mm = round(policy.resolution_m * 1000)
+        map_dir = self.config.out_dir / f"survey-cell-{cell}"
+        future = self._executor.submit(self._make_map, cell, resolution_mm, 0, map_dir)
+        self._mapping = ("survey", cell, future)
+        return f"idle: surveying cell {cell} on its own initiative"
+
+    def _survey_mapped(self, cell: int, paths: dict[str, Path], figures: dict[str, Any]) -> str:
+        self.planner.future_pose = self.world.robots[self.config.name].estimate()
+        resolution_mm = round(self.config.survey.resolution_m * 1000)
+        metadata, cid = self._store_map(paths, cell, 0, resolution_mm, figures)
+        content_hash = hashlib.sha256(paths["pgm"].read_bytes()).hexdigest()
+        survey = st.SurveyEntry(
+            cell_id=cell,
+            phase="publishing",
+            price=self._ask(int(figures["real_cost_microalgo"])),
+            metadata_cid=str(cid),
+            cid_digest=hashlib.sha256(metadata).hexdigest(),
+            map_dir=str(paths["pgm"].parent),
+            result=figures | {"content_hash": content_hash},
+        )
+        self.state.surveys[str(cell)] = survey
+        self.save()
+        published = self._publish(survey) or ""
+        return f"surveyed cell {cell} ({figures['coverage_permille']} per mille); {published}"
+
+    def _ask(self, real_cost: int) -> int:
+        """The asking price of a survey: `list_factor` x what it cost, but no more than
+        `undercut` x the market's median winning price (so that buying beats making), and never
+        below what it cost."""
+        for event in self.events.poll():
+            if event.name == "Awarded":
+                self.state.award_prices.append(int(event.args["price"]))
+        self.state.award_prices = self.state.award_prices[-50:]
+        self.state.events_round = self.events.next_round
+        policy = self.config.survey
+        ask = round(policy.list_factor * real_cost)
+        if self.state.award_prices:
+            median = sorted(self.state.award_prices)[len(self.state.award_prices) // 2]
+            ask = min(ask, round(policy.undercut * median))
+        return max(ask, real_cost, 1)
+
+    def _publish(self, survey: st.SurveyEntry) -> str | None:
+        asset = self.market.map_of_cell(survey.cell_id)
+        if asset is not None and self._reserve_digest(asset) == survey.cid_digest:
+            survey.asset, survey.phase = asset, "listed"  # it landed before a restart
+            self.save()
+            return f"survey of cell {survey.cell_id} found on chain as NFT {asset}"
+        try:
+            result = self.market.publish_map(
+                self.address,
+                survey.cell_id,
+                bytes.fromhex(survey.cid_digest),
+                bytes.fromhex(survey.result["content_hash"]),
+                int(survey.result["coverage_permille"]),
+                round(self.config.survey.resolution_m * 1000),
+                survey.price,
+            )
+        except Exception as exc:
+            return (
+                f"publishing the survey of cell {survey.cell_id} failed, will retry ({_short(exc)})"
+            )
+        survey.asset, survey.phase = int(result.value), "listed"
+        self.save()
+        return (
+            f"published cell {survey.cell_id} as NFT {survey.asset}, listed for "
+            f"{survey.price} microalgo (metadata {survey.metadata_cid})"
+        )
+
+    def _reserve_digest(self, asset_id: int) -> str:
+        from algosdk import encoding
+
+        params = self.algorand.client.algod.asset_info(asset_id)["params"]
+        return encoding.decode_address(params.get("reserve", ZERO_ADDRESS)).hex()
 
     # ------------------------------------------------------------------ bookkeeping
 

@@ -20,6 +20,14 @@
     [content]                        # agents.content: store = "local" (dir) or "kubo" (api_url)
     dir = "content"
 
+    [survey]                         # map unordered cells of the site when idle, list them for sale
+    enabled = false
+    max_surveys = 1
+    idle_s = 5.0                     # after this long with no job to bid on or map
+    list_factor = 2.0                # ask = this x the survey's real cost ...
+    undercut = 0.9                   # ... but at most this x the market's median auction price
+    resolution_m = 0.05
+
     [agent]
     state_dir = "state/alpha-1"      # crash-safe state: open bids' salts, won jobs, pose
     out_dir = "maps/alpha-1"         # the map files of each delivered job
@@ -57,11 +65,26 @@ class RobotConfig:
     out_dir: Path
     poll_s: float
     max_queue: int
+    survey: SurveyPolicy
+
+
+@dataclass(frozen=True)
+class SurveyPolicy:
+    enabled: bool = False
+    max_surveys: int = 1
+    idle_s: float = 5.0
+    list_factor: float = 2.0
+    undercut: float = 0.9
+    resolution_m: float = 0.05
 
 
 def load_robot_config(path: str | Path) -> RobotConfig:
     root = root_table(path).only(
-        "name", "company", "site", "account", "market", "cost", "mapping", "content", "agent"
+        "name", "company", "site", "account", "market", "cost", "mapping", "content", "agent",
+        "survey",
+    )  # fmt: skip
+    survey = root.sub("survey").only(
+        "enabled", "max_surveys", "idle_s", "list_factor", "undercut", "resolution_m"
     )
     market = root.sub("market").only("app_id")
     mapping = root.sub("mapping").only("mode")
@@ -86,4 +109,12 @@ def load_robot_config(path: str | Path) -> RobotConfig:
         out_dir=agent.path("out_dir", f"maps/{name}"),
         poll_s=agent.number("poll_s", 0.25, minimum=0.01),
         max_queue=agent.integer("max_queue", 8, minimum=1),
+        survey=SurveyPolicy(
+            enabled=survey.flag("enabled", False),
+            max_surveys=survey.integer("max_surveys", 1, minimum=0),
+            idle_s=survey.number("idle_s", 5.0, minimum=0.0),
+            list_factor=survey.number("list_factor", 2.0, minimum=1.0),
+            undercut=survey.number("undercut", 0.9, minimum=0.01),
+            resolution_m=survey.number("resolution_m", 0.05, minimum=0.005),
+        ),
     )

@@ -46,6 +46,20 @@ class JobEntry:
 
 
 @dataclass
+class SurveyEntry:
+    """A map the robot made on its own initiative, published and listed for sale."""
+
+    cell_id: int
+    phase: str  # "publishing" (metadata stored, publish sent or not) or "listed"
+    price: int = 0
+    asset: int = 0
+    metadata_cid: str = ""
+    cid_digest: str = ""  # hex: finds the NFT on chain if the robot stopped before noting it
+    map_dir: str = ""
+    result: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
 class RobotState:
     robot: str
     address: str
@@ -55,6 +69,9 @@ class RobotState:
     jobs: dict[str, JobEntry] = field(default_factory=dict)
     queue: list[int] = field(default_factory=list)  # won jobs, in mapping order
     registered: bool = False
+    surveys: dict[str, SurveyEntry] = field(default_factory=dict)  # by cell id
+    events_round: int = 0  # the next block to read for market events
+    award_prices: list[int] = field(default_factory=list)  # recent winning prices (any job)
 
     def entry(self, job_id: int) -> JobEntry | None:
         return self.jobs.get(str(job_id))
@@ -73,7 +90,8 @@ class RobotState:
         data = dict(data)
         data.pop("version", None)
         jobs = {k: JobEntry(**v) for k, v in data.pop("jobs", {}).items()}
-        return cls(jobs=jobs, **data)
+        surveys = {k: SurveyEntry(**v) for k, v in data.pop("surveys", {}).items()}
+        return cls(jobs=jobs, surveys=surveys, **data)
 
 
 class StateStore:
