@@ -380,6 +380,8 @@ async function placeOrder(ev) {
     announce(`Order ${o.order_id} placed for ${o.cells.length} cell${o.cells.length > 1 ? "s" : ""}`);
     S.selected.clear();
     S.jobPinned = false;
+    S.jobId = null; // show the new order's first auction
+    S.job = null;
     renderSelection();
     await poll();
   } catch (err) {
@@ -425,14 +427,22 @@ function renderOrders(orders) {
   });
 }
 
-function newestJob(orders) {
+function jobToWatch(orders) {
+  // Stay with the job on show until it is finished (accepted, reclaimed or expired), then
+  // move to the first unfinished job of the newest order that has one.
+  const cur = S.job;
+  if (cur && cur.job_id === S.jobId) {
+    const waiting = cur.orderer_job && cur.orderer_job.awaiting_acceptance;
+    if (!FINAL_PHASES.has(cur.phase) || waiting) return S.jobId;
+  }
+  let latest = null;
   for (const o of orders) {
     const jobs = o.cells.filter((c) => c.kind === "job").map((c) => c.job);
     const live = jobs.filter((j) => !FINAL_PHASES.has(j.phase) || j.awaiting_acceptance);
-    if (live.length) return live[live.length - 1].job_id;
-    if (jobs.length) return jobs[jobs.length - 1].job_id;
+    if (live.length) return live[0].job_id;
+    if (latest === null && jobs.length) latest = jobs[jobs.length - 1].job_id;
   }
-  return null;
+  return S.jobId ?? latest;
 }
 
 // ---------------------------------------------------------------- one job: auction and delivery
@@ -459,8 +469,8 @@ async function refreshJob() {
   renderJob(j);
 }
 
-function windowItem(label, from, to, now, text) {
-  const cls = now > to ? "done" : (now >= from ? "now" : "");
+function windowItem(label, from, to, now, text, finished) {
+  const cls = finished || now > to ? "done" : (now >= from ? "now" : "");
   return h("li", { class: cls }, h("strong", {}, label), h("br"), text);
 }
 
@@ -475,7 +485,8 @@ function renderJob(j) {
     windowItem("Delivery", j.reveal_end, j.delivered_round || j.delivery_end, now,
       j.delivered_round ? `delivered in round ${j.delivered_round}` : `by round ${j.delivery_end}`),
     windowItem("Acceptance", j.delivered_round || Infinity, chain.accept_end || Infinity, now,
-      chain.accept_end ? `by round ${chain.accept_end}` : (j.finished_round ? `done in round ${j.finished_round}` : "after delivery")));
+      chain.accept_end ? `by round ${chain.accept_end}` : (j.finished_round ? `done in round ${j.finished_round}` : "after delivery"),
+      FINAL_PHASES.has(j.phase)));
   const sealed = phase === "commit";
   const rows = j.bids.map((b) => h("tr", { "data-bidder": b.bidder, class: b.winner ? "winner" : "" },
     h("td", {}, who(b.name, b.bidder), b.winner ? h("strong", {}, " (winner)") : ""),
@@ -647,8 +658,8 @@ async function poll() {
     renderRobots(st.robots);
     renderActivity(st.activity);
     if (!S.jobPinned) {
-      const newest = newestJob(st.orders);
-      if (newest !== null) S.jobId = newest;
+      const next = jobToWatch(st.orders);
+      if (next !== null) S.jobId = next;
     }
     await refreshJob();
     if (S.tab === "market") renderMarket(await api("/api/market"));
