@@ -21,6 +21,7 @@ from contextlib import ExitStack
 from pathlib import Path
 
 from agents.errors import UserError, run_cli
+from agents.orderer.config import load_orderer_config
 from agents.site import load_site
 from deploy.network import algorand_client, genesis_id, network_env
 from ui.dashboard import Dashboard
@@ -72,6 +73,7 @@ def build_dashboard(
     algorand=None,
     history_rounds: int = 5000,
 ) -> Dashboard:
+    load_orderer_config(config_path)  # a mistake in the file is reported before the network
     algorand = algorand or algorand_client()
     try:
         gid = genesis_id(algorand)
