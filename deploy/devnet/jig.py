@@ -93,7 +93,7 @@ def as_bytes(value: str | bytes) -> bytes:
 def machine_lock(shared: bool = False) -> Iterator[int]:
     """The machine-wide lock on ``/tmp/jig`` (threads and processes alike: each call has its
     own open file). Yields the lock's file descriptor, for the binary to inherit."""
-    fd = os.open(LOCK_PATH, os.O_RDWR | os.O_CREAT, 0o666)
+    fd = os.open(LOCK_PATH, os.O_RDONLY | os.O_CREAT, 0o666)  # flock needs no write access
     try:
         fcntl.flock(fd, fcntl.LOCK_SH if shared else fcntl.LOCK_EX)
         yield fd

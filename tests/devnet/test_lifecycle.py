@@ -17,7 +17,7 @@ from algosdk import transaction
 from algosdk.error import AlgodHTTPError
 
 from deploy import network
-from deploy.devnet import read_env_file
+from deploy.devnet import jig, read_env_file
 from deploy.devnet.session import chain_session, scratch_dir
 
 pytestmark = pytest.mark.devnet
@@ -173,7 +173,11 @@ def test_kill_9_loses_nothing_confirmed(cli_devnet) -> None:
     assert net.balance(bob.address) == 1_000_000
 
 
-def test_two_devnets_at_once_do_not_mix() -> None:
+@pytest.mark.parametrize("isolation", ["mount namespaces", "exclusive symlink lock"])
+def test_two_devnets_at_once_do_not_mix(isolation, monkeypatch) -> None:
+    if isolation == "mount namespaces" and not jig.namespaces_work():
+        pytest.skip("this machine does not allow private mount namespaces (unshare)")
+    monkeypatch.setattr(jig, "_namespaces", isolation == "mount namespaces")
     with chain_session(env={}) as a, chain_session(env={}) as b:
         a_accounts, b_accounts = [], []
         errors: list[BaseException] = []
