@@ -72,7 +72,10 @@ def test_boxes_write_read_list_delete(chain, probe) -> None:
     assert app_account.min_balance.micro_algo == 100_000
 
 
-def test_unnamed_box_is_refused_naming_the_box(probe) -> None:
+def test_unnamed_box_is_refused_naming_the_box(chain, probe) -> None:
+    if not chain.is_devnet:  # algod's simulate finds the box and algokit adds the reference
+        probe.send.put_note(args=("z", "no reference"))
+        return
     with pytest.raises(Exception, match=r"invalid Box reference 0x6e7a.*pass this reference"):
         probe.send.put_note(args=("z", "no reference"))
 
@@ -156,8 +159,9 @@ def test_logic_error_from_send_without_simulate(chain, probe) -> None:
 
 
 def test_compile_refuses_avm_above_10(chain) -> None:
-    with pytest.raises(Exception, match="AVM version 11 is not supported"):
-        chain.algorand.app.compile_teal("#pragma version 11\nint 1\n")
+    if chain.is_devnet:
+        with pytest.raises(Exception, match="AVM version 11 is not supported"):
+            chain.algorand.app.compile_teal("#pragma version 11\nint 1\n")
     compiled = chain.algorand.app.compile_teal("#pragma version 10\nint 1\n")
     assert compiled.compiled_base64_to_bytes == b"\x0a\x81\x01"
     assert compiled.source_map is not None

@@ -211,3 +211,25 @@ def test_unknown_account_reads_as_empty(chain) -> None:
 def test_dispenser_is_funded(chain) -> None:
     assert isinstance(chain.dispenser, algokit_utils.SigningAccount)
     assert balance(chain, chain.dispenser.address) > 1_000_000_000
+
+
+def test_rekeyed_account_signs_with_its_new_key(chain) -> None:
+    alice = chain.new_account(3)
+    new_key = chain.algorand.account.random()
+    chain.algorand.account.rekey_account(alice.address, new_key)
+    assert chain.algorand.account.get_information(alice.address).auth_addr == new_key.address
+    bob = chain.algorand.account.random()
+    rekeyed = chain.algorand.account.rekeyed(sender=alice.address, account=new_key)
+    chain.algorand.send.payment(
+        PaymentParams(
+            sender=rekeyed.address,
+            signer=rekeyed.signer,
+            receiver=bob.address,
+            amount=AlgoAmount.from_algo(1),
+        )
+    )
+    assert balance(chain, bob.address) == 1_000_000
+    sp = chain.algorand.client.algod.suggested_params()
+    txn = transaction.PaymentTxn(alice.address, sp, bob.address, 1000)
+    with pytest.raises(AlgodHTTPError, match="should have been authorized by"):
+        chain.algorand.client.algod.send_transaction(sign(txn, alice))
