@@ -115,14 +115,15 @@ def serve(dashboard: Dashboard, host: str, port: int, say=print) -> int:
         stop.set()
         threading.Thread(target=server.shutdown, daemon=True).start()
 
-    previous = signal.signal(signal.SIGTERM, on_term)
+    previous = {sig: signal.signal(sig, on_term) for sig in (signal.SIGTERM, signal.SIGINT)}
     say(f"market-ui: serving the dashboard at {server.url} (Ctrl-C stops)")
     try:
         server.serve_forever(poll_interval=0.2)
     except KeyboardInterrupt:
         pass
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         server.server_close()
         dashboard.stop()
         say("market-ui: stopped")

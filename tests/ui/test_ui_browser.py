@@ -219,6 +219,7 @@ def test_market_view_lists_providers_jobs_bids_nfts_listings_and_sales(page, liv
     page.click("#tab-market")
     page.locator("#jobs-table").wait_for()
     assert page.get_attribute("#tab-market", "aria-selected") == "true"
+    assert page.locator("#view-order").is_hidden() and page.locator("#view-market").is_visible()
     providers = page.locator("#providers-table tbody tr").all_inner_texts()
     assert len(providers) == 2
     assert any("Alpha Robotics" in p for p in providers)
@@ -230,6 +231,7 @@ def test_market_view_lists_providers_jobs_bids_nfts_listings_and_sales(page, liv
     assert nfts == len(live.dashboard.history.assets) >= 3
     shot(page, "market.png")
     page.click("#tab-order")
+    assert page.locator("#view-market").is_hidden() and page.locator("#map").is_visible()
 
 
 def test_an_area_around_a_pentagon(page, live):

@@ -626,7 +626,7 @@ function renderMarket(m) {
       h("td", { class: "num" }, b.price !== null ? algo(b.price) : "sealed"),
       h("td", {}, b.winner ? "won" : (b.settled ? "settled" : "open")))), "bids-table-all"),
     table("Map NFTs", ["NFT", "Cell", "Job", "Made by", "Held by", "State", "Map"], m.nfts.map((n) => h("tr", {},
-      h("td", {}, n.asset_id), h("td", { class: "mono" }, n.cell_id), h("td", {}, n.job_id), h("td", {}, who(n.maker_name, n.maker)),
+      h("td", {}, n.asset_id), h("td", { class: "mono" }, n.cell_id), h("td", {}, n.job_id || "survey"), h("td", {}, who(n.maker_name, n.maker)),
       h("td", {}, n.holder ? who(n.holder_name, n.holder) : "the market"),
       h("td", {}, n.state + (n.listing_price ? ` at ${algo(n.listing_price)}` : "")),
       h("td", {}, h("a", { href: `/api/maps/${n.asset_id}/preview.png`, target: "_blank", rel: "noopener" }, `preview of NFT ${n.asset_id}`)))), "nfts-table"),
