@@ -242,6 +242,26 @@ def raw_evaluator(n: int) -> None:
         elapsed = time.perf_counter() - t0
         assert len(output.block["txns"]) == n
         print(f"  {n} payments in one block: {elapsed:.2f} s = {n / elapsed:,.0f} payments/s")
+        singles = []
+        for i in range(20):
+            one = pack(key.signed({**_payment(key, chain.last_round + 1), "note": b"one%d" % i}))
+            t0 = time.perf_counter()
+            jig.evaluate(scratch, one)
+            singles.append(time.perf_counter() - t0)
+        print(f"  one-payment block, evaluator alone  {percentiles(singles)}")
+
+
+def _payment(key: DevKey, first_valid: int) -> dict:
+    return {
+        "fee": 1000,
+        "fv": first_valid,
+        "gen": genesis.GENESIS_ID,
+        "gh": genesis.GENESIS_HASH,
+        "lv": first_valid + 1000,
+        "rcv": key.public,
+        "snd": key.public,
+        "type": "pay",
+    }
 
 
 def long_run_costs(blocks: int) -> None:
