@@ -232,9 +232,8 @@ def start(args: argparse.Namespace) -> int:
     while time.time() < deadline:
         if proc.poll() is not None:
             lines = [line for line in log_path.read_text().splitlines() if line.strip()]
-            raise CliError(
-                f"the devnet did not start: {lines[-1] if lines else 'see ' + str(log_path)}"
-            )
+            reason = lines[-1].removeprefix("error: ") if lines else f"see {log_path}"
+            raise CliError(f"the devnet did not start: {reason}")
         if (data_dir / PID_FILE).exists():
             try:
                 status = _algod_get(data_dir, "/v2/status")
