@@ -26,7 +26,7 @@ from agents.site import load_site
 from deploy.network import algorand_client, genesis_id, network_env
 from ui.dashboard import Dashboard
 from ui.orderer import load_orderer
-from ui.server import make_server
+from ui.server import DashboardServer, make_server
 
 log = logging.getLogger("ui")
 
@@ -101,18 +101,21 @@ def build_dashboard(
     return Dashboard(agent, site, robots_dir, network, history_rounds=history_rounds, poll_s=0.3)
 
 
-def serve(dashboard: Dashboard, host: str, port: int, say=print) -> int:
+def open_server(host: str, port: int) -> DashboardServer:
+    """Bind the port first, so that a busy port is reported before any setup work."""
     try:
-        server = make_server(dashboard, host, port)
+        return make_server(None, host, port)  # the dashboard is attached once it is built
     except OSError as exc:
         if exc.errno == errno.EADDRINUSE:
             raise UserError(f"port {port} on {host} is in use; pick another with --port") from None
         raise UserError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+
+
+def serve(server: DashboardServer, dashboard: Dashboard, say=print) -> int:
+    server.dashboard = dashboard
     dashboard.start()
-    stop = threading.Event()
 
     def on_term(*_: object) -> None:
-        stop.set()
         threading.Thread(target=server.shutdown, daemon=True).start()
 
     previous = {sig: signal.signal(sig, on_term) for sig in (signal.SIGTERM, signal.SIGINT)}
@@ -124,7 +127,6 @@ def serve(dashboard: Dashboard, host: str, port: int, say=print) -> int:
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        server.server_close()
         dashboard.stop()
         say("market-ui: stopped")
     return 0
@@ -144,7 +146,9 @@ def _main(argv: list[str] | None) -> int:
         algokit_config.logger.setLevel(logging.CRITICAL)
     if args.history_rounds < 1:
         raise UserError("--history-rounds must be >= 1")
+    server = open_server(args.host, args.port)
     with ExitStack() as stack:
+        stack.callback(server.server_close)
         if args.sandbox is not None:
             from ui.sandbox import sandbox
 
@@ -162,7 +166,7 @@ def _main(argv: list[str] | None) -> int:
                     f"{args.orderer_config} names no site: give --site FILE or --near LAT,LON"
                 )
             dashboard.default_centre = int(dashboard.grid.latlon_to_cell(*args.near))
-        return serve(dashboard, args.host, args.port, say=lambda s: print(s, flush=True))
+        return serve(server, dashboard, say=lambda s: print(s, flush=True))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -223,6 +223,7 @@ function paint(state) {
     entry.poly.setAttribute("class", `s-${key}`);
     let text = (S.selected.has(id) ? "✓ " : "") + SHORT_STATE[key];
     if (key === "listed" && cs.listing_price) text = `${text} ${(cs.listing_price / 1e6).toFixed(3)}`;
+    if (entry.info.pentagon && !SHORT_STATE[key]) text = `${text}pentagon`;
     entry.state.textContent = text;
     entry.extra = cs ? [cs.job_id ? `job ${cs.job_id}` : "", cs.asset ? `map NFT ${cs.asset}` : "",
       cs.listing_price ? `listed at ${algo(cs.listing_price)}` : "", cs.note].filter(Boolean).join(", ") : "";
