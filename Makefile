@@ -9,7 +9,7 @@ LOCALNET_TOKEN := aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa
 
 .DEFAULT_GOAL := help
 
-.PHONY: help install system-deps build lint format test test-fast test-localnet demo deploy devnet-start devnet-stop lock clean
+.PHONY: help install system-deps build lint format test test-fast test-localnet demo deploy devnet-start devnet-stop sim ui analyze bench lock clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  make %-14s %s\n", $$1, $$2}'
@@ -60,6 +60,21 @@ devnet-start: $(STAMP)  ## start the embedded devnet in the background (LocalNet
 
 devnet-stop: $(STAMP)  ## stop the embedded devnet
 	$(PY) -m deploy.devnet stop
+
+sim: $(STAMP)  ## map the paper's 7 hexagons with 2 simulated robots into out/sim (no chain)
+	$(PY) -m sim.run --out out/sim
+
+ui: $(STAMP)  ## the orderer's web dashboard on a private live market (http://127.0.0.1:8000)
+	$(PY) -m ui --sandbox out/ui/sandbox $(UI_ARGS)
+
+analyze: $(STAMP)  ## Tealer static analysis of the compiled TEAL against the committed baseline
+	$(PY) -m contracts.mapping_market.analyze --check
+
+bench: $(STAMP)  ## every benchmark script (figures printed, nothing asserted)
+	$(PY) benchmarks/devnet_bench.py
+	$(PY) benchmarks/grid_bench.py
+	$(PY) benchmarks/sim_bench.py
+	$(PY) benchmarks/market_costs.py
 
 lock:  ## re-resolve requirements.lock from pyproject.toml (needs network to PyPI)
 	@python=$$(scripts/find-python.sh) || exit 1; scripts/lock.sh "$$python"
