@@ -18,13 +18,9 @@ from pathlib import Path
 
 from algokit_utils import AlgorandClient
 
-from agents.accounts import load_account
-from agents.content import content_store_from_config
 from agents.durable import read_json, write_json_atomic
-from agents.errors import ConfigError, UserError
-from agents.market import Market
+from agents.orderer.__main__ import build_agent
 from agents.orderer.agent import OrderedJob, OrdererAgent
-from agents.orderer.config import OrdererConfig, load_orderer_config
 
 POLICY_FILE = "dashboard.json"
 
@@ -89,20 +85,6 @@ class DashboardOrderer(OrdererAgent):
 def load_orderer(
     config_path: str | Path, algorand: AlgorandClient, cls: type[OrdererAgent] | None = None
 ) -> DashboardOrderer:
-    """The orderer of a config file on the network `algorand` talks to (as the `orderer` CLI's
-    `build_agent` does, with the client passed in so a private network can be named)."""
-    config: OrdererConfig = load_orderer_config(config_path)
-    try:
-        store = content_store_from_config(config.content, base_dir=config.content_base)
-    except ValueError as exc:
-        raise ConfigError(f"{config.path} [content]: {exc}") from None
-    account = load_account(config.account, algorand)
-    app_id = config.app_id
-    if app_id is None:
-        from deploy.market import DeployError, recorded_market
-
-        try:
-            app_id = recorded_market(algorand).app_id
-        except DeployError as exc:
-            raise UserError(str(exc)) from None
-    return (cls or DashboardOrderer)(config, algorand, account, Market(algorand, app_id), store)
+    """The orderer of a config file on the network `algorand` talks to, built as the `orderer`
+    CLI builds it, with the dashboard's acceptance policy."""
+    return build_agent(config_path, algorand, cls or DashboardOrderer)

@@ -17,6 +17,9 @@ import argparse
 import logging
 import math
 import sys
+from pathlib import Path
+
+from algokit_utils import AlgorandClient
 
 from agents.accounts import load_account
 from agents.content import content_store_from_config
@@ -89,13 +92,19 @@ def _great_circle_m(lat, lon, lats, lons, radius_m):
     return radius_m * np.arccos(np.clip(c, -1.0, 1.0))
 
 
-def build_agent(config_path: str) -> OrdererAgent:
+def build_agent(
+    config_path: str | Path,
+    algorand: AlgorandClient | None = None,
+    agent_class: type[OrdererAgent] = OrdererAgent,
+) -> OrdererAgent:
+    """The orderer of a config file, on `algorand` (default: the network the environment
+    names). `agent_class` lets a front end (the web dashboard) add its own policies."""
     config = load_orderer_config(config_path)
     try:
         store = content_store_from_config(config.content, base_dir=config.content_base)
     except ValueError as exc:
         raise ConfigError(f"{config.path} [content]: {exc}") from None
-    algorand = algorand_client()
+    algorand = algorand or algorand_client()
     account = load_account(config.account, algorand)
     app_id = config.app_id
     if app_id is None:
@@ -105,7 +114,7 @@ def build_agent(config_path: str) -> OrdererAgent:
             app_id = recorded_market(algorand).app_id
         except DeployError as exc:
             raise UserError(str(exc)) from None
-    return OrdererAgent(config, algorand, account, Market(algorand, app_id), store)
+    return agent_class(config, algorand, account, Market(algorand, app_id), store)
 
 
 def _order_from_args(agent: OrdererAgent, args: argparse.Namespace) -> Order:
