@@ -284,7 +284,7 @@ class Chain:
             app = txn.get("apid") or stxn.get("apid") or 0
             note = txn.get("note")
             effects.rows.append((tid, rnd, intra, txn["snd"], txn["type"], app, note))
-            self._walk(stxn, rnd, effects, inner=False)
+            self._walk(stxn, rnd, effects)
         if block.get("txns"):
             effects.touched.add(genesis.FEE_SINK)
         with self._state:
@@ -335,7 +335,8 @@ class Chain:
         self.boxes = new
         return changed, deleted
 
-    def _walk(self, stxn: dict[str, Any], rnd: int, fx: _BlockEffects, inner: bool) -> None:
+    def _walk(self, stxn: dict[str, Any], rnd: int, fx: _BlockEffects) -> None:
+        """Collect what a transaction (and its inner ones) touched, created and deleted."""
         txn = stxn.get("txn", {})
         for key in views.ADDRESS_FIELDS:
             value = txn.get(key)
@@ -348,7 +349,7 @@ class Chain:
             app = txn.get("apid") or stxn.get("apid") or 0
             if app:
                 fx.touched.add(app_address(app))
-                if inner and app in self.creatables:
+                if app in self.creatables:  # its global state lives in the creator's account
                     fx.touched.add(self.creatables[app][1])
             if stxn.get("apid"):
                 fx.created.append((stxn["apid"], "app", sender, rnd))
@@ -364,7 +365,7 @@ class Chain:
                 if not txn.get("apar"):
                     fx.deleted.append((asset_id, rnd))
         for inner_stxn in (stxn.get("dt") or {}).get("itx") or []:
-            self._walk(inner_stxn, rnd, fx, inner=True)
+            self._walk(inner_stxn, rnd, fx)
 
     # -- submitting ----------------------------------------------------------------------------
     def check_basics(self, stxns: list[SignedTxn]) -> None:

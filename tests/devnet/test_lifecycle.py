@@ -3,7 +3,9 @@ two devnets on one machine, batch mode."""
 
 from __future__ import annotations
 
+import base64
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -12,12 +14,12 @@ import time
 from pathlib import Path
 
 import pytest
-from algokit_utils import AlgoAmount, PaymentParams
-from algosdk import transaction
+from algokit_utils import AlgoAmount, CommonAppCallParams, PaymentParams
+from algosdk import encoding, transaction
 from algosdk.error import AlgodHTTPError
 
 from deploy import network
-from deploy.devnet import jig, read_env_file
+from deploy.devnet import Devnet, DevnetConfig, jig, read_env_file
 from deploy.devnet.session import chain_session, scratch_dir
 
 pytestmark = pytest.mark.devnet
@@ -78,7 +80,7 @@ def cli_devnet():
     net = CliDevnet(data_dir)
     yield net
     devnet_cli("stop", "--data-dir", str(data_dir), check=False)
-    subprocess.run(["rm", "-rf", str(data_dir)], check=False)
+    shutil.rmtree(data_dir, ignore_errors=True)
 
 
 @pytest.mark.slow
@@ -246,3 +248,41 @@ def test_cli_refuses_bad_input_with_one_line() -> None:
     assert proc.stderr.startswith("error: no devnet running from")
     assert "Traceback" not in proc.stderr
     os.rmdir(data_dir)
+
+
+def test_blocks_the_index_missed_are_recovered(probe_client) -> None:
+    """A devnet killed after the ledger took a block but before its index did: on start the
+    block is indexed again, with everything it changed (here an app's global state)."""
+    data_dir = scratch_dir("devnet-recover-")
+    config = DevnetConfig(data_dir=data_dir, algod_port=0, kmd_port=0, indexer_port=0)
+    net = Devnet(config).start()
+    try:
+        algorand = network.algorand_client(net.env())
+        owner = network.dispenser(algorand, net.env())
+        app, _ = probe_client.ProbeFactory(
+            algorand, default_sender=owner.address, default_signer=owner.signer
+        ).send.create.bare()
+        app.send.increment(args=(1,))
+        caller = network.new_funded_account(algorand, 1_000_000)  # not the app's creator
+        built = app.create_transaction.increment(
+            args=(5,), params=CommonAppCallParams(sender=caller.address, signer=caller.signer)
+        )
+        (call,) = built.transactions
+        signed = built.signers[0].sign_transactions([call], [0])[0]
+        chain = net.chain
+        with chain._write:  # straight into the ledger, as if the index write never happened
+            jig.evaluate(chain.ledger_dir, base64.b64decode(encoding.msgpack_encode(signed)))
+        round_in_index = chain.last_round
+    finally:
+        net.stop()
+    net = Devnet(config).start()
+    try:
+        algorand = network.algorand_client(net.env())
+        assert network.last_round(algorand) == round_in_index + 1
+        info = algorand.client.algod.pending_transaction_info(call.get_txid())
+        assert info["confirmed-round"] == round_in_index + 1
+        reopened = probe_client.ProbeClient(algorand=algorand, app_id=app.app_id)
+        assert reopened.state.global_state.count == 6
+    finally:
+        net.stop()
+        shutil.rmtree(data_dir, ignore_errors=True)
