@@ -237,18 +237,18 @@ def raw_evaluator(n: int) -> None:
             for i in range(n)
         )
         scratch, _ = chain.scratch_copy()
-        t0 = time.perf_counter()
-        output = jig.evaluate(scratch, data)
-        elapsed = time.perf_counter() - t0
-        assert len(output.block["txns"]) == n
-        print(f"  {n} payments in one block: {elapsed:.2f} s = {n / elapsed:,.0f} payments/s")
-        singles = []
+        singles = []  # first: the ledger replays the last 4 blocks each time it opens
         for i in range(20):
             one = pack(key.signed({**_payment(key, chain.last_round + 1), "note": b"one%d" % i}))
             t0 = time.perf_counter()
             jig.evaluate(scratch, one)
             singles.append(time.perf_counter() - t0)
         print(f"  one-payment block, evaluator alone  {percentiles(singles)}")
+        t0 = time.perf_counter()
+        output = jig.evaluate(scratch, data)
+        elapsed = time.perf_counter() - t0
+        assert len(output.block["txns"]) == n
+        print(f"  {n} payments in one block: {elapsed:.2f} s = {n / elapsed:,.0f} payments/s")
 
 
 def _payment(key: DevKey, first_valid: int) -> dict:
