@@ -11,9 +11,9 @@ from algopy import Account, UInt64, arc4
 from algopy_testing import algopy_testing_context
 from offline_market import (
     BOND,
-    Call,
     DETAIL,
     GRID,
+    Call,
     OfflineMarket,
     h32,
 )
