@@ -12,6 +12,8 @@
   MappingMarket contract applies), and each robot maps in the order it won.
 - `auction_all_at_once`: every hexagon auctioned at the same time; each robot prices each job
   from its start, not knowing what else it will win; each maps what it won nearest first.
+- `auction_insertion`: a proposal for the agents: the same market, but each robot bids the
+  cheapest insertion of the hexagon into its queue and re-sequences the queue when it wins.
 - `auction_ssi`: the literature's sequential single-item auction (every round, every open
   hexagon is bid on and only the cheapest is awarded): a market variant, for comparison.
 - `optimal`, `optimal_makespan`: the exact optimum of the plan (`experiments.optimal`).
@@ -220,6 +222,65 @@ class AllAtOnceAuction:
 
 
 @dataclass(frozen=True)
+class InsertionAuction:
+    """A proposal for the robot agents, measured here before it is built: the market exactly as
+    it is (one auction per hexagon in the SO's order, `award`), but each robot bids the
+    marginal cost of inserting the hexagon at the best place in its queue (not only at the end,
+    as `RobotPlanner` does), with the same cost model, and re-sequences its queue when it wins."""
+
+    rule: PricingRule | None = None
+    name: str = "auction_insertion"
+
+    def allocate(self, problem: Problem, planning: Planning) -> Allocation:
+        t0 = time.perf_counter()
+        rule = problem.rule if self.rule is None else self.rule
+        rng = problem.rng(STREAM_COMMIT_ORDER)
+        queues: dict[str, list[str]] = {r: [] for r in problem.robots}
+        contracts, auctions, unallocated = [], [], []
+        for h in problem.hexagons:
+            offers = {r: self._best_insertion(problem, planning, r, queues[r], h) for r in queues}
+            commit_order = [problem.robots[i] for i in rng.permutation(len(problem.robots))]
+            bids = tuple(
+                SealedBid(r, offers[r][1].price_microalgo, i)
+                for i, r in enumerate(commit_order)
+                if offers[r][2]
+            )
+            won = award(bids, problem.max_price_microalgo, rule)
+            auctions.append(AuctionRecord(h, bids, won))
+            if won is None:
+                unallocated.append(h)
+                continue
+            queues[won.winner] = offers[won.winner][0]
+            contracts.append(Contract(h, won.winner, won.paid_microalgo, offers[won.winner][1]))
+        return Allocation(
+            self.name,
+            {r: tuple(q) for r, q in queues.items()},
+            tuple(contracts),
+            tuple(auctions),
+            tuple(unallocated),
+            wall_s=time.perf_counter() - t0,
+            notes={"rule": rule.name.lower()},
+        )
+
+    @staticmethod
+    def _best_insertion(
+        problem: Problem, planning: Planning, robot: str, queue: list[str], hexagon: str
+    ):
+        """(new queue, priced marginal job, reachable) for the cheapest place to insert."""
+        base = planning.route_distance(robot, queue)
+        best = None
+        for i in range(len(queue) + 1):
+            route = [*queue[:i], hexagon, *queue[i:]]
+            jobs = planning.chain(robot, route)
+            d = sum(j.distance_m for j in jobs)
+            if best is None or d < best[0]:
+                best = (d, route, all(j.unreachable == 0 for j in jobs))
+        assert best is not None
+        d, route, reachable = best
+        return route, problem.costs[robot].price(max(0.0, d - base)), reachable
+
+
+@dataclass(frozen=True)
 class SsiAuction:
     """Sequential single-item auctions as in the multi-robot routing literature: in each round
     every robot bids its marginal price on every open hexagon, and only the hexagon with the
@@ -301,6 +362,7 @@ METHODS: dict[str, Callable[[], Method]] = {
         PricingRule.SECOND_PRICE, "auction_sequential_2nd_price"
     ),
     "auction_all_at_once": AllAtOnceAuction,
+    "auction_insertion": InsertionAuction,
     "auction_ssi": SsiAuction,
     "optimal": lambda: Optimal("distance", name="optimal"),
     "optimal_makespan": lambda: Optimal("makespan", name="optimal_makespan"),

@@ -12,6 +12,7 @@ the robots drive their routes in the simulation, and the records go to
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 import time
@@ -30,6 +31,7 @@ from experiments.analysis import (
     method_table,
     per_k_table,
     pooled_costs,
+    read_rows,
     select,
     stats,
 )
@@ -71,6 +73,11 @@ def build_parser() -> Parser:
         "--scenario", type=Path, default=None, help="another scenario file (T = its hexagons)"
     )
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument(
+        "--report-only",
+        action="store_true",
+        help="rewrite summary, table and plots from <out>/runs.csv without running",
+    )
     return p
 
 
@@ -190,8 +197,33 @@ def paper_tables(rows: Sequence[dict[str, Any]], methods: Sequence[str], summary
     return text  # fmt: skip
 
 
+def report(rows: Sequence[dict[str, Any]], out: Path, methods: Sequence[str], setup: dict) -> dict:
+    """summary.json, table.md and the PNGs from the run records."""
+    summary = paper_summary(rows, methods)
+    summary["setup"] = setup
+    write_json(out / "summary.json", summary)
+    (out / "table.md").write_text(paper_tables(rows, methods, summary))
+    present = [m for m in methods if select(rows, method=m)]
+    if BASELINE in present and AUCTION in present:
+        plots.fig4(rows, out / "fig4.png", (BASELINE, AUCTION))
+    if "optimal" in present:
+        # (the second-price auction allocates exactly like the first-price one: not drawn twice)
+        shown = [m for m in present if m != "auction_sequential_2nd_price"]
+        plots.ratio_to_optimum(rows, out / "ratio_to_optimum.png", shown)
+    plots.cost_factors(rows, out / "cost_ratio.png", present, AUCTION)
+    return summary
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.report_only:
+        rows = read_rows(args.out / "runs.csv")
+        old = args.out / "summary.json"
+        setup = json.loads(old.read_text()).get("setup", {}) if old.exists() else {}
+        methods = list(dict.fromkeys(r["method"] for r in rows))
+        report(rows, args.out, methods, setup)
+        print(f"report rewritten from {args.out / 'runs.csv'} ({len(rows)} runs)")
+        return 0
     scenario: Scenario = load_scenario(args.scenario) if args.scenario else default_scenario()
     ks = args.k or (list(QUICK_KS) if args.quick else list(range(1, len(scenario.hexagons) + 1)))
     draws = 1 if args.quick and args.draws == 10 else args.draws
@@ -205,8 +237,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         trials, args.methods, workers=args.workers, optimal_max_k=8, progress=progress
     )
     rows = write_results(args.out, results)
-    summary = paper_summary(rows, args.methods)
-    summary["setup"] = {
+    setup = {
         "scenario": scenario.name,
         "scenario_seed": scenario.seed,
         "robots": [r.name for r in scenario.robots],
@@ -220,19 +251,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         "sim_runs": results.sim_runs,
         "runtime_s": time.perf_counter() - t0,
     }
-    write_json(args.out / "summary.json", summary)
-    (args.out / "table.md").write_text(paper_tables(rows, args.methods, summary))
-    present = [m for m in args.methods if select(rows, method=m)]
-    if BASELINE in present and AUCTION in present:
-        plots.fig4(rows, args.out / "fig4.png", (BASELINE, AUCTION))
-    if "optimal" in present:
-        plots.ratio_to_optimum(rows, args.out / "ratio_to_optimum.png", present)
-    plots.cost_factors(rows, args.out / "cost_ratio.png", present, AUCTION)
+    summary = report(rows, args.out, args.methods, setup)
     print(
         f"improvement over random: {summary['improvement_vs_random_pct']:.1f} % (paper 17.5 %); "
         f"auction / optimum: {summary['auction_to_optimal_ratio']:.3f}; "
         f"contracted / real: {summary['contracted_to_real_cost_ratio']:.2f} (paper 2.18); "
-        f"{len(rows)} runs in {summary['setup']['runtime_s']:.0f} s -> {args.out}"
+        f"{len(rows)} runs in {setup['runtime_s']:.0f} s -> {args.out}"
     )
     return 0
 

@@ -28,6 +28,7 @@ STYLE = {
     "auction_sequential": ("tab:blue", "auction (sequential, marginal cost)"),
     "auction_sequential_2nd_price": ("tab:cyan", "auction, second price"),
     "auction_all_at_once": ("tab:purple", "auction (all at once)"),
+    "auction_insertion": ("tab:orange", "auction, insertion pricing (proposal)"),
     "auction_ssi": ("tab:green", "auction (SSI: cheapest job first)"),
     "optimal": ("black", "optimum (min total distance)"),
     "optimal_makespan": ("tab:gray", "optimum (min makespan)"),
@@ -227,8 +228,8 @@ def grouped_bars(
                 ]
                 s = stats(vals)
                 means.append(s["mean"])
-                lo.append(s["mean"] - s["min"])
-                hi.append(s["max"] - s["mean"])
+                lo.append(max(0.0, s["mean"] - s["min"]))  # (NaN-safe: max keeps 0.0)
+                hi.append(max(0.0, s["max"] - s["mean"]))
             xs = np.arange(len(groups)) + (j - (len(methods) - 1) / 2) * width
             color, name = _style(m)
             ax.bar(xs, means, width, color=color, label=name, yerr=[lo, hi], capsize=2, lw=0)

@@ -12,6 +12,7 @@ summary.json and one PNG per sweep to --out.
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 import time
@@ -21,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from experiments import plots
-from experiments.analysis import group, markdown_table, method_table, select
+from experiments.analysis import group, markdown_table, method_table, read_rows, select
 from experiments.cli import Parser, name_list, positive_int, run_cli, write_json, write_results
 from experiments.layouts import grid_scenario
 from experiments.protocol import Progress, Trial, default_workers, run_trials, subset_trials
@@ -31,6 +32,7 @@ SWEEP_METHODS = (
     "greedy_nearest",
     "auction_sequential",
     "auction_all_at_once",
+    "auction_insertion",
     "auction_ssi",
     "optimal",
 )
@@ -190,11 +192,33 @@ def build_parser() -> Parser:
     p.add_argument("--out", type=Path, default=Path("out/experiments/sweep"))
     p.add_argument("--methods", type=name_list, default=None, help="override every sweep's methods")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument(
+        "--report-only",
+        action="store_true",
+        help="rewrite summary, table and plots from <out>/runs.csv without running",
+    )
     return p
+
+
+def report(
+    rows: Sequence[dict[str, Any]], out: Path, methods: Sequence[str], meta: dict
+) -> list[Path]:
+    """summary.json, table.md and the PNGs from the run records."""
+    summary = sweep_summary(rows, methods)
+    write_json(out / "summary.json", {"setup": meta, **summary})
+    (out / "table.md").write_text(sweep_tables(summary))
+    return plot_sweeps(rows, out, methods)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.report_only:
+        rows = read_rows(args.out / "runs.csv")
+        old = args.out / "summary.json"
+        meta = json.loads(old.read_text()).get("setup", {}) if old.exists() else {}
+        made = report(rows, args.out, list(dict.fromkeys(r["method"] for r in rows)), meta)
+        print(f"report rewritten from {args.out / 'runs.csv'}: {', '.join(p.name for p in made)}")
+        return 0
     unknown = [s for s in args.only if s not in SWEEPS]
     if unknown:
         raise ValueError(f"unknown sweep {unknown[0]!r} (known: {', '.join(SWEEPS)})")
@@ -211,14 +235,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         trials, methods, workers=args.workers, optimal_max_k=OPTIMAL_MAX_K, progress=progress
     )
     rows = write_results(args.out, results)
-    summary = sweep_summary(rows, methods)
     runtime = time.perf_counter() - t0
     meta = {"sweeps": args.only, "draws": len(trials), "sim_runs": results.sim_runs,
             "methods": methods, "workers": args.workers, "cpus": os.cpu_count(),
             "quick": args.quick, "seed": args.seed, "runtime_s": runtime}  # fmt: skip
-    write_json(args.out / "summary.json", {"setup": meta, **summary})
-    (args.out / "table.md").write_text(sweep_tables(summary))
-    made = plot_sweeps(rows, args.out, methods)
+    made = report(rows, args.out, methods, meta)
     print(f"{len(rows)} runs ({results.sim_runs} simulations) in {runtime:.0f} s -> {args.out}: "
           f"runs.csv, table.md, summary.json, {', '.join(p.name for p in made)}")  # fmt: skip
     return 0

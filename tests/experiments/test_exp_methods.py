@@ -11,6 +11,7 @@ from experiments.allocation import Allocation
 from experiments.methods import (
     AllAtOnceAuction,
     GreedyNearest,
+    InsertionAuction,
     RandomAllocation,
     SequentialAuction,
     SsiAuction,
@@ -60,6 +61,28 @@ def test_ssi_awards_the_cheapest_open_job_each_round(problem_of, paper_scenario)
         planners[a.award.winner].won(a.hexagon)
         left.remove(a.hexagon)
     assert {r: tuple(p.queue) for r, p in planners.items()} == dict(alloc.routes)
+
+
+def test_insertion_auction_bids_the_cheapest_insertion(problem_of, paper_scenario):
+    problem, planning = problem_of(paper_scenario, T7, seed=6)
+    alloc = InsertionAuction().allocate(problem, planning)
+    queues: dict[str, list[str]] = {r: [] for r in problem.robots}
+    for a in alloc.auctions:
+        assert a.award == award(a.bids, problem.max_price_microalgo)
+        for b in a.bids:
+            q = queues[b.bidder]
+            extra = min(
+                planning.route_distance(b.bidder, [*q[:i], a.hexagon, *q[i:]])
+                for i in range(len(q) + 1)
+            ) - planning.route_distance(b.bidder, q)
+            assert b.price_microalgo == problem.costs[b.bidder].price(extra).price_microalgo
+        w = a.award.winner
+        q = queues[w]
+        queues[w] = min(
+            ([*q[:i], a.hexagon, *q[i:]] for i in range(len(q) + 1)),
+            key=lambda route: planning.route_distance(w, route),
+        )
+    assert {r: tuple(q) for r, q in queues.items()} == dict(alloc.routes)
 
 
 def test_second_price_pays_the_second_lowest_bid(problem_of, paper_scenario):
