@@ -12,6 +12,8 @@
   MappingMarket contract applies), and each robot maps in the order it won.
 - `auction_all_at_once`: every hexagon auctioned at the same time; each robot prices each job
   from its start, not knowing what else it will win; each maps what it won nearest first.
+- `auction_all_at_once_award_order`: the same, each robot mapping its wins in the order they
+  were awarded: what the robot agents do today if the SO opens all jobs at once.
 - `auction_insertion`: a proposal for the agents: the same market, but each robot bids the
   cheapest insertion of the hexagon into its queue and re-sequences the queue when it wins.
 - `auction_ssi`: the literature's sequential single-item auction (every round, every open
@@ -184,10 +186,15 @@ class SequentialAuction:
 
 @dataclass(frozen=True)
 class AllAtOnceAuction:
-    """Every hexagon auctioned at once; each robot prices each job from its start pose."""
+    """Every hexagon auctioned at once; each robot prices each job from its start pose.
+
+    order "nearest": each robot maps what it won nearest first; "award": in the order the jobs
+    were awarded (the SO's order), which is what the robot agents do today when the SO opens
+    all jobs together (`agents.robot`: quote every open job, queue the wins)."""
 
     rule: PricingRule | None = None
     name: str = "auction_all_at_once"
+    order: str = "nearest"
 
     def allocate(self, problem: Problem, planning: Planning) -> Allocation:
         t0 = time.perf_counter()
@@ -209,7 +216,12 @@ class AllAtOnceAuction:
             contracts.append(
                 Contract(h, won.winner, won.paid_microalgo, quotes[won.winner].breakdown)
             )
-        routes = {r: planning.nearest_first(r, s) for r, s in won_sets.items()}
+        if self.order == "nearest":
+            routes = {r: planning.nearest_first(r, s) for r, s in won_sets.items()}
+        elif self.order == "award":
+            routes = {r: tuple(s) for r, s in won_sets.items()}
+        else:
+            raise ValueError(f"all-at-once order must be 'nearest' or 'award': {self.order}")
         return Allocation(
             self.name,
             routes,
@@ -362,6 +374,9 @@ METHODS: dict[str, Callable[[], Method]] = {
         PricingRule.SECOND_PRICE, "auction_sequential_2nd_price"
     ),
     "auction_all_at_once": AllAtOnceAuction,
+    "auction_all_at_once_award_order": lambda: AllAtOnceAuction(
+        name="auction_all_at_once_award_order", order="award"
+    ),
     "auction_insertion": InsertionAuction,
     "auction_ssi": SsiAuction,
     "optimal": lambda: Optimal("distance", name="optimal"),

@@ -28,6 +28,7 @@ STYLE = {
     "auction_sequential": ("tab:blue", "auction (sequential, marginal cost)"),
     "auction_sequential_2nd_price": ("tab:cyan", "auction, second price"),
     "auction_all_at_once": ("tab:purple", "auction (all at once)"),
+    "auction_all_at_once_award_order": ("plum", "auction (all at once), award order"),
     "auction_insertion": ("tab:orange", "auction, insertion pricing (proposal)"),
     "auction_ssi": ("tab:green", "auction (SSI: cheapest job first)"),
     "optimal": ("black", "optimum (min total distance)"),

@@ -32,6 +32,7 @@ SWEEP_METHODS = (
     "greedy_nearest",
     "auction_sequential",
     "auction_all_at_once",
+    "auction_all_at_once_award_order",
     "auction_insertion",
     "auction_ssi",
     "optimal",

@@ -108,6 +108,9 @@ def test_all_at_once_prices_every_job_from_the_start(problem_of, paper_scenario)
         assert a.hexagon in alloc.routes[a.award.winner]
     for r, route in alloc.routes.items():
         assert route == planning.nearest_first(r, sorted(route, key=T7.index))
+    in_award_order = AllAtOnceAuction(order="award").allocate(problem, planning)
+    for r, route in in_award_order.routes.items():
+        assert route == tuple(sorted(alloc.routes[r], key=T7.index))
 
 
 def test_random_allocation_is_seeded_and_orders_share_the_assignment(problem_of, paper_scenario):
