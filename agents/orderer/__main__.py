@@ -173,6 +173,14 @@ def print_status(agent: OrdererAgent) -> None:
                 print(f"  cell {cell}: {decision['decision'] if decision else '?'} ({why})")
 
 
+def _quiet_libraries() -> None:
+    """algokit-utils logs a traceback for every refused transaction; the agent already reports
+    each failure in one line (and retries), so keep only its own words."""
+    from algokit_utils.config import config
+
+    config.logger.setLevel(logging.CRITICAL)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="orderer", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -209,6 +217,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("job_id", type=int)
     p.add_argument("--force", action="store_true", help="accept even if validation fails")
     args = parser.parse_args(argv)
+    _quiet_libraries()
     if getattr(args, "radius_m", None) is not None and args.radius_m < 0:
         parser.error("--radius-m must be >= 0")
 

@@ -269,6 +269,10 @@ class OrdererAgent:
             del record.creating[cell_key]
             if job_id is None:
                 record.to_make.insert(0, int(cell_key))
+        # All at once: every robot has to commit (then reveal) a bid on every job within the
+        # windows, so they grow with the number of jobs opened together (rounds also pass with
+        # each transaction on a dev-mode chain).
+        scale = len(record.to_make) if record.mode == "parallel" else 1
         while record.to_make:
             if record.mode == "sequential" and any(
                 self.state.jobs[str(j)].state == OPEN for j in record.jobs.values()
@@ -287,7 +291,7 @@ class OrdererAgent:
                         resolution_mm=round(record.resolution_m * 1000),
                         min_coverage=record.min_coverage_permille,
                     ),
-                    Windows(w["commit"], w["reveal"], w["delivery"], w["accept"]),
+                    Windows(w["commit"] * scale, w["reveal"] * scale, w["delivery"], w["accept"]),
                     Pricing.SECOND if record.pricing == "second" else Pricing.FIRST,
                 )
             except Exception as exc:

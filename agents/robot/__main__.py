@@ -59,6 +59,14 @@ def _configure_logging(name: str) -> None:
     )
 
 
+def _quiet_libraries() -> None:
+    """algokit-utils logs a traceback for every refused transaction; the agent already reports
+    each failure in one line (and retries), so keep only its own words."""
+    from algokit_utils.config import config
+
+    config.logger.setLevel(logging.CRITICAL)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="robot-agent", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -72,6 +80,7 @@ def main(argv: list[str] | None = None) -> int:
         if name == "run":
             p.add_argument("--for-seconds", type=float, default=None, help="stop after this long")
     args = parser.parse_args(argv)
+    _quiet_libraries()
 
     if args.command == "status":
         config = load_robot_config(args.config)
