@@ -7,15 +7,15 @@
   hexagon with the shortest planned job from where it stands (`sim.jobs.nearest_first`, decided
   up front on the plan so that it can be executed like every other allocation).
 - `auction_sequential`: the market's default: one sealed-bid auction per hexagon in the SO's
-  order; every robot bids its marginal price from where it will be after the jobs it already won
-  (`agents.pricing.RobotPlanner`), the market awards with `agents.auction.award` (the rule the
-  MappingMarket contract applies), and each robot maps in the order it won.
+  order; every robot bids its marginal price, the cheapest insertion of the hexagon into the
+  queue of jobs it already won (`agents.pricing.RobotPlanner`), the market awards with
+  `agents.auction.award` (the rule the MappingMarket contract applies), and each winner
+  re-sequences its queue. `auction_sequential_append`: the same with the simpler pricing that
+  appends every won job at the end of the queue (what the agents did before insertion).
 - `auction_all_at_once`: every hexagon auctioned at the same time; each robot prices each job
   from its start, not knowing what else it will win; each maps what it won nearest first.
 - `auction_all_at_once_award_order`: the same, each robot mapping its wins in the order they
-  were awarded: what the robot agents do today if the SO opens all jobs at once.
-- `auction_insertion`: a proposal for the agents: the same market, but each robot bids the
-  cheapest insertion of the hexagon into its queue and re-sequences the queue when it wins.
+  were awarded (an ablation: the agents insert each win at its cheapest place).
 - `auction_ssi`: the literature's sequential single-item auction (every round, every open
   hexagon is bid on and only the cheapest is awarded): a market variant, for comparison.
 - `optimal`, `optimal_makespan`: the exact optimum of the plan (`experiments.optimal`).
@@ -46,17 +46,25 @@ class SharedPlanRobotPlanner(RobotPlanner):
 
     planning: Planning | None = None
 
-    def plan(self, hexagon_id: str) -> PlannedJob:
-        assert self.planning is not None and self.future_pose is not None
-        return self.planning.job(self.robot_name, self.future_pose, hexagon_id)
+    def plan_from(self, pose, hexagon_id: str) -> PlannedJob:
+        assert self.planning is not None
+        return self.planning.job(self.robot_name, pose, hexagon_id)
 
 
-def robot_planners(problem: Problem, planning: Planning) -> dict[str, RobotPlanner]:
-    """Each robot's own pricing view (the one its agent bids with), at time zero."""
+def robot_planners(
+    problem: Problem, planning: Planning, insertion: bool = True
+) -> dict[str, RobotPlanner]:
+    """Each robot's own pricing view (the one its agent bids with), at time zero; `insertion`
+    False prices appending at the end of the queue only (and keeps the queue in won order)."""
     return {
         r: SharedPlanRobotPlanner(
-            planning.world, r, problem.costs[r], problem.mode, planning=planning
-        )
+            planning.world,
+            r,
+            problem.costs[r],
+            problem.mode,
+            insertion=insertion,
+            planning=planning,
+        )  # fmt: skip
         for r in problem.robots
     }
 
@@ -65,7 +73,7 @@ def priced_routes(
     problem: Problem, planning: Planning, routes: Mapping[str, Sequence[str]]
 ) -> tuple[Contract, ...]:
     """Contracts for fixed routes: each robot paid its marginal quote in its mapping order."""
-    planners = robot_planners(problem, planning)
+    planners = robot_planners(problem, planning, insertion=False)
     contracts = []
     for robot in problem.robots:
         planner = planners[robot]
@@ -148,16 +156,18 @@ def _sealed_bids(quotes: Mapping[str, Quote], commit_order: Sequence[str]) -> tu
 
 @dataclass(frozen=True)
 class SequentialAuction:
-    """One auction per hexagon in the SO's order, priced by marginal cost (the market default)."""
+    """One auction per hexagon in the SO's order, priced by marginal cost (the market default:
+    the cheapest insertion into the robot's queue; `insertion=False`: appended at its end)."""
 
     rule: PricingRule | None = None  # None: the problem's rule
     name: str = "auction_sequential"
+    insertion: bool = True
 
     def allocate(self, problem: Problem, planning: Planning) -> Allocation:
         t0 = time.perf_counter()
         rule = problem.rule if self.rule is None else self.rule
         rng = problem.rng(STREAM_COMMIT_ORDER)
-        planners = robot_planners(problem, planning)
+        planners = robot_planners(problem, planning, self.insertion)
         contracts, auctions, unallocated = [], [], []
         for h in problem.hexagons:
             quotes = {r: p.quote(h) for r, p in planners.items()}
@@ -231,65 +241,6 @@ class AllAtOnceAuction:
             wall_s=time.perf_counter() - t0,
             notes={"rule": rule.name.lower()},
         )
-
-
-@dataclass(frozen=True)
-class InsertionAuction:
-    """A proposal for the robot agents, measured here before it is built: the market exactly as
-    it is (one auction per hexagon in the SO's order, `award`), but each robot bids the
-    marginal cost of inserting the hexagon at the best place in its queue (not only at the end,
-    as `RobotPlanner` does), with the same cost model, and re-sequences its queue when it wins."""
-
-    rule: PricingRule | None = None
-    name: str = "auction_insertion"
-
-    def allocate(self, problem: Problem, planning: Planning) -> Allocation:
-        t0 = time.perf_counter()
-        rule = problem.rule if self.rule is None else self.rule
-        rng = problem.rng(STREAM_COMMIT_ORDER)
-        queues: dict[str, list[str]] = {r: [] for r in problem.robots}
-        contracts, auctions, unallocated = [], [], []
-        for h in problem.hexagons:
-            offers = {r: self._best_insertion(problem, planning, r, queues[r], h) for r in queues}
-            commit_order = [problem.robots[i] for i in rng.permutation(len(problem.robots))]
-            bids = tuple(
-                SealedBid(r, offers[r][1].price_microalgo, i)
-                for i, r in enumerate(commit_order)
-                if offers[r][2]
-            )
-            won = award(bids, problem.max_price_microalgo, rule)
-            auctions.append(AuctionRecord(h, bids, won))
-            if won is None:
-                unallocated.append(h)
-                continue
-            queues[won.winner] = offers[won.winner][0]
-            contracts.append(Contract(h, won.winner, won.paid_microalgo, offers[won.winner][1]))
-        return Allocation(
-            self.name,
-            {r: tuple(q) for r, q in queues.items()},
-            tuple(contracts),
-            tuple(auctions),
-            tuple(unallocated),
-            wall_s=time.perf_counter() - t0,
-            notes={"rule": rule.name.lower()},
-        )
-
-    @staticmethod
-    def _best_insertion(
-        problem: Problem, planning: Planning, robot: str, queue: list[str], hexagon: str
-    ):
-        """(new queue, priced marginal job, reachable) for the cheapest place to insert."""
-        base = planning.route_distance(robot, queue)
-        best = None
-        for i in range(len(queue) + 1):
-            route = [*queue[:i], hexagon, *queue[i:]]
-            jobs = planning.chain(robot, route)
-            d = sum(j.distance_m for j in jobs)
-            if best is None or d < best[0]:
-                best = (d, route, all(j.unreachable == 0 for j in jobs))
-        assert best is not None
-        d, route, reachable = best
-        return route, problem.costs[robot].price(max(0.0, d - base)), reachable
 
 
 @dataclass(frozen=True)
@@ -377,7 +328,9 @@ METHODS: dict[str, Callable[[], Method]] = {
     "auction_all_at_once_award_order": lambda: AllAtOnceAuction(
         name="auction_all_at_once_award_order", order="award"
     ),
-    "auction_insertion": InsertionAuction,
+    "auction_sequential_append": lambda: SequentialAuction(
+        name="auction_sequential_append", insertion=False
+    ),
     "auction_ssi": SsiAuction,
     "optimal": lambda: Optimal("distance", name="optimal"),
     "optimal_makespan": lambda: Optimal("makespan", name="optimal_makespan"),

@@ -33,7 +33,7 @@ SWEEP_METHODS = (
     "auction_sequential",
     "auction_all_at_once",
     "auction_all_at_once_award_order",
-    "auction_insertion",
+    "auction_sequential_append",
     "auction_ssi",
     "optimal",
 )

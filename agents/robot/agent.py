@@ -84,11 +84,9 @@ class RobotAgent:
         pose = Pose(*self.state.pose) if self.state.pose else None
         self.world = robot_world(site, config.name, pose)
         self.planner = RobotPlanner(self.world, config.name, config.cost, config.mode)
-        for job_id in self.state.queue:  # where the robot will be after the jobs it has won
-            entry = self.state.entry(job_id)
-            hexagon = site.hexagon_of(entry.cell_id) if entry else None
-            if hexagon:
-                self.planner.won(hexagon)
+        self.planner.restore(  # where the robot will be after the jobs it has won
+            [h for h in (self._hexagon(j) for j in self.state.queue) if h]
+        )
         self.last_path: list[list[float]] = []
         self._open_cells: set[int] = set()
         self._idle_since: float | None = None
@@ -308,9 +306,9 @@ class RobotAgent:
         if job.winner == self.address and job.status == Status.AWARDED:
             entry.phase = st.WON
             entry.paid = int(job.price)
-            hexagon = self.site.hexagon_of(entry.cell_id)
-            self.planner.won(hexagon)
+            self.planner.won(self.site.hexagon_of(entry.cell_id))  # its cheapest place
             self.state.queue.append(job_id)
+            self._follow_planner_order()
             self.save()
             return f"job {job_id}: WON cell {entry.cell_id} at {job.price} microalgo"
         entry.phase = st.LOST
@@ -369,6 +367,15 @@ class RobotAgent:
 
     # ------------------------------------------------------------------ mapping and delivery
 
+    def _hexagon(self, job_id: int) -> str | None:
+        entry = self.state.entry(job_id)
+        return self.site.hexagon_of(entry.cell_id) if entry else None
+
+    def _follow_planner_order(self) -> None:
+        """Map the won jobs in the order of the planner's route (a new job may go first)."""
+        order = {h: i for i, h in enumerate(self.planner.queue)}
+        self.state.queue.sort(key=lambda j: order.get(self._hexagon(j), len(order)))
+
     def _unqueue(self, job_id: int) -> None:
         if job_id in self.state.queue:
             self.state.queue.remove(job_id)
@@ -401,6 +408,7 @@ class RobotAgent:
         resolution_mm = int(job.detail.resolution_mm)
         min_coverage = int(job.detail.min_coverage)
         map_dir = self.config.out_dir / f"job-{job_id}-cell-{entry.cell_id}"
+        self.planner.start(self._hexagon(job_id))  # under way: it keeps its place
         future = self._executor.submit(
             self._make_map, entry.cell_id, resolution_mm, min_coverage, map_dir
         )
@@ -580,7 +588,7 @@ class RobotAgent:
         return f"idle: surveying cell {cell} on its own initiative"
 
     def _survey_mapped(self, cell: int, paths: dict[str, Path], figures: dict[str, Any]) -> str:
-        self.planner.future_pose = self.world.robots[self.config.name].estimate()
+        self.planner.restore(self.planner.queue)  # the robot moved: plan from where it is
         resolution_mm = round(self.config.survey.resolution_m * 1000)
         metadata, cid = self._store_map(paths, cell, 0, resolution_mm, figures)
         content_hash = hashlib.sha256(paths["pgm"].read_bytes()).hexdigest()

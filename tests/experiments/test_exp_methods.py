@@ -11,7 +11,6 @@ from experiments.allocation import Allocation
 from experiments.methods import (
     AllAtOnceAuction,
     GreedyNearest,
-    InsertionAuction,
     RandomAllocation,
     SequentialAuction,
     SsiAuction,
@@ -63,9 +62,11 @@ def test_ssi_awards_the_cheapest_open_job_each_round(problem_of, paper_scenario)
     assert {r: tuple(p.queue) for r, p in planners.items()} == dict(alloc.routes)
 
 
-def test_insertion_auction_bids_the_cheapest_insertion(problem_of, paper_scenario):
+def test_sequential_auction_bids_the_cheapest_insertion(problem_of, paper_scenario):
+    """The market default (the agents' RobotPlanner) prices the cheapest insertion into the
+    queue and re-sequences it, checked here against a brute force over insertion places."""
     problem, planning = problem_of(paper_scenario, T7, seed=6)
-    alloc = InsertionAuction().allocate(problem, planning)
+    alloc = SequentialAuction().allocate(problem, planning)
     queues: dict[str, list[str]] = {r: [] for r in problem.robots}
     for a in alloc.auctions:
         assert a.award == award(a.bids, problem.max_price_microalgo)
