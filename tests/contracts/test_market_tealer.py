@@ -9,7 +9,13 @@ import pytest
 
 from contracts.mapping_market import analyze
 
-pytest.importorskip("tealer", reason=f"tealer=={analyze.TEALER_VERSION} is a dev dependency")
+
+
+def test_tealer_is_the_pinned_version() -> None:
+    """Tealer is a locked dev dependency: a missing or different one fails, never skips."""
+    from importlib.metadata import version
+
+    assert version("tealer") == analyze.TEALER_VERSION
 
 
 @pytest.fixture(scope="module")
