@@ -10,7 +10,6 @@ import pytest
 from contracts.mapping_market import analyze
 
 
-
 def test_tealer_is_the_pinned_version() -> None:
     """Tealer is a locked dev dependency: a missing or different one fails, never skips."""
     from importlib.metadata import version
