@@ -26,10 +26,11 @@ from agents.chain_events import fetch_block, sender
 from agents.durable import read_json
 from agents.errors import UserError, run_cli
 from agents.fleet import (
+    DEMO_LAT_LON,
+    DEMO_ROBOTS,
     BlockClock,
     DevnetProcess,
     MarketFolder,
-    RobotSpecEntry,
     SiteSpec,
     orderer_process,
     prepare,
@@ -40,21 +41,8 @@ from deploy.market import MarketConfig, deploy_market
 from deploy.network import advance_rounds, algorand_client, dispenser
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
-LAT, LON = 10.0, 20.0  # Mare Tranquillitatis' western edge: where the demo's site lies
-
-ROBOTS = (
-    RobotSpecEntry(
-        "alpha-1", "Alpha Robotics", (-11.0, 0.0, 0.0), cost={"margin": 1.0, "energy_j_per_m": 40.0}
-    ),
-    RobotSpecEntry(
-        "beta-1",
-        "Beta Mapping",
-        (11.0, 0.0, 180.0),
-        spec={"max_speed_mps": 0.18, "power": {"idle_w": 2.5, "drive_w_per_mps": 11.0}},
-        cost={"margin": 1.1, "energy_j_per_m": 32.0, "speed_m_per_s": 0.18},
-        survey={"enabled": True, "max_surveys": 1, "idle_s": 10.0},
-    ),
-)
+LAT, LON = DEMO_LAT_LON
+ROBOTS = DEMO_ROBOTS
 ORDER_DEFAULTS = {
     "resolution_m": 0.05,
     "min_coverage_permille": 900,

@@ -46,6 +46,25 @@ class RobotSpecEntry:
     survey: Mapping[str, Any] = field(default_factory=dict)  # agents.robot.config [survey]
 
 
+# The demo's market: a site on the western edge of Mare Tranquillitatis, two companies with one
+# robot each, of different speeds, energy use and margins; Beta's robot surveys when idle.
+DEMO_LAT_LON = (10.0, 20.0)
+
+DEMO_ROBOTS = (
+    RobotSpecEntry(
+        "alpha-1", "Alpha Robotics", (-11.0, 0.0, 0.0), cost={"margin": 1.0, "energy_j_per_m": 40.0}
+    ),
+    RobotSpecEntry(
+        "beta-1",
+        "Beta Mapping",
+        (11.0, 0.0, 180.0),
+        spec={"max_speed_mps": 0.18, "power": {"idle_w": 2.5, "drive_w_per_mps": 11.0}},
+        cost={"margin": 1.1, "energy_j_per_m": 32.0, "speed_m_per_s": 0.18},
+        survey={"enabled": True, "max_surveys": 1, "idle_s": 10.0},
+    ),
+)
+
+
 @dataclass(frozen=True)
 class SiteSpec:
     """The operating area: Goldberg cells (explicit ids) on the market's grid, and terrain."""

@@ -140,6 +140,20 @@ def build_all(
     return [build_contract(source, root, out_root) for source in sources]
 
 
+def scratch_project(scratch: Path, sources: list[Path], root: Path = PROJECT_ROOT) -> Path:
+    """A project tree laid out like ours (contracts/<name>/contract.py) holding `sources`, so a
+    build there writes exactly what it writes here."""
+    (scratch / "contracts").mkdir(parents=True, exist_ok=True)
+    shutil.copy(root / "contracts" / "__init__.py", scratch / "contracts" / "__init__.py")
+    for source in sources:
+        shutil.copytree(
+            source,
+            scratch / "contracts" / source.name,
+            ignore=shutil.ignore_patterns("__pycache__"),
+        )
+    return scratch
+
+
 def _artifact_names(folder: Path) -> set[str]:
     """The files a build writes (not the bytecode caches that importing a client leaves)."""
     return {p.name for p in folder.iterdir() if p.is_file() and p.suffix != ".pyc"}
@@ -150,15 +164,7 @@ def stale_artifacts(root: Path = PROJECT_ROOT) -> list[str]:
     committed artifacts (an empty list means the shipped TEAL is the TEAL the sources give)."""
     sources = find_contracts(root / "contracts")
     with tempfile.TemporaryDirectory() as tmp:
-        scratch = Path(tmp)
-        (scratch / "contracts").mkdir()
-        shutil.copy(root / "contracts" / "__init__.py", scratch / "contracts" / "__init__.py")
-        for source in sources:
-            shutil.copytree(
-                source,
-                scratch / "contracts" / source.name,
-                ignore=shutil.ignore_patterns("__pycache__"),
-            )
+        scratch = scratch_project(Path(tmp), sources, root)
         fresh = build_all(root=scratch)
         committed = root / "contracts" / "artifacts"
         stale = []

@@ -5,7 +5,6 @@ from __future__ import annotations
 import filecmp
 import importlib.util
 import json
-import shutil
 from pathlib import Path
 
 import pytest
@@ -18,15 +17,7 @@ FIXTURE = Path(__file__).parent / "fixtures" / "contracts" / "counter"
 
 def make_project(root: Path, *contract_dirs: Path) -> Path:
     """A scratch project tree laid out like ours: contracts/<name>/contract.py."""
-    (root / "contracts").mkdir(parents=True, exist_ok=True)
-    shutil.copy(ROOT / "contracts" / "__init__.py", root / "contracts" / "__init__.py")
-    for source in contract_dirs:
-        shutil.copytree(
-            source,
-            root / "contracts" / source.name,
-            ignore=shutil.ignore_patterns("__pycache__"),
-        )
-    return root
+    return build.scratch_project(root, list(contract_dirs), ROOT)
 
 
 @pytest.fixture(scope="module")

@@ -20,6 +20,7 @@ import threading
 from contextlib import ExitStack
 from pathlib import Path
 
+from agents.cli_types import latlon
 from agents.errors import UserError, run_cli
 from agents.orderer.config import load_orderer_config
 from agents.site import load_site
@@ -29,16 +30,6 @@ from ui.orderer import load_orderer
 from ui.server import DashboardServer, make_server
 
 log = logging.getLogger("ui")
-
-
-def _latlon(text: str) -> tuple[float, float]:
-    try:
-        lat, lon = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected LAT,LON in degrees, got {text!r}") from None
-    if not (-90 <= lat <= 90 and -180 <= lon <= 360):
-        raise argparse.ArgumentTypeError(f"latitude/longitude out of range: {text!r}")
-    return lat, lon
 
 
 def _port(text: str) -> int:
@@ -56,7 +47,7 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--robots-dir", type=Path, help="folder of the robots' <name>/status.json")
     p.add_argument("--site", type=Path, help="site file (default: the orderer config's site)")
-    p.add_argument("--near", type=_latlon, help="LAT,LON: centre of the area when there is no site")
+    p.add_argument("--near", type=latlon, help="LAT,LON: centre of the area when there is no site")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
     p.add_argument("--port", type=_port, default=8000, help="port (default 8000; 0: any free)")
     p.add_argument(

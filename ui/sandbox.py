@@ -11,6 +11,7 @@ content store, the robots' state and status files, logs).
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import time
 from collections.abc import Callable, Iterator
@@ -23,9 +24,10 @@ from algokit_utils import AlgorandClient
 
 from agents.errors import UserError
 from agents.fleet import (
+    DEMO_LAT_LON,
+    DEMO_ROBOTS,
     BlockClock,
     MarketFolder,
-    RobotSpecEntry,
     SiteSpec,
     prepare,
     robot_process,
@@ -38,20 +40,9 @@ from deploy.market import MarketConfig, deploy_market
 from deploy.network import advance_rounds, network_env
 from ui.orderer import load_orderer
 
-LAT, LON = 10.0, 20.0  # the demo's site, on the western edge of Mare Tranquillitatis
-# Two companies, one robot each, with different speeds, energy use and margins (as in the demo).
-ROBOTS = (
-    RobotSpecEntry(
-        "alpha-1", "Alpha Robotics", (-11.0, 0.0, 0.0), cost={"margin": 1.0, "energy_j_per_m": 40.0}
-    ),
-    RobotSpecEntry(
-        "beta-1",
-        "Beta Mapping",
-        (11.0, 0.0, 180.0),
-        spec={"max_speed_mps": 0.18, "power": {"idle_w": 2.5, "drive_w_per_mps": 11.0}},
-        cost={"margin": 1.1, "energy_j_per_m": 32.0, "speed_m_per_s": 0.18},
-    ),
-)
+LAT, LON = DEMO_LAT_LON
+# The demo's two companies; surveys off, so that the sandbox's market stays as set up.
+ROBOTS = tuple(dataclasses.replace(r, survey={}) for r in DEMO_ROBOTS)
 ORDER_DEFAULTS: dict[str, Any] = {
     "resolution_m": 0.05,
     "min_coverage_permille": 900,

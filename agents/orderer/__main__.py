@@ -22,6 +22,7 @@ from pathlib import Path
 from algokit_utils import AlgorandClient
 
 from agents.accounts import load_account
+from agents.cli_types import latlon
 from agents.content import content_store_from_config
 from agents.cost import format_algo
 from agents.errors import ConfigError, UserError, run_cli
@@ -33,16 +34,6 @@ from agents.orderer.config import MODES, PRICINGS, load_orderer_config
 from deploy.network import algorand_client
 
 log = logging.getLogger("orderer")
-
-
-def _latlon(text: str) -> tuple[float, float]:
-    try:
-        lat, lon = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected LAT,LON in degrees, got {text!r}") from None
-    if not (-90 <= lat <= 90 and -180 <= lon <= 360):
-        raise argparse.ArgumentTypeError(f"latitude/longitude out of range: {text!r}")
-    return lat, lon
 
 
 def _cells(text: str) -> list[int]:
@@ -75,7 +66,7 @@ def select_cells(market: Market, args: argparse.Namespace) -> list[int]:
         radius = args.radius_m or 0.0
         k = math.ceil(radius / (1.5 * grid.nominal_edge_m)) + 1
         candidates = grid.disk(centre, k)
-        clat, clon = grid.cell_to_latlon(candidates)
+        clat, clon = grid.cell_tolatlon(candidates)
         dist = _great_circle_m(lat, lon, clat, clon, float(g.radius_m))
         chosen = [int(c) for c, d in zip(candidates, dist, strict=True) if d <= radius]
         return chosen or [centre]
@@ -194,8 +185,8 @@ def main(argv: list[str] | None = None) -> int:
         p = add(name, "make-or-buy per cell" if name == "quote" else "order maps of cells")
         where = p.add_mutually_exclusive_group(required=True)
         where.add_argument("--cells", type=_cells, help="cell ids, comma separated")
-        where.add_argument("--near", type=_latlon, help="LAT,LON: cells around this point")
-        where.add_argument("--seven", type=_latlon, help="LAT,LON: the paper's 7 hexagons there")
+        where.add_argument("--near", type=latlon, help="LAT,LON: cells around this point")
+        where.add_argument("--seven", type=latlon, help="LAT,LON: the paper's 7 hexagons there")
         p.add_argument("--radius-m", type=float, default=None, help="with --near: radius, m")
         p.add_argument("--resolution", type=float, default=None, help="metres per map cell")
         p.add_argument("--min-coverage", type=int, default=None, help="per mille of the cell")

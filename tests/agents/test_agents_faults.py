@@ -35,6 +35,19 @@ def _conserved(live, before: dict[str, int], first_round: int) -> None:
     assert sum(before.values()) == sum(after.values()) + fees, (before, after, fees)
 
 
+def _until_won(live, so, record, robot: str) -> int:
+    """Step the orderer until `robot` has won the order's first job; its id."""
+    cell = str(live.cells[0])
+
+    def won() -> int | None:
+        so.step()
+        job_id = record.jobs.get(cell)
+        phase = (live.robot_job(robot, job_id) or {}).get("phase") if job_id else None
+        return job_id if phase == "won" else None
+
+    return wait_until(won, 90, f"{robot} to win the first job")
+
+
 def _registered(live) -> bool:
     return all(live.market.provider(p.account.address) for p in live.folder.robots)
 
@@ -75,15 +88,7 @@ def test_robot_killed_while_mapping_delivers_after_restart(chain, market, tmp_pa
         first_round, before = chain.last_round() + 1, live.balances()
         so = live.orderer()
         record = _order(so, live.cells[:1])
-        job_id = None
-
-        def won() -> bool:
-            nonlocal job_id
-            so.step()
-            job_id = record.jobs.get(str(live.cells[0]))
-            return bool(job_id) and (live.robot_job("west", job_id) or {}).get("phase") == "won"
-
-        wait_until(won, 90, "west to win the only bid")
+        job_id = _until_won(live, so, record, "west")
         live.kill_robot("west")  # mid-mapping (or just before): nothing delivered yet
         assert market.job(job_id).status == Status.AWARDED
         live.start_robot("west")
@@ -102,15 +107,7 @@ def test_winner_that_never_delivers_loses_its_bond_to_the_orderer(chain, market,
         first_round, before = chain.last_round() + 1, live.balances()
         so = live.orderer()
         record = _order(so, live.cells[:1], delivery=30)
-        job_id = None
-
-        def won() -> bool:
-            nonlocal job_id
-            so.step()
-            job_id = record.jobs.get(str(live.cells[0]))
-            return bool(job_id) and (live.robot_job("west", job_id) or {}).get("phase") == "won"
-
-        wait_until(won, 90, "west to win")
+        job_id = _until_won(live, so, record, "west")
         live.kill_robot("west")  # and it never comes back
         so_address = live.folder.orderer("so-1").account.address
         step_until(so, lambda: so.state.orders[0].done, 120, "the orderer to reclaim")
