@@ -18,6 +18,11 @@ from sim.scenario import ScenarioError
 CSV_FIELDS = (*LABEL_FIELDS, *RECORD_FIELDS)
 
 
+class ExperimentError(RuntimeError):
+    """A method that could not run (e.g. the full-stack market timed out): one error line and
+    exit code 1, not a traceback."""
+
+
 class Parser(argparse.ArgumentParser):
     """argparse, but a bad argument is one line on stderr (no usage dump) and exit code 2."""
 
@@ -85,6 +90,9 @@ def run_cli(main: Callable[[Sequence[str] | None], int], argv: Sequence[str] | N
     except (ScenarioError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except ExperimentError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     except OSError as exc:
         print(f"error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
         return 1

@@ -337,13 +337,30 @@ METHODS: dict[str, Callable[[], Method]] = {
 }
 
 
+def _fullstack(mode: str, name: str) -> Method:
+    """The full-stack mode (`experiments.fullstack`), imported only when asked for."""
+    from experiments.fullstack import FullStackAuction, MarketOptions
+
+    return FullStackAuction(MarketOptions(mode=mode), name=name)
+
+
+# The real market (MappingMarket on a devnet, robot agents as processes; `--workers 1`, a grid
+# scenario). Kept out of METHODS so that the default method list stays off chain.
+FULLSTACK_METHODS: dict[str, Callable[[], Method]] = {
+    "auction_fullstack": lambda: _fullstack("sequential", "auction_fullstack"),
+    "auction_fullstack_parallel": lambda: _fullstack("parallel", "auction_fullstack_parallel"),
+}
+
+
 def make_methods(names: Sequence[str], optimal_max_k: int = 10) -> list[Method]:
-    """Methods by name (see `METHODS`); one ValueError naming the first unknown name."""
+    """Methods by name (`METHODS`, `FULLSTACK_METHODS`); one ValueError naming the first
+    unknown name."""
+    known = {**METHODS, **FULLSTACK_METHODS}
     out: list[Method] = []
     for n in names:
-        if n not in METHODS:
-            raise ValueError(f"unknown method {n!r} (known: {', '.join(METHODS)})")
-        m = METHODS[n]()
+        if n not in known:
+            raise ValueError(f"unknown method {n!r} (known: {', '.join(known)})")
+        m = known[n]()
         if isinstance(m, Optimal):
             m = Optimal(m.objective, optimal_max_k, m.name)
         out.append(m)
