@@ -83,8 +83,6 @@ DELIVERED_PHASES = ("delivered", "done")
 TERMINAL_PHASES = ("passed", "done", "lost", "forfeited", "failed")
 POLYGON_TOLERANCE_M = 1e-3  # the site the robots load must draw the scenario's cells this well
 
-log = logging.getLogger("experiments.fullstack")
-
 
 class FullStackError(ExperimentError):
     """A market run that could not finish (timeout, an agent died, the chain refused)."""
