@@ -44,6 +44,7 @@ class RobotSpecEntry:
     cost: Mapping[str, Any] = field(default_factory=dict)
     mode: str = "centroids"
     survey: Mapping[str, Any] = field(default_factory=dict)  # agents.robot.config [survey]
+    hold_rounds: int = 0  # agents.robot.config [mapping]: gather an order's wins before driving
 
 
 # The demo's market: a site on the western edge of Mare Tranquillitatis, two companies with one
@@ -194,7 +195,7 @@ def prepare(
             "site": "../site.toml",
             "account": {"mnemonic_file": f"../keys/{r.name}.mnemonic"},
             "market": {"app_id": app_id},
-            "mapping": {"mode": r.mode},
+            "mapping": {"mode": r.mode, "hold_rounds": r.hold_rounds},
             "content": {"store": "local", "dir": "../content"},
             "agent": {
                 "state_dir": f"../state/{r.name}",

@@ -101,6 +101,7 @@ class MarketOptions:
     min_coverage_permille: int = 900  # what the orderer requires of a delivered map
     clock_s: float = 0.25
     poll_s: float = 0.15  # the agents' tick
+    hold_rounds: int = 0  # the robots': 0 = drive at once after a win (agents.robot.hold)
     job_timeout_s: float = 120.0  # budget per requested hexagon (the run's is k times this)
     register_timeout_s: float = 60.0  # robot processes starting and registering
 
@@ -228,7 +229,7 @@ def cost_table(model: CostModel) -> dict[str, Any]:
     return table
 
 
-def robot_entries(problem: Problem) -> list[RobotSpecEntry]:
+def robot_entries(problem: Problem, hold_rounds: int = 0) -> list[RobotSpecEntry]:
     """Each robot of the problem as one company's robot: depot = its start pose."""
     out = []
     for r in problem.scenario.robots:
@@ -240,6 +241,7 @@ def robot_entries(problem: Problem) -> list[RobotSpecEntry]:
                 spec=_changed(r.spec, RobotSpec()),
                 cost=cost_table(problem.costs[r.name]),
                 mode=problem.scenario.mode,
+                hold_rounds=hold_rounds,
             )
         )
     return out
@@ -405,7 +407,7 @@ def run_market(
         algorand,
         session.app_id,
         SiteSpec(cells=list(site["hexagons"]["cells"]), seed=problem.scenario.seed),
-        robot_entries(problem),
+        robot_entries(problem, options.hold_rounds),
         ("so",),
         # per job: the budget, plus the job box, mint reserve and fees
         orderer_funds_microalgo=k * (problem.max_price_microalgo + 2_000_000) + 10_000_000,

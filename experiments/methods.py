@@ -199,8 +199,8 @@ class AllAtOnceAuction:
     """Every hexagon auctioned at once; each robot prices each job from its start pose.
 
     order "nearest": each robot maps what it won nearest first; "award": in the order the jobs
-    were awarded (the SO's order), which is what the robot agents do today when the SO opens
-    all jobs together (`agents.robot`: quote every open job, queue the wins)."""
+    were awarded (the SO's order), an ablation: a robot that neither knows what else it will
+    win nor re-sequences its queue."""
 
     rule: PricingRule | None = None
     name: str = "auction_all_at_once"
@@ -337,18 +337,25 @@ METHODS: dict[str, Callable[[], Method]] = {
 }
 
 
-def _fullstack(mode: str, name: str) -> Method:
+def _fullstack(mode: str, name: str, hold_rounds: int = 0) -> Method:
     """The full-stack mode (`experiments.fullstack`), imported only when asked for."""
     from experiments.fullstack import FullStackAuction, MarketOptions
 
-    return FullStackAuction(MarketOptions(mode=mode), name=name)
+    return FullStackAuction(MarketOptions(mode=mode, hold_rounds=hold_rounds), name=name)
 
+
+HOLD_ROUNDS = 12  # 3 s of the block clock: longer than the orderer's pause between two jobs
 
 # The real market (MappingMarket on a devnet, robot agents as processes; `--workers 1`, a grid
 # scenario). Kept out of METHODS so that the default method list stays off chain.
 FULLSTACK_METHODS: dict[str, Callable[[], Method]] = {
     "auction_fullstack": lambda: _fullstack("sequential", "auction_fullstack"),
     "auction_fullstack_parallel": lambda: _fullstack("parallel", "auction_fullstack_parallel"),
+    # the robots gather the order's wins before driving (agents.robot.hold), as the off-chain
+    # auctions assume: every auction is decided before anyone moves
+    "auction_fullstack_hold": lambda: _fullstack(
+        "sequential", "auction_fullstack_hold", HOLD_ROUNDS
+    ),
 }
 
 

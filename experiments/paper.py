@@ -44,7 +44,7 @@ from experiments.cli import (
     write_json,
     write_results,
 )
-from experiments.methods import METHODS, make_methods
+from experiments.methods import FULLSTACK_METHODS, METHODS, make_methods
 from experiments.problem import default_costs
 from experiments.protocol import Progress, default_workers, run_trials, subset_trials
 from sim.scenario import Scenario, default_scenario, load_scenario
@@ -67,7 +67,8 @@ def build_parser() -> Parser:
         "--methods",
         type=name_list,
         default=list(PAPER_METHODS),
-        help=f"comma-separated, of: {', '.join(METHODS)}",
+        help=f"comma-separated, of: {', '.join(METHODS)}; on the real market (a grid "
+        f"scenario, --workers 1): {', '.join(FULLSTACK_METHODS)}",
     )
     p.add_argument(
         "--scenario", type=Path, default=None, help="another scenario file (T = its hexagons)"
@@ -253,12 +254,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     summary = report(rows, args.out, args.methods, setup)
     print(
-        f"improvement over random: {summary['improvement_vs_random_pct']:.1f} % (paper 17.5 %); "
-        f"auction / optimum: {summary['auction_to_optimal_ratio']:.3f}; "
-        f"contracted / real: {summary['contracted_to_real_cost_ratio']:.2f} (paper 2.18); "
-        f"{len(rows)} runs in {setup['runtime_s']:.0f} s -> {args.out}"
+        f"improvement over random: {_figure(summary['improvement_vs_random_pct'], '.1f')} % "
+        f"(paper 17.5 %); auction / optimum: {_figure(summary['auction_to_optimal_ratio'], '.3f')}; "
+        f"contracted / real: {_figure(summary['contracted_to_real_cost_ratio'], '.2f')} "
+        f"(paper 2.18); {len(rows)} runs in {setup['runtime_s']:.0f} s -> {args.out}"
     )
     return 0
+
+
+def _figure(value: float | None, spec: str) -> str:
+    """A headline figure, or "n/a" when the methods it compares were not run."""
+    if value is None or value != value:  # None or NaN
+        return "n/a"
+    return format(value, spec)
 
 
 if __name__ == "__main__":

@@ -32,6 +32,7 @@ from agents.nft_metadata import GoldbergGrid, MapFiles, MapQuality, build_metada
 from agents.pricing import RobotPlanner
 from agents.robot import state as st
 from agents.robot.config import RobotConfig
+from agents.robot.hold import QuietClock
 from agents.robot.state import JobEntry, RobotState, StateStore
 from agents.site import Site, robot_world
 from sim.geometry import Pose
@@ -90,6 +91,8 @@ class RobotAgent:
         self.last_path: list[list[float]] = []
         self._open_cells: set[int] = set()
         self._idle_since: float | None = None
+        self.quiet = QuietClock(config.hold_rounds)
+        self._auction_running = False
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mapping")
         self._mapping: tuple[str, int, Future] | None = None  # (kind, job id or cell, result)
         self.events = EventFollower(algorand, market.app_id, self.state.events_round)
@@ -123,6 +126,7 @@ class RobotAgent:
     def tick(self) -> Tick:
         actions: list[str] = []
         self._open_cells: set[int] = set()
+        self._auction_running = False  # a job in its commit or reveal window
         current = self._round()
         if not self.state.registered:
             actions.append(self._register())
@@ -131,6 +135,7 @@ class RobotAgent:
             action = self._step_job(job_id, current)
             if action:
                 actions.append(action)
+        self.quiet.observe(current, self._auction_running)
         action = self._map_next(current)
         if action:
             actions.append(action)
@@ -168,6 +173,7 @@ class RobotAgent:
         job = self.market.job(job_id)
         if job is not None and job.status == Status.OPEN:
             self._open_cells.add(int(job.cell_id))
+            self._auction_running |= current <= int(job.reveal_end)
         if entry is None:
             return self._consider(job_id, job, current)
         if job is None:  # the box is gone: the job and every bid on it are settled
@@ -405,6 +411,8 @@ class RobotAgent:
             return f"job {job_id}: {entry.reason}"
         if entry.metadata_cid and entry.map_dir:
             return self._deliver(job_id, entry, job)  # mapped before: only the call is missing
+        if not self.quiet.may_drive(current, int(job.reveal_end), int(job.delivery_end)):
+            return None  # auctions still running: more wins may come first in the queue
         resolution_mm = int(job.detail.resolution_mm)
         min_coverage = int(job.detail.min_coverage)
         map_dir = self.config.out_dir / f"job-{job_id}-cell-{entry.cell_id}"

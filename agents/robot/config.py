@@ -16,6 +16,8 @@
 
     [mapping]
     mode = "centroids"               # or "frontier"
+    hold_rounds = 0                  # start driving only after no auction was open for this
+                                     # many rounds (gathers an order's wins; 0 = at once)
 
     [content]                        # agents.content: store = "local" (dir) or "kubo" (api_url)
     dir = "content"
@@ -59,6 +61,7 @@ class RobotConfig:
     app_id: int | None
     cost: CostModel
     mode: str
+    hold_rounds: int
     content: dict[str, Any]
     content_base: Path
     state_dir: Path
@@ -87,7 +90,7 @@ def load_robot_config(path: str | Path) -> RobotConfig:
         "enabled", "max_surveys", "idle_s", "list_factor", "undercut", "resolution_m"
     )
     market = root.sub("market").only("app_id")
-    mapping = root.sub("mapping").only("mode")
+    mapping = root.sub("mapping").only("mode", "hold_rounds")
     agent = root.sub("agent").only("state_dir", "out_dir", "poll_s", "max_queue")
     name = root.text("name", REQUIRED)
     try:
@@ -103,6 +106,7 @@ def load_robot_config(path: str | Path) -> RobotConfig:
         app_id=market.integer("app_id", None, minimum=1),
         cost=cost,
         mode=mapping.choice("mode", MODES, "centroids"),
+        hold_rounds=mapping.integer("hold_rounds", 0, minimum=0),
         content=dict(root.data.get("content", {})),
         content_base=root.base_dir,
         state_dir=agent.path("state_dir", f"state/{name}"),

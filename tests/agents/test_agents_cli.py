@@ -81,6 +81,8 @@ def test_unknown_key_and_bad_values_are_named(tmp_path: Path, site: Path) -> Non
     assert "'mode' must be one of" in one_error_line(
         run("agents.robot", "check", "--config", str(cfg))
     )
+    cfg = robot_config(tmp_path, site, extra="[mapping]\nhold_rounds = -2")
+    assert "hold_rounds" in one_error_line(run("agents.robot", "check", "--config", str(cfg)))
     cfg = robot_config(tmp_path, site, extra="[cost]\nspeed_m_per_s = -1")
     assert "speed_m_per_s" in one_error_line(run("agents.robot", "check", "--config", str(cfg)))
 

@@ -1,4 +1,5 @@
-"""The agents' pure parts: marginal-cost pricing, the award rule, the site, the robot's ledger."""
+"""The agents' pure parts: marginal-cost pricing, the award rule, when a robot drives, the site,
+the robot's ledger."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from agents.cost import CostModel
 from agents.durable import StateFileError, read_json, write_json_atomic
 from agents.errors import ConfigError
 from agents.pricing import RobotPlanner
+from agents.robot.hold import QuietClock
 from agents.robot.state import COMMITTED, JobEntry, RobotState, StateStore
 from agents.site import load_site, robot_world
 from sim.pricing import plan_job
@@ -73,6 +75,33 @@ def test_second_price_pays_the_runner_up_or_max_price_alone() -> None:
 def test_bids_above_max_price_do_not_count() -> None:
     assert award(bids(1_200, 900), 1_000).winner == "b1"
     assert award(bids(1_200), 1_000) is None
+
+
+# ---------------------------------------------------------------- when a robot drives
+
+
+def test_without_a_hold_a_robot_drives_as_soon_as_it_wins() -> None:
+    clock = QuietClock(hold_rounds=0)
+    clock.observe(100, auction_open=True)
+    assert clock.may_drive(100, reveal_end=90, delivery_end=4090)
+
+
+def test_a_holding_robot_waits_for_quiet_rounds_after_the_last_auction() -> None:
+    clock = QuietClock(hold_rounds=6)
+    for r in range(100, 110):
+        clock.observe(r, auction_open=True)  # the order's next job is being auctioned
+        assert not clock.may_drive(r, reveal_end=90, delivery_end=4090)
+    clock.observe(110, auction_open=False)  # the last award; no new job follows
+    assert [clock.may_drive(r, 90, 4090) for r in range(110, 118)] == [False] * 6 + [True] * 2
+    clock.observe(118, auction_open=True)  # a new order: quiet again from its end
+    assert not clock.may_drive(119, 90, 4090)
+
+
+def test_a_holding_robot_drives_anyway_at_half_its_delivery_window() -> None:
+    clock = QuietClock(hold_rounds=6)
+    clock.observe(2000, auction_open=True)  # an auction that never ends
+    assert not clock.may_drive(2089, reveal_end=90, delivery_end=4090)
+    assert clock.may_drive(2090, reveal_end=90, delivery_end=4090)
 
 
 # ---------------------------------------------------------------- the site

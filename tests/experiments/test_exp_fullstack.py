@@ -24,7 +24,7 @@ from experiments.fullstack import (
     market_grid,
     site_data,
 )
-from experiments.methods import SequentialAuction
+from experiments.methods import HOLD_ROUNDS, SequentialAuction
 from experiments.problem import Planning, Problem, default_costs
 from experiments.runner import run_problem
 from sim.scenario import ScenarioError, default_scenario, load_scenario
@@ -178,3 +178,40 @@ def test_the_market_allocates_maps_and_is_recorded(market_run):
     assert rec.contracted_microalgo == sum(c.paid_microalgo for c in a.contracts)
     assert rec.contracted_to_real > 1.5  # the margin: the robots bid twice their cost
     assert any("run 1 (k = 2" in line and "2/2 awarded, 2/2 delivered" in line for line in lines)
+
+
+@pytest.fixture(scope="module")
+def held_run(grid_scenario):
+    """Three hexagons that the second robot wins in full, listed so that its cheapest route is
+    not the listing's order; robots that hold until the auctions are over, and robots that
+    drive at once."""
+    problem = Problem(
+        grid_scenario,
+        default_costs(["r1", "r2"]),
+        ("1149015580917", "1149015056629", "1149015056628"),
+        seed=5,
+    )
+    with MarketSession() as session:
+        held = FullStackAuction(
+            MarketOptions(hold_rounds=HOLD_ROUNDS), session=session, name="held"
+        )
+        at_once = FullStackAuction(session=session, name="at_once")
+        _, decisions = run_problem(
+            problem,
+            [held, at_once, SequentialAuction(), SequentialAuction(insertion=False, name="append")],
+        )
+    return {d.allocation.method: d.allocation for d in decisions}
+
+
+@pytest.mark.devnet
+@pytest.mark.slow
+@pytest.mark.timeout(200)
+def test_robots_that_hold_drive_the_routes_the_off_chain_auction_plans(held_run):
+    insertion, append = held_run["auction_sequential"].routes, held_run["append"].routes
+    assert insertion != append  # the problem re-sequences: otherwise this test shows nothing
+    for x in held_run["auction_sequential"].auctions:  # no ties: the winners do not hang on
+        assert len({b.price_microalgo for b in x.bids}) == 2  # which process commits first
+    # holding until the auctions are over, the live market re-sequences like the model
+    assert held_run["held"].routes == insertion
+    # driving at once, a robot has mapped its last win before the next auction: it appends
+    assert held_run["at_once"].routes == append
