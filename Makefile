@@ -9,10 +9,10 @@ LOCALNET_TOKEN := aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa
 
 .DEFAULT_GOAL := help
 
-.PHONY: help install system-deps build lint format test test-fast test-localnet demo deploy devnet-start devnet-stop sim ui analyze bench lock clean
+.PHONY: help install system-deps build lint format test test-fast test-localnet demo deploy devnet-start devnet-stop sim experiment experiment-fullstack ui analyze bench lock clean
 
 help:  ## list the targets
-	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  make %-14s %s\n", $$1, $$2}'
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  make %-20s %s\n", $$1, $$2}'
 
 $(STAMP): pyproject.toml requirements.lock scripts/find-python.sh
 	@python=$$(scripts/find-python.sh) || exit 1; \
@@ -63,6 +63,15 @@ devnet-stop: $(STAMP)  ## stop the embedded devnet
 
 sim: $(STAMP)  ## map the paper's 7 hexagons with 2 simulated robots into out/sim (no chain)
 	$(PY) -m sim.run --out out/sim
+
+experiment: $(STAMP)  ## the paper's experiment off chain, then the sweeps, into out/experiments/ (about 25 min on 2 cores)
+	$(PY) -m experiments.paper
+	$(PY) -m experiments.sweep
+
+experiment-fullstack: $(STAMP)  ## the paper's protocol on the real market (devnet, robot processes) into out/experiments/fullstack/ (about 25 min)
+	$(PY) -m experiments.paper --scenario sim/scenarios/paper_grid.toml --workers 1 --draws 2 \
+		--methods random,auction_sequential,auction_sequential_append,auction_all_at_once_award_order,optimal,auction_fullstack,auction_fullstack_parallel,auction_fullstack_hold \
+		--out out/experiments/fullstack
 
 ui: $(STAMP)  ## the orderer's web dashboard on a private live market (http://127.0.0.1:8000)
 	$(PY) -m ui --sandbox out/ui/sandbox $(UI_ARGS)
