@@ -48,6 +48,17 @@ def _until_won(live, so, record, robot: str) -> int:
     return wait_until(won, 90, f"{robot} to win the first job")
 
 
+def _settled_phase(live, robot: str, job_id: int) -> str:
+    """The robot's last word on a job once it has seen the job end (it notices the payment or
+    the award a tick after the orderer does)."""
+
+    def settled() -> str | None:
+        phase = (live.robot_job(robot, job_id) or {}).get("phase")
+        return phase if phase in ("done", "lost") else None
+
+    return wait_until(settled, 30, f"{robot} to see job {job_id} settled")
+
+
 def _registered(live) -> bool:
     return all(live.market.provider(p.account.address) for p in live.folder.robots)
 
@@ -71,8 +82,7 @@ def test_robot_killed_in_the_commit_window_reveals_after_restart(chain, market, 
         assert market.job(job_id).status == Status.OPEN
         live.start_robot("west")
         step_until(so, lambda: so.state.orders[0].done, 120, "the order to finish")
-        west = live.robot_job("west", job_id)
-        assert west["phase"] in ("done", "lost"), west
+        assert _settled_phase(live, "west", job_id) in ("done", "lost")
         assert "revealed" in live.log("west")
         job = so.state.jobs[str(job_id)]
         assert job.state == "accepted" and job.reveals == 2, job
@@ -94,7 +104,7 @@ def test_robot_killed_while_mapping_delivers_after_restart(chain, market, tmp_pa
         live.start_robot("west")
         step_until(so, lambda: so.state.orders[0].done, 120, "the delivery after restart")
         assert so.state.jobs[str(job_id)].state == "accepted"
-        assert live.robot_job("west", job_id)["phase"] == "done"
+        assert _settled_phase(live, "west", job_id) == "done"
         live.stop_all()
         _conserved(live, before, first_round)
 
@@ -146,7 +156,7 @@ def test_robot_offline_for_a_whole_auction_loses_nothing_but_that_job(chain, mar
         second_job = jobs[str(live.cells[1])]
         assert so.state.jobs[str(first_job)].winner == live.folder.robot("west").account.address
         assert live.robot_job("east", first_job) is None  # never saw it open
-        assert live.robot_job("east", second_job)["phase"] in ("done", "lost")
+        assert _settled_phase(live, "east", second_job) in ("done", "lost")
         assert so.state.jobs[str(second_job)].bids == 2
         live.stop_all()
         _conserved(live, before, first_round)
