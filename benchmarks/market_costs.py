@@ -221,7 +221,7 @@ def awarded(meter: Meter, orderer, robot, cell: int, windows: mk.Windows) -> int
 
 
 def other_paths(meter: Meter, orderer, robots) -> None:
-    """Expiry, unrevealed bonds, missed delivery, claim, listings, unregistering."""
+    """Expiry, unrevealed bonds, missed delivery, claim, listings, a survey, unregistering."""
     chain, market = meter.chain, meter.market
     robot, other = robots[0], robots[1]
     w = mk.Windows(2, 1, 2, 2)
@@ -253,6 +253,13 @@ def other_paths(meter: Meter, orderer, robots) -> None:
     meter.send("buy_map (with opt-in)", lambda: market.compose_buy_map(robot.address, asset))
     market.list_map(robot.address, asset, 3_000_000)
     meter.send("delist_map", lambda: market.compose_delist_map(robot.address, asset))
+    # A provider's own survey of a cell nobody ordered: minted and listed in one call.
+    meter.send(
+        "publish_map (mint and list)",
+        lambda: market.compose_publish_map(
+            robot.address, 9, b"\x05" * 32, b"\x06" * 32, 950, 40, 1_500_000
+        ),
+    )
     # Providers.
     fresh = chain.new_account(1)
     meter.send(
