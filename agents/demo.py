@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shutil
 import sys
@@ -213,7 +214,16 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--out", type=Path, default=PROJECT_ROOT / "out" / "demo")
     parser.add_argument("--mode", choices=("sequential", "parallel"), default="sequential")
+    parser.add_argument(
+        "--hold-rounds",
+        type=int,
+        default=0,
+        help="robots drive only after no auction was open for this many rounds (0: at once)",
+    )
     args = parser.parse_args(argv)
+    if args.hold_rounds < 0:
+        parser.error("--hold-rounds must be 0 or more")
+    robots = [dataclasses.replace(r, hold_rounds=args.hold_rounds) for r in ROBOTS]
     started = time.time()
     out: Path = args.out
     if out.exists():
@@ -244,7 +254,7 @@ def main(argv: list[str] | None = None) -> int:
         seven = [int(c) for c in grid.seven_hexagons(LAT, LON).cells]
         site_cells = [int(c) for c in grid.disk(seven[0], 2)]
         folder = prepare(
-            out, algorand, app_id, SiteSpec(cells=site_cells), ROBOTS, ("so-1", "so-2"),
+            out, algorand, app_id, SiteSpec(cells=site_cells), robots, ("so-1", "so-2"),
             order_defaults=ORDER_DEFAULTS,
         )  # fmt: skip
         say(
