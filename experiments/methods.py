@@ -30,7 +30,9 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
-from agents.auction import PricingRule, SealedBid, award
+import numpy as np
+
+from agents.auction import Award, PricingRule, SealedBid, award
 from agents.pricing import Quote, RobotPlanner
 from experiments.allocation import Allocation, AuctionRecord, Contract, Method
 from experiments.optimal import optimal_routes
@@ -154,6 +156,21 @@ def _sealed_bids(quotes: Mapping[str, Quote], commit_order: Sequence[str]) -> tu
     )
 
 
+def _sealed_auction(
+    problem: Problem,
+    planners: Mapping[str, RobotPlanner],
+    hexagon: str,
+    rng: np.random.Generator,
+    rule: PricingRule,
+) -> tuple[dict[str, Quote], tuple[SealedBid, ...], Award | None]:
+    """One sealed-bid auction of `hexagon`: every robot's quote, the bids in a shuffled
+    commitment order (the tie-break), and the contract's award rule applied to them."""
+    quotes = {r: p.quote(hexagon) for r, p in planners.items()}
+    commit_order = [problem.robots[i] for i in rng.permutation(len(problem.robots))]
+    bids = _sealed_bids(quotes, commit_order)
+    return quotes, bids, award(bids, problem.max_price_microalgo, rule)
+
+
 @dataclass(frozen=True)
 class SequentialAuction:
     """One auction per hexagon in the SO's order, priced by marginal cost (the market default:
@@ -170,10 +187,7 @@ class SequentialAuction:
         planners = robot_planners(problem, planning, self.insertion)
         contracts, auctions, unallocated = [], [], []
         for h in problem.hexagons:
-            quotes = {r: p.quote(h) for r, p in planners.items()}
-            commit_order = [problem.robots[i] for i in rng.permutation(len(problem.robots))]
-            bids = _sealed_bids(quotes, commit_order)
-            won = award(bids, problem.max_price_microalgo, rule)
+            quotes, bids, won = _sealed_auction(problem, planners, h, rng, rule)
             auctions.append(AuctionRecord(h, bids, won))
             if won is None:
                 unallocated.append(h)
@@ -214,10 +228,8 @@ class AllAtOnceAuction:
         won_sets: dict[str, list[str]] = {r: [] for r in problem.robots}
         contracts, auctions, unallocated = [], [], []
         for h in problem.hexagons:
-            quotes = {r: p.quote(h) for r, p in planners.items()}  # nobody has won anything yet
-            commit_order = [problem.robots[i] for i in rng.permutation(len(problem.robots))]
-            bids = _sealed_bids(quotes, commit_order)
-            won = award(bids, problem.max_price_microalgo, rule)
+            # nobody has won anything yet: every robot prices from its start
+            quotes, bids, won = _sealed_auction(problem, planners, h, rng, rule)
             auctions.append(AuctionRecord(h, bids, won))
             if won is None:
                 unallocated.append(h)
@@ -265,10 +277,7 @@ class SsiAuction:
         while left:
             best = None
             for h in left:  # in the SO's order: ties go to the job listed first
-                quotes = {r: p.quote(h) for r, p in planners.items()}
-                commit_order = [problem.robots[i] for i in rng.permutation(len(problem.robots))]
-                bids = _sealed_bids(quotes, commit_order)
-                won = award(bids, problem.max_price_microalgo, rule)
+                quotes, bids, won = _sealed_auction(problem, planners, h, rng, rule)
                 if won is not None and (best is None or won.winning_bid_microalgo < best[0]):
                     best = (won.winning_bid_microalgo, h, won, bids, quotes)
             if best is None:

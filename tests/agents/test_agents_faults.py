@@ -48,6 +48,15 @@ def _until_won(live, so, record, robot: str) -> int:
     return wait_until(won, 90, f"{robot} to win the first job")
 
 
+def _west_alone(live, chain, market) -> tuple[int, dict[str, int]]:
+    """Start only the west robot and wait for its registration; the first round and the
+    balances the conservation check starts from."""
+    live.start_robot("west")
+    wait_until(lambda: market.provider(live.folder.robot("west").account.address), 60,
+               "west to register")  # fmt: skip
+    return chain.last_round() + 1, live.balances()
+
+
 def _settled_phase(live, robot: str, job_id: int) -> str:
     """The robot's last word on a job once it has seen the job end (it notices the payment or
     the award a tick after the orderer does)."""
@@ -92,10 +101,7 @@ def test_robot_killed_in_the_commit_window_reveals_after_restart(chain, market, 
 
 def test_robot_killed_while_mapping_delivers_after_restart(chain, market, tmp_path):
     with live_market(chain, market, tmp_path) as live:
-        live.start_robot("west")
-        wait_until(lambda: market.provider(live.folder.robot("west").account.address), 60,
-                   "west to register")  # fmt: skip
-        first_round, before = chain.last_round() + 1, live.balances()
+        first_round, before = _west_alone(live, chain, market)
         so = live.orderer()
         record = _order(so, live.cells[:1])
         job_id = _until_won(live, so, record, "west")
@@ -111,10 +117,7 @@ def test_robot_killed_while_mapping_delivers_after_restart(chain, market, tmp_pa
 
 def test_winner_that_never_delivers_loses_its_bond_to_the_orderer(chain, market, tmp_path):
     with live_market(chain, market, tmp_path) as live:
-        live.start_robot("west")
-        wait_until(lambda: market.provider(live.folder.robot("west").account.address), 60,
-                   "west to register")  # fmt: skip
-        first_round, before = chain.last_round() + 1, live.balances()
+        first_round, before = _west_alone(live, chain, market)
         so = live.orderer()
         record = _order(so, live.cells[:1], delivery=30)
         job_id = _until_won(live, so, record, "west")
@@ -164,10 +167,7 @@ def test_robot_offline_for_a_whole_auction_loses_nothing_but_that_job(chain, mar
 
 def test_winner_claims_payment_when_the_orderer_does_not_accept(chain, market, tmp_path):
     with live_market(chain, market, tmp_path) as live:
-        live.start_robot("west")
-        wait_until(lambda: market.provider(live.folder.robot("west").account.address), 60,
-                   "west to register")  # fmt: skip
-        first_round, before = chain.last_round() + 1, live.balances()
+        first_round, before = _west_alone(live, chain, market)
         so = live.orderer()
         record = _order(so, live.cells[:1], accept=20)
         job_id = None

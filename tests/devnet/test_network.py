@@ -7,6 +7,7 @@ from algosdk import account
 
 from deploy import network
 from deploy.devnet.node import LOCALNET_TOKEN
+from deploy.devnet.session import chain_session
 
 
 def test_localnet_defaults_when_nothing_is_configured(monkeypatch, tmp_path) -> None:
@@ -98,14 +99,14 @@ def test_transactions_stay_valid_across_many_blocks(chain) -> None:
         assert txn["lv"] - txn["fv"] == network.LOCAL_VALIDITY_WINDOW
 
 
-@pytest.mark.devnet
-def test_time_offset_is_refused_clearly(chain) -> None:
-    if not chain.is_devnet:
-        pytest.skip("LocalNet and TestNet handle time offsets their own way")
-    algod = chain.algorand.client.algod
-    assert algod.get_timestamp_offset() == {"offset": 0}
-    with pytest.raises(Exception, match="cannot shift block timestamps"):
-        algod.set_timestamp_offset(3600)
+def test_time_offset_is_refused_clearly() -> None:
+    """The embedded devnet's own limit, so it is checked on a private devnet whatever network
+    the rest of the suite runs against (LocalNet and TestNet handle offsets their own way)."""
+    with chain_session(env={}) as net:
+        algod = net.algorand.client.algod
+        assert algod.get_timestamp_offset() == {"offset": 0}
+        with pytest.raises(Exception, match="cannot shift block timestamps"):
+            algod.set_timestamp_offset(3600)
 
 
 @pytest.mark.devnet
