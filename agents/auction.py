@@ -4,10 +4,17 @@ The MappingMarket contract applies this rule on chain (`close_auction`); this is
 plain Python, so that the fast off-chain experiments allocate exactly as the market would, and an
 orderer can predict what a set of revealed bids will award:
 
-- only bids revealed in the reveal window with the committed price, and at most max_price, count;
+- only bids at most max_price count (a robot priced above it does not bid; a committed bid above
+  it cannot be revealed, and so is unopened);
+- a commitment left unopened (never revealed, or revealed wrongly) voids the auction: nobody wins;
 - the lowest price wins; ties go to the earliest commitment;
-- first price: the winner is paid its own price; second price (Vickrey): the second-lowest valid
-  price, or max_price when there is a single valid bid.
+- first price: the winner is paid its own price.
+
+Second price (Vickrey: the second-lowest valid price, or max_price for a single bid) is kept here
+for the experiments' ablation only. The market does not offer it: with public, sequential reveals
+whoever holds several commitments (an orderer's shill accounts) can open just the one that sets
+the second price after seeing the others, so the rule pays the orderer for shilling
+(contracts/mapping_market/README.md, attack 5).
 """
 
 from __future__ import annotations
@@ -37,11 +44,15 @@ class Award:
 
 
 def award(
-    bids: Sequence[SealedBid], max_price_microalgo: int, rule: PricingRule = PricingRule.FIRST_PRICE
+    bids: Sequence[SealedBid],
+    max_price_microalgo: int,
+    rule: PricingRule = PricingRule.FIRST_PRICE,
+    unopened: int = 0,
 ) -> Award | None:
-    """Who wins and what they are paid, or None when no bid is valid (the job expires)."""
+    """Who wins and what they are paid, or None when the job expires: no valid bid, or
+    `unopened` commitments that were never validly revealed (any one voids the auction)."""
     valid = [b for b in bids if 0 <= b.price_microalgo <= max_price_microalgo]
-    if not valid:
+    if not valid or unopened > 0:
         return None
     ranked = sorted(valid, key=lambda b: (b.price_microalgo, b.commit_order))
     best = ranked[0]

@@ -38,28 +38,34 @@ from algosdk.transaction import Transaction
 from contracts.artifacts.mapping_market.mapping_market_client import (
     APP_SPEC,
     Bid,
+    Bounds,
     Detail,
     Grid,
     JobRequest,
     Listing,
     MappingMarketClient,
     MappingMarketComposer,
+    MapRecord,
     Provider,
+    Rules,
+    Windows,
 )
 
 __all__ = [
     "APP_SPEC",
     "Bid",
+    "Bounds",
     "CallResult",
     "Detail",
     "Event",
     "Grid",
     "JobRequest",
     "Listing",
+    "MapRecord",
     "Market",
     "MarketEvent",
-    "Pricing",
     "Provider",
+    "Rules",
     "Status",
     "Windows",
 ]
@@ -70,6 +76,8 @@ BOX_FLAT_MBR = 2_500  # consensus: per box
 BOX_BYTE_MBR = 400  # consensus: per byte of box name and value
 ASSET_MBR = 100_000  # consensus: per asset created or held
 MIN_FEE = 1_000
+MIN_LISTING_PRICE = 100_000  # a listing asks at least an account's minimum balance
+BPS = 10_000
 
 JOB_PREFIX, BID_PREFIX, PROVIDER_PREFIX, REGISTRY_PREFIX, LISTING_PREFIX = (
     b"j",
@@ -91,23 +99,8 @@ class Status(IntEnum):
     AWARDED = 1  # waiting for the winner's delivery
     DELIVERED = 2  # NFT minted and held by the app, waiting for acceptance
     PAID = 3  # winner claimed after the acceptance deadline; the orderer may still collect
-    EXPIRED = 4  # no valid bid; the orderer may reclaim
+    EXPIRED = 4  # no award (no valid bid, or a bid left unrevealed); the escrow goes back
     SETTLED = 5  # escrow paid out; the box lives while unsettled bids remain
-
-
-class Pricing(IntEnum):
-    FIRST = 0
-    SECOND = 1  # Vickrey: the winner is paid the second-lowest price (max_price if alone)
-
-
-@dataclass(frozen=True)
-class Windows:
-    """A job's round-based windows, each at least one round."""
-
-    commit: int
-    reveal: int
-    delivery: int
-    accept: int
 
 
 # ------------------------------------------------------------------ ARC-56 structs and sizes
@@ -131,6 +124,10 @@ _DATACLASSES: dict[str, type] = {
     "Provider": Provider,
     "Grid": Grid,
     "Detail": Detail,
+    "MapRecord": MapRecord,
+    "Rules": Rules,
+    "Bounds": Bounds,
+    "Windows": Windows,
 }
 
 
@@ -162,13 +159,20 @@ def box_mbr(key_len: int, value_len: int) -> int:
 JOB_BOX_MBR = box_mbr(9, struct_size("JobRequest"))
 BID_BOX_MBR = box_mbr(41, struct_size("Bid"))
 LISTING_BOX_MBR = box_mbr(17, struct_size("Listing"))
-REGISTRY_BOX_MBR = box_mbr(9, 8)
+REGISTRY_BOX_MBR = box_mbr(9, struct_size("MapRecord"))
 MINT_RESERVE = ASSET_MBR + REGISTRY_BOX_MBR
 
 
 def provider_deposit(name: str) -> int:
-    """What `register_provider` must pay: the box (b"p" + address) holding Provider(name)."""
-    return box_mbr(33, 8 + 2 + 2 + len(name.encode()))
+    """The box deposit of a registration (b"p" + address holding Provider(name)); the stake
+    comes on top (`registration_payment`)."""
+    # Provider(registered_round, open_bids, name): two uint64s, the name's offset, its length
+    return box_mbr(33, 8 + 8 + 2 + 2 + len(name.encode()))
+
+
+def registration_payment(rules: Rules, name: str) -> int:
+    """What `register_provider` must pay: the box deposit and the market's provider stake."""
+    return provider_deposit(name) + int(rules.provider_stake)
 
 
 def job_payment(max_price: int) -> int:
@@ -176,9 +180,26 @@ def job_payment(max_price: int) -> int:
     return max_price + MINT_RESERVE + JOB_BOX_MBR
 
 
+def job_bond(rules: Rules, max_price: int) -> int:
+    """Each bid's bond on a job: max(bond_floor, bond_bps / 10,000 x max_price), rounded down,
+    exactly as `create_job` computes it."""
+    return max(int(rules.bond_floor), max_price * int(rules.bond_bps) // BPS)
+
+
 def bid_payment(bond: int) -> int:
-    """What `commit_bid` must pay: the bond and the bid box's deposit."""
+    """What `commit_bid` must pay: the job's bond and the bid box's deposit."""
     return bond + BID_BOX_MBR
+
+
+def windows_problem(rules: Rules, windows: Windows) -> str | None:
+    """Why the market would refuse these windows (one line), or None when all are in bounds."""
+    for name in ("commit", "reveal", "delivery", "accept"):
+        value = int(getattr(windows, name))
+        bounds = getattr(rules, name)
+        low, high = int(bounds.min_rounds), int(bounds.max_rounds)
+        if not low <= value <= high:
+            return f"{name} window of {value} rounds is outside the market's {low}..{high}"
+    return None
 
 
 # ------------------------------------------------------------------ commitments and box names
@@ -244,15 +265,27 @@ class Event:
     args: dict[str, Any]
 
 
-def _event_decoders() -> dict[bytes, tuple[str, list[str], abi.ABIType]]:
+def _event_decoders() -> dict[bytes, tuple[str, list[Any], abi.ABIType]]:
     decoders = {}
     for event in APP_SPEC.events or []:
         types = [arg.type for arg in event.args]
         signature = f"{event.name}({','.join(types)})"
         selector = hashlib.new("sha512_256", signature.encode()).digest()[:4]
-        names = [arg.name or f"arg{i}" for i, arg in enumerate(event.args)]
-        decoders[selector] = (event.name, names, abi.ABIType.from_string(f"({','.join(types)})"))
+        decoders[selector] = (
+            event.name,
+            list(event.args),
+            abi.ABIType.from_string(f"({','.join(types)})"),
+        )
     return decoders
+
+
+def _event_value(arg: Any, value: Any) -> Any:
+    """An event argument as the client uses it: a struct as its dataclass, bytes as bytes."""
+    if arg.struct:
+        return _build(arg.struct, value)
+    if isinstance(value, list) and arg.type.startswith("byte["):
+        return bytes(value)
+    return value
 
 
 _EVENTS = _event_decoders()
@@ -267,11 +300,14 @@ def decode_event(log: bytes) -> Event | None:
     found = _EVENTS.get(bytes(log[:4]))
     if found is None:
         return None
-    name, names, tuple_type = found
+    name, args, tuple_type = found
     values = tuple_type.decode(bytes(log[4:]))
     return Event(
         name,
-        {n: bytes(v) if isinstance(v, list) else v for n, v in zip(names, values, strict=True)},
+        {
+            arg.name or f"arg{i}": _event_value(arg, value)
+            for i, (arg, value) in enumerate(zip(args, values, strict=True))
+        },
     )
 
 
@@ -328,17 +364,18 @@ class Market:
         self.client = MappingMarketClient(algorand=algorand, app_id=app_id)
         self.app_id = app_id
         self.address = logic.get_application_address(app_id)
-        self._bond: int | None = None
+        self._rules: Rules | None = None
         self._grid: Grid | None = None
         self._devnet: bool | None = None
 
     # ---- market parameters (fixed at creation)
 
     @property
-    def bond(self) -> int:
-        if self._bond is None:
-            self._bond = int(self.client.state.global_state.bond)
-        return self._bond
+    def rules(self) -> Rules:
+        """The protocol's bounds, fixed when the market was created."""
+        if self._rules is None:
+            self._rules = self.client.state.global_state.rules
+        return self._rules
 
     @property
     def grid(self) -> Grid:
@@ -348,6 +385,13 @@ class Market:
 
     def job_count(self) -> int:
         return int(self.client.state.global_state.job_count)
+
+    def burned(self) -> int:
+        """Microalgos of lost bonds the app keeps for good."""
+        return int(self.client.state.global_state.burned)
+
+    def bond_for(self, max_price: int) -> int:
+        return job_bond(self.rules, max_price)
 
     # ---- reading boxes
 
@@ -371,16 +415,18 @@ class Market:
         raw = self._box(provider_box(account))
         return None if raw is None else decode_struct("Provider", raw)
 
-    def map_of_cell(self, cell_id: int) -> int | None:
-        """The cell's current map NFT (the registry entry), or None."""
+    def map_of_cell(self, cell_id: int) -> MapRecord | None:
+        """The cell's current map (the registry entry: the best map paid through a job), or
+        None."""
         raw = self._box(registry_box(cell_id))
-        return None if raw is None else int.from_bytes(raw, "big")
+        return None if raw is None else decode_struct("MapRecord", raw)
 
     def box_names(self) -> list[bytes]:
         return [b.name_raw for b in self.algorand.app.get_box_names(self.app_id)]
 
     def listings_for_cell(self, cell_id: int) -> dict[int, Listing]:
-        """Every listed map NFT of a cell, by asset id: found from the box names alone."""
+        """Every listing box of a cell, by asset id, found from the box names alone: expired
+        ones too (`Listing.expires_round`; only their sellers can take them back)."""
         prefix = LISTING_PREFIX + cell_id.to_bytes(8, "big")
         found = {}
         for name in self.box_names():
@@ -498,7 +544,7 @@ class Market:
     def compose_register_provider(
         self, sender: str, name: str, payment: Transaction | None = None
     ) -> MappingMarketComposer:
-        pay = payment or self._payment(sender, provider_deposit(name))
+        pay = payment or self._payment(sender, registration_payment(self.rules, name))
         return self._group().register_provider(
             (pay, name), self._params(sender, boxes=[provider_box(sender)])
         )
@@ -507,6 +553,7 @@ class Market:
         return self.send(self.compose_register_provider(sender, name, **kw))
 
     def compose_unregister_provider(self, sender: str) -> MappingMarketComposer:
+        """Leaves the market: the stake and deposit come back once no bid of the robot is open."""
         return self._group().unregister_provider(
             self._params(sender, inner=1, boxes=[provider_box(sender)])
         )
@@ -523,7 +570,6 @@ class Market:
         max_price: int,
         detail: Detail,
         windows: Windows,
-        pricing: Pricing = Pricing.FIRST,
         payment: Transaction | None = None,
         grid: Grid | None = None,
         lookahead: int = 4,
@@ -532,18 +578,7 @@ class Market:
         jobs created by others in the same rounds do not make this call miss its box."""
         pay = payment or self._payment(sender, job_payment(max_price))
         first = self.job_count() + 1
-        args = (
-            pay,
-            cell_id,
-            grid or self.grid,
-            detail,
-            max_price,
-            windows.commit,
-            windows.reveal,
-            windows.delivery,
-            windows.accept,
-            int(pricing),
-        )
+        args = (pay, cell_id, grid or self.grid, detail, max_price, windows)
         boxes = [job_box(first + i) for i in range(lookahead)]
         return self._group().create_job(args, self._params(sender, boxes=boxes))
 
@@ -554,13 +589,10 @@ class Market:
         max_price: int,
         detail: Detail,
         windows: Windows,
-        pricing: Pricing = Pricing.FIRST,
         **kw: Any,
     ) -> CallResult:
         """Returns the job id as `value`."""
-        return self.send(
-            self.compose_create_job(sender, cell_id, max_price, detail, windows, pricing, **kw)
-        )
+        return self.send(self.compose_create_job(sender, cell_id, max_price, detail, windows, **kw))
 
     # ---- sealed bids
 
@@ -573,7 +605,9 @@ class Market:
         payment: Transaction | None = None,
         sealed: bytes | None = None,
     ) -> MappingMarketComposer:
-        pay = payment or self._payment(sender, bid_payment(self.bond))
+        if payment is None:
+            payment = self._payment(sender, bid_payment(int(self._require_job(job_id).bond)))
+        pay = payment
         sealed = sealed if sealed is not None else commitment(job_id, sender, price, salt)
         boxes = [job_box(job_id), bid_box(job_id, sender), provider_box(sender)]
         return self._group().commit_bid((job_id, sealed, pay), self._params(sender, boxes=boxes))
@@ -601,16 +635,14 @@ class Market:
 
     def compose_settle_bid(self, sender: str, job_id: int, bidder: str) -> MappingMarketComposer:
         job = self._require_job(job_id)
-        bid = self.bid(job_id, bidder)
-        forfeited = self.bond if bid is not None and not bid.revealed else 0
         box_goes = job.status == Status.SETTLED and job.open_bids == 1
         owes_nothing = job.status in (Status.SETTLED, Status.PAID)
         # The bidder's refund, and the orderer's share once the job owes nothing more.
-        inner = 1 + int(box_goes or (owes_nothing and job.escrow + forfeited > 0))
+        inner = 1 + int(box_goes or (owes_nothing and job.escrow > 0))
         params = self._params(
             sender,
             inner=inner,
-            boxes=[job_box(job_id), bid_box(job_id, bidder)],
+            boxes=[job_box(job_id), bid_box(job_id, bidder), provider_box(bidder)],
             accounts=[bidder, job.orderer],
         )
         return self._group().settle_bid((job_id, bidder), params)
@@ -620,12 +652,12 @@ class Market:
 
     def settle_all(self, sender: str, job_id: int) -> list[CallResult]:
         """Settle every bid of a closed job but the winner's (anyone may): the losers' bonds go
-        back, unrevealed ones to the orderer, and the last settlement releases the job box."""
+        back, unrevealed ones are burned, and the last settlement releases the job box."""
         job = self._require_job(job_id)
         return [
             self.settle_bid(sender, job_id, bidder)
             for bidder in self.bids_of_job(job_id)
-            if bidder != job.winner
+            if bidder != job.winner  # the zero address when the job expired
         ]
 
     # ---- delivery and payment
@@ -639,9 +671,8 @@ class Market:
         coverage: int,
         resolution_mm: int,
     ) -> MappingMarketComposer:
-        job = self._require_job(job_id)
-        boxes = [job_box(job_id), registry_box(job.cell_id)]
         args = (job_id, cid_digest, content_hash, coverage, resolution_mm)
+        boxes = [job_box(job_id)]
         return self._group().deliver(args, self._params(sender, inner=1, boxes=boxes))
 
     def deliver(
@@ -666,14 +697,14 @@ class Market:
         inner = 1  # the NFT
         delivered = job.status == Status.DELIVERED
         inner += int(delivered)  # the winner's payment
-        refund = job.escrow - job.price if delivered else job.escrow
+        refund = self._escrow_after_payment(job) if delivered else job.escrow
         box_goes = job.open_bids - int(delivered) == 0
         if refund > 0 or box_goes:
             inner += 1  # the orderer's refund (with the job box's deposit when it goes)
         params = self._params(
             sender,
             inner=inner,
-            boxes=[job_box(job_id), bid_box(job_id, job.winner)],
+            boxes=self._payment_boxes(job_id, job),
             accounts=[job.winner],
             assets=[job.asset],
         )
@@ -684,11 +715,11 @@ class Market:
 
     def compose_claim_payment(self, sender: str, job_id: int) -> MappingMarketComposer:
         job = self._require_job(job_id)
-        inner = 1 + int(job.escrow - job.price > 0)
+        inner = 1 + int(self._escrow_after_payment(job) > 0)
         params = self._params(
             sender,
             inner=inner,
-            boxes=[job_box(job_id), bid_box(job_id, job.winner)],
+            boxes=self._payment_boxes(job_id, job),
             accounts=[job.orderer],
         )
         return self._group().claim_payment((job_id,), params)
@@ -697,12 +728,13 @@ class Market:
         return self.send(self.compose_claim_payment(sender, job_id))
 
     def compose_reclaim(self, sender: str, job_id: int) -> MappingMarketComposer:
+        """Anyone may send it: the escrow goes to the orderer."""
         job = self._require_job(job_id)
         boxes = [job_box(job_id)]
-        accounts = []
+        accounts = [job.orderer]
         inner = 1  # the orderer's refund
         if job.status == Status.AWARDED:
-            boxes.append(bid_box(job_id, job.winner))
+            boxes += [bid_box(job_id, job.winner), provider_box(job.winner)]
             accounts.append(job.winner)
             inner += 1  # the winner's bid deposit
         params = self._params(sender, inner=inner, boxes=boxes, accounts=accounts)
@@ -721,6 +753,8 @@ class Market:
         payment: Transaction | None = None,
         transfer: Transaction | None = None,
     ) -> MappingMarketComposer:
+        if price < MIN_LISTING_PRICE:
+            raise ValueError(f"a listing asks at least {MIN_LISTING_PRICE} microalgo (0.1 ALGO)")
         cell = self.cell_of_asset(asset_id)
         pay = payment or self._payment(sender, LISTING_BOX_MBR)
         axfer = transfer or self.algorand.create_transaction.asset_transfer(
@@ -741,6 +775,10 @@ class Market:
         if raw is None:
             raise LookupError(f"asset {asset_id} is not listed")
         listing = decode_struct("Listing", raw)
+        if self._round() >= listing.expires_round:  # the next round is past it
+            raise LookupError(
+                f"the listing of asset {asset_id} expired at round {listing.expires_round}"
+            )
         group = self._group()
         self._with_opt_in(group, sender, asset_id)
         pay = payment or self._payment(sender, listing.price)
@@ -767,11 +805,9 @@ class Market:
         )
         return group.delist_map((asset_id,), params)
 
-    def publish_payment(self, cell_id: int) -> int:
-        """What `publish_map` must be paid: the NFT's minimum balance, the registry entry if the
-        cell has none yet, and the listing box."""
-        new_cell = self.map_of_cell(cell_id) is None
-        return ASSET_MBR + (REGISTRY_BOX_MBR if new_cell else 0) + LISTING_BOX_MBR
+    def publish_payment(self) -> int:
+        """What `publish_map` must be paid: the NFT's minimum balance and the listing box."""
+        return ASSET_MBR + LISTING_BOX_MBR
 
     def compose_publish_map(
         self,
@@ -787,11 +823,9 @@ class Market:
     ) -> MappingMarketComposer:
         """The listing box's asset id is not known before the mint: the next `lookahead`
         possible ids are referenced (assets and apps share one id counter)."""
-        pay = payment or self._payment(sender, self.publish_payment(cell_id))
+        pay = payment or self._payment(sender, self.publish_payment())
         first = self._next_asset_id_guess()
-        boxes = [registry_box(cell_id), provider_box(sender)] + [
-            listing_box(cell_id, first + i) for i in range(lookahead)
-        ]
+        boxes = [provider_box(sender)] + [listing_box(cell_id, first + i) for i in range(lookahead)]
         args = (pay, cell_id, cid_digest, content_hash, coverage, resolution_mm, price)
         return self._group().publish_map(args, self._params(sender, inner=1, boxes=boxes))
 
@@ -801,6 +835,9 @@ class Market:
         other networks simulate reports it and algokit-utils adds it."""
         group = self.compose_publish_map(sender, cell_id, *args, **kw)
         return self.send(group, populate=not self._on_devnet())
+
+    def _round(self) -> int:
+        return int(self.algorand.client.algod.status()["last-round"])
 
     def _on_devnet(self) -> bool:
         if self._devnet is None:
@@ -819,6 +856,21 @@ class Market:
         return self.send(self.compose_delist_map(sender, asset_id))
 
     # ---- helpers
+
+    def _payment_boxes(self, job_id: int, job: JobRequest) -> list[bytes]:
+        """What paying a winner touches: the job, the winner's bid and record, the registry."""
+        return [
+            job_box(job_id),
+            bid_box(job_id, job.winner),
+            provider_box(job.winner),
+            registry_box(job.cell_id),
+        ]
+
+    def _escrow_after_payment(self, job: JobRequest) -> int:
+        """What is left of a delivered job's escrow once its winner is paid and its map recorded
+        (a new registry entry comes out of the mint reserve)."""
+        new_entry = self.map_of_cell(job.cell_id) is None
+        return job.escrow - job.price - (REGISTRY_BOX_MBR if new_entry else 0)
 
     def _require_job(self, job_id: int) -> JobRequest:
         job = self.job(job_id)

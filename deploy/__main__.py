@@ -8,6 +8,7 @@ the same contract does nothing but report the app; the app id is recorded per ne
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 from urllib.error import URLError
@@ -17,7 +18,7 @@ from algosdk.error import AlgodHTTPError
 from contracts.artifacts.mapping_market.mapping_market_client import Grid
 from deploy.market import (
     APP_NAME,
-    DEFAULT_BOND,
+    DEFAULT_RULES,
     DEPLOYMENTS_FILE,
     MOON_GRID,
     DeployError,
@@ -40,7 +41,19 @@ def parse_grid(text: str) -> Grid:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m deploy", description=__doc__.split("\n")[0])
-    parser.add_argument("--bond", type=int, default=DEFAULT_BOND, help="bid bond, microalgo")
+    rules = DEFAULT_RULES
+    parser.add_argument(
+        "--bond-floor", type=int, default=rules.bond_floor, help="least bid bond, microalgo"
+    )
+    parser.add_argument(
+        "--bond-bps",
+        type=int,
+        default=rules.bond_bps,
+        help="bid bond as basis points of a job's max_price, when above the floor",
+    )
+    parser.add_argument(
+        "--stake", type=int, default=rules.provider_stake, help="provider stake, microalgo"
+    )
     parser.add_argument(
         "--grid",
         type=parse_grid,
@@ -58,7 +71,10 @@ def main(argv: list[str] | None = None) -> int:
         f":{settings['ALGOD_PORT']}" if settings.get("ALGOD_PORT") else ""
     )
     try:
-        config = MarketConfig(bond=args.bond, grid=args.grid, name=args.name)
+        chosen = dataclasses.replace(
+            rules, bond_floor=args.bond_floor, bond_bps=args.bond_bps, provider_stake=args.stake
+        )
+        config = MarketConfig(rules=chosen, grid=args.grid, name=args.name)
         algorand = algorand_client()
         try:
             algorand.client.algod.status()

@@ -27,11 +27,13 @@ from algosdk.error import AlgodHTTPError
 
 from contracts.artifacts.mapping_market.mapping_market_client import (
     APP_SPEC,
+    Bounds,
     CreateArgs,
     Grid,
     MappingMarketClient,
     MappingMarketFactory,
     MappingMarketMethodCallCreateParams,
+    Rules,
 )
 from deploy.network import PROJECT_ROOT, dispenser
 
@@ -39,7 +41,24 @@ APP_NAME = "MappingMarket"
 DEPLOYMENTS_FILE = Path(
     os.environ.get("DEPLOYMENTS_FILE", PROJECT_ROOT / "out" / "deployments.json")
 )
-DEFAULT_BOND = 250_000  # microalgo: a bid bond worth losing for a bidder who does not reveal
+# The protocol every job of a market follows, fixed at creation. The window bounds suit both the
+# embedded devnet's dev mode (the demo's block clock makes a round every 0.25 s) and TestNet or
+# MainNet (a round every ~2.8 s): at least 4 rounds to commit and to reveal (11 s on TestNet),
+# at least 20 rounds to deliver after the award, at most ~6 days to deliver and ~1 day to
+# accept, so no winner's price and bond are locked for longer.
+DEFAULT_RULES = Rules(
+    commit=Bounds(min_rounds=4, max_rounds=2_000),
+    reveal=Bounds(min_rounds=4, max_rounds=2_000),
+    delivery=Bounds(min_rounds=20, max_rounds=200_000),
+    accept=Bounds(min_rounds=10, max_rounds=30_000),
+    bond_floor=250_000,  # microalgo: worth losing for a bidder who does not reveal
+    bond_bps=500,  # 5 % of max_price, once that is more than the floor
+    provider_stake=1_000_000,  # 1 ALGO locked per registered robot: an identity costs something
+    min_coverage=800,  # per mille: no map in this market claims less
+    max_resolution_mm=100,  # no map in this market has coarser cells than 10 cm
+    listing_rounds=200_000,  # a listing can be bought for about a week on TestNet
+)
+MAX_WINDOW_ROUNDS = 1 << 32  # the contract's limit on any window
 # The paper's grid: the Moon (radius 1,737.4 km) as GP(m, 0) with 4 m hexagon edges, as
 # sim.grid's GoldbergGrid.for_cell_size(1_737_400, 4.0) picks it (a test keeps them equal).
 MOON_GRID = Grid(m=302_078, n=0, radius_m=1_737_400)
@@ -51,15 +70,38 @@ class DeployError(RuntimeError):
 
 @dataclass(frozen=True)
 class MarketConfig:
-    bond: int = DEFAULT_BOND
+    rules: Rules = DEFAULT_RULES
     grid: Grid = MOON_GRID
     name: str = APP_NAME
 
     def __post_init__(self) -> None:
-        if self.bond < 0:
-            raise DeployError("the bid bond cannot be negative")
         if self.grid.m < 1 or self.grid.n < 0 or self.grid.radius_m < 1:
             raise DeployError("the grid needs m >= 1, n >= 0 and a radius of at least 1 m")
+        problem = rules_problem(self.rules)
+        if problem:
+            raise DeployError(problem)
+
+
+def rules_problem(rules: Rules) -> str | None:
+    """Why `create` would refuse these rules (one line, as the contract checks them), or None."""
+    for name in ("commit", "reveal", "delivery", "accept"):
+        bounds = getattr(rules, name)
+        low, high = int(bounds.min_rounds), int(bounds.max_rounds)
+        if not 1 <= low <= high <= MAX_WINDOW_ROUNDS:
+            return f"the {name} window bounds {low}..{high} need 1 <= min <= max <= 2^32 rounds"
+    if rules.bond_floor < 1:
+        return "bonds need a floor of at least 1 microalgo"
+    if not 0 <= rules.bond_bps <= 10_000:
+        return "bond_bps is between 0 and 10,000 basis points"
+    if rules.provider_stake < 0:
+        return "the provider stake cannot be negative"
+    if not 0 <= rules.min_coverage <= 1_000:
+        return "min_coverage is per mille (0 to 1000)"
+    if rules.max_resolution_mm < 1:
+        return "max_resolution_mm must be at least 1"
+    if not 1 <= rules.listing_rounds <= MAX_WINDOW_ROUNDS:
+        return "listing_rounds must be 1 to 2^32"
+    return None
 
 
 @dataclass(frozen=True)
@@ -213,10 +255,15 @@ def deploy_market(
         on_update=OnUpdate.AppendApp,
         on_schema_break=OnSchemaBreak.AppendApp,
         create_params=MappingMarketMethodCallCreateParams(
-            args=CreateArgs(bond=config.bond, grid=config.grid)
+            args=CreateArgs(grid=config.grid, rules=config.rules)
         ),
         existing_deployments=existing,
     )
+    if client.state.global_state.rules != config.rules:
+        raise DeployError(
+            f"{config.name} (app {client.app_id}) was created under other rules, and a market's "
+            "rules never change: deploy these under another --name"
+        )
     funded = _fund_app(algorand, deployer, client.app_address)
     genesis_id, genesis_hash = _genesis(algorand)
     program = base64.b64decode(

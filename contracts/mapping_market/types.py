@@ -1,4 +1,5 @@
-"""The ARC-4 structs of the MappingMarket: stored records (ARC-56 structs) and ARC-28 events.
+"""The ARC-4 structs of the MappingMarket: its rules, stored records (ARC-56 structs) and ARC-28
+events.
 
 Every record is a fixed-size ARC-4 struct (except `Provider`, whose name varies), so a box's
 size, and therefore its minimum balance, is known before it is created.
@@ -27,13 +28,50 @@ class Detail(arc4.Struct):
     min_coverage: arc4.UInt64
 
 
+class Bounds(arc4.Struct):
+    """The least and the most rounds a window may last."""
+
+    min_rounds: arc4.UInt64
+    max_rounds: arc4.UInt64
+
+
+class Rules(arc4.Struct):
+    """The protocol, fixed when the market is created and the same for every job: no orderer
+    chooses a window outside these bounds, and no bidder's bond is set by the orderer alone.
+
+    bond of a job = max(bond_floor, bond_bps / 10,000 x max_price); registering a robot locks
+    `provider_stake` until it leaves with nothing open; every map (delivered or surveyed) claims
+    at least `min_coverage` per mille at map cells of at most `max_resolution_mm`; a listing can
+    be bought for `listing_rounds` rounds."""
+
+    commit: Bounds
+    reveal: Bounds
+    delivery: Bounds  # counted from the award (close_auction), not from the job's creation
+    accept: Bounds  # counted from the delivery
+    bond_floor: arc4.UInt64
+    bond_bps: arc4.UInt64
+    provider_stake: arc4.UInt64
+    min_coverage: arc4.UInt64
+    max_resolution_mm: arc4.UInt64
+    listing_rounds: arc4.UInt64
+
+
+class Windows(arc4.Struct):
+    """The rounds an orderer gives each window of its job (each within the market's bounds)."""
+
+    commit: arc4.UInt64
+    reveal: arc4.UInt64
+    delivery: arc4.UInt64
+    accept: arc4.UInt64
+
+
 class JobRequest(arc4.Struct):
     """One job: map one hexagon (the paper's "Job Request"), kept in box ``j`` + job id.
 
-    Rounds are absolute: commits while round <= commit_end, reveals while
-    commit_end < round <= reveal_end, delivery while round <= delivery_end, acceptance while
-    round <= accept_end (set at delivery). `escrow` is what the app holds for the job besides the
-    job box's own minimum balance and the bid bonds.
+    Commits while round <= commit_end, reveals while commit_end < round <= reveal_end (both
+    fixed at creation); delivery while round <= delivery_end = award round + windows.delivery;
+    acceptance while round <= accept_end = delivery round + windows.accept. `escrow` is what the
+    app holds for the job besides the job box's own minimum balance and the bid bonds.
     """
 
     orderer: arc4.Address
@@ -41,14 +79,14 @@ class JobRequest(arc4.Struct):
     grid: Grid
     detail: Detail
     max_price: arc4.UInt64
-    pricing: arc4.UInt8  # 0 first-price, 1 second-price (Vickrey)
+    bond: arc4.UInt64  # each bid's bond, from the market's rules and max_price
+    windows: Windows
     status: arc4.UInt8  # see contract.py: OPEN, AWARDED, DELIVERED, PAID, EXPIRED, SETTLED
     created_round: arc4.UInt64
     commit_end: arc4.UInt64
     reveal_end: arc4.UInt64
-    delivery_end: arc4.UInt64
-    accept_rounds: arc4.UInt64
-    accept_end: arc4.UInt64
+    delivery_end: arc4.UInt64  # 0 until the award
+    accept_end: arc4.UInt64  # 0 until the delivery
     escrow: arc4.UInt64
     bids: arc4.UInt64  # commitments received (the next bid's sequence number)
     open_bids: arc4.UInt64  # bid boxes not yet settled
@@ -56,8 +94,7 @@ class JobRequest(arc4.Struct):
     winner: arc4.Address  # the lowest revealed bid so far; the winner once awarded
     best_price: arc4.UInt64
     best_seq: arc4.UInt64
-    second_price: arc4.UInt64  # second-lowest revealed price, max_price while there is none
-    price: arc4.UInt64  # what the winner is paid, set by close_auction
+    price: arc4.UInt64  # what the winner is paid (its own price), set by close_auction
     asset: arc4.UInt64  # the map NFT, set by deliver
     content_hash: Hash32
     coverage: arc4.UInt64
@@ -79,10 +116,22 @@ class Bid(arc4.Struct):
 
 
 class Provider(arc4.Struct):
-    """A registered robot account, kept in box ``p`` + address."""
+    """A registered robot account, kept in box ``p`` + address. `open_bids` counts its bids not
+    yet settled: it may leave (and take back its stake) only when that is zero."""
 
-    name: arc4.String
     registered_round: arc4.UInt64
+    open_bids: arc4.UInt64
+    name: arc4.String
+
+
+class MapRecord(arc4.Struct):
+    """A cell's current map, kept in box ``c`` + cell id: the NFT of the best map accepted (or
+    paid) through a job, with the figures its delivery declared."""
+
+    asset: arc4.UInt64
+    job_id: arc4.UInt64
+    coverage: arc4.UInt64
+    resolution_mm: arc4.UInt64
 
 
 class ListingKey(arc4.Struct):
@@ -93,8 +142,11 @@ class ListingKey(arc4.Struct):
 
 
 class Listing(arc4.Struct):
+    """A map for sale until `expires_round`; after that only its seller can take it back."""
+
     seller: arc4.Address
     price: arc4.UInt64
+    expires_round: arc4.UInt64
 
 
 # ARC-28 events: enough for an agent to follow the whole market from the chain alone.
@@ -103,6 +155,12 @@ class Listing(arc4.Struct):
 class ProviderRegistered(arc4.Struct):
     provider: arc4.Address
     name: arc4.String
+    stake: arc4.UInt64
+
+
+class ProviderLeft(arc4.Struct):
+    provider: arc4.Address
+    refunded: arc4.UInt64  # stake plus box deposit
 
 
 class JobCreated(arc4.Struct):
@@ -110,10 +168,10 @@ class JobCreated(arc4.Struct):
     orderer: arc4.Address
     cell_id: arc4.UInt64
     max_price: arc4.UInt64
-    pricing: arc4.UInt8
+    bond: arc4.UInt64
     commit_end: arc4.UInt64
     reveal_end: arc4.UInt64
-    delivery_end: arc4.UInt64
+    windows: Windows
 
 
 class BidCommitted(arc4.Struct):
@@ -132,11 +190,16 @@ class Awarded(arc4.Struct):
     job_id: arc4.UInt64
     winner: arc4.Address
     price: arc4.UInt64
+    delivery_end: arc4.UInt64
 
 
 class Expired(arc4.Struct):
+    """No award: no valid reveal, or a commitment left unrevealed (which voids the auction)."""
+
     job_id: arc4.UInt64
-    orderer: arc4.Address  # who may now reclaim the escrow
+    orderer: arc4.Address  # who is refunded the escrow by reclaim
+    bids: arc4.UInt64
+    reveals: arc4.UInt64
 
 
 class Delivered(arc4.Struct):
@@ -153,7 +216,7 @@ class Delivered(arc4.Struct):
 class Paid(arc4.Struct):
     job_id: arc4.UInt64
     winner: arc4.Address
-    amount: arc4.UInt64  # price plus the returned bond
+    amount: arc4.UInt64  # price plus the returned bond and bid deposit
 
 
 class Accepted(arc4.Struct):
@@ -162,17 +225,26 @@ class Accepted(arc4.Struct):
     asset: arc4.UInt64
 
 
+class Recorded(arc4.Struct):
+    """A cell's registry entry now names this map."""
+
+    cell_id: arc4.UInt64
+    asset: arc4.UInt64
+    job_id: arc4.UInt64
+
+
 class Reclaimed(arc4.Struct):
     job_id: arc4.UInt64
     orderer: arc4.Address
-    amount: arc4.UInt64  # escrow plus any forfeited winner's bond
+    amount: arc4.UInt64  # the escrow refunded
+    burned: arc4.UInt64  # a late winner's bond, burned
 
 
 class BidSettled(arc4.Struct):
     job_id: arc4.UInt64
     bidder: arc4.Address
     refunded: arc4.UInt64  # bond returned to the bidder
-    forfeited: arc4.UInt64  # bond paid to the orderer (the bid was never revealed)
+    burned: arc4.UInt64  # bond of a bid never revealed, burned
 
 
 class Published(arc4.Struct):
@@ -192,6 +264,7 @@ class Listed(arc4.Struct):
     cell_id: arc4.UInt64
     seller: arc4.Address
     price: arc4.UInt64
+    expires_round: arc4.UInt64
 
 
 class Sold(arc4.Struct):

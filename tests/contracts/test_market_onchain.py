@@ -2,9 +2,10 @@
 client (wrapped by agents.market). The chain is whatever the `chain` fixture gives: the embedded
 devnet by default, AlgoKit LocalNet under `make test-localnet`.
 
-Every lifecycle keeps books: the algos of all accounts involved (the app's included) plus the fees
-they paid stay constant, and the app's spendable balance (balance minus minimum balance) is the
-same before and after, so nothing is stranded in it.
+Every lifecycle keeps books (chain_market.Books): the algos of all accounts involved (the app's
+included) plus the fees they paid stay constant, and the app's spendable balance grows by exactly
+what the market burned, so nothing is stranded in it. The attacks of the threat model are in
+test_market_attacks.py.
 """
 
 from __future__ import annotations
@@ -12,12 +13,9 @@ from __future__ import annotations
 import base64
 import dataclasses
 import hashlib
-import itertools
 import os
-import secrets
 import subprocess
 import sys
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
@@ -29,11 +27,27 @@ from algokit_utils import (
     AssetTransferParams,
     PaymentParams,
 )
-from algokit_utils.errors import LogicError
 from algosdk import encoding
 from algosdk.atomic_transaction_composer import TransactionWithSigner
 from algosdk.error import AlgodHTTPError
 from algosdk.transaction import OnComplete
+from chain_market import (
+    DETAIL,
+    MAX_PRICE,
+    NAMES,
+    TEST_RULES,
+    Books,
+    balance,
+    fresh_cells,
+    land_at,
+    moon_cell,
+    new_market,
+    rejected,
+    run_auction,
+    settle_losers,
+    unique,
+    windows,
+)
 
 from agents import market as mk
 from agents import nft_metadata as meta
@@ -41,23 +55,12 @@ from deploy.market import MarketConfig, deploy_market
 
 pytestmark = pytest.mark.devnet
 
-DETAIL = mk.Detail(resolution_mm=50, min_coverage=900)
-MAX_PRICE = 3_000_000
-NAMES = ("Selene Robotics", "Tranquility Rovers", "Mare Works")
-FRESH_CELLS = itertools.count(1_000_000)
-
-
-def unique(name: str) -> str:
-    """An app name no earlier run used (LocalNet and TestNet keep their apps)."""
-    return f"{name}-{secrets.token_hex(4)}"
+FRESH_CELLS = fresh_cells(1_000)
 
 
 @pytest.fixture(scope="module")
 def market(chain, tmp_path_factory) -> mk.Market:
-    path = tmp_path_factory.mktemp("deploy") / "deployments.json"
-    config = MarketConfig(name=unique("MappingMarketTest"))
-    result = deploy_market(chain.algorand, chain.dispenser, config, path=path)
-    return mk.Market(chain.algorand, result.deployment.app_id)
+    return new_market(chain, tmp_path_factory.mktemp("deploy"), name="MappingMarketTest")
 
 
 @pytest.fixture(scope="module")
@@ -73,107 +76,8 @@ def robots(chain, market):
     return accounts
 
 
-# ------------------------------------------------------------------ helpers
-
-
-def balance(chain, address: str) -> int:
-    return int(chain.algorand.client.algod.account_info(address)["amount"])
-
-
-def spendable(chain, address: str) -> int:
-    info = chain.algorand.client.algod.account_info(address)
-    return int(info["amount"]) - int(info["min-balance"])
-
-
-@dataclass
-class Books:
-    """Balances of a set of accounts and the fees their transactions paid."""
-
-    chain: object
-    market: mk.Market
-    accounts: list[str]
-    fees: dict[str, int] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        self.accounts = [*dict.fromkeys([*self.accounts, self.market.address])]
-        self.start = {a: balance(self.chain, a) for a in self.accounts}
-        self.app_spendable = spendable(self.chain, self.market.address)
-
-    def __call__(self, result: mk.CallResult, payer: str) -> mk.CallResult:
-        self.fees[payer] = self.fees.get(payer, 0) + result.fees
-        return result
-
-    def delta(self, address: str) -> int:
-        """Balance change of `address`, its fees added back."""
-        return balance(self.chain, address) - self.start[address] + self.fees.get(address, 0)
-
-    def check_conserved(self) -> None:
-        total_now = sum(balance(self.chain, a) for a in self.accounts)
-        assert total_now + sum(self.fees.values()) == sum(self.start.values())
-        assert spendable(self.chain, self.market.address) == self.app_spendable
-
-
-def land_at(chain, target: int) -> None:
-    """Advance so that the next transaction is confirmed in round `target` (or later)."""
-    gap = target - 1 - chain.last_round()
-    if gap > 0:
-        chain.advance_rounds(gap)
-
-
-def rejected(message: str):
-    return pytest.raises(LogicError, match=message)
-
-
-def windows(commits: int, reveals: int) -> mk.Windows:
-    """The shortest windows that fit the test's transactions (each one makes a block)."""
-    return mk.Windows(commit=max(1, commits), reveal=max(1, reveals), delivery=3, accept=3)
-
-
-@dataclass
-class Auction:
-    job_id: int
-    job: mk.JobRequest
-    salts: dict[str, bytes]
-
-
-def run_auction(
-    market: mk.Market,
-    chain,
-    books: Books,
-    orderer,
-    bids: list[tuple[object, int, bool]],  # (robot, price, reveals?)
-    pricing: mk.Pricing = mk.Pricing.FIRST,
-    cell_id: int | None = None,
-    reveal_order: list[int] | None = None,
-) -> Auction:
-    """Create a job (on a cell never mapped before unless `cell_id` is given), commit every bid,
-    reveal those that reveal (in `reveal_order`), and close the auction."""
-    cell_id = next(FRESH_CELLS) if cell_id is None else cell_id
-    n_reveals = sum(1 for _, _, r in bids if r)
-    created = market.create_job(
-        orderer.address, cell_id, MAX_PRICE, DETAIL, windows(len(bids), n_reveals), pricing
-    )
-    job_id = books(created, orderer.address).value
-    salts = {}
-    for robot, price, _ in bids:
-        salts[robot.address] = mk.new_salt()
-        books(market.commit_bid(robot.address, job_id, price, salts[robot.address]), robot.address)
-    job = market.job(job_id)
-    land_at(chain, job.commit_end + 1)
-    for i in reveal_order or range(len(bids)):
-        robot, price, reveals = bids[i]
-        if reveals:
-            result = market.reveal_bid(robot.address, job_id, price, salts[robot.address])
-            books(result, robot.address)
-    land_at(chain, job.reveal_end + 1)
-    books(market.close_auction(orderer.address, job_id), orderer.address)
-    return Auction(job_id, market.job(job_id), salts)
-
-
-def settle_losers(market: mk.Market, books: Books, auction: Auction, bidders) -> None:
-    for robot in bidders:
-        if robot.address != auction.job.winner:
-            books(market.settle_bid(robot.address, auction.job_id, robot.address), robot.address)
+def auction_on_a_fresh_cell(market, chain, books, orderer, bids, **kw) -> object:
+    return run_auction(market, chain, books, orderer, bids, next(FRESH_CELLS), **kw)
 
 
 def metadata_for(market: mk.Market, job_id: int, cell_id: int, robot, company: str) -> bytes:
@@ -199,9 +103,9 @@ def test_full_job_first_price(chain, market, orderer, robots) -> None:
     books = Books(chain, market, [orderer.address, *(r.address for r in robots)])
     app_min_before = int(chain.algorand.client.algod.account_info(market.address)["min-balance"])
     start = chain.last_round() + 1
-    cell = 123_456_789
+    cell = moon_cell(123, 456)
     bids = [(robots[0], 900_000, True), (robots[1], 700_000, True), (robots[2], 800_000, True)]
-    auction = run_auction(market, chain, books, orderer, bids, cell_id=cell)
+    auction = run_auction(market, chain, books, orderer, bids, cell)
     winner = robots[1]
     assert auction.job.status == mk.Status.AWARDED
     assert (auction.job.winner, auction.job.price) == (winner.address, 700_000)
@@ -214,7 +118,7 @@ def test_full_job_first_price(chain, market, orderer, robots) -> None:
     )
     asset_id = delivered.value
     assert delivered.event("Delivered").args["asset"] == asset_id
-    assert market.map_of_cell(cell) == asset_id
+    assert market.map_of_cell(cell) is None  # recorded once paid, not on delivery
 
     asset = chain.algorand.client.algod.asset_info(asset_id)
     params = asset["params"]
@@ -227,7 +131,9 @@ def test_full_job_first_price(chain, market, orderer, robots) -> None:
     assert "clawback" not in params or params["clawback"] == encoding.encode_address(bytes(32))
 
     accepted = books(market.accept(orderer.address, auction.job_id), orderer.address)
-    assert [e.name for e in accepted.events] == ["Paid", "Accepted"]
+    assert [e.name for e in accepted.events] == ["Recorded", "Paid", "Accepted"]
+    record = market.map_of_cell(cell)
+    assert (record.asset, record.job_id, record.coverage) == (asset_id, auction.job_id, 950)
     holding = chain.algorand.client.algod.account_asset_info(orderer.address, asset_id)
     assert holding["asset-holding"]["amount"] == 1
     settle_losers(market, books, auction, robots)
@@ -253,47 +159,51 @@ def test_full_job_first_price(chain, market, orderer, robots) -> None:
         *["BidRevealed"] * 3,
         "Awarded",
         "Delivered",
+        "Recorded",
         "Paid",
         "Accepted",
         *["BidSettled"] * 2,
     ]
 
 
-def test_second_price_pays_the_runner_up_price(chain, market, orderer, robots) -> None:
-    books = Books(chain, market, [orderer.address, robots[0].address, robots[1].address])
-    bids = [(robots[0], 600_000, True), (robots[1], 650_000, True)]
-    auction = run_auction(market, chain, books, orderer, bids, mk.Pricing.SECOND)
-    assert (auction.job.winner, auction.job.price) == (robots[0].address, 650_000)
-    books(
-        market.deliver(robots[0].address, auction.job_id, b"\x01" * 32, b"\x02" * 32, 990, 50),
-        robots[0].address,
+@pytest.mark.parametrize("reveal_order", [[0, 1, 2], [2, 1, 0], [1, 2, 0]])
+def test_a_tie_goes_to_the_earliest_commitment_in_any_reveal_order(
+    chain, market, orderer, robots, reveal_order
+) -> None:
+    books = Books(chain, market, [orderer.address, *(r.address for r in robots)])
+    bids = [(robots[0], 500_000, True), (robots[1], 500_000, True), (robots[2], 500_000, True)]
+    auction = auction_on_a_fresh_cell(
+        market, chain, books, orderer, bids, reveal_order=reveal_order
     )
-    books(market.accept(orderer.address, auction.job_id), orderer.address)
-    assert set(market.bids_of_job(auction.job_id)) == {robots[1].address}
-    for result in market.settle_all(orderer.address, auction.job_id):
-        books(result, orderer.address)
-    assert market.job(auction.job_id) is None
-    assert books.delta(robots[0].address) == 650_000
-    assert books.delta(robots[1].address) == 0
+    assert (auction.job.winner, auction.job.price) == (robots[0].address, 500_000)
+    # Settle: the winner lets the delivery deadline pass; anyone may then reclaim for the SO.
+    land_at(chain, auction.job.delivery_end + 1)
+    books(market.reclaim(robots[1].address, auction.job_id), robots[1].address)
+    settle_losers(market, books, auction, robots)
+    bond = int(auction.job.bond)
+    assert books.delta(robots[0].address) == -bond
+    assert books.burned() == bond  # the late winner's bond: nobody's gain
+    assert books.delta(orderer.address) == 0
     books.check_conserved()
 
 
-def test_tie_goes_to_the_earliest_commitment(chain, market, orderer, robots) -> None:
+def test_a_new_lowest_bid_displaces_the_old_in_either_reveal_order(
+    chain, market, orderer, robots
+) -> None:
     books = Books(chain, market, [orderer.address, robots[0].address, robots[1].address])
-    bids = [(robots[0], 500_000, True), (robots[1], 500_000, True)]
-    auction = run_auction(market, chain, books, orderer, bids, reveal_order=[1, 0])
-    assert auction.job.winner == robots[0].address
-    # Settle: the orderer reclaims after the winner lets the delivery deadline pass.
-    land_at(chain, auction.job.delivery_end + 1)
-    books(market.reclaim(orderer.address, auction.job_id), orderer.address)
-    settle_losers(market, books, auction, robots[:2])
-    assert books.delta(robots[0].address) == -market.bond
+    for order in ([0, 1], [1, 0]):
+        bids = [(robots[0], 800_000, True), (robots[1], 600_000, True)]
+        auction = auction_on_a_fresh_cell(market, chain, books, orderer, bids, reveal_order=order)
+        assert (auction.job.winner, auction.job.price) == (robots[1].address, 600_000)
+        land_at(chain, auction.job.delivery_end + 1)
+        books(market.reclaim(orderer.address, auction.job_id), orderer.address)
+        settle_losers(market, books, auction, robots[:2])
     books.check_conserved()
 
 
 def test_no_bids_expires_and_the_orderer_reclaims_everything(chain, market, orderer) -> None:
     books = Books(chain, market, [orderer.address])
-    auction = run_auction(market, chain, books, orderer, [])
+    auction = auction_on_a_fresh_cell(market, chain, books, orderer, [])
     assert auction.job.status == mk.Status.EXPIRED
     result = books(market.reclaim(orderer.address, auction.job_id), orderer.address)
     assert result.event("Reclaimed").args["amount"] == MAX_PRICE + mk.MINT_RESERVE
@@ -302,47 +212,57 @@ def test_no_bids_expires_and_the_orderer_reclaims_everything(chain, market, orde
     books.check_conserved()
 
 
-def test_a_bidder_that_never_reveals_loses_its_bond(chain, market, orderer, robots) -> None:
+def test_a_bid_left_sealed_voids_the_auction_and_burns_its_bond(
+    chain, market, orderer, robots
+) -> None:
+    """Whoever keeps a commitment sealed cannot choose its price after seeing the others': the
+    auction has no winner, the revealed bonds come back, the sealed one is burned, and the
+    orderer gets its whole escrow back."""
     books = Books(chain, market, [orderer.address, robots[0].address, robots[1].address])
     bids = [(robots[0], 400_000, True), (robots[1], 100_000, False)]
-    auction = run_auction(market, chain, books, orderer, bids)
-    assert auction.job.winner == robots[0].address  # the silent lower bid does not count
+    auction = auction_on_a_fresh_cell(market, chain, books, orderer, bids)
+    assert auction.job.status == mk.Status.EXPIRED
+    assert (auction.job.bids, auction.job.reveals) == (2, 1)
     settled = books(
         market.settle_bid(orderer.address, auction.job_id, robots[1].address), orderer.address
     )
-    assert settled.event("BidSettled").args["forfeited"] == market.bond
-    books(
-        market.deliver(robots[0].address, auction.job_id, b"\x03" * 32, b"\x04" * 32, 900, 50),
-        robots[0].address,
-    )
-    books(market.accept(orderer.address, auction.job_id), orderer.address)
-    assert books.delta(robots[1].address) == -market.bond
-    assert books.delta(orderer.address) == market.bond - 400_000 - mk.MINT_RESERVE
+    bond = int(auction.job.bond)
+    assert settled.event("BidSettled").args == {
+        "job_id": auction.job_id, "bidder": robots[1].address, "refunded": 0, "burned": bond,
+    }  # fmt: skip
+    books(market.reclaim(orderer.address, auction.job_id), orderer.address)
+    settle_losers(market, books, auction, robots[:1])
+    assert market.job(auction.job_id) is None
+    assert books.delta(robots[0].address) == 0
+    assert books.delta(robots[1].address) == -bond
+    assert books.delta(orderer.address) == 0
+    assert books.burned() == bond
     books.check_conserved()
 
 
 def test_delivery_timeout_and_reclaim(chain, market, orderer, robots) -> None:
     robot = robots[2]
     books = Books(chain, market, [orderer.address, robot.address])
-    auction = run_auction(market, chain, books, orderer, [(robot, 300_000, True)])
+    auction = auction_on_a_fresh_cell(market, chain, books, orderer, [(robot, 300_000, True)])
     with rejected("delivery deadline not passed"):
         market.reclaim(orderer.address, auction.job_id)
     land_at(chain, auction.job.delivery_end + 1)
     with rejected("delivery deadline passed"):
         market.deliver(robot.address, auction.job_id, b"\x05" * 32, b"\x06" * 32, 950, 40)
-    with rejected("only the orderer reclaims"):
-        market.reclaim(robot.address, auction.job_id)
     books(market.reclaim(orderer.address, auction.job_id), orderer.address)
     assert market.job(auction.job_id) is None
-    assert books.delta(orderer.address) == market.bond
-    assert books.delta(robot.address) == -market.bond
+    bond = int(auction.job.bond)
+    assert books.delta(orderer.address) == 0  # its escrow back, and nobody's bond
+    assert books.delta(robot.address) == -bond
+    assert books.burned() == bond
+    assert market.provider(robot.address).open_bids == 0
     books.check_conserved()
 
 
 def test_acceptance_timeout_and_claim(chain, market, orderer, robots) -> None:
     robot = robots[0]
     books = Books(chain, market, [orderer.address, robot.address])
-    auction = run_auction(market, chain, books, orderer, [(robot, 1_000_000, True)], cell_id=77)
+    auction = auction_on_a_fresh_cell(market, chain, books, orderer, [(robot, 1_000_000, True)])
     delivered = books(
         market.deliver(robot.address, auction.job_id, b"\x07" * 32, b"\x08" * 32, 950, 40),
         robot.address,
@@ -351,7 +271,8 @@ def test_acceptance_timeout_and_claim(chain, market, orderer, robots) -> None:
     with rejected("acceptance window still open"):
         market.claim_payment(robot.address, auction.job_id)
     land_at(chain, job.accept_end + 1)
-    books(market.claim_payment(robot.address, auction.job_id), robot.address)
+    claimed = books(market.claim_payment(robot.address, auction.job_id), robot.address)
+    assert [e.name for e in claimed.events] == ["Recorded", "Paid"]
     assert market.job(auction.job_id).status == mk.Status.PAID
     assert books.delta(robot.address) == 1_000_000
     # The orderer collects the NFT it paid for later; the job box goes then.
@@ -377,37 +298,36 @@ def close_account(chain, account, sink: str) -> int:
 
 def test_a_bidder_closing_its_account_cannot_block_the_orderer(chain, market, orderer) -> None:
     """A bid that is never revealed, from an account then closed: the bid box's deposit cannot
-    be refunded to it (below the minimum balance), so it goes to the orderer with the bond."""
-    silent, sink = chain.new_account(2), chain.new_account(1)
+    be refunded to it (below the minimum balance), so it is burned with the bond; the orderer's
+    job settles all the same and it gets exactly its escrow back."""
+    silent, sink = chain.new_account(3), chain.new_account(1)
     market.register_provider(silent.address, "Gone Tomorrow")
     books = Books(chain, market, [orderer.address, silent.address, sink.address])
-    auction = run_auction(market, chain, books, orderer, [(silent, 100, False)])
-    books.fees[silent.address] = books.fees.get(silent.address, 0) + close_account(
-        chain, silent, sink.address
-    )
+    auction = auction_on_a_fresh_cell(market, chain, books, orderer, [(silent, 100, False)])
+    books.pay_fee(silent.address, close_account(chain, silent, sink.address))
     books(market.reclaim(orderer.address, auction.job_id), orderer.address)
     settled = books(
         market.settle_bid(orderer.address, auction.job_id, silent.address), orderer.address
     )
     assert settled.event("BidSettled").args["refunded"] == 0
     assert market.job(auction.job_id) is None
-    assert books.delta(orderer.address) == market.bond + mk.BID_BOX_MBR
+    assert books.delta(orderer.address) == 0
+    assert books.burned() == int(auction.job.bond) + mk.BID_BOX_MBR
     assert balance(chain, silent.address) == 0
     books.check_conserved()
 
 
 def test_a_winner_closing_its_account_cannot_block_the_reclaim(chain, market, orderer) -> None:
-    winner, sink = chain.new_account(2), chain.new_account(1)
+    winner, sink = chain.new_account(3), chain.new_account(1)
     market.register_provider(winner.address, "Gone Tomorrow Too")
     books = Books(chain, market, [orderer.address, winner.address, sink.address])
-    auction = run_auction(market, chain, books, orderer, [(winner, 100, True)])
-    books.fees[winner.address] = books.fees.get(winner.address, 0) + close_account(
-        chain, winner, sink.address
-    )
+    auction = auction_on_a_fresh_cell(market, chain, books, orderer, [(winner, 100, True)])
+    books.pay_fee(winner.address, close_account(chain, winner, sink.address))
     land_at(chain, auction.job.delivery_end + 1)
     books(market.reclaim(orderer.address, auction.job_id), orderer.address)
     assert market.job(auction.job_id) is None
-    assert books.delta(orderer.address) == market.bond + mk.BID_BOX_MBR
+    assert books.delta(orderer.address) == 0
+    assert books.burned() == int(auction.job.bond) + mk.BID_BOX_MBR
     books.check_conserved()
 
 
@@ -415,7 +335,8 @@ def test_a_winner_closing_its_account_cannot_block_the_reclaim(chain, market, or
 
 
 def test_late_commit_early_and_late_reveal(chain, market, orderer, robots) -> None:
-    job_id = market.create_job(orderer.address, 5, MAX_PRICE, DETAIL, mk.Windows(2, 1, 3, 3)).value
+    cell = next(FRESH_CELLS)
+    job_id = market.create_job(orderer.address, cell, MAX_PRICE, DETAIL, windows(2, 1)).value
     salt = mk.new_salt()
     market.commit_bid(robots[0].address, job_id, 10, salt)
     job = market.job(job_id)
@@ -435,7 +356,9 @@ def test_late_commit_early_and_late_reveal(chain, market, orderer, robots) -> No
 
 def test_wrong_reveal_double_bid_and_unregistered_bidder(chain, market, orderer, robots) -> None:
     stranger = chain.new_account(2)
-    job_id = market.create_job(orderer.address, 6, MAX_PRICE, DETAIL, mk.Windows(3, 3, 3, 3)).value
+    job_id = market.create_job(
+        orderer.address, next(FRESH_CELLS), MAX_PRICE, DETAIL, windows(3, 3)
+    ).value
     salt = mk.new_salt()
     with rejected("not a registered provider"):
         market.commit_bid(stranger.address, job_id, 10, salt)
@@ -459,26 +382,28 @@ def test_wrong_reveal_double_bid_and_unregistered_bidder(chain, market, orderer,
 
 def test_wrong_payment_amount_receiver_and_asset(chain, market, orderer, robots) -> None:
     o = orderer.address
+    cell = next(FRESH_CELLS)
     short = market._payment(o, mk.job_payment(MAX_PRICE) - 1)
     with rejected("wrong payment amount"):
-        market.create_job(o, 8, MAX_PRICE, DETAIL, windows(1, 1), payment=short)
-    job_id = market.create_job(o, 8, MAX_PRICE, DETAIL, windows(1, 1)).value
+        market.create_job(o, cell, MAX_PRICE, DETAIL, windows(1, 1), payment=short)
+    job_id = market.create_job(o, cell, MAX_PRICE, DETAIL, windows(1, 1)).value
     robot = robots[0].address
-    elsewhere = market._payment(robot, mk.bid_payment(market.bond), receiver=o)
+    bond = market.bond_for(MAX_PRICE)
+    elsewhere = market._payment(robot, mk.bid_payment(bond), receiver=o)
     with rejected("payment not to the app"):
         market.commit_bid(robot, job_id, 10, mk.new_salt(), payment=elsewhere)
     # A market-looking NFT made by someone else cannot be listed.
     fake = chain.algorand.send.asset_create(
         AssetCreateParams(
-            sender=robot, total=1, decimals=0, asset_name="HexMap 8@arc3", unit_name="HEXMAP"
+            sender=robot, total=1, decimals=0, asset_name=f"HexMap {cell}@arc3", unit_name="HEXMAP"
         )
     ).asset_id
     with pytest.raises(ValueError, match="not a map NFT"):
-        market.list_map(robot, fake, 1_000)
+        market.list_map(robot, fake, 1_000_000)
     # Sent anyway, the ledger refuses it first: the app never opts in to an asset it did not
     # create (the contract's own creator check is exercised offline).
     with pytest.raises(AlgodHTTPError, match="must optin"):
-        market.send(_raw_list(market, robot, fake, cell=8))
+        market.send(_raw_list(market, robot, fake, cell=cell))
     land_at(chain, market.job(job_id).reveal_end + 1)
     market.close_auction(o, job_id)
     market.reclaim(o, job_id)
@@ -491,7 +416,7 @@ def _raw_list(market: mk.Market, seller: str, asset_id: int, cell: int):
         AssetTransferParams(sender=seller, asset_id=asset_id, amount=1, receiver=market.address)
     )
     params = market._params(seller, boxes=[mk.listing_box(cell, asset_id)], assets=[asset_id])
-    return market._group().list_map((pay, axfer, 5), params)
+    return market._group().list_map((pay, axfer, 1_000_000), params)
 
 
 def test_rekey_to_and_close_to_are_refused(chain, market, orderer, robots) -> None:
@@ -500,8 +425,10 @@ def test_rekey_to_and_close_to_are_refused(chain, market, orderer, robots) -> No
     payment covers the app call's fee (the closed account could not pay it)."""
     robot = robots[1].address
     thief = chain.new_account(1)
-    job_id = market.create_job(orderer.address, 9, MAX_PRICE, DETAIL, windows(1, 1)).value
-    amount = mk.bid_payment(market.bond)
+    job_id = market.create_job(
+        orderer.address, next(FRESH_CELLS), MAX_PRICE, DETAIL, windows(1, 1)
+    ).value
+    amount = mk.bid_payment(market.bond_for(MAX_PRICE))
     boxes = [mk.job_box(job_id), mk.bid_box(job_id, robot), mk.provider_box(robot)]
     sealed = mk.commitment(job_id, robot, 10, mk.new_salt())
 
@@ -535,9 +462,9 @@ def test_rekey_to_and_close_to_are_refused(chain, market, orderer, robots) -> No
 def test_listing_buying_and_delisting(chain, market, orderer, robots) -> None:
     buyer = chain.new_account(10)
     robot = robots[2]
-    cell = 4_242
+    cell = next(FRESH_CELLS)
     books = Books(chain, market, [orderer.address, robot.address, buyer.address])
-    auction = run_auction(market, chain, books, orderer, [(robot, 500_000, True)], cell_id=cell)
+    auction = run_auction(market, chain, books, orderer, [(robot, 500_000, True)], cell)
     asset_id = books(
         market.deliver(robot.address, auction.job_id, b"\x0b" * 32, b"\x0c" * 32, 950, 40),
         robot.address,
@@ -550,6 +477,7 @@ def test_listing_buying_and_delisting(chain, market, orderer, robots) -> None:
         "cell_id": cell,
         "seller": orderer.address,
         "price": 2_000_000,
+        "expires_round": listed.round + TEST_RULES.listing_rounds,
     }
     found = market.listings_for_cell(cell)
     assert list(found) == [asset_id] and found[asset_id].price == 2_000_000
@@ -585,7 +513,7 @@ def test_a_provider_publishes_its_own_survey_for_sale(chain, market, orderer, ro
     with rejected("wrong payment amount"):
         market.publish_map(
             surveyor.address, cell, digest, b"\x01" * 32, 990, 40, 700_000,
-            payment=market._payment(surveyor.address, market.publish_payment(cell) - 1),
+            payment=market._payment(surveyor.address, market.publish_payment() - 1),
         )  # fmt: skip
     published = books(
         market.publish_map(surveyor.address, cell, digest, b"\x01" * 32, 990, 40, 700_000),
@@ -595,32 +523,35 @@ def test_a_provider_publishes_its_own_survey_for_sale(chain, market, orderer, ro
     assert published.event("Published").args["publisher"] == surveyor.address
     assert published.event("Listed").args == {
         "asset": asset_id, "cell_id": cell, "seller": surveyor.address, "price": 700_000,
+        "expires_round": published.round + TEST_RULES.listing_rounds,
     }  # fmt: skip
     params = chain.algorand.client.algod.asset_info(asset_id)["params"]
     assert params["url"] == mk.ARC19_URL and params["total"] == 1 and params["decimals"] == 0
     assert encoding.decode_address(params["reserve"]) == digest
     assert base64.b64decode(params["metadata-hash"]) == digest
-    assert market.map_of_cell(cell) == asset_id
+    assert market.map_of_cell(cell) is None  # a survey is found by its listing, not recorded
     assert list(market.listings_for_cell(cell)) == [asset_id]
     books(market.buy_map(buyer.address, asset_id), buyer.address)
-    assert books.delta(surveyor.address) == 700_000 - mk.MINT_RESERVE
+    assert books.delta(surveyor.address) == 700_000 - mk.ASSET_MBR
     assert books.delta(buyer.address) == -700_000
 
     unsold = books(
         market.publish_map(surveyor.address, cell, digest, b"\x02" * 32, 990, 40, 900_000),
         surveyor.address,
     ).value
-    assert market.map_of_cell(cell) == unsold  # the newest map of the cell
+    assert market.map_of_cell(cell) is None
     books(market.delist_map(surveyor.address, unsold), surveyor.address)  # opt-in grouped in
     holding = chain.algorand.client.algod.account_asset_info(surveyor.address, unsold)
     assert holding["asset-holding"]["amount"] == 1
     books.check_conserved()
 
 
-def test_unregister_returns_the_deposit(chain, market) -> None:
-    robot = chain.new_account(2)
+def test_unregister_returns_the_stake_and_deposit(chain, market) -> None:
+    robot = chain.new_account(3)
     books = Books(chain, market, [robot.address])
-    books(market.register_provider(robot.address, "Short Lived"), robot.address)
+    registered = books(market.register_provider(robot.address, "Short Lived"), robot.address)
+    assert registered.event("ProviderRegistered").args["stake"] == TEST_RULES.provider_stake
+    assert books.delta(robot.address) == -mk.registration_payment(TEST_RULES, "Short Lived")
     assert market.provider(robot.address).name == "Short Lived"
     books(market.unregister_provider(robot.address), robot.address)
     assert market.provider(robot.address) is None
@@ -632,11 +563,14 @@ def test_unregister_returns_the_deposit(chain, market) -> None:
 
 
 def test_deploy_is_idempotent_and_records_the_app(chain, tmp_path: Path) -> None:
-    from deploy.market import read_records, recorded_market
+    from deploy.market import DeployError, read_records, recorded_market
 
     path = tmp_path / "deployments.json"
     config = MarketConfig(name=unique("MappingMarketDeployTest"))
     first = deploy_market(chain.algorand, chain.dispenser, config, path=path)
+    other = dataclasses.replace(config, rules=dataclasses.replace(config.rules, bond_bps=1))
+    with pytest.raises(DeployError, match="created under other rules"):
+        deploy_market(chain.algorand, chain.dispenser, other, path=path)
     again = deploy_market(chain.algorand, chain.dispenser, config, path=path)
     assert first.operation == "created" and again.operation == "reused"
     assert again.deployment.app_id == first.deployment.app_id
@@ -667,9 +601,9 @@ def test_deploy_command(chain, tmp_path: Path) -> None:
     assert f"{name} app" in first.stdout and ": created" in first.stdout
     second = _cli(chain, "--name", name, "--deployments", path)
     assert second.returncode == 0 and ": reused" in second.stdout
-    bad = _cli(chain, "--bond", "-1", "--deployments", path)
+    bad = _cli(chain, "--bond-floor", "0", "--deployments", path)
     assert bad.returncode == 1
-    assert bad.stderr.strip() == "error: the bid bond cannot be negative"
+    assert bad.stderr.strip() == "error: bonds need a floor of at least 1 microalgo"
 
 
 def test_a_stale_record_is_not_trusted(chain, tmp_path: Path) -> None:
