@@ -4,6 +4,7 @@ the robot's ledger."""
 from __future__ import annotations
 
 import json
+from itertools import permutations
 from pathlib import Path
 
 import pytest
@@ -61,20 +62,75 @@ def bids(*prices: int) -> list[SealedBid]:
     return [SealedBid(f"b{i}", p, i) for i, p in enumerate(prices)]
 
 
-def test_lowest_price_wins_and_ties_go_to_the_earliest_commitment() -> None:
-    assert award(bids(300, 200, 200, 500), 1_000).winner == "b1"
-    assert award(bids(300, 200, 200, 500), 1_000).paid_microalgo == 200
+def every_order(prices: tuple[int, ...]):
+    """The bids in every reveal order (list order) under every commit order: which bidder
+    commits first, and which is revealed first."""
+    for commits in permutations(range(len(prices))):
+        placed = [SealedBid(f"b{i}", p, commits[i]) for i, p in enumerate(prices)]
+        for reveals in permutations(placed):
+            yield commits, list(reveals)
 
 
-def test_second_price_pays_the_runner_up_or_max_price_alone() -> None:
-    assert award(bids(300, 200, 500), 1_000, PricingRule.SECOND_PRICE).paid_microalgo == 300
-    assert award(bids(200, 200), 1_000, PricingRule.SECOND_PRICE).paid_microalgo == 200
-    assert award(bids(400), 1_000, PricingRule.SECOND_PRICE).paid_microalgo == 1_000
+def test_lowest_price_wins_at_its_own_price() -> None:
+    result = award(bids(300, 200, 500), 1_000)
+    assert (result.winner, result.winning_bid_microalgo, result.paid_microalgo) == ("b1", 200, 200)
+    assert award(bids(0), 1_000).paid_microalgo == 0  # a free offer is an offer
+    assert award([], 1_000) is None
+
+
+@pytest.mark.parametrize(
+    "prices", [(500, 500, 500), (600, 500, 500), (500, 600, 500), (500, 500), (400, 500, 400)]
+)
+def test_ties_go_to_the_earliest_commitment_in_every_order(prices: tuple[int, ...]) -> None:
+    """Issue 21: a rule favouring the later reveal (or the later commitment) passed tests that
+    tried one order; three equal bids in all 36 commit and reveal orders leave it no room."""
+    lowest = min(prices)
+    for commits, revealed in every_order(prices):
+        tied = [i for i, p in enumerate(prices) if p == lowest]
+        earliest = min(tied, key=lambda i: commits[i])
+        result = award(revealed, 1_000)
+        assert (result.winner, result.paid_microalgo) == (f"b{earliest}", lowest), (
+            commits,
+            revealed,
+        )
+
+
+@pytest.mark.parametrize("prices", [(700, 500), (500, 700), (700, 500, 600), (600, 700, 500)])
+def test_a_new_lowest_bid_displaces_the_old_one_in_either_order(prices: tuple[int, ...]) -> None:
+    for _, revealed in every_order(prices):
+        result = award(revealed, 1_000)
+        assert (result.winner, result.paid_microalgo) == (f"b{prices.index(500)}", 500)
+
+
+def test_an_unopened_commitment_voids_the_auction() -> None:
+    assert award(bids(300, 200), 1_000, unopened=1) is None
+    assert award(bids(300, 200), 1_000, unopened=3) is None
+    assert award(bids(300, 200), 1_000, unopened=0).winner == "b1"
+    assert award([], 1_000, unopened=1) is None
 
 
 def test_bids_above_max_price_do_not_count() -> None:
     assert award(bids(1_200, 900), 1_000).winner == "b1"
+    assert award(bids(1_000), 1_000).winner == "b0"  # max_price itself is a valid price
     assert award(bids(1_200), 1_000) is None
+
+
+def test_second_price_pays_the_runner_up_or_max_price_alone() -> None:
+    """The ablation the off-chain experiments still run (the market itself is first price)."""
+    second = PricingRule.SECOND_PRICE
+    for _, revealed in every_order((300, 200, 500)):
+        result = award(revealed, 1_000, second)
+        assert (result.winner, result.winning_bid_microalgo, result.paid_microalgo) == (
+            "b1",
+            200,
+            300,
+        )
+    for commits, revealed in every_order((200, 200)):
+        result = award(revealed, 1_000, second)
+        assert (result.winner, result.paid_microalgo) == (f"b{commits.index(0)}", 200)
+    assert award(bids(400), 1_000, second).paid_microalgo == 1_000
+    assert award(bids(400, 1_200), 1_000, second).paid_microalgo == 1_000  # over budget: no bid
+    assert award(bids(300, 200), 1_000, second, unopened=1) is None
 
 
 # ---------------------------------------------------------------- when a robot drives

@@ -18,15 +18,62 @@ from algopy_testing import AlgopyTestContext
 
 from agents import market as client
 from contracts.mapping_market.contract import MappingMarket
-from contracts.mapping_market.types import Detail, Grid, Hash32
+from contracts.mapping_market.types import Bounds, Detail, Grid, Hash32, Rules, Windows
+from sim.grid.grid import GoldbergGrid
 
 ASSET_CREATE_MBR = 100_000  # the consensus value (the emulator's default differs)
 ACCOUNT_MIN_BALANCE = 100_000
 FUNDS = 1_000_000_000  # every test account's balance (the emulator does not move algos)
-BOND = 250_000
+BOND_FLOOR = 250_000
+BOND_BPS = 500
+STAKE = 1_000_000
 GRID = Grid(m=arc4.UInt64(3), n=arc4.UInt64(1), radius_m=arc4.UInt64(1_737_400))
+# Every cell of GP(3, 1), as sim.grid numbers them (132 = 10 T + 2 for T = 13).
+CELLS = [int(c) for c in GoldbergGrid(3, 1, 1_737_400.0).all_cells()]
+CELL = CELLS[40]
 DETAIL = Detail(resolution_mm=arc4.UInt64(50), min_coverage=arc4.UInt64(900))
 START_ROUND = 1_000
+W = client.Windows(commit=10, reveal=10, delivery=20, accept=20)
+
+
+def bounds(low: int, high: int) -> Bounds:
+    return Bounds(min_rounds=arc4.UInt64(low), max_rounds=arc4.UInt64(high))
+
+
+def make_rules(**changes: Any) -> Rules:
+    """The test market's rules (windows of 2 to 1,000 rounds), with `changes` applied."""
+    values: dict[str, Any] = {
+        "commit": bounds(2, 1_000),
+        "reveal": bounds(2, 1_000),
+        "delivery": bounds(2, 1_000),
+        "accept": bounds(2, 1_000),
+        "bond_floor": arc4.UInt64(BOND_FLOOR),
+        "bond_bps": arc4.UInt64(BOND_BPS),
+        "provider_stake": arc4.UInt64(STAKE),
+        "min_coverage": arc4.UInt64(500),
+        "max_resolution_mm": arc4.UInt64(100),
+        "listing_rounds": arc4.UInt64(1_000),
+    }
+    values.update(changes)
+    return Rules(**values)
+
+
+RULES = make_rules()
+# The same rules as the client's dataclass (for the client's pure functions).
+CLIENT_RULES = client.decode_struct("Rules", RULES.bytes.value)
+
+
+def bond_of(max_price: int) -> int:
+    return client.job_bond(CLIENT_RULES, max_price)
+
+
+def arc4_windows(windows: client.Windows) -> Windows:
+    return Windows(
+        commit=arc4.UInt64(windows.commit),
+        reveal=arc4.UInt64(windows.reveal),
+        delivery=arc4.UInt64(windows.delivery),
+        accept=arc4.UInt64(windows.accept),
+    )
 
 
 def h32(data: bytes) -> Hash32:
@@ -47,11 +94,17 @@ class Flow:
 class Call:
     value: Any
     flow: Flow
-    events: list[client.Event]
+    logs: list[bytes]
+
+    @property
+    def events(self) -> list[client.Event]:
+        """The call's ARC-28 events, decoded by the client's own decoder (what an agent following
+        the chain sees), on demand: a test that reads no event does not depend on the decoder."""
+        return client.decode_events(self.logs)
 
 
 class OfflineMarket:
-    def __init__(self, ctx: AlgopyTestContext, bond: int = BOND) -> None:
+    def __init__(self, ctx: AlgopyTestContext, rules: Rules | None = None) -> None:
         self.ctx = ctx
         self.round = START_ROUND
         ctx.ledger.patch_global_fields(
@@ -59,9 +112,10 @@ class OfflineMarket:
             min_balance=UInt64(ACCOUNT_MIN_BALANCE),
             round=UInt64(self.round),
         )
-        self.bond = bond
+        self.rules = (rules or RULES).copy()
+        self.client_rules = client.decode_struct("Rules", self.rules.bytes.value)
         self.contract = MappingMarket()
-        self.contract.create(UInt64(bond), GRID.copy())
+        self.contract.create(GRID.copy(), self.rules.copy())
         self.app = ctx.ledger.get_app(self.contract)
         self.address = str(self.app.address)
         self.net: dict[str, int] = defaultdict(int)  # algos received from the app minus paid in
@@ -119,21 +173,20 @@ class OfflineMarket:
                     flow.created.append(int(itxn.created_asset.id))
         active = group.active_txn
         logs = [bytes(active.logs(i)) for i in range(int(active.num_logs))]
-        return Call(value, flow, client.decode_events(logs))
+        return Call(value, flow, logs)
 
     # ---- the market's methods with correct payments (tests change one thing at a time)
 
     def register(self, robot: Account, name: str = "Selene Robotics") -> Call:
-        pay = self.pay(robot, client.provider_deposit(name))
+        pay = self.pay(robot, client.registration_payment(self.client_rules, name))
         return self.call(robot, "register_provider", pay, arc4.String(name))
 
     def create_job(
         self,
         orderer: Account,
-        cell_id: int = 4242,
+        cell_id: int = CELL,
         max_price: int = 5_000_000,
-        pricing: int = client.Pricing.FIRST,
-        windows: client.Windows = client.Windows(10, 10, 20, 20),  # noqa: B008
+        windows: client.Windows = W,
         detail: Detail | None = None,
         grid: Grid | None = None,
         payment: Any = None,
@@ -147,19 +200,18 @@ class OfflineMarket:
             (grid or GRID).copy(),
             (detail or DETAIL).copy(),
             UInt64(max_price),
-            UInt64(windows.commit),
-            UInt64(windows.reveal),
-            UInt64(windows.delivery),
-            UInt64(windows.accept),
-            arc4.UInt8(int(pricing)),
+            arc4_windows(windows),
         )
         return int(result.value)
+
+    def bond(self, job_id: int) -> int:
+        return int(self.job(job_id).bond)
 
     def commit(
         self, robot: Account, job_id: int, price: int, salt: bytes, bond: int | None = None
     ) -> Call:
         sealed = client.commitment(job_id, str(robot), price, salt)
-        pay = self.pay(robot, client.bid_payment(self.bond if bond is None else bond))
+        pay = self.pay(robot, client.bid_payment(self.bond(job_id) if bond is None else bond))
         return self.call(robot, "commit_bid", UInt64(job_id), h32(sealed), pay)
 
     def reveal(self, robot: Account, job_id: int, price: int, salt: bytes) -> Call:
@@ -190,6 +242,35 @@ class OfflineMarket:
             UInt64(resolution_mm),
         )
 
+    def accept(self, orderer: Account, job_id: int) -> Call:
+        return self.call(orderer, "accept", UInt64(job_id))
+
+    def claim(self, robot: Account, job_id: int) -> Call:
+        return self.call(robot, "claim_payment", UInt64(job_id))
+
+    def reclaim(self, anyone: Account, job_id: int) -> Call:
+        return self.call(anyone, "reclaim", UInt64(job_id))
+
+    def publish(
+        self,
+        robot: Account,
+        cell_id: int = CELL,
+        coverage: int = 950,
+        resolution_mm: int = 40,
+        price: int = 800_000,
+        cid_digest: bytes = b"d" * 32,
+        payment: Any = None,
+    ) -> Call:
+        pay = payment or self.pay(robot, client.ASSET_MBR + client.LISTING_BOX_MBR)
+        args = (UInt64(cell_id), h32(cid_digest), h32(b"c" * 32), UInt64(coverage))
+        return self.call(robot, "publish_map", pay, *args, UInt64(resolution_mm), UInt64(price))
+
+    # ---- reading state
+
+    @property
+    def burned(self) -> int:
+        return int(self.contract.burned.value)
+
     def job(self, job_id: int) -> client.JobRequest:
         """The stored job, decoded by the client's own decoder."""
         return client.decode_struct("JobRequest", self.contract.jobs[UInt64(job_id)].bytes.value)
@@ -202,24 +283,50 @@ class OfflineMarket:
             return None
         return bytes(self.ctx.ledger.get_box(self.app, Bytes(name)))
 
-    def awarded_job(
+    def _struct(self, name: str, box: bytes) -> Any:
+        raw = self.box_value(box)
+        return None if raw is None else client.decode_struct(name, raw)
+
+    def provider(self, robot: Account) -> client.Provider | None:
+        return self._struct("Provider", client.provider_box(str(robot)))
+
+    def bid(self, job_id: int, robot: Account) -> client.Bid | None:
+        return self._struct("Bid", client.bid_box(job_id, str(robot)))
+
+    def registry(self, cell_id: int) -> client.MapRecord | None:
+        return self._struct("MapRecord", client.registry_box(cell_id))
+
+    def listing(self, cell_id: int, asset_id: int) -> client.Listing | None:
+        return self._struct("Listing", client.listing_box(cell_id, asset_id))
+
+    # ---- whole auctions
+
+    @staticmethod
+    def salt(i: int) -> bytes:
+        return bytes([i + 1]) * 32
+
+    def auction(
         self,
         orderer: Account,
         robots: list[tuple[Account, int]],
-        pricing: int = client.Pricing.FIRST,
+        reveal: list[int] | None = None,
         **job: Any,
-    ) -> int:
-        """A job whose auction ran with every robot revealing its price, then closed."""
-        job_id = self.create_job(orderer, pricing=pricing, **job)
-        windows = job.get("windows", client.Windows(10, 10, 20, 20))
+    ) -> tuple[int, Call]:
+        """Create a job, commit the robots' prices in list order, reveal those at the indices in
+        `reveal` in that order (every one, in list order, by default), and close the auction in
+        its first possible round. Returns the job id and the close call."""
+        job_id = self.create_job(orderer, **job)
+        windows = job.get("windows", W)
         start = self.round
-        salts = {}
-        for robot, price in robots:
-            salts[str(robot)] = bytes([len(salts) + 1]) * 32
-            self.commit(robot, job_id, price, salts[str(robot)])
+        for i, (robot, price) in enumerate(robots):
+            self.commit(robot, job_id, price, self.salt(i))
         self.at(start + windows.commit + 1)
-        for robot, price in robots:
-            self.reveal(robot, job_id, price, salts[str(robot)])
+        for i in range(len(robots)) if reveal is None else reveal:
+            robot, price = robots[i]
+            self.reveal(robot, job_id, price, self.salt(i))
         self.at(start + windows.commit + windows.reveal + 1)
-        self.close(orderer, job_id)
-        return job_id
+        return job_id, self.close(orderer, job_id)
+
+    def awarded_job(self, orderer: Account, robots: list[tuple[Account, int]], **job: Any) -> int:
+        """A job whose auction ran with every robot revealing its price, then closed."""
+        return self.auction(orderer, robots, **job)[0]
