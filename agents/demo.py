@@ -48,7 +48,6 @@ ORDER_DEFAULTS = {
     "resolution_m": 0.05,
     "min_coverage_permille": 900,
     "max_price_algo": 1.0,
-    "pricing": "first",
     "mode": "sequential",
     "commit_rounds": 8,
     "reveal_rounds": 8,
@@ -320,10 +319,20 @@ def main(argv: list[str] | None = None) -> int:
         app_info = algorand.client.algod.account_info(market.address)
         conservation["app_balance_microalgo"] = int(app_info["amount"])
         conservation["app_min_balance_microalgo"] = int(app_info["min-balance"])
-        conservation["stranded_in_app_microalgo"] = int(app_info["amount"]) - int(
-            app_info["min-balance"]
+        # Above its minimum balance the app holds only the stakes of the robots still
+        # registered and what the market burned; anything else would be stranded.
+        stakes = int(market.rules.provider_stake) * sum(
+            1 for r in folder.robots if market.provider(r.account.address) is not None
         )
-        conservation["ok"] = conservation["difference_microalgo"] == 0
+        conservation["provider_stakes_microalgo"] = stakes
+        conservation["burned_microalgo"] = market.burned()
+        conservation["stranded_in_app_microalgo"] = (
+            int(app_info["amount"]) - int(app_info["min-balance"]) - stakes - market.burned()
+        )
+        conservation["ok"] = (
+            conservation["difference_microalgo"] == 0
+            and conservation["stranded_in_app_microalgo"] == 0
+        )
 
         print_table(rows)
         made = [r for r in rows if r["state"] == "accepted"]
@@ -345,7 +354,8 @@ def main(argv: list[str] | None = None) -> int:
             f"escrow conservation: {conservation['before_microalgo']} before = "
             f"{conservation['after_microalgo']} after + {fees} fees: "
             f"{'OK' if conservation['ok'] else 'MISMATCH ' + str(conservation['difference_microalgo'])}"
-            f"; {conservation['stranded_in_app_microalgo']} microalgo above the app's minimum"
+            f"; the app holds {stakes} of provider stakes, {market.burned()} burned and "
+            f"{conservation['stranded_in_app_microalgo']} else above its minimum balance"
         )
         pictures = out / "pictures"
         pictures.mkdir(exist_ok=True)

@@ -436,6 +436,14 @@ class Market:
                     found[int.from_bytes(name[9:], "big")] = decode_struct("Listing", raw)
         return found
 
+    def listed_cells(self) -> set[int]:
+        """Every cell with a listing box (live or expired), from one read of the box names."""
+        return {
+            int.from_bytes(name[1:9], "big")
+            for name in self.box_names()
+            if len(name) == 17 and name.startswith(LISTING_PREFIX)
+        }
+
     def bids_of_job(self, job_id: int) -> dict[str, Bid]:
         """The bids of a job not yet settled, by bidder (found from the box names)."""
         prefix = BID_PREFIX + job_id.to_bytes(8, "big")

@@ -38,7 +38,7 @@ from algosdk.transaction import OnComplete  # noqa: E402
 
 from agents import market as mk  # noqa: E402
 from deploy.devnet.session import ChainSession, chain_session  # noqa: E402
-from deploy.market import MarketConfig, deploy_market  # noqa: E402
+from deploy.market import DEFAULT_RULES, MarketConfig, deploy_market  # noqa: E402
 
 BUDGET_PER_APP_CALL = 700
 BURNER = """#pragma version 10
@@ -58,6 +58,20 @@ return
 """
 DETAIL = mk.Detail(resolution_mm=50, min_coverage=900)
 MAX_PRICE = 5_000_000
+# The default rules with windows down to one round: the costs do not depend on the windows, and
+# on a dev-mode chain each round is a block to wait for.
+RULES = mk.Rules(
+    **{
+        **DEFAULT_RULES.__dict__,
+        **{w: mk.Bounds(1, 1_000) for w in ("commit", "reveal", "delivery", "accept")},
+    }
+)
+MOON_BITS = 19  # bit_length(302078): cells of the Moon grid are tile | i | j in 19-bit fields
+
+
+def cell(i: int) -> int:
+    """A cell of the Moon grid (tile 1, lattice point (i, 0))."""
+    return (1 << (2 * MOON_BITS)) | (i << MOON_BITS)
 
 
 @dataclass
@@ -133,7 +147,7 @@ def land_at(chain: ChainSession, target: int) -> None:
         chain.advance_rounds(gap)
 
 
-def one_job(meter: Meter, orderer, robots, cell: int, pricing: mk.Pricing) -> JobCost:
+def one_job(meter: Meter, orderer, robots, cell: int) -> JobCost:
     chain, market = meter.chain, meter.market
     start, first_round = time.perf_counter(), chain.last_round()
     kept_before = min_balance(chain, market.address)
@@ -142,9 +156,7 @@ def one_job(meter: Meter, orderer, robots, cell: int, pricing: mk.Pricing) -> Jo
     windows = mk.Windows(commit=max(1, n), reveal=max(1, n), delivery=3, accept=3)
     created = meter.send(
         "create_job",
-        lambda: market.compose_create_job(
-            orderer.address, cell, MAX_PRICE, DETAIL, windows, pricing
-        ),
+        lambda: market.compose_create_job(orderer.address, cell, MAX_PRICE, DETAIL, windows),
     )
     results.append(created)
     job_id = created.value
@@ -201,7 +213,7 @@ def one_job(meter: Meter, orderer, robots, cell: int, pricing: mk.Pricing) -> Jo
         rounds=chain.last_round() - first_round,
         fees=sum(r.fees for r in results),
         orderer_in=mk.job_payment(MAX_PRICE),
-        bidders_in=n * mk.bid_payment(market.bond),
+        bidders_in=n * mk.bid_payment(market.bond_for(MAX_PRICE)),
         kept=min_balance(chain, market.address) - kept_before,
         seconds=time.perf_counter() - start,
     )
@@ -224,23 +236,23 @@ def other_paths(meter: Meter, orderer, robots) -> None:
     """Expiry, unrevealed bonds, missed delivery, claim, listings, a survey, unregistering."""
     chain, market = meter.chain, meter.market
     robot, other = robots[0], robots[1]
-    w = mk.Windows(2, 1, 2, 2)
-    # Expired, with an unrevealed bid.
-    job_id = market.create_job(orderer.address, 1, MAX_PRICE, DETAIL, w).value
+    w = mk.Windows(commit=2, reveal=1, delivery=2, accept=2)
+    # Void: a bid left sealed (its bond burned).
+    job_id = market.create_job(orderer.address, cell(1), MAX_PRICE, DETAIL, w).value
     market.commit_bid(other.address, job_id, 5, mk.new_salt())
     land_at(chain, market.job(job_id).reveal_end + 1)
     market.close_auction(orderer.address, job_id)
     meter.send("reclaim (expired)", lambda: market.compose_reclaim(orderer.address, job_id))
     meter.send(
-        "settle_bid (unrevealed, last box)",
+        "settle_bid (sealed: burned, last box)",
         lambda: market.compose_settle_bid(orderer.address, job_id, other.address),
     )
     # A missed delivery.
-    job_id = awarded(meter, orderer, robot, cell=2, windows=w)
+    job_id = awarded(meter, orderer, robot, cell=cell(2), windows=w)
     land_at(chain, market.job(job_id).delivery_end + 1)
     meter.send("reclaim (missed delivery)", lambda: market.compose_reclaim(orderer.address, job_id))
     # A payment claimed after the acceptance deadline; the NFT collected later.
-    job_id = awarded(meter, orderer, robot, cell=3, windows=w)
+    job_id = awarded(meter, orderer, robot, cell=cell(3), windows=w)
     asset = market.deliver(robot.address, job_id, b"\x03" * 32, b"\x04" * 32, 950, 40).value
     land_at(chain, market.job(job_id).accept_end + 1)
     meter.send("claim_payment", lambda: market.compose_claim_payment(robot.address, job_id))
@@ -257,11 +269,11 @@ def other_paths(meter: Meter, orderer, robots) -> None:
     meter.send(
         "publish_map (mint and list)",
         lambda: market.compose_publish_map(
-            robot.address, 9, b"\x05" * 32, b"\x06" * 32, 950, 40, 1_500_000
+            robot.address, cell(9), b"\x05" * 32, b"\x06" * 32, 950, 40, 1_500_000
         ),
     )
     # Providers.
-    fresh = chain.new_account(1)
+    fresh = chain.new_account(2)
     meter.send(
         "register_provider",
         lambda: market.compose_register_provider(fresh.address, "Selene Robotics"),
@@ -290,7 +302,7 @@ def main(argv: list[str] | None = None) -> int:
         deployed = deploy_market(
             chain.algorand,
             chain.dispenser,
-            MarketConfig(),
+            MarketConfig(rules=RULES),
             path=Path(tempfile.mkdtemp()) / "deployments.json",
         )
         market = mk.Market(chain.algorand, deployed.deployment.app_id)
@@ -312,14 +324,14 @@ def main(argv: list[str] | None = None) -> int:
         jobs = []
         for k, n in enumerate(args.bidders):
             print(f"job with {n} bidder(s) ...", flush=True)
-            jobs.append(one_job(meter, orderer, robots[:n], 10_000 + k, mk.Pricing.SECOND))
+            jobs.append(one_job(meter, orderer, robots[:n], cell(10_000 + k)))
         print("other paths ...", flush=True)
         other_paths(meter, orderer, robots)
 
     print()
     print(
-        f"One job (second-price, all reveal, delivered, accepted, bonds settled); "
-        f"max_price {MAX_PRICE}, bond {market.bond} microalgo"
+        f"One job (all reveal, delivered, accepted, bonds settled); "
+        f"max_price {MAX_PRICE}, bond {market.bond_for(MAX_PRICE)} microalgo"
     )
     head = ("bidders", "txns", "rounds", "fees", "SO pays in", "bidders pay in", "kept", "secs")
     print(" | ".join(head))

@@ -59,6 +59,7 @@ DEFAULT_RULES = Rules(
     listing_rounds=200_000,  # a listing can be bought for about a week on TestNet
 )
 MAX_WINDOW_ROUNDS = 1 << 32  # the contract's limit on any window
+MAX_GRID_BITS = 28  # the contract's limit on bit_length(m + 2n)
 # The paper's grid: the Moon (radius 1,737.4 km) as GP(m, 0) with 4 m hexagon edges, as
 # sim.grid's GoldbergGrid.for_cell_size(1_737_400, 4.0) picks it (a test keeps them equal).
 MOON_GRID = Grid(m=302_078, n=0, radius_m=1_737_400)
@@ -77,6 +78,11 @@ class MarketConfig:
     def __post_init__(self) -> None:
         if self.grid.m < 1 or self.grid.n < 0 or self.grid.radius_m < 1:
             raise DeployError("the grid needs m >= 1, n >= 0 and a radius of at least 1 m")
+        if (self.grid.m + 2 * self.grid.n).bit_length() > MAX_GRID_BITS:
+            raise DeployError(
+                f"the grid GP({self.grid.m}, {self.grid.n}) is too fine: the market checks cell "
+                f"ids of grids with m + 2n below 2^{MAX_GRID_BITS}"
+            )
         problem = rules_problem(self.rules)
         if problem:
             raise DeployError(problem)

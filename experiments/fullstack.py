@@ -513,7 +513,10 @@ def _orderer(folder: MarketFolder, market: Market) -> OrdererAgent:
 
 
 def _place_order(agent: OrdererAgent, problem: Problem, options: MarketOptions) -> None:
-    """One job per requested hexagon, in the problem's order, with its budget and rule."""
+    """One job per requested hexagon, in the problem's order, with its budget (the market pays
+    first price only: the second-price ablation runs off chain)."""
+    if problem.rule is not PricingRule.FIRST_PRICE:
+        raise FullStackError("the market pays first price only (second price runs off chain)")
     _, decisions = agent.place_order(
         Order(
             tuple(int(h) for h in problem.hexagons),
@@ -522,12 +525,11 @@ def _place_order(agent: OrdererAgent, problem: Problem, options: MarketOptions) 
             max_price_microalgo=problem.max_price_microalgo,
         ),
         options.mode,
-        "second" if problem.rule is PricingRule.SECOND_PRICE else "first",
         Windows(
-            options.commit_rounds,
-            options.reveal_rounds,
-            options.delivery_rounds,
-            options.accept_rounds,
+            commit=options.commit_rounds,
+            reveal=options.reveal_rounds,
+            delivery=options.delivery_rounds,
+            accept=options.accept_rounds,
         ),
     )
     other = [f"{d.cell_id} ({d.decision})" for d in decisions if d.decision is not Decision.MAKE]

@@ -8,7 +8,7 @@ saying what is wrong, which the server sends as `{"error": "..."}`.
     GET  /api/area[?centre=ID|near=LAT,LON][&rings=K]   cells and polygons of an area (metres)
     GET  /api/state[?centre=..&rings=..]  round, cell states, robots (in that area), our orders
     POST /api/quote   {cells, resolution_m?, min_coverage_permille?, max_price_algo?}
-    POST /api/orders  {cells, ..., mode?, pricing?, auto_accept?, commit_rounds?, reveal_rounds?,
+    POST /api/orders  {cells, ..., mode?, auto_accept?, commit_rounds?, reveal_rounds?,
                        delivery_rounds?, accept_rounds?}
     GET  /api/orders                  our orders with their cells and jobs
     GET  /api/jobs/ID                 a job of the market: windows, bids (sealed, then revealed)
@@ -27,13 +27,12 @@ from typing import Any
 
 from agents.make_or_buy import Order
 from agents.market import Windows, job_payment
-from agents.orderer.config import MODES, PRICINGS
+from agents.orderer.config import MODES
 from sim.grid import GridError
 from ui.area import MAX_RINGS
 from ui.dashboard import MICRO, ActionError, Dashboard, OrderRequest
 
 MAX_CELLS = 50  # per quote or order
-MAX_WINDOW_ROUNDS = 1_000_000
 MAX_ID = 2**64 - 1
 
 
@@ -108,7 +107,6 @@ def parse_cells(value: Any, dash: Dashboard) -> tuple[int, ...]:
 QUOTE_FIELDS = {"cells", "resolution_m", "min_coverage_permille", "max_price_algo"}
 ORDER_FIELDS = QUOTE_FIELDS | {
     "mode",
-    "pricing",
     "auto_accept",
     "commit_rounds",
     "reveal_rounds",
@@ -138,16 +136,22 @@ def parse_order_request(body: Any, dash: Dashboard) -> OrderRequest:
     auto = body.get("auto_accept", False)
     if not isinstance(auto, bool):
         raise ApiError(400, f"'auto_accept' must be true or false, got {auto!r}")
+    rules = dash.market.rules  # the protocol's bounds, fixed when the market was created
     windows = Windows(
-        *(
-            _integer(body, f"{w}_rounds", getattr(d, f"{w}_rounds"), 1, MAX_WINDOW_ROUNDS)
+        **{
+            w: _integer(
+                body,
+                f"{w}_rounds",
+                getattr(d, f"{w}_rounds"),
+                int(getattr(rules, w).min_rounds),
+                int(getattr(rules, w).max_rounds),
+            )
             for w in ("commit", "reveal", "delivery", "accept")
-        )
+        }
     )
     return OrderRequest(
         order=order,
         mode=_choice(body, "mode", d.mode, MODES),
-        pricing=_choice(body, "pricing", d.pricing, PRICINGS),
         windows=windows,
         auto_accept=auto,
     )

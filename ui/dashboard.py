@@ -53,7 +53,6 @@ class ActionError(Exception):
 class OrderRequest:
     order: Order
     mode: str
-    pricing: str
     windows: Windows
     auto_accept: bool
 
@@ -191,7 +190,6 @@ class Dashboard:
         return {
             "order_id": record.order_id,
             "mode": record.mode,
-            "pricing": record.pricing,
             "auto_accept": not self.agent.policy.is_manual(record.order_id),
             "resolution_m": record.resolution_m,
             "min_coverage_permille": record.min_coverage_permille,
@@ -311,7 +309,6 @@ class Dashboard:
                 "resolution_m": cfg.resolution_m,
                 "min_coverage_permille": cfg.min_coverage_permille,
                 "max_price_algo": cfg.max_price_microalgo / MICRO,
-                "pricing": cfg.pricing,
                 "mode": cfg.mode,
                 "commit_rounds": cfg.commit_rounds,
                 "reveal_rounds": cfg.reveal_rounds,
@@ -367,7 +364,7 @@ class Dashboard:
                     "revealed_round": hist.revealed_round if hist else None,
                     "price": price if revealed else None,
                     "refunded": hist.refunded if hist else None,
-                    "forfeited": hist.forfeited if hist else None,
+                    "burned": hist.burned if hist else None,
                     "winner": bool(record and record.winner == bidder)
                     or bool(box and box.status != Status.OPEN and box.winner == bidder),
                 }
@@ -428,7 +425,7 @@ class Dashboard:
                         "bids": len(j.bids),
                         "reveals": j.reveals,
                         "max_price": j.max_price,
-                        "pricing": j.pricing,
+                        "bond": j.bond,
                         "winner": j.winner,
                         "winner_name": names.get(j.winner, ""),
                         "price": j.price,
@@ -566,14 +563,12 @@ class Dashboard:
 
     def place_order(self, req: OrderRequest) -> dict[str, Any]:
         with self.lock:
-            record, decisions = self.agent.place_order(
-                req.order, req.mode, req.pricing, req.windows
-            )
+            record, decisions = self.agent.place_order(req.order, req.mode, req.windows)
             if not req.auto_accept:
                 self.agent.policy.hold(record.order_id)
             self.note(
                 f"order {record.order_id}: {len(record.cells)} cell(s), {len(record.purchases)} "
-                f"bought, {len(record.to_make)} to have made ({req.mode}, {req.pricing} price, "
+                f"bought, {len(record.to_make)} to have made ({req.mode}, "
                 f"{'auto-accept' if req.auto_accept else 'you accept each map'})"
             )
             try:

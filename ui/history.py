@@ -52,7 +52,7 @@ class BidRecord:
     revealed_round: int | None = None
     price: int | None = None  # known only once revealed
     refunded: int | None = None  # set when the bid is settled
-    forfeited: int | None = None
+    burned: int | None = None  # the bond of a bid left sealed
 
 
 @dataclass
@@ -61,11 +61,11 @@ class JobRecord:
     orderer: str
     cell_id: int
     max_price: int
-    pricing: str  # "first" or "second"
+    bond: int  # each bid's bond
     created_round: int
     commit_end: int
     reveal_end: int
-    delivery_end: int
+    delivery_end: int = 0  # set by the award
     outcome: str = OPEN
     bids: dict[str, BidRecord] = field(default_factory=dict)
     winner: str = ""
@@ -175,11 +175,10 @@ class MarketHistory:
             orderer=a["orderer"],
             cell_id=int(a["cell_id"]),
             max_price=int(a["max_price"]),
-            pricing="second" if int(a["pricing"]) == 1 else "first",
+            bond=int(a["bond"]),
             created_round=rnd,
             commit_end=int(a["commit_end"]),
             reveal_end=int(a["reveal_end"]),
-            delivery_end=int(a["delivery_end"]),
         )
 
     def _job(self, a: dict[str, Any]) -> JobRecord | None:
@@ -200,7 +199,7 @@ class MarketHistory:
         job = self._job(a)
         if job is not None:
             job.outcome, job.winner, job.price = AWARDED, a["winner"], int(a["price"])
-            job.awarded_round = rnd
+            job.awarded_round, job.delivery_end = rnd, int(a["delivery_end"])
 
     def _on_Expired(self, rnd: int, a: dict[str, Any]) -> None:
         job = self._job(a)
@@ -211,7 +210,7 @@ class MarketHistory:
         job = self._job(a)
         if job is not None and a["bidder"] in job.bids:
             bid = job.bids[a["bidder"]]
-            bid.refunded, bid.forfeited = int(a["refunded"]), int(a["forfeited"])
+            bid.refunded, bid.burned = int(a["refunded"]), int(a["burned"])
 
     def _on_Delivered(self, rnd: int, a: dict[str, Any]) -> None:
         asset = int(a["asset"])

@@ -33,7 +33,7 @@ from agents.fleet import (
     robot_process,
 )
 from agents.make_or_buy import Order
-from agents.market import Market, Windows
+from agents.market import MIN_LISTING_PRICE, Market, Windows
 from agents.orderer.agent import OrdererAgent
 from deploy.devnet.session import chain_session
 from deploy.market import MarketConfig, deploy_market
@@ -47,14 +47,13 @@ ORDER_DEFAULTS: dict[str, Any] = {
     "resolution_m": 0.05,
     "min_coverage_permille": 900,
     "max_price_algo": 1.0,
-    "pricing": "first",
     "mode": "sequential",
     "commit_rounds": 12,  # 3 s at 4 blocks a second: robots commit within a tick or two
     "reveal_rounds": 8,
     "delivery_rounds": 400,
     "accept_rounds": 2400,  # 10 minutes for a person to look at the map before accepting
 }
-LISTING_PRICE = 50_000  # microalgo: well under what an auction pays, so buying wins
+LISTING_PRICE = MIN_LISTING_PRICE  # 0.1 ALGO, the least a listing asks: under an auction's price
 
 
 @dataclass
@@ -160,13 +159,15 @@ def _seed_listing(box: Sandbox, say: Callable[[str], None]) -> None:
     for attempt in (1, 2):
         say(f"sandbox: so-2 orders cell {cell} (auction, mapping, delivery); attempt {attempt}")
         agent.place_order(
-            Order((cell,), 0.05, 900, 1_000_000), "sequential", "first", Windows(8, 6, 400, 200)
+            Order((cell,), 0.05, 900, 1_000_000),
+            "sequential",
+            Windows(commit=8, reveal=6, delivery=400, accept=200),
         )
         agent.follow(timeout_s=90)
         job = next((j for j in agent.state.jobs.values() if j.cell_id == cell and j.asset), None)
         if job is not None and job.state == "accepted":
             agent.market.list_map(agent.address, job.asset, LISTING_PRICE)
             box.listed_cell, box.listed_asset = cell, job.asset
-            say(f"sandbox: so-2 lists its map NFT {job.asset} of cell {cell} for 0.05 ALGO")
+            say(f"sandbox: so-2 lists its map NFT {job.asset} of cell {cell} for 0.1 ALGO")
             return
     raise UserError(f"sandbox: so-2 could not get cell {cell} mapped to list it")

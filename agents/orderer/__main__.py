@@ -30,7 +30,7 @@ from agents.make_or_buy import Order
 from agents.market import Market, Status, Windows
 from agents.market_view import owned_maps
 from agents.orderer.agent import OrdererAgent
-from agents.orderer.config import MODES, PRICINGS, load_orderer_config
+from agents.orderer.config import MODES, load_orderer_config
 from deploy.network import algorand_client
 
 log = logging.getLogger("orderer")
@@ -141,10 +141,7 @@ def print_status(agent: OrdererAgent) -> None:
         return
     for order in agent.state.orders:
         state = "done" if order.done else "open"
-        print(
-            f"order {order.order_id} ({state}, {order.mode}, {order.pricing} price): "
-            f"{len(order.cells)} cells"
-        )
+        print(f"order {order.order_id} ({state}, {order.mode}): {len(order.cells)} cells")
         for cell in order.cells:
             key = str(cell)
             if key in order.purchases:
@@ -193,7 +190,6 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--max-price", type=float, default=None, help="budget per cell, ALGO")
         if name == "order":
             p.add_argument("--mode", choices=MODES, default=None)
-            p.add_argument("--pricing", choices=PRICINGS, default=None)
             p.add_argument("--no-wait", action="store_true", help="return once the order is placed")
             p.add_argument("--timeout", type=float, default=None, help="stop following after S s")
     p = add("follow", "follow open orders until they finish")
@@ -225,10 +221,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "order":
         d = agent.config.order
         order = _order_from_args(agent, args)
-        windows = Windows(d.commit_rounds, d.reveal_rounds, d.delivery_rounds, d.accept_rounds)
-        record, decisions = agent.place_order(
-            order, args.mode or d.mode, args.pricing or d.pricing, windows
+        windows = Windows(
+            commit=d.commit_rounds,
+            reveal=d.reveal_rounds,
+            delivery=d.delivery_rounds,
+            accept=d.accept_rounds,
         )
+        record, decisions = agent.place_order(order, args.mode or d.mode, windows)
         print_decisions(decisions)
         print(
             f"order {record.order_id} placed: {len(record.to_make)} job(s) to open, "

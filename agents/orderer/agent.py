@@ -6,16 +6,22 @@ one after another, each when the previous one is awarded (sequential single-item
 then price the marginal cost of adding the cell to what they have won), or all at once.
 
 Then the agent follows its jobs to the end, from the chain: it closes auctions whose reveal window
-is over, collects unrevealed bonds, validates each delivery (metadata and map fetched by CID and
-hashed, coverage and resolution as ordered) and accepts it, or records why not; it reclaims the
-escrow of expired jobs and of jobs whose winner did not deliver in time.
+is over, settles the bids left sealed (their bonds are burned, and the job box's deposit comes
+back once no bid is left), validates each delivery (metadata and map fetched by CID and hashed,
+coverage and resolution as ordered) and accepts it, or records why not; it reclaims the escrow of
+expired jobs and of jobs whose winner did not deliver in time.
+
+Who does what is fixed so that two agents never race for one step: the orderer closes its
+auctions (a winner closes only when the orderer is late) and settles sealed bids; each robot
+settles its own revealed bid (the orderer does it for a robot that is late). A step somebody else
+took meanwhile is not a failure: the agent reads the chain again and moves on.
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +31,7 @@ from algosdk import encoding
 from agents.chain_events import EventFollower
 from agents.content import ContentStore
 from agents.durable import read_json, write_json_atomic
+from agents.errors import UserError
 from agents.make_or_buy import (
     CellDecision,
     Decision,
@@ -32,7 +39,7 @@ from agents.make_or_buy import (
     Order,
     decide_cell,
 )
-from agents.market import BID_PREFIX, Detail, Market, Pricing, Status, Windows
+from agents.market import BID_PREFIX, Detail, Market, Status, Windows, windows_problem
 from agents.market_view import fetch_map, listings_for_cell, owned_maps, verify_map_content
 from agents.orderer.config import OrdererConfig
 
@@ -50,6 +57,13 @@ OPEN, AWARDED, DELIVERED, ACCEPTED, REJECTED, RECLAIMED, EXPIRED, COLLECTED = (
     "collected",  # the winner claimed after the deadline; we took the NFT and closed the job
 )
 FINAL = {ACCEPTED, RECLAIMED, COLLECTED}
+# Rounds after the auction closes before the orderer settles a revealed losing bid itself (each
+# robot settles its own; this only frees the job box when a robot has gone quiet).
+SETTLE_GRACE_ROUNDS = 8
+
+
+class OrderError(UserError):
+    """An order the market or the orderer's balance cannot take (one line for the user)."""
 
 
 def _short(exc: BaseException) -> str:
@@ -73,6 +87,7 @@ class OrderedJob:
     created_round: int = 0
     created_time: float = 0.0
     awarded_round: int = 0
+    closed_round: int = 0
     finished_time: float = 0.0
     bids: int = 0
     reveals: int = 0
@@ -85,7 +100,6 @@ class OrderRecord:
     order_id: int
     cells: list[int]
     mode: str
-    pricing: str
     resolution_m: float
     min_coverage_permille: int
     max_price_microalgo: int
@@ -114,9 +128,16 @@ class OrdererState:
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> OrdererState:
         data = dict(data)
-        orders = [OrderRecord(**o) for o in data.pop("orders", [])]
-        jobs = {k: OrderedJob(**v) for k, v in data.pop("jobs", {}).items()}
+        orders = [_known(OrderRecord, o) for o in data.pop("orders", [])]
+        jobs = {k: _known(OrderedJob, v) for k, v in data.pop("jobs", {}).items()}
         return cls(orders=orders, jobs=jobs, **data)
+
+
+def _known(cls: type, values: dict[str, Any]) -> Any:
+    """A record from a ledger written by an older version: fields it no longer has are dropped
+    (an order's "pricing", say: the market pays first price only)."""
+    names = {f.name for f in fields(cls)}
+    return cls(**{k: v for k, v in values.items() if k in names})
 
 
 class OrdererAgent:
@@ -173,16 +194,22 @@ class OrdererAgent:
             decisions.append(decide_cell(order, cell, owned, offers, evidence))
         return decisions
 
+    def check_windows(self, windows: Windows) -> None:
+        """Refuse windows the market's protocol would refuse, before any money moves."""
+        problem = windows_problem(self.market.rules, windows)
+        if problem:
+            raise OrderError(f"{problem} (set them in the [order] table)")
+
     def place_order(
-        self, order: Order, mode: str, pricing: str, windows: Windows
+        self, order: Order, mode: str, windows: Windows
     ) -> tuple[OrderRecord, list[CellDecision]]:
         """Record the order and its decisions; buy the listed maps now. Jobs open in `step`."""
+        self.check_windows(windows)
         decisions = self.quote(order)
         record = OrderRecord(
             order_id=len(self.state.orders) + 1,
             cells=list(order.cells),
             mode=mode,
-            pricing=pricing,
             resolution_m=order.resolution_m,
             min_coverage_permille=order.min_coverage_permille,
             max_price_microalgo=order.max_price_microalgo or self.config.order.max_price_microalgo,
@@ -271,8 +298,9 @@ class OrdererAgent:
                 record.to_make.insert(0, int(cell_key))
         # All at once: every robot has to commit (then reveal) a bid on every job within the
         # windows, so they grow with the number of jobs opened together (rounds also pass with
-        # each transaction on a dev-mode chain).
+        # each transaction on a dev-mode chain), up to the market's maximum.
         scale = len(record.to_make) if record.mode == "parallel" else 1
+        rules = self.market.rules
         while record.to_make:
             if record.mode == "sequential" and any(
                 self.state.jobs[str(j)].state == OPEN for j in record.jobs.values()
@@ -282,6 +310,12 @@ class OrdererAgent:
             record.creating[str(cell)] = current
             self.save()
             w = record.windows
+            windows = Windows(
+                commit=min(w["commit"] * scale, int(rules.commit.max_rounds)),
+                reveal=min(w["reveal"] * scale, int(rules.reveal.max_rounds)),
+                delivery=w["delivery"],
+                accept=w["accept"],
+            )
             try:
                 result = self.market.create_job(
                     self.address,
@@ -291,8 +325,7 @@ class OrdererAgent:
                         resolution_mm=round(record.resolution_m * 1000),
                         min_coverage=record.min_coverage_permille,
                     ),
-                    Windows(w["commit"] * scale, w["reveal"] * scale, w["delivery"], w["accept"]),
-                    Pricing.SECOND if record.pricing == "second" else Pricing.FIRST,
+                    windows,
                 )
             except Exception as exc:
                 del record.creating[str(cell)]
@@ -304,7 +337,7 @@ class OrdererAgent:
             self._track(record, cell, int(result.value), current)
             actions.append(
                 f"cell {cell}: job {result.value} open, {record.max_price_microalgo} microalgo "
-                f"escrowed ({record.pricing} price)"
+                f"escrowed (bids bonded {self.market.bond_for(record.max_price_microalgo)})"
             )
             if record.mode == "sequential":
                 break
@@ -351,15 +384,27 @@ class OrdererAgent:
                 try:
                     self.market.close_auction(self.address, job.job_id)
                 except Exception as exc:
-                    if "already closed" not in str(exc):
+                    again = self.market.job(job.job_id)
+                    if again is not None and again.status == Status.OPEN:
                         return f"job {job.job_id}: close failed ({_short(exc)})"
+                    # the winner closed it first: nothing to do
+                job.closed_round = current
                 return f"job {job.job_id}: auction closed"
             return None
         if job.state == OPEN:
-            self._settle_losing_bids(job, onchain)
+            job.closed_round = job.closed_round or current
+            self._settle_losing_bids(job, onchain, current)
             if status == Status.EXPIRED:
                 job.state = EXPIRED
-                job.notes.append("no valid bid")
+                if onchain.bids == 0:
+                    job.notes.append("no bid")
+                elif onchain.reveals == onchain.bids:
+                    job.notes.append("no valid bid")
+                else:
+                    sealed = int(onchain.bids) - int(onchain.reveals)
+                    job.notes.append(
+                        f"void: {sealed} of {onchain.bids} bids left sealed (their bonds burned)"
+                    )
             else:
                 job.state = AWARDED
                 job.winner = str(onchain.winner)
@@ -373,14 +418,16 @@ class OrdererAgent:
             status == Status.AWARDED and current >= onchain.delivery_end
         ):
             if status == Status.AWARDED:
-                job.notes.append("the winner did not deliver in time")
+                job.notes.append("the winner did not deliver in time (its bond is burned)")
             try:
                 self.market.reclaim(self.address, job.job_id)
             except Exception as exc:
-                return f"job {job.job_id}: reclaim failed ({_short(exc)})"
+                again = self.market.job(job.job_id)
+                if again is not None and again.status in (Status.EXPIRED, Status.AWARDED):
+                    return f"job {job.job_id}: reclaim failed ({_short(exc)})"
             job.state = RECLAIMED
             job.finished_time = time.time()
-            self._settle_losing_bids(job, None)
+            self._settle_losing_bids(job, None, current)
             return f"job {job.job_id}: escrow reclaimed ({job.notes[-1]})"
         if status in (Status.DELIVERED, Status.PAID) and job.state in (AWARDED, OPEN):
             job.asset = int(onchain.asset)
@@ -404,7 +451,7 @@ class OrdererAgent:
             return self.accept_delivery(job)  # an earlier acceptance did not land
         if status == Status.SETTLED:
             job.state = job.state if job.state in FINAL else ACCEPTED
-            self._settle_losing_bids(job, onchain)
+            self._settle_losing_bids(job, onchain, current)
         return None
 
     def accept_delivery(self, job: OrderedJob) -> str:
@@ -437,22 +484,33 @@ class OrdererAgent:
                 problems.append(f"coverage {meta.quality.coverage_permille} per mille is too low")
         return problems
 
-    def _settle_losing_bids(self, job: OrderedJob, onchain: Any) -> None:
-        """Settle every non-winning bid once the auction is closed: unrevealed bonds come to us,
-        revealed ones go back to their bidders (anyone may do this; we want the forfeits)."""
+    def _settle_losing_bids(self, job: OrderedJob, onchain: Any, current: int) -> None:
+        """Settle the bids left sealed once the auction is closed (their bonds are burned; the
+        job box's deposit comes back once no bid is left); a revealed losing bid is its robot's
+        to settle, and ours only once the robot is late. The winner's bid is settled with the
+        job."""
         if job.bids_settled:
             return
         prefix = BID_PREFIX + job.job_id.to_bytes(8, "big")
         winner = str(onchain.winner) if onchain is not None else job.winner
+        robots_late = current > job.closed_round + SETTLE_GRACE_ROUNDS
         remaining = 0
         for name in self.market.box_names():
-            if len(name) == 41 and name.startswith(prefix):
-                bidder = encoding.encode_address(name[9:])
-                if bidder == winner and onchain is not None and onchain.status != Status.EXPIRED:
-                    continue  # the winner's bid is settled with the job
-                try:
-                    self.market.settle_bid(self.address, job.job_id, bidder)
-                except Exception as exc:
+            if len(name) != 41 or not name.startswith(prefix):
+                continue
+            bidder = encoding.encode_address(name[9:])
+            if bidder == winner and onchain is not None:
+                continue  # the winner's bid is settled with the job
+            bid = self.market.bid(job.job_id, bidder)
+            if bid is None:
+                continue  # settled meanwhile
+            if bid.revealed and not robots_late:
+                remaining += 1
+                continue
+            try:
+                self.market.settle_bid(self.address, job.job_id, bidder)
+            except Exception as exc:
+                if self.market.bid(job.job_id, bidder) is not None:
                     remaining += 1
                     log.info(
                         "job %d: settling %s's bid failed (%s)", job.job_id, bidder[:8], _short(exc)

@@ -16,11 +16,10 @@ dir = "content"
 resolution_m = 0.05              # detail: metres per map cell, at most
 min_coverage_permille = 950
 max_price_algo = 1.0             # budget per cell, escrowed per job
-pricing = "first"                # or "second" (Vickrey)
 mode = "sequential"              # or "parallel": every job opened at once
-commit_rounds = 8
+commit_rounds = 8                # each window within the market's bounds (its rules, on chain)
 reveal_rounds = 8
-delivery_rounds = 600
+delivery_rounds = 600            # counted from the award
 accept_rounds = 200
 
 [agent]
@@ -37,7 +36,6 @@ from typing import Any
 from agents.config import REQUIRED, Table, root_table
 
 MODES = ("sequential", "parallel")
-PRICINGS = ("first", "second")
 
 
 @dataclass(frozen=True)
@@ -45,7 +43,6 @@ class OrderDefaults:
     resolution_m: float
     min_coverage_permille: int
     max_price_microalgo: int
-    pricing: str
     mode: str
     commit_rounds: int
     reveal_rounds: int
@@ -75,7 +72,6 @@ def load_orderer_config(path: str | Path) -> OrdererConfig:
         "resolution_m",
         "min_coverage_permille",
         "max_price_algo",
-        "pricing",
         "mode",
         "commit_rounds",
         "reveal_rounds",
@@ -87,7 +83,6 @@ def load_orderer_config(path: str | Path) -> OrdererConfig:
         resolution_m=order.number("resolution_m", 0.05, minimum=0.001),
         min_coverage_permille=order.integer("min_coverage_permille", 950, minimum=0),
         max_price_microalgo=round(order.number("max_price_algo", 1.0, minimum=0.000001) * 1e6),
-        pricing=order.choice("pricing", PRICINGS, "first"),
         mode=order.choice("mode", MODES, "sequential"),
         commit_rounds=order.integer("commit_rounds", 8, minimum=1),
         reveal_rounds=order.integer("reveal_rounds", 8, minimum=1),

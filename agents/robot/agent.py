@@ -3,9 +3,14 @@
 Each tick reads the chain (the job boxes and the round) and the robot's own ledger, and takes the
 one step each job needs next; nothing is kept only in memory. A job's phases:
 
-    (new job) --price ok--> committing --commit lands--> committed --reveal--> revealed
+    (new job) --price and windows ok--> committing --commit lands--> committed --reveal--> revealed
     revealed --auction closed, we won--> won --mapped + deliver--> delivered --paid--> done
-    revealed --another bid won--> lost (bond settled back)      committed --too late--> forfeited
+    revealed --another bid won--> lost (bond settled back)    committed --too late--> forfeited
+
+A job is bid on only if the robot expects to honour it (agents.robot.readiness): the bond is one
+it accepts to risk, and the reveal and delivery windows are long enough for what it has measured
+of the chain's pace and of its own mapping. The orderer closes its auctions; the robot closes one
+only when the orderer is late, and settles its own revealed bid.
 
 The salt and price are saved before the commit is sent, the delivery's files before the deliver
 call, so a robot killed at any point and restarted carries on: it reveals what it committed,
@@ -27,12 +32,13 @@ from algokit_utils import AlgorandClient, SigningAccount
 
 from agents.chain_events import EventFollower
 from agents.content import ContentStore
-from agents.market import Market, Status, new_salt
+from agents.market import MIN_LISTING_PRICE, Market, Status, new_salt
 from agents.nft_metadata import GoldbergGrid, MapFiles, MapQuality, build_metadata
 from agents.pricing import RobotPlanner
 from agents.robot import state as st
 from agents.robot.config import RobotConfig
 from agents.robot.hold import QuietClock
+from agents.robot.readiness import Capacity, ChainPace, Smoothed, bid_problem
 from agents.robot.state import JobEntry, RobotState, StateStore
 from agents.site import Site, robot_world
 from sim.geometry import Pose
@@ -42,6 +48,8 @@ from sim.outputs import write_outputs
 log = logging.getLogger("robot")
 
 ZERO_ADDRESS = "AAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAY5HFKQ"
+# Rounds after the reveal window before a robot closes an auction itself (the orderer's step).
+CLOSE_GRACE_ROUNDS = 2
 
 
 def _short(exc: BaseException) -> str:
@@ -92,6 +100,9 @@ class RobotAgent:
         self._open_cells: set[int] = set()
         self._idle_since: float | None = None
         self.quiet = QuietClock(config.hold_rounds)
+        self.pace = ChainPace()
+        self.send_time = Smoothed(prior=0.5)  # seconds; measured from every send after that
+        self.mapping_time = Smoothed(prior=config.expected_mapping_s)
         self._auction_running = False
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mapping")
         self._mapping: tuple[str, int, Future] | None = None  # (kind, job id or cell, result)
@@ -128,6 +139,7 @@ class RobotAgent:
         self._open_cells: set[int] = set()
         self._auction_running = False  # a job in its commit or reveal window
         current = self._round()
+        self.pace.observe(current)
         if not self.state.registered:
             actions.append(self._register())
         job_count = self.market.job_count()
@@ -139,7 +151,7 @@ class RobotAgent:
         action = self._map_next(current)
         if action:
             actions.append(action)
-        action = self._maybe_survey()
+        action = self._maybe_survey(current)
         if action:
             actions.append(action)
         self._advance_scan(job_count)
@@ -154,7 +166,7 @@ class RobotAgent:
     def _register(self) -> str:
         if self.market.provider(self.address) is None:
             try:
-                self.market.register_provider(self.address, self.config.company)
+                self._timed(self.market.register_provider, self.config.company)
             except Exception as exc:
                 return f"registration failed: {_short(exc)}"
             action = f"registered as a provider of {self.config.company}"
@@ -235,6 +247,13 @@ class RobotAgent:
             reason = "the planner finds no way through the hexagon"
         elif price > job.max_price:
             reason = f"price {price} above the orderer's max {job.max_price}"
+        else:
+            reason = bid_problem(
+                self._capacity(),
+                bond=int(job.bond),
+                reveal_rounds=int(job.windows.reveal),
+                delivery_rounds=int(job.windows.delivery),
+            )
         if reason:
             entry = JobEntry(cell_id=int(job.cell_id), phase=st.PASSED, reason=reason)
             entry.quote = quote.as_dict()
@@ -252,6 +271,24 @@ class RobotAgent:
         self.save()  # the salt is on disk before the commitment is on chain
         return self._commit(job_id, job, entry, current)
 
+    def _capacity(self) -> Capacity:
+        return Capacity(
+            round_s=self.pace.round_s(),
+            send_s=self.send_time.value,
+            poll_s=self.config.poll_s,
+            mapping_s=self.mapping_time.value,
+            queue_ahead=len(self.state.queue),
+            hold_rounds=self.config.hold_rounds,
+            max_bond=self.config.max_bond_microalgo,
+        )
+
+    def _timed(self, call: Any, *args: Any) -> Any:
+        """Send one transaction, learning how long the robot's sends take to land."""
+        started = time.monotonic()
+        result = call(self.address, *args)
+        self.send_time.add(time.monotonic() - started)
+        return result
+
     def _commit(self, job_id: int, job: Any, entry: JobEntry, current: int) -> str:
         if self.market.bid(job_id, self.address) is not None:
             entry.phase = st.COMMITTED
@@ -263,7 +300,7 @@ class RobotAgent:
             self.save()
             return f"job {job_id}: {entry.reason}"
         try:
-            self.market.commit_bid(self.address, job_id, entry.price, bytes.fromhex(entry.salt))
+            self._timed(self.market.commit_bid, job_id, entry.price, bytes.fromhex(entry.salt))
         except Exception as exc:
             return f"job {job_id}: commit failed, will retry ({_short(exc)})"
         entry.phase = st.COMMITTED
@@ -278,7 +315,7 @@ class RobotAgent:
                 self.save()
                 return None
             entry.phase = st.FORFEITED
-            entry.reason = "reveal window missed: the bond goes to the orderer"
+            entry.reason = "reveal window missed: the bond is burned"
             self.save()
             self._settle_own_bid(job_id, entry)
             return f"job {job_id}: {entry.reason}"
@@ -290,7 +327,7 @@ class RobotAgent:
             self.save()
             return None
         try:
-            self.market.reveal_bid(self.address, job_id, entry.price, bytes.fromhex(entry.salt))
+            self._timed(self.market.reveal_bid, job_id, entry.price, bytes.fromhex(entry.salt))
         except Exception as exc:
             return f"job {job_id}: reveal failed, will retry ({_short(exc)})"
         entry.phase = st.REVEALED
@@ -299,12 +336,13 @@ class RobotAgent:
 
     def _await_award(self, job_id: int, job: Any, entry: JobEntry, current: int) -> str | None:
         if job.status == Status.OPEN:
-            if current < job.reveal_end:
-                return None
-            try:  # anyone may close an auction whose reveal window is over
+            if current < job.reveal_end + CLOSE_GRACE_ROUNDS:
+                return None  # closing is the orderer's step; we take it only when it is late
+            try:
                 self.market.close_auction(self.address, job_id)
             except Exception as exc:
-                if "already closed" not in str(exc):
+                job = self.market.job(job_id)
+                if job is not None and job.status == Status.OPEN:
                     return f"job {job_id}: close failed, will retry ({_short(exc)})"
             job = self.market.job(job_id)
             if job is None or job.status == Status.OPEN:
@@ -318,7 +356,12 @@ class RobotAgent:
             self.save()
             return f"job {job_id}: WON cell {entry.cell_id} at {job.price} microalgo"
         entry.phase = st.LOST
-        entry.reason = "another bid won" if job.status != Status.EXPIRED else "job expired"
+        if job.status != Status.EXPIRED:
+            entry.reason = "another bid won"
+        elif job.reveals < job.bids:
+            entry.reason = "auction void: a bid was left sealed"
+        else:
+            entry.reason = "job expired"
         self.save()
         self._settle_own_bid(job_id, entry)
         return f"job {job_id}: lost ({entry.reason})"
@@ -332,8 +375,9 @@ class RobotAgent:
         try:
             self.market.settle_bid(self.address, job_id, self.address)
         except Exception as exc:
-            log.info("job %d: settling our bid failed, will retry (%s)", job_id, _short(exc))
-            return
+            if self.market.bid(job_id, self.address) is not None:
+                log.info("job %d: settling our bid failed, will retry (%s)", job_id, _short(exc))
+                return  # (else somebody settled it for us meanwhile)
         entry.bid_settled = True
         self.save()
 
@@ -435,6 +479,7 @@ class RobotAgent:
             return f"mapping {kind} {key} failed, will retry ({_short(exc)})"
         self.state.pose = end_pose.as_list()
         self.last_path = figures["path"]
+        self.mapping_time.add(float(figures["wall_s"]))
         if kind == "survey":
             return self._survey_mapped(key, paths, figures)
         job_id, entry = key, self.state.entry(key)
@@ -465,8 +510,8 @@ class RobotAgent:
     def _deliver(self, job_id: int, entry: JobEntry, job: Any) -> str:
         coverage = int(entry.result["coverage_permille"])
         try:
-            result = self.market.deliver(
-                self.address,
+            result = self._timed(
+                self.market.deliver,
                 job_id,
                 bytes.fromhex(entry.result["metadata_sha256"]),
                 bytes.fromhex(entry.result["content_hash"]),
@@ -553,15 +598,31 @@ class RobotAgent:
             e.phase in active for e in self.state.jobs.values()
         )
 
-    def _maybe_survey(self) -> str | None:
-        """When idle for a while, map a cell of the site that nobody has mapped or ordered, and
-        publish it for sale: the maps a service orderer can buy instead of having them made."""
+    def _survey_resolution_mm(self) -> int:
+        """The survey's map cells: the robot's own choice, never coarser than the market allows."""
+        wanted = round(self.config.survey.resolution_m * 1000)
+        return min(wanted, int(self.market.rules.max_resolution_mm))
+
+    def _maybe_survey(self, current: int) -> str | None:
+        """When idle for a while, map a cell of the site that nobody has mapped, ordered or
+        listed, and publish it for sale: the maps a service orderer can buy instead of having
+        them made. A listing that expired is put up again."""
         policy = self.config.survey
         if not policy.enabled:
             return None
-        pending = [s for s in self.state.surveys.values() if s.phase == "publishing"]
+        pending = [s for s in self.state.surveys.values() if s.phase in ("publishing", "relisting")]
         if pending:
-            return self._publish(pending[0])
+            survey = pending[0]
+            return self._publish(survey) if survey.phase == "publishing" else self._relist(survey)
+        expired = [
+            s
+            for s in self.state.surveys.values()
+            if s.phase == "listed" and s.expires_round and current >= s.expires_round
+        ]
+        if expired:
+            expired[0].phase = "relisting"
+            self.save()
+            return self._relist(expired[0])
         listed = sum(1 for s in self.state.surveys.values() if s.phase == "listed")
         if listed >= policy.max_surveys:
             return None
@@ -574,10 +635,14 @@ class RobotAgent:
         if now - self._idle_since < policy.idle_s:
             return None
         known = {e.cell_id for e in self.state.jobs.values()} | {int(k) for k in self.state.surveys}
+        for_sale = self.market.listed_cells()
         candidates = [
             c
             for c in self.site.cell_ids
-            if c not in known and c not in self._open_cells and self.market.map_of_cell(c) is None
+            if c not in known
+            and c not in self._open_cells
+            and c not in for_sale
+            and self.market.map_of_cell(c) is None
         ]
         if not candidates:
             return None
@@ -589,15 +654,27 @@ class RobotAgent:
         )
         if cell is None:
             return None
-        resolution_mm = round(policy.resolution_m * 1000)
         map_dir = self.config.out_dir / f"survey-cell-{cell}"
-        future = self._executor.submit(self._make_map, cell, resolution_mm, 0, map_dir)
+        coverage = int(self.market.rules.min_coverage)
+        future = self._executor.submit(
+            self._make_map, cell, self._survey_resolution_mm(), coverage, map_dir
+        )
         self._mapping = ("survey", cell, future)
         return f"idle: surveying cell {cell} on its own initiative"
 
     def _survey_mapped(self, cell: int, paths: dict[str, Path], figures: dict[str, Any]) -> str:
         self.planner.restore(self.planner.queue)  # the robot moved: plan from where it is
-        resolution_mm = round(self.config.survey.resolution_m * 1000)
+        resolution_mm = self._survey_resolution_mm()
+        coverage = int(figures["coverage_permille"])
+        if coverage < int(self.market.rules.min_coverage):
+            self.state.surveys[str(cell)] = st.SurveyEntry(
+                cell_id=cell, phase="failed", map_dir=str(paths["pgm"].parent), result=figures
+            )
+            self.save()
+            return (
+                f"surveyed cell {cell} ({coverage} per mille): below the market's "
+                f"{self.market.rules.min_coverage}, not published"
+            )
         metadata, cid = self._store_map(paths, cell, 0, resolution_mm, figures)
         content_hash = hashlib.sha256(paths["pgm"].read_bytes()).hexdigest()
         survey = st.SurveyEntry(
@@ -612,12 +689,12 @@ class RobotAgent:
         self.state.surveys[str(cell)] = survey
         self.save()
         published = self._publish(survey) or ""
-        return f"surveyed cell {cell} ({figures['coverage_permille']} per mille); {published}"
+        return f"surveyed cell {cell} ({coverage} per mille); {published}"
 
     def _ask(self, real_cost: int) -> int:
         """The asking price of a survey: `list_factor` x what it cost, but no more than
         `undercut` x the market's median winning price (so that buying beats making), and never
-        below what it cost."""
+        below what it cost nor below the market's least listing price."""
         for event in self.events.poll():
             if event.name == "Awarded":
                 self.state.award_prices.append(int(event.args["price"]))
@@ -628,14 +705,25 @@ class RobotAgent:
         if self.state.award_prices:
             median = sorted(self.state.award_prices)[len(self.state.award_prices) // 2]
             ask = min(ask, round(policy.undercut * median))
-        return max(ask, real_cost, 1)
+        return max(ask, real_cost, MIN_LISTING_PRICE)
+
+    def _our_listing(self, survey: st.SurveyEntry) -> tuple[int, Any] | None:
+        """Our listing of this survey's NFT on chain, found by the NFT's reserve (its metadata's
+        CID digest): (asset id, listing), or None."""
+        for asset, listing in self.market.listings_for_cell(survey.cell_id).items():
+            if str(listing.seller) == self.address and (
+                asset == survey.asset or self._reserve_digest(asset) == survey.cid_digest
+            ):
+                return asset, listing
+        return None
 
     def _publish(self, survey: st.SurveyEntry) -> str | None:
-        asset = self.market.map_of_cell(survey.cell_id)
-        if asset is not None and self._reserve_digest(asset) == survey.cid_digest:
-            survey.asset, survey.phase = asset, "listed"  # it landed before a restart
+        found = self._our_listing(survey)
+        if found is not None:  # it landed before a restart
+            survey.asset, survey.phase = found[0], "listed"
+            survey.expires_round = int(found[1].expires_round)
             self.save()
-            return f"survey of cell {survey.cell_id} found on chain as NFT {asset}"
+            return f"survey of cell {survey.cell_id} found on chain as NFT {survey.asset}"
         try:
             result = self.market.publish_map(
                 self.address,
@@ -643,7 +731,7 @@ class RobotAgent:
                 bytes.fromhex(survey.cid_digest),
                 bytes.fromhex(survey.result["content_hash"]),
                 int(survey.result["coverage_permille"]),
-                round(self.config.survey.resolution_m * 1000),
+                self._survey_resolution_mm(),
                 survey.price,
             )
         except Exception as exc:
@@ -651,10 +739,35 @@ class RobotAgent:
                 f"publishing the survey of cell {survey.cell_id} failed, will retry ({_short(exc)})"
             )
         survey.asset, survey.phase = int(result.value), "listed"
+        survey.expires_round = int(result.event("Listed").args["expires_round"])
         self.save()
         return (
             f"published cell {survey.cell_id} as NFT {survey.asset}, listed for "
             f"{survey.price} microalgo (metadata {survey.metadata_cid})"
+        )
+
+    def _relist(self, survey: st.SurveyEntry) -> str | None:
+        """Put an expired listing up again: take the NFT back, then list it anew. Either step
+        may have landed before a restart; the chain says which."""
+        found = self._our_listing(survey)
+        try:
+            if found is not None and self._round() < int(found[1].expires_round):
+                listed = found[1]
+            else:
+                if found is not None:
+                    self.market.delist_map(self.address, survey.asset)
+                listed = None
+            if listed is None:
+                result = self.market.list_map(self.address, survey.asset, survey.price)
+                expires = int(result.event("Listed").args["expires_round"])
+            else:
+                expires = int(listed.expires_round)
+        except Exception as exc:
+            return f"relisting NFT {survey.asset} failed, will retry ({_short(exc)})"
+        survey.phase, survey.expires_round = "listed", expires
+        self.save()
+        return (
+            f"listing of NFT {survey.asset} (cell {survey.cell_id}) renewed until round {expires}"
         )
 
     def _reserve_digest(self, asset_id: int) -> str:

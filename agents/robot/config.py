@@ -18,6 +18,10 @@
     mode = "centroids"               # or "frontier"
     hold_rounds = 0                  # start driving only after no auction was open for this
                                      # many rounds (gathers an order's wins; 0 = at once)
+    expected_s = 10.0                # how long one mapping takes, until the robot has measured it
+
+    [bidding]                        # jobs the robot accepts to bid on
+    max_bond_algo = 2.0              # never risk a bid bond above this
 
     [content]                        # agents.content: store = "local" (dir) or "kubo" (api_url)
     dir = "content"
@@ -62,6 +66,8 @@ class RobotConfig:
     cost: CostModel
     mode: str
     hold_rounds: int
+    expected_mapping_s: float
+    max_bond_microalgo: int
     content: dict[str, Any]
     content_base: Path
     state_dir: Path
@@ -84,13 +90,14 @@ class SurveyPolicy:
 def load_robot_config(path: str | Path) -> RobotConfig:
     root = root_table(path).only(
         "name", "company", "site", "account", "market", "cost", "mapping", "content", "agent",
-        "survey",
+        "survey", "bidding",
     )  # fmt: skip
     survey = root.sub("survey").only(
         "enabled", "max_surveys", "idle_s", "list_factor", "undercut", "resolution_m"
     )
     market = root.sub("market").only("app_id")
-    mapping = root.sub("mapping").only("mode", "hold_rounds")
+    mapping = root.sub("mapping").only("mode", "hold_rounds", "expected_s")
+    bidding = root.sub("bidding").only("max_bond_algo")
     agent = root.sub("agent").only("state_dir", "out_dir", "poll_s", "max_queue")
     name = root.text("name", REQUIRED)
     try:
@@ -107,6 +114,8 @@ def load_robot_config(path: str | Path) -> RobotConfig:
         cost=cost,
         mode=mapping.choice("mode", MODES, "centroids"),
         hold_rounds=mapping.integer("hold_rounds", 0, minimum=0),
+        expected_mapping_s=mapping.number("expected_s", 10.0, minimum=0.0),
+        max_bond_microalgo=round(bidding.number("max_bond_algo", 2.0, minimum=0.0) * 1e6),
         content=dict(root.data.get("content", {})),
         content_base=root.base_dir,
         state_dir=agent.path("state_dir", f"state/{name}"),

@@ -1,7 +1,7 @@
 """What a robot agent must remember across restarts, written before every transaction.
 
 Above all the salt and price of each committed bid: without them the robot cannot reveal, and an
-unrevealed bid's bond goes to the orderer. Also the jobs it won (in the order it will map them),
+unrevealed bid's bond is burned. Also the jobs it won (in the order it will map them),
 where its last job left it, and what it earned.
 """
 
@@ -24,7 +24,7 @@ WON = "won"  # queued for mapping
 DELIVERED = "delivered"
 DONE = "done"  # paid (accepted or claimed)
 LOST = "lost"  # another bid won; bond settled back
-FORFEITED = "forfeited"  # not revealed in time: the bond went to the orderer
+FORFEITED = "forfeited"  # not revealed in time: the bond is burned
 FAILED = "failed"  # won but could not deliver a map that meets the order
 TERMINAL = {PASSED, DONE, LOST, FORFEITED, FAILED}
 
@@ -50,13 +50,16 @@ class SurveyEntry:
     """A map the robot made on its own initiative, published and listed for sale."""
 
     cell_id: int
-    phase: str  # "publishing" (metadata stored, publish sent or not) or "listed"
+    # "publishing" (metadata stored, publish sent or not), "listed", "relisting" (an expired
+    # listing being put up again) or "failed" (below the market's least coverage)
+    phase: str
     price: int = 0
     asset: int = 0
     metadata_cid: str = ""
     cid_digest: str = ""  # hex: finds the NFT on chain if the robot stopped before noting it
     map_dir: str = ""
     result: dict[str, Any] = field(default_factory=dict)
+    expires_round: int = 0  # the listing can be bought until this round
 
 
 @dataclass

@@ -188,31 +188,41 @@ def cell_of(asset: Asset) -> UInt64:
 
 
 @subroutine
+def flag(condition: bool) -> UInt64:
+    """1 or 0, without a branch: conditions combine with & and | into one test (short-circuit
+    `and`/`or` would fork the program's paths, which static analysis then has to enumerate)."""
+    return op.select_uint64(0, 1, condition)
+
+
+@subroutine
 def is_cell(grid: Grid, cell_id: UInt64) -> bool:
     """Whether `cell_id` names a cell of GP(m, n), exactly as sim.grid decides it.
 
-    id = tile << 2k | i << k | j with k = bit_length(m + 2n). Tiles 0 and 11 are the polar
-    pentagons (i = j = 0); tiles 1..10 are the diamonds, whose points are those with
-    0 <= s < T and 0 <= y < T for s = m i + n j - n m and y = n^2 + (m + n) j - n i
+    id = tile << 2k | i << k | j with k = bit_length(m + 2n) (m >= 1, so k >= 1). Tiles 0 and 11
+    are the polar pentagons (i = j = 0); tiles 1..10 are the diamonds, whose points are those
+    with 0 <= s < T and 0 <= y < T for s = m i + n j - n m and y = n^2 + (m + n) j - n i
     (T = m^2 + mn + n^2): the signed lattice test of sim/grid/grid.py, rearranged so that
-    every term is unsigned."""
+    every term is unsigned (below 2^60 for m + 2n < 2^28)."""
     m = grid.m.as_uint64()
     n = grid.n.as_uint64()
     k = op.bitlen(m + 2 * n)
-    if k == 0:
-        k = UInt64(1)
     mask = (UInt64(1) << k) - 1
     tile = cell_id >> (k + k)
     i = (cell_id >> k) & mask
     j = cell_id & mask
-    if tile == 0 or tile == 11:  # noqa: SIM109
-        return i == 0 and j == 0
-    if tile > 10:
-        return False
     t = m * m + m * n + n * n
     s_plus = m * i + n * j  # s + n m
     y_plus = n * n + (m + n) * j  # y + n i
-    return s_plus >= n * m and s_plus < t + n * m and y_plus >= n * i and y_plus < t + n * i
+    pole = (flag(tile == 0) | flag(tile == 11)) & flag(i == 0) & flag(j == 0)
+    diamond = (
+        flag(tile >= 1)
+        & flag(tile <= 10)
+        & flag(s_plus >= n * m)
+        & flag(s_plus < t + n * m)
+        & flag(y_plus >= n * i)
+        & flag(y_plus < t + n * i)
+    )
+    return (pole | diamond) == 1
 
 
 @subroutine
@@ -224,7 +234,8 @@ def check_bounds(bounds: Bounds) -> None:
 
 @subroutine
 def within(rounds: UInt64, bounds: Bounds) -> bool:
-    return rounds >= bounds.min_rounds.as_uint64() and rounds <= bounds.max_rounds.as_uint64()
+    low = flag(rounds >= bounds.min_rounds.as_uint64())
+    return (low & flag(rounds <= bounds.max_rounds.as_uint64())) == 1
 
 
 @subroutine
@@ -378,9 +389,8 @@ class MappingMarket(ARC4Contract):
         # max(floor, bps x max_price / 10,000), split so that no product overflows
         bps = rules.bond_bps.as_uint64()
         share = (max_price // BPS) * bps + (max_price % BPS) * bps // BPS
-        bond = rules.bond_floor.as_uint64()
-        if share > bond:
-            bond = share
+        floor = rules.bond_floor.as_uint64()
+        bond = op.select_uint64(floor, share, share > floor)
 
         job_id = self.job_count.value + 1
         self.job_count.value = job_id
@@ -452,7 +462,7 @@ class MappingMarket(ARC4Contract):
             revealed=arc4.Bool(False),  # noqa: FBT003
             price=arc4.UInt64(0),
         )
-        self._count_open_bid(Txn.sender, opened=True)
+        self._bid_opened(Txn.sender)
         job.bids = arc4.UInt64(seq + 1)
         job.open_bids = arc4.UInt64(job.open_bids.as_uint64() + 1)
         self.jobs[job_id] = job.copy()
@@ -544,7 +554,7 @@ class MappingMarket(ARC4Contract):
         assert key in self.bids, "no such bid"
         bid = self.bids[key].copy()
         del self.bids[key]
-        self._count_open_bid(bidder, opened=False)
+        self._bid_closed(bidder)
         job.open_bids = arc4.UInt64(job.open_bids.as_uint64() - 1)
         refunded = UInt64(0)
         burned = UInt64(0)
@@ -622,7 +632,7 @@ class MappingMarket(ARC4Contract):
         job = self._job(job_id)
         assert arc4.Address(Txn.sender) == job.orderer, "only the orderer accepts"
         status = job.status.as_uint64()
-        assert status == DELIVERED or status == PAID, "nothing delivered"  # noqa: SIM109
+        assert (flag(status == DELIVERED) | flag(status == PAID)) == 1, "nothing delivered"
         send_nft(Asset(job.asset.as_uint64()), Txn.sender)
         if status == DELIVERED:
             self._pay_winner(job_id, job)
@@ -653,7 +663,7 @@ class MappingMarket(ARC4Contract):
             assert Global.round > job.delivery_end.as_uint64(), "delivery deadline not passed"
             winner = BidKey(job_id=arc4.UInt64(job_id), bidder=job.winner)
             del self.bids[winner]
-            self._count_open_bid(job.winner.native, opened=False)
+            self._bid_closed(job.winner.native)
             job.open_bids = arc4.UInt64(job.open_bids.as_uint64() - 1)
             burned = job.bond.as_uint64()
             self.burned.value += burned
@@ -810,10 +820,10 @@ class MappingMarket(ARC4Contract):
         cell_id = job.cell_id.as_uint64()
         if cell_id in self.registry:
             current = self.registry[cell_id].copy()
-            if (
-                job.coverage.as_uint64() < current.coverage.as_uint64()
-                or job.resolution_mm.as_uint64() > current.resolution_mm.as_uint64()
-            ):
+            worse = flag(job.coverage.as_uint64() < current.coverage.as_uint64()) | flag(
+                job.resolution_mm.as_uint64() > current.resolution_mm.as_uint64()
+            )
+            if worse == 1:
                 return
         else:
             job.escrow = arc4.UInt64(job.escrow.as_uint64() - registry_box_mbr())
@@ -835,12 +845,17 @@ class MappingMarket(ARC4Contract):
         return ListingKey(cell_id=arc4.UInt64(cell_of(asset)), asset=arc4.UInt64(asset.id))
 
     @subroutine
-    def _count_open_bid(self, bidder: Account, *, opened: bool) -> None:
-        """One more (opened) or one fewer open bid on the bidder's record. The record exists
-        while the count is above zero: a provider with open bids cannot leave."""
+    def _bid_opened(self, bidder: Account) -> None:
+        """One more open bid on the bidder's record: a provider with open bids cannot leave."""
         record = self.providers[bidder].copy()
-        count = record.open_bids.as_uint64()
-        record.open_bids = arc4.UInt64(count + 1 if opened else count - 1)
+        record.open_bids = arc4.UInt64(record.open_bids.as_uint64() + 1)
+        self.providers[bidder] = record.copy()
+
+    @subroutine
+    def _bid_closed(self, bidder: Account) -> None:
+        """One fewer open bid on the bidder's record (it exists while the count is above 0)."""
+        record = self.providers[bidder].copy()
+        record.open_bids = arc4.UInt64(record.open_bids.as_uint64() - 1)
         self.providers[bidder] = record.copy()
 
     @subroutine
@@ -848,7 +863,7 @@ class MappingMarket(ARC4Contract):
         """Price, bond and bid deposit to the winner; its bid box is deleted; its map becomes the
         cell's current map if it is not worse than the one recorded."""
         del self.bids[BidKey(job_id=arc4.UInt64(job_id), bidder=job.winner)]
-        self._count_open_bid(job.winner.native, opened=False)
+        self._bid_closed(job.winner.native)
         job.open_bids = arc4.UInt64(job.open_bids.as_uint64() - 1)
         job.escrow = arc4.UInt64(job.escrow.as_uint64() - job.price.as_uint64())
         self._record(job_id, job)
@@ -877,12 +892,14 @@ class MappingMarket(ARC4Contract):
         balance, so even a closed orderer account takes it."""
         status = job.status.as_uint64()
         owed = job.escrow.as_uint64()
-        if status == SETTLED and job.open_bids.as_uint64() == 0:
+        settled = flag(status == SETTLED)
+        if (settled & flag(job.open_bids.as_uint64() == 0)) == 1:
             del self.jobs[job_id]
             send_algos(job.orderer.native, owed + job_box_mbr())
             return
-        owes_nothing = status == SETTLED or status == PAID  # noqa: SIM109
-        if owes_nothing and owed > 0 and can_receive(job.orderer.native, owed):
+        owes_nothing = settled | flag(status == PAID)
+        payable = flag(owed > 0) & flag(can_receive(job.orderer.native, owed))
+        if (owes_nothing & payable) == 1:
             send_algos(job.orderer.native, owed)
             job.escrow = arc4.UInt64(0)
         self.jobs[job_id] = job.copy()

@@ -16,7 +16,7 @@ def market(chain, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Market]:
     result = deploy_market(
         chain.algorand,
         chain.dispenser,
-        MarketConfig(bond=200_000, name="AgentsTestMarket"),
+        MarketConfig(name="AgentsTestMarket"),
         records,
     )
     yield Market(chain.algorand, result.deployment.app_id)

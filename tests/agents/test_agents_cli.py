@@ -138,6 +138,6 @@ def test_orderer_refuses_bad_arguments(tmp_path: Path, args: list[str], words: s
 
 def test_orderer_config_errors_are_named(tmp_path: Path) -> None:
     cfg = tmp_path / "so.toml"
-    cfg.write_text('name = "so"\n[order]\npricing = "dutch"\n[account]\nmnemonic_env = "X"\n')
+    cfg.write_text('name = "so"\n[order]\nmode = "dutch"\n[account]\nmnemonic_env = "X"\n')
     line = one_error_line(run("agents.orderer", "status", "--config", str(cfg)))
-    assert "'pricing' must be one of first, second" in line
+    assert "'mode' must be one of sequential, parallel" in line

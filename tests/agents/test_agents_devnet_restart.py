@@ -31,7 +31,7 @@ def test_agents_reconnect_after_the_devnet_restarts(tmp_path):
         algorand = algorand_client(env)
         funder = dispenser(algorand, env)
         app_id = deploy_market(
-            algorand, funder, MarketConfig(bond=200_000), tmp_path / "deployments.json"
+            algorand, funder, MarketConfig(), tmp_path / "deployments.json"
         ).deployment.app_id
         market = Market(algorand, app_id)
         cells = seven_cells(market)
@@ -56,8 +56,8 @@ def test_agents_reconnect_after_the_devnet_restarts(tmp_path):
                 market, LocalContentStore(folder.content_dir),
             )  # fmt: skip
             so.place_order(
-                Order(tuple(cells[:2]), 0.05, 900, 1_000_000), "sequential", "first",
-                Windows(12, 12, 300, 100),
+                Order(tuple(cells[:2]), 0.05, 900, 1_000_000), "sequential",
+                Windows(commit=12, reveal=12, delivery=300, accept=100),
             )  # fmt: skip
             so.follow(timeout_s=1.0)
             assert so.state.jobs, "the first job is open"

@@ -22,8 +22,7 @@ def _order(agent, cells, **windows):
         Order(tuple(cells), resolution_m=0.05, min_coverage_permille=900,
               max_price_microalgo=1_000_000),
         "sequential",
-        "first",
-        Windows(w["commit"], w["reveal"], w["delivery"], w["accept"]),
+        Windows(**w),
     )  # fmt: skip
     assert [d.decision.value for d in decisions] == ["make"] * len(cells)
     return record
@@ -115,9 +114,10 @@ def test_robot_killed_while_mapping_delivers_after_restart(chain, market, tmp_pa
         _conserved(live, before, first_round)
 
 
-def test_winner_that_never_delivers_loses_its_bond_to_the_orderer(chain, market, tmp_path):
+def test_winner_that_never_delivers_loses_its_bond_to_the_burn(chain, market, tmp_path):
     with live_market(chain, market, tmp_path) as live:
         first_round, before = _west_alone(live, chain, market)
+        burned_before = market.burned()
         so = live.orderer()
         record = _order(so, live.cells[:1], delivery=30)
         job_id = _until_won(live, so, record, "west")
@@ -128,8 +128,9 @@ def test_winner_that_never_delivers_loses_its_bond_to_the_orderer(chain, market,
         assert job.state == "reclaimed" and "did not deliver" in " ".join(job.notes)
         after = live.balances()
         fees_so = fees_since(chain, {so_address}, first_round)
-        # The orderer got its whole escrow back and the winner's bond on top.
-        assert after[so_address] + fees_so - before[so_address] == market.bond
+        # The orderer got its whole escrow back, and nothing of the winner's bond: it is burned.
+        assert after[so_address] + fees_so - before[so_address] == 0
+        assert market.burned() - burned_before == market.bond_for(1_000_000)
         _conserved(live, before, first_round)
 
 

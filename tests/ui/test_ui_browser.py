@@ -16,6 +16,7 @@ from playwright.sync_api import expect
 
 from agents.market import Status
 from agents.market_view import held_assets
+from ui.sandbox import LISTING_PRICE
 
 pytestmark = [pytest.mark.devnet, pytest.mark.slow]
 
@@ -81,7 +82,7 @@ def test_the_map_draws_the_site_cell_states_and_the_robots_from_their_status(pag
     assert "map listed for sale" in page.locator("#legend").inner_text()
     listed = cell(page, live.box.listed_cell)
     expect(listed.locator("polygon")).to_have_attribute("class", "s-listed")
-    assert "listed at 0.050000 ALGO" in listed.get_attribute("aria-label")
+    assert f"listed at {LISTING_PRICE / 1e6:.6f} ALGO" in listed.get_attribute("aria-label")
     for name in ("alpha-1", "beta-1"):
         published = json.loads((live.box.robots_dir / name / "status.json").read_text())
         dot = page.locator(f'#map .robot[data-robot="{name}"] circle')
@@ -132,7 +133,7 @@ def test_select_quote_order_watch_the_auction_and_accept_the_map(page, live):
     assert decisions == {centre: "make", east: "make", listed: "buy"}
     reasons = page.locator(f'#quotes .quote[data-cell="{listed}"] li').all_inner_texts()
     assert [r.split(":")[0] for r in reasons] == ["own maps", "supply", "cost", "decision"]
-    assert "0.050000 ALGO" in " ".join(reasons)
+    assert f"{LISTING_PRICE / 1e6:.6f} ALGO" in " ".join(reasons)
     shot(page, "quotes.png")
 
     # Order: a longer commit window to watch it, and the maps accepted by hand.

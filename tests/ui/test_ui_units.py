@@ -37,10 +37,9 @@ def created(job_id: int, cell: int = CELL, commit_end: int = 10, reveal_end: int
         "orderer": SO,
         "cell_id": cell,
         "max_price": 1_000_000,
-        "pricing": 0,
+        "bond": 250_000,
         "commit_end": commit_end,
         "reveal_end": reveal_end,
-        "delivery_end": 400,
     }
 
 
@@ -89,8 +88,8 @@ def test_a_jobs_story_from_its_events():
     h.apply(11, "BidRevealed", {"job_id": 1, "bidder": BETA, "price": 140_000})
     h.apply(12, "BidRevealed", {"job_id": 1, "bidder": ALPHA, "price": 190_000})
     assert job.phase(12) == "reveal" and job.reveals == 2
-    h.apply(16, "Awarded", {"job_id": 1, "winner": BETA, "price": 140_000})
-    h.apply(16, "BidSettled", {"job_id": 1, "bidder": ALPHA, "refunded": 250_000, "forfeited": 0})
+    h.apply(16, "Awarded", {"job_id": 1, "winner": BETA, "price": 140_000, "delivery_end": 416})
+    h.apply(16, "BidSettled", {"job_id": 1, "bidder": ALPHA, "refunded": 250_000, "burned": 0})
     assert (job.outcome, job.winner, job.price, job.awarded_round) == (AWARDED, BETA, 140_000, 16)
     assert job.bids[ALPHA].refunded == 250_000 and job.bids[BETA].refunded is None
     h.apply(20, "Delivered", delivered(1, 1050))
@@ -129,7 +128,7 @@ def test_cell_states_most_pressing_first():
     assert cell_state(h, CELL, 15).state == "open"  # windows over, not closed yet
     h.apply(9, "Listed", {"asset": 1020, "cell_id": CELL, "seller": ALPHA, "price": 90_000})
     assert cell_state(h, CELL, 12).state == "reveal"  # the running auction beats the listing
-    h.apply(16, "Awarded", {"job_id": 1, "winner": BETA, "price": 140_000})
+    h.apply(16, "Awarded", {"job_id": 1, "winner": BETA, "price": 140_000, "delivery_end": 416})
     h.apply(20, "Delivered", delivered(1, 1050))
     assert cell_state(h, CELL, 21).state == "delivered"
     h.apply(22, "Accepted", {"job_id": 1, "orderer": SO, "asset": 1050})
@@ -138,7 +137,7 @@ def test_cell_states_most_pressing_first():
     h.apply(24, "Delisted", {"asset": 1020, "cell_id": CELL, "seller": ALPHA})
     assert cell_state(h, CELL, 25).state == "accepted"
     h.apply(30, "JobCreated", created(2, OTHER, 40, 45))
-    h.apply(46, "Expired", {"job_id": 2, "orderer": SO})
+    h.apply(46, "Expired", {"job_id": 2, "orderer": SO, "bids": 0, "reveals": 0})
     h.apply(47, "Reclaimed", {"job_id": 2, "orderer": SO, "amount": 1_000_000})
     assert h.jobs[2].outcome == RECLAIMED
     states = cell_states(h, 50, queued=[CELL + 7])

@@ -324,7 +324,6 @@ function formBody(withOrder) {
   };
   if (withOrder) {
     Object.assign(body, {
-      pricing: f.pricing.value,
       mode: f.mode.value,
       commit_rounds: Number(f.commit_rounds.value),
       reveal_rounds: Number(f.reveal_rounds.value),
@@ -422,7 +421,7 @@ function renderOrders(orders) {
     if (!orders.length) return h("p", { class: "help" }, "No orders yet.");
     return orders.map((o) => h("article", { class: "order", "data-order": String(o.order_id) },
       h("h3", {}, `Order ${o.order_id} `, h("small", {},
-        `${o.mode}, ${o.pricing} price, ${o.auto_accept ? "accepted automatically" : "you accept each map"}, ` +
+        `${o.mode}, ${o.auto_accept ? "accepted automatically" : "you accept each map"}, ` +
         `${o.done ? "finished" : "in progress"}`)),
       h("ul", {}, o.cells.map((c) => cellLine(o, c)))));
   });
@@ -504,7 +503,7 @@ function renderJob(j) {
   const parts = [
     h("h3", {}, `Job ${j.job_id}, cell `, h("span", { class: "mono" }, String(j.cell_id))),
     h("p", { id: "job-phase", "data-phase": phase }, h("strong", {}, JOB_TEXT[phase] || phase),
-      " (round ", h("span", { id: "job-round" }, now), `; ${j.pricing || ""} price, budget ${algo(j.max_price)})`),
+      " (round ", h("span", { id: "job-round" }, now), `; budget ${algo(j.max_price)}` + (j.bond ? `, bond ${algo(j.bond)} per bid)` : ")")),
     timeline, table,
   ];
   if (j.winner) parts.push(h("p", { id: "job-winner" }, `Awarded to ${who(j.winner_name, j.winner)} at ${algo(j.price)}.`));
