@@ -563,8 +563,9 @@ class MappingMarket(ARC4Contract):
         else:
             burned = job.bond.as_uint64()
             self.burned.value += burned
-        if not self._pay_or_burn(bidder, refunded + bid_box_mbr()):
-            refunded = UInt64(0)
+        unpaid = self._pay_or_burn(bidder, refunded + bid_box_mbr())
+        refunded = op.select_uint64(refunded, 0, unpaid > 0)
+        burned += unpaid
         self._finish(job_id, job)
         arc4.emit(
             BidSettled(
@@ -665,9 +666,8 @@ class MappingMarket(ARC4Contract):
             del self.bids[winner]
             self._bid_closed(job.winner.native)
             job.open_bids = arc4.UInt64(job.open_bids.as_uint64() - 1)
-            burned = job.bond.as_uint64()
-            self.burned.value += burned
-            _paid = self._pay_or_burn(job.winner.native, bid_box_mbr())
+            self.burned.value += job.bond.as_uint64()
+            burned = job.bond.as_uint64() + self._pay_or_burn(job.winner.native, bid_box_mbr())
         else:
             assert job.status.as_uint64() == EXPIRED, "nothing to reclaim"
         job.status = arc4.UInt8(SETTLED)
@@ -868,21 +868,27 @@ class MappingMarket(ARC4Contract):
         job.escrow = arc4.UInt64(job.escrow.as_uint64() - job.price.as_uint64())
         self._record(job_id, job)
         amount = job.price.as_uint64() + job.bond.as_uint64() + bid_box_mbr()
-        if not self._pay_or_burn(job.winner.native, amount):
-            amount = UInt64(0)
-        arc4.emit(Paid(job_id=arc4.UInt64(job_id), winner=job.winner, amount=arc4.UInt64(amount)))
+        unpaid = self._pay_or_burn(job.winner.native, amount)
+        arc4.emit(
+            Paid(
+                job_id=arc4.UInt64(job_id),
+                winner=job.winner,
+                amount=arc4.UInt64(amount - unpaid),
+                burned=arc4.UInt64(unpaid),
+            )
+        )
 
     @subroutine
-    def _pay_or_burn(self, receiver: Account, amount: UInt64) -> bool:
+    def _pay_or_burn(self, receiver: Account, amount: UInt64) -> UInt64:
         """Pay a bidder; if its account cannot take the payment (closed, and the amount below
         the minimum balance), the amount is burned instead, so that nobody can block a job's
-        settlement by closing an account, and nobody else gains by it. Returns whether it was
-        paid."""
+        settlement by closing an account, and nobody else gains by it. Returns what was burned
+        (0 when paid), for the events to say where every microalgo went."""
         if can_receive(receiver, amount):
             send_algos(receiver, amount)
-            return True
+            return UInt64(0)
         self.burned.value += amount
-        return False
+        return amount
 
     @subroutine
     def _finish(self, job_id: UInt64, job: JobRequest) -> None:

@@ -216,7 +216,8 @@ class Delivered(arc4.Struct):
 class Paid(arc4.Struct):
     job_id: arc4.UInt64
     winner: arc4.Address
-    amount: arc4.UInt64  # price plus the returned bond and bid deposit
+    amount: arc4.UInt64  # price plus the returned bond and bid deposit, as paid
+    burned: arc4.UInt64  # all of it, if the winner's account could not take it
 
 
 class Accepted(arc4.Struct):
@@ -237,14 +238,14 @@ class Reclaimed(arc4.Struct):
     job_id: arc4.UInt64
     orderer: arc4.Address
     amount: arc4.UInt64  # the escrow refunded
-    burned: arc4.UInt64  # a late winner's bond, burned
+    burned: arc4.UInt64  # a late winner's bond (and its deposit, if it cannot be paid)
 
 
 class BidSettled(arc4.Struct):
     job_id: arc4.UInt64
     bidder: arc4.Address
     refunded: arc4.UInt64  # bond returned to the bidder
-    burned: arc4.UInt64  # bond of a bid never revealed, burned
+    burned: arc4.UInt64  # a sealed bid's bond, and anything the bidder's account cannot take
 
 
 class Published(arc4.Struct):

@@ -783,7 +783,8 @@ def test_a_closed_bidder_account_cannot_block_the_settlement(market: OfflineMark
     market.close_account(silent)
     call = market.settle(so, job_id, silent)
     assert call.flow.payments == [(str(so), client.JOB_BOX_MBR)]
-    assert call.events[0].args["refunded"] == 0 and call.events[0].args["burned"] == BOND
+    assert call.events[0].args["refunded"] == 0
+    assert call.events[0].args["burned"] == BOND + client.BID_BOX_MBR  # the event says all of it
     assert market.burned == BOND + client.BID_BOX_MBR
     assert not market.has_job(job_id)
 
@@ -817,7 +818,7 @@ def test_a_refund_too_small_to_reopen_a_closed_account_is_burned() -> None:
             "job_id": job_id,
             "bidder": str(loser),
             "refunded": 0,
-            "burned": 0,
+            "burned": 1 + client.BID_BOX_MBR,  # its bond and deposit, which it could not take
         }
         assert market.burned == 1 + client.BID_BOX_MBR
 
@@ -905,6 +906,7 @@ def test_accept_pays_everyone_records_the_map_and_deletes_the_boxes(market: Offl
                 "job_id": job_id,
                 "winner": str(robot),
                 "amount": 1_200_000 + BOND + client.BID_BOX_MBR,
+                "burned": 0,
             },
         ),
         client.Event("Accepted", {"job_id": job_id, "orderer": str(so), "asset": asset_id}),
@@ -1080,7 +1082,13 @@ def test_a_winner_that_cannot_be_paid_is_burned_not_given_to_the_orderer() -> No
         market.close_account(robot)
         call = market.accept(so, job_id)
         assert call.events[1] == client.Event(
-            "Paid", {"job_id": job_id, "winner": str(robot), "amount": 0}
+            "Paid",
+            {
+                "job_id": job_id,
+                "winner": str(robot),
+                "amount": 0,
+                "burned": 1_000 + 1 + client.BID_BOX_MBR,
+            },
         )
         assert call.flow.payments == [(str(so), MAX_PRICE - 1_000 + client.JOB_BOX_MBR)]
         assert market.burned == 1_000 + 1 + client.BID_BOX_MBR
