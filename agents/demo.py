@@ -246,11 +246,11 @@ def main(argv: list[str] | None = None) -> int:
             f"   algod {env['ALGOD_SERVER']}:{env['ALGOD_PORT']}; MappingMarket app {app_id} deployed"
         )
 
-        from sim.grid import GoldbergGrid
+        from sim.grid import GoldbergGrid, seven_hexagons
 
         g = market.grid
         grid = GoldbergGrid(int(g.m), int(g.n), float(g.radius_m))
-        seven = [int(c) for c in grid.seven_hexagons(LAT, LON).cells]
+        seven = [int(c) for c in seven_hexagons(grid, LAT, LON).cells]
         site_cells = [int(c) for c in grid.disk(seven[0], 2)]
         folder = prepare(
             out, algorand, app_id, SiteSpec(cells=site_cells), robots, ("so-1", "so-2"),

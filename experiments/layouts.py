@@ -24,7 +24,7 @@ import numpy as np
 
 from agents.cost import CostModel, CostParams
 from sim.geometry import Hexagon, Pose, wrap_angle
-from sim.grid import GoldbergGrid, body_radius_m, cells_in_frame
+from sim.grid import GoldbergGrid, body_radius_m, cells_in_frame, frame_for_cells, seven_hexagons
 from sim.robot import PowerModel, RobotSpec
 from sim.scenario import RobotStart, Scenario
 
@@ -70,7 +70,7 @@ def moon_grid() -> GoldbergGrid:
 
 @lru_cache(maxsize=8)
 def _centre_cell(lat: float, lon: float) -> int:
-    return moon_grid().seven_hexagons(lat, lon).centre
+    return seven_hexagons(moon_grid(), lat, lon).centre
 
 
 def rings_needed(n_cells: int) -> int:
@@ -120,7 +120,7 @@ def grid_scenario(
         raise ValueError(f"need at least one robot, got {n_robots}")
     cells = pick_cells(n_cells, layout, np.random.default_rng(layout_seed), near)
     grid = moon_grid()
-    frame = grid.frame_for_cells(np.array(cells, dtype=np.uint64))
+    frame = frame_for_cells(grid, np.array(cells, dtype=np.uint64))
     polygons = cells_in_frame(frame, np.array(cells, dtype=np.uint64))
     hexagons = tuple(
         Hexagon(str(c), np.asarray(p, float)) for c, p in zip(cells, polygons, strict=True)

@@ -287,7 +287,7 @@ def _grid_hexagons(d: dict[str, Any], where: str) -> list[Hexagon]:
     """Cells of the Goldberg grid, drawn in one flat frame (imported only when asked for)."""
     _no_unknown(d, {"layout", "body", "radius_m", "edge_m", "near", "cells"}, where)
     try:
-        from sim.grid import GoldbergGrid, GridError, body_radius_m, frame_for_cells
+        from sim.grid import GoldbergGrid, GridError, body_radius_m, frame_for_cells, seven_hexagons
     except ImportError as e:
         raise ScenarioError(
             f"{where}: layout 'grid' needs sim.grid, which failed to import: {e}"
@@ -308,7 +308,7 @@ def _grid_hexagons(d: dict[str, Any], where: str) -> list[Hexagon]:
             polygons = frame_for_cells(grid, ids).polygons(ids)
         else:
             lat, lon = _xy(d.get("near"), f"{where}.near ([lat_deg, lon_deg])")
-            patch = grid.seven_hexagons(lat, lon)
+            patch = seven_hexagons(grid, lat, lon)
             ids, polygons = [int(c) for c in patch.cells], patch.polygons
     except ScenarioError:
         raise

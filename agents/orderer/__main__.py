@@ -47,7 +47,7 @@ def _cells(text: str) -> list[int]:
 
 
 def select_cells(market: Market, args: argparse.Namespace) -> list[int]:
-    from sim.grid import GoldbergGrid, GridError
+    from sim.grid import GoldbergGrid, GridError, seven_hexagons
 
     g = market.grid
     grid = GoldbergGrid(int(g.m), int(g.n), float(g.radius_m))
@@ -60,7 +60,7 @@ def select_cells(market: Market, args: argparse.Namespace) -> list[int]:
                 )
             return list(dict.fromkeys(args.cells))
         if args.seven:
-            return [int(c) for c in grid.seven_hexagons(*args.seven).cells]
+            return [int(c) for c in seven_hexagons(grid, *args.seven).cells]
         lat, lon = args.near
         centre = int(grid.latlon_to_cell(lat, lon))
         radius = args.radius_m or 0.0

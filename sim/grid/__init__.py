@@ -3,7 +3,7 @@
     from sim.grid import GoldbergGrid
     grid = GoldbergGrid.for_cell_size(1_737_400.0, 4.0)     # the Moon, 4 m hexagon edges
     ids = grid.latlon_to_cell(lats, lons)                    # numpy arrays in, uint64 out
-    frame = grid.local_frame(ids[0])                         # flat east-north-up frame, metres
+    frame = local_frame(grid, ids[0])                         # flat east-north-up frame, metres
 
 See sim/grid/README.md for the cell id layout, the projection and the measured figures.
 """

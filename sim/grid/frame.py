@@ -14,7 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.grid.grid import GoldbergGrid, GridError, _latlon_to_xyz, enu_axes, xyz_to_latlon
+from sim.grid.grid import GoldbergGrid
+from sim.grid.sphere import GridError, enu_axes, latlon_to_xyz, xyz_to_latlon
 
 
 @dataclass(frozen=True)
@@ -62,7 +63,7 @@ class LocalFrame:
 
     def to_local(self, lat_deg, lon_deg) -> tuple[np.ndarray, np.ndarray]:
         """Latitude/longitude in degrees -> (x, y) metres east and north of the origin."""
-        return self.xyz_to_local(_latlon_to_xyz(np.asarray(lat_deg), np.asarray(lon_deg)))
+        return self.xyz_to_local(latlon_to_xyz(np.asarray(lat_deg), np.asarray(lon_deg)))
 
     def to_latlon(self, x, y) -> tuple[np.ndarray, np.ndarray]:
         """(x, y) metres -> latitude/longitude in degrees."""

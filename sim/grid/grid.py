@@ -39,6 +39,15 @@ from sim.grid.projection import (
     sphere_to_face,
     to_local,
 )
+from sim.grid.sphere import (
+    GridError,
+    cross,
+    enu_axes,
+    latlon_to_xyz_parts,
+    xyz_to_latlon,
+)
+
+__all__ = ["NO_CELL", "GoldbergGrid", "GridError", "enu_axes", "nominal_edge", "xyz_to_latlon"]
 
 #: padding in (N, 6) neighbour arrays for the missing sixth neighbour of a pentagon
 NO_CELL = np.uint64(2**64 - 1)
@@ -52,17 +61,6 @@ _FACE_TILE_F = (1 + ICOSAHEDRON.face_diamond).astype(np.float64)
 _METRIC_SAFETY = 1.0
 
 
-class GridError(ValueError):
-    """Bad input to the grid (unknown cell id, NaN coordinates, impossible parameters)."""
-
-
-def _latlon_to_xyz(lat_deg: np.ndarray, lon_deg: np.ndarray) -> np.ndarray:
-    lat = np.radians(lat_deg)
-    lon = np.radians(lon_deg)
-    c = np.cos(lat)
-    return np.stack([c * np.cos(lon), c * np.sin(lon), np.sin(lat)], axis=-1)
-
-
 def _chunked(size: int, run, workers: int) -> None:
     """Call run(start) for each chunk of a batch, on `workers` threads."""
     starts = range(0, size, _CHUNK)
@@ -72,23 +70,6 @@ def _chunked(size: int, run, workers: int) -> None:
         return
     with ThreadPoolExecutor(max_workers=workers) as pool:
         list(pool.map(run, starts))
-
-
-def _latlon_to_xyz_parts(lat_deg: np.ndarray, lon_deg: np.ndarray) -> tuple[np.ndarray, ...]:
-    """The same as _latlon_to_xyz, as three arrays, through half-angle tangents: np.tan is
-    vectorised in numpy where np.sin and np.cos are not, which makes this about 4x faster."""
-    t = np.tan(lat_deg * (np.pi / 360.0))
-    u = np.tan(lon_deg * (np.pi / 360.0))
-    tt = 1.0 / (1.0 + t * t)
-    uu = 1.0 / (1.0 + u * u)
-    cos_lat = (1.0 - t) * (1.0 + t) * tt
-    return cos_lat * ((1.0 - u) * (1.0 + u) * uu), cos_lat * (2.0 * u * uu), 2.0 * t * tt
-
-
-def xyz_to_latlon(xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit vectors (..., 3) -> (lat, lon) in degrees; lon in (-180, 180]."""
-    x, y, z = xyz[..., 0], xyz[..., 1], xyz[..., 2]
-    return np.degrees(np.arctan2(z, np.hypot(x, y))), np.degrees(np.arctan2(y, x))
 
 
 @dataclass(frozen=True)
@@ -353,7 +334,7 @@ class GoldbergGrid:
         out = np.empty(flat_lat.size, dtype=np.uint64)
 
         def run(s: int) -> None:
-            x, y, z = _latlon_to_xyz_parts(flat_lat[s : s + _CHUNK], flat_lon[s : s + _CHUNK])
+            x, y, z = latlon_to_xyz_parts(flat_lat[s : s + _CHUNK], flat_lon[s : s + _CHUNK])
             out[s : s + _CHUNK] = self._locate(x, y, z)
 
         _chunked(flat_lat.size, run, workers)
@@ -611,7 +592,7 @@ class GoldbergGrid:
         nxt = np.roll(corners, -1, axis=1)
         nxt[pent, 4] = corners[pent, 0]
         c = centre[:, None, :]
-        num = np.einsum("nkj,nkj->nk", c, _cross(corners - c, nxt - c))
+        num = np.einsum("nkj,nkj->nk", c, cross(corners - c, nxt - c))
         den = (
             1.0
             + np.einsum("nkj,nkj->nk", c, corners)
@@ -640,25 +621,6 @@ class GoldbergGrid:
         """Mean side length of each cell in metres."""
         sides = self.side_lengths_m(ids)
         return float(np.nanmean(sides)) if sides.ndim == 1 else np.nanmean(sides, axis=1)
-
-    # -- local frames (frame.py) ------------------------------------------------------------------
-    def local_frame(self, cell):
-        """East-north-up tangent frame at a cell's centre, with its polygon in metres."""
-        from sim.grid.frame import local_frame
-
-        return local_frame(self, cell)
-
-    def frame_for_cells(self, ids):
-        """One tangent frame for several cells (at the mean of their centres)."""
-        from sim.grid.frame import frame_for_cells
-
-        return frame_for_cells(self, ids)
-
-    def seven_hexagons(self, lat_deg: float, lon_deg: float):
-        """The paper's 7 adjacent hexagons near (lat, lon), away from pentagons (a HexPatch)."""
-        from sim.grid.frame import seven_hexagons
-
-        return seven_hexagons(self, lat_deg, lon_deg)
 
     # -- rings -----------------------------------------------------------------------------------
     def disk(self, cell, k: int) -> np.ndarray:
@@ -723,30 +685,10 @@ class GoldbergGrid:
         )
 
 
-def enu_axes(up: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """East, north, up unit vectors at a unit vector. At the poles, where east is undefined, the
-    limit along the prime meridian is used (east = +y)."""
-    up = np.asarray(up, dtype=np.float64)
-    east = np.array([-up[1], up[0], 0.0])
-    length = np.linalg.norm(east)
-    east = east / length if length > 1e-15 else np.array([0.0, 1.0, 0.0])
-    north = np.cross(up, east)
-    return east, north / np.linalg.norm(north), up
-
-
 def nominal_edge(radius_m: float, T: int) -> float:
     """Edge of a regular hexagon with the mean cell area of GP with this T."""
     mean_area = 4.0 * math.pi * radius_m**2 / (10 * T + 2)
     return math.sqrt(mean_area / (1.5 * math.sqrt(3.0)))
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b over the last axis; np.cross costs ~30 us per call in overhead on small arrays."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
 
 
 def _circumcentres(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -754,11 +696,11 @@ def _circumcentres(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     the differences b - a and c - a so that tiny triangles keep full precision."""
     u = b - a
     v = c - a
-    n = _cross(u, v)
+    n = cross(u, v)
     nn = np.einsum("...j,...j->...", n, n)
     uu = np.einsum("...j,...j->...", u, u)
     vv = np.einsum("...j,...j->...", v, v)
     with np.errstate(invalid="ignore", divide="ignore"):  # padding rows of pentagons are 0 / 0
-        off = (uu[..., None] * _cross(v, n) + vv[..., None] * _cross(n, u)) / (2.0 * nn[..., None])
+        off = (uu[..., None] * cross(v, n) + vv[..., None] * cross(n, u)) / (2.0 * nn[..., None])
     p = a + off
     return p / np.linalg.norm(p, axis=-1, keepdims=True)

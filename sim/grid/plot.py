@@ -13,6 +13,7 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 
 from sim.grid.bodies import BODIES  # noqa: E402
+from sim.grid.frame import seven_hexagons
 from sim.grid.grid import GoldbergGrid  # noqa: E402
 from sim.grid.icosahedron import ICOSAHEDRON  # noqa: E402
 
@@ -100,7 +101,7 @@ def write_picture(path: str | Path) -> Path:
     fig.colorbar(coll, ax=axes[1, 0], fraction=0.04, pad=0.02)
 
     moon = GoldbergGrid.for_cell_size(BODIES["moon"], 4.0)
-    patch = moon.seven_hexagons(-89.9, 0.0)
+    patch = seven_hexagons(moon, -89.9, 0.0)
     ax = axes[1, 1]
     for k, (cell, poly) in enumerate(zip(patch.cells, patch.polygons, strict=True)):
         closed = np.vstack([poly, poly[:1]])

@@ -47,11 +47,11 @@ def network_env(chain: ChainSession) -> dict[str, str]:
 
 
 def seven_cells(market: Market) -> list[int]:
-    from sim.grid import GoldbergGrid
+    from sim.grid import GoldbergGrid, seven_hexagons
 
     g = market.grid
     grid = GoldbergGrid(int(g.m), int(g.n), float(g.radius_m))
-    return [int(c) for c in grid.seven_hexagons(LAT, LON).cells]
+    return [int(c) for c in seven_hexagons(grid, LAT, LON).cells]
 
 
 @dataclass

@@ -5,7 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.grid import GoldbergGrid, GridError, cells_in_frame, xyz_to_latlon
+from sim.grid import (
+    GoldbergGrid,
+    GridError,
+    cells_in_frame,
+    frame_for_cells,
+    local_frame,
+    seven_hexagons,
+    xyz_to_latlon,
+)
 from sim.grid.icosahedron import ICOSAHEDRON
 
 MOON_R = 1_737_400.0
@@ -37,7 +45,7 @@ def _edge_midpoint() -> tuple[float, float]:
     "lat, lon", [(-90.0, 0.0), (-89.5, 12.0), (0.0, 0.0), (41.0, -117.3), _edge_midpoint()]
 )
 def test_seven_hexagons_tile_the_plane(moon: GoldbergGrid, lat: float, lon: float) -> None:
-    patch = moon.seven_hexagons(lat, lon)
+    patch = seven_hexagons(moon, lat, lon)
     assert patch.cells.shape == (7,) and patch.cells[0] == patch.centre
     assert set(patch.cells[1:].tolist()) == set(moon.ring(patch.centre, 1).tolist())
     assert not np.isin(moon.disk(patch.centre, 2), moon.pentagons()).any()
@@ -61,7 +69,7 @@ def test_seven_hexagons_tile_the_plane(moon: GoldbergGrid, lat: float, lon: floa
 
 def test_frame_axes_and_round_trip(moon: GoldbergGrid) -> None:
     cell = moon.latlon_to_cell(-45.0, 30.0)
-    f = moon.local_frame(cell)
+    f = local_frame(moon, cell)
     axes = np.stack([f.east, f.north, f.up])
     assert np.allclose(axes @ axes.T, np.eye(3), atol=1e-15)
     assert f.cell == int(cell) and f.polygon.shape == (6, 2)
@@ -82,7 +90,7 @@ def test_one_frame_for_several_cells(moon: GoldbergGrid) -> None:
     distance on the sphere to 1e-6 m, and the cells fit together without gaps."""
     centre = moon.latlon_to_cell(20.0, 50.0)
     cells = moon.disk(centre, 2)
-    common = moon.frame_for_cells(cells)
+    common = frame_for_cells(moon, cells)
     polys = cells_in_frame(common, cells)
     flat = np.concatenate(polys)
     xyz = moon.boundary_xyz(cells).reshape(-1, 3)
@@ -92,21 +100,21 @@ def test_one_frame_for_several_cells(moon: GoldbergGrid) -> None:
     assert np.abs(d_flat - d_sphere).max() < 1e-6
     total = sum(_shoelace(p) for p in polys)
     assert total == pytest.approx(moon.area_m2(cells).sum(), rel=1e-9)
-    assert moon.frame_for_cells(centre).polygon is not None
+    assert frame_for_cells(moon, centre).polygon is not None
 
 
 def test_pentagon_frame_and_small_grids(moon: GoldbergGrid) -> None:
-    f = moon.local_frame(moon.pentagons()[4])
+    f = local_frame(moon, moon.pentagons()[4])
     assert f.polygon.shape == (5, 2)
     assert _shoelace(f.polygon) == pytest.approx(moon.area_m2(moon.pentagons()[4]), rel=1e-9)
     # asked for at a pentagon, the patch moves just far enough away
     lat, lon = moon.cell_to_latlon(moon.pentagons()[4])
-    patch = moon.seven_hexagons(float(lat), float(lon))
+    patch = seven_hexagons(moon, float(lat), float(lon))
     x, y = patch.frame.to_local(float(lat), float(lon))
     assert 3 * 3.4 < np.hypot(x, y) < 6 * 4.5
     g8 = GoldbergGrid(8, 0, 1000.0)
-    assert len(g8.seven_hexagons(10.0, 10.0).cells) == 7
+    assert len(seven_hexagons(g8, 10.0, 10.0).cells) == 7
     with pytest.raises(GridError, match="no hexagon"):
-        GoldbergGrid(2, 0, 1000.0).seven_hexagons(0.0, 0.0)
+        seven_hexagons(GoldbergGrid(2, 0, 1000.0), 0.0, 0.0)
     with pytest.raises(GridError, match="90 degrees"):
         f.to_local(-float(lat), float(lon) + 180.0)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import sim.grid.grid as grid_module
-from sim.grid import NO_CELL, GoldbergGrid
+from sim.grid import NO_CELL, GoldbergGrid, local_frame, sphere
 from sim.grid.icosahedron import ICOSAHEDRON
 
 MOON_R = 1_737_400.0
@@ -69,8 +69,8 @@ def test_million_random_points_round_trip(moon: GoldbergGrid) -> None:
     clat, clon = moon.cell_to_latlon(ids)
     assert np.array_equal(moon.latlon_to_cell(clat, clon), ids)
     # every point lies within a cell's reach of its centre (hexagon circumradius ~4.5 m at most)
-    p = grid_module._latlon_to_xyz(lat, lon)
-    c = grid_module._latlon_to_xyz(clat, clon)
+    p = sphere.latlon_to_xyz(lat, lon)
+    c = sphere.latlon_to_xyz(clat, clon)
     dist = np.linalg.norm(p - c, axis=1) * MOON_R
     assert dist.max() < 6.0
     # distinct centres for distinct ids
@@ -88,7 +88,7 @@ def test_shapes_scalars_and_longitude_wrap(moon: GoldbergGrid) -> None:
     assert isinstance(one, np.uint64) and one == ids[0]
     assert moon.latlon_to_cell(lat[:6].reshape(2, 3), lon[:6].reshape(2, 3)).shape == (2, 3)
     assert moon.latlon_to_cell(10.0, np.array([1.0, 2.0])).shape == (2,)
-    xyz = grid_module._latlon_to_xyz(lat[:5], lon[:5]) * MOON_R  # metres work too
+    xyz = sphere.latlon_to_xyz(lat[:5], lon[:5]) * MOON_R  # metres work too
     assert np.array_equal(moon.xyz_to_cell(xyz), ids[:5])
     assert moon.xyz_to_cell(xyz[0]) == ids[0]
     assert np.array_equal(moon.latlon_to_cell(lat, lon, workers=2), ids)
@@ -110,7 +110,7 @@ def test_fast_lookup_equals_exact_lookup(moon: GoldbergGrid, monkeypatch) -> Non
 
 def test_points_map_to_the_nearest_centre(moon: GoldbergGrid) -> None:
     lat, lon = _random_latlon(50_000, seed=3)
-    q = grid_module._latlon_to_xyz(lat, lon)
+    q = sphere.latlon_to_xyz(lat, lon)
     _assert_nearest_among_neighbours(moon, q, moon.xyz_to_cell(q))
 
 
@@ -185,7 +185,7 @@ def test_rings(moon: GoldbergGrid) -> None:
     ring1 = moon.ring(cell, 1)
     assert set(ring1.tolist()) == set(moon.neighbors(cell).tolist())
     # counter-clockwise from east
-    frame = moon.local_frame(cell)
+    frame = local_frame(moon, cell)
     x, y = frame.xyz_to_local(moon.cell_to_xyz(ring1))
     az = np.mod(np.arctan2(y, x), 2 * np.pi)
     assert (np.diff(az) > 0).all()
@@ -224,7 +224,7 @@ def test_huge_chiral_and_class_ii_grids(m: int, n: int) -> None:
     grid = GoldbergGrid(m, n, MOON_R)
     lat, lon = _random_latlon(20_000, seed=m)
     ids = grid.latlon_to_cell(lat, lon)
-    q = grid_module._latlon_to_xyz(lat, lon)
+    q = sphere.latlon_to_xyz(lat, lon)
     _assert_nearest_among_neighbours(grid, q, ids)
     assert np.array_equal(grid.xyz_to_cell(grid.cell_to_xyz(ids)), ids)
     edge_pts = []

@@ -167,10 +167,10 @@ def test_paper_file_is_the_builtin_default() -> None:
 
 
 def test_grid_layout_takes_seven_goldberg_cells() -> None:
-    from sim.grid import GoldbergGrid, body_radius_m
+    from sim.grid import GoldbergGrid, body_radius_m, seven_hexagons
 
     s = load_scenario(SHIPPED / "moon_grid.toml")
-    patch = GoldbergGrid.for_cell_size(body_radius_m("moon"), 4.0).seven_hexagons(10.0, 20.0)
+    patch = seven_hexagons(GoldbergGrid.for_cell_size(body_radius_m("moon"), 4.0), 10.0, 20.0)
     assert [h.id for h in s.hexagons] == [str(int(c)) for c in patch.cells]
     middle = s.hexagons[0]
     np.testing.assert_allclose(middle.centre, [0.0, 0.0], atol=1e-3)  # the frame of the middle cell
