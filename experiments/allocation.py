@@ -119,3 +119,14 @@ class Method(Protocol):
     name: str
 
     def allocate(self, problem: Problem, planning: Planning) -> Allocation: ...
+
+
+class ExperimentError(RuntimeError):
+    """A method that could not run (e.g. the full-stack market timed out): one error line and
+    exit code 1, not a traceback."""
+
+
+def applies(method: Method, problem: Problem) -> bool:
+    """Whether a method can run on this problem (the optimum only for small k)."""
+    check = getattr(method, "applies", None)
+    return True if check is None else bool(check(problem))

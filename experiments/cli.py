@@ -10,17 +10,13 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
+from experiments.allocation import ExperimentError
 from experiments.analysis import jsonable, write_rows
 from experiments.protocol import LABEL_FIELDS, TrialResults
 from experiments.runner import RECORD_FIELDS
 from sim.scenario import ScenarioError
 
 CSV_FIELDS = (*LABEL_FIELDS, *RECORD_FIELDS)
-
-
-class ExperimentError(RuntimeError):
-    """A method that could not run (e.g. the full-stack market timed out): one error line and
-    exit code 1, not a traceback."""
 
 
 class Parser(argparse.ArgumentParser):

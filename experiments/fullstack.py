@@ -69,8 +69,14 @@ from agents.orderer.config import load_orderer_config
 from deploy.devnet.session import scratch_dir
 from deploy.market import MarketConfig, deploy_market
 from deploy.network import advance_rounds, algorand_client, dispenser, last_round
-from experiments.allocation import Allocation, AuctionRecord, ChainStats, Contract, JobOutcome
-from experiments.cli import ExperimentError
+from experiments.allocation import (
+    Allocation,
+    AuctionRecord,
+    ChainStats,
+    Contract,
+    ExperimentError,
+    JobOutcome,
+)
 from experiments.problem import Planning, Problem
 from sim.grid import GoldbergGrid, GridError, frame_for_cells
 from sim.robot import RobotSpec

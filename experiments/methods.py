@@ -381,9 +381,3 @@ def make_methods(names: Sequence[str], optimal_max_k: int = 10) -> list[Method]:
             m = Optimal(m.objective, optimal_max_k, m.name)
         out.append(m)
     return out
-
-
-def applies(method: Method, problem: Problem) -> bool:
-    """Whether a method can run on this problem (the optimum only for small k)."""
-    check = getattr(method, "applies", None)
-    return True if check is None else bool(check(problem))

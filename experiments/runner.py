@@ -16,9 +16,8 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
-from experiments.allocation import Allocation, JobOutcome, Method
+from experiments.allocation import Allocation, JobOutcome, Method, applies
 from experiments.costs import cost_sums
-from experiments.methods import applies
 from experiments.problem import Planning, Problem
 from sim.jobs import run_jobs
 from sim.scenario import Scenario
