@@ -24,6 +24,7 @@ import numpy as np
 from sim.controller import Follower, FollowParams
 from sim.explore import centroid_tour, choose_frontier, frontier_mask, frontiers
 from sim.geometry import Hexagon, Pose, wrap_angle
+from sim.lidar import LidarSpec
 from sim.metrics import MapQuality, ground_truth, map_quality
 from sim.occupancy import OccupancyGrid
 from sim.planner import Corridor, corridor, plan
@@ -106,6 +107,12 @@ class MappingResult:
     stop_reason: str
     wall_time_s: float
     seed: int
+    # What a recording needs (sim.rosbag): the scans the map was built from, the paths the robot
+    # set out to follow (the first plan and every replan), and the lidar that took the scans.
+    scan_times: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (k,) world clock, s
+    scan_ranges: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.float32))
+    plans: list[tuple[float, np.ndarray]] = field(default_factory=list)  # (time, (m, 2) points)
+    lidar: LidarSpec = field(default_factory=LidarSpec)
 
     @property
     def coverage_permille(self) -> float:
@@ -199,6 +206,8 @@ class JobRunner:
         self.scan: np.ndarray | None = None
         self.last_mapped: tuple[Pose, float] | None = None
         self.scans_mapped = 0
+        self.scan_log: list[tuple[float, np.ndarray]] = []  # the scans integrated, for recording
+        self.plans: list[tuple[float, np.ndarray]] = []
         angles = robot.spec.lidar.angles
         self.front_rays = np.flatnonzero(
             np.abs((angles + np.pi) % (2 * np.pi) - np.pi) < math.radians(40)
@@ -232,6 +241,7 @@ class JobRunner:
                 return
         self.last_mapped = (pose, now)
         self.scans_mapped += 1
+        self.scan_log.append((now, ranges))
         rmax = self.robot.spec.lidar.range_max_m
         self.robot.known.integrate(pose.xy, pose.theta, ranges, rmax)
         if self.own_grid:
@@ -359,6 +369,7 @@ class JobRunner:
     def _follow(self, goal: np.ndarray, points: np.ndarray) -> None:
         self.goal = goal
         self.follower = Follower(points, self.params.follow)
+        self.plans.append((self.world.time_s, points))
         # Cells close enough that an obstacle there makes the path unsafe. The planner keeps path
         # points at least the inflation radius from obstacle cell centres (up to a cell less,
         # within a cell), so an obstacle that was already known never triggers a replan.
@@ -480,10 +491,19 @@ class JobRunner:
             stop_reason=self.stop_reason,
             wall_time_s=self.wall_s,
             seed=self.world.seed,
+            scan_times=np.array([t for t, _ in self.scan_log]),
+            scan_ranges=(
+                np.array([r for _, r in self.scan_log], dtype=np.float32)
+                if self.scan_log
+                else np.zeros((0, self.robot.spec.lidar.n_rays), np.float32)
+            ),
+            plans=list(self.plans),
+            lidar=self.robot.spec.lidar,
         )
 
 
 JobSource = Mapping[str, Sequence[Hexagon | str]] | Callable[[Robot], Hexagon | str | None]
+TickFn = Callable[[World, Sequence["JobRunner"]], None]
 
 
 def run_jobs(
@@ -495,12 +515,14 @@ def run_jobs(
     params: JobParams | None = None,
     progress: ProgressFn | None = None,
     on_result: Callable[[MappingResult], None] | None = None,
+    on_tick: TickFn | None = None,
 ) -> list[MappingResult]:
     """Run mapping jobs for several robots at once until every robot has none left.
 
     jobs is either {robot name: [hexagons in order]} or a function called whenever a robot is
     free, returning its next hexagon (or None when it has nothing more to do). Results come in
-    the order the jobs finished.
+    the order the jobs finished. on_tick(world, runners) is called once per tick after physics
+    has moved, with the jobs under way (a live view watches through it; it must not change them).
     """
     res = resolution_m or world.scenario.resolution_m
     mode = mode or world.scenario.mode
@@ -543,6 +565,8 @@ def run_jobs(
         world.step_physics(tick)
         for runner in active:
             runner.after_step()
+        if on_tick:
+            on_tick(world, active)
         for runner in active:
             if runner.done:
                 result = runner.result()
@@ -562,11 +586,18 @@ def map_hexagon(
     *,
     params: JobParams | None = None,
     progress: ProgressFn | None = None,
+    on_tick: TickFn | None = None,
 ) -> MappingResult:
     """Drive the robot through the hexagon and map it; the other robots stand still."""
     robot = world.robot(robot)
     out = run_jobs(
-        world, {robot.name: [hexagon]}, resolution_m, mode, params=params, progress=progress
+        world,
+        {robot.name: [hexagon]},
+        resolution_m,
+        mode,
+        params=params,
+        progress=progress,
+        on_tick=on_tick,
     )
     return out[0]
 

@@ -1,4 +1,6 @@
-"""Files for a mapped hexagon: ROS map_server map (PGM + YAML), PNG preview, metrics JSON.
+"""Files for a mapped hexagon: ROS map_server map (PGM + YAML), PNG preview, metrics JSON, bag.
+
+Every run is also recorded as a ROS 2 bag next to the map (`sim.rosbag`).
 
 The PGM/YAML pair is what `map_saver` writes in trinary mode and `map_server` loads: 8-bit
 binary PGM, first row = highest y; 254 free, 0 occupied, 205 unknown; YAML with image,
@@ -18,6 +20,7 @@ from PIL import Image, ImageDraw, ImageFont
 
 from sim.jobs import MappingResult
 from sim.occupancy import FREE_THRESH, OCCUPIED_THRESH, OccupancyGrid
+from sim.rosbag import BAG_DIR, write_bag
 from sim.world import World
 
 PGM_FREE, PGM_OCCUPIED, PGM_UNKNOWN = 254, 0, 205
@@ -46,8 +49,9 @@ def map_yaml(image: str, grid: OccupancyGrid) -> str:
     )
 
 
-def write_outputs(result: MappingResult, out_dir: str | Path) -> dict[str, Path]:
-    """Write map.pgm, map.yaml, preview.png and metrics.json into out_dir; returns the paths."""
+def write_outputs(result: MappingResult, out_dir: str | Path, bag: bool = True) -> dict[str, Path]:
+    """Write map.pgm, map.yaml, preview.png, metrics.json and the run as a ROS 2 bag
+    (`bag/bag.mcap` + `bag/metadata.yaml`, see `sim.rosbag`) into out_dir; returns the paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {
@@ -59,8 +63,10 @@ def write_outputs(result: MappingResult, out_dir: str | Path) -> dict[str, Path]
     paths["pgm"].write_bytes(pgm_bytes(result.map_trinary()))
     paths["yaml"].write_text(map_yaml(paths["pgm"].name, result.grid))
     preview(result).save(paths["png"])
+    if bag:
+        paths["bag"] = write_bag(result, out / BAG_DIR)
     metrics = result.metrics()
-    metrics["files"] = {k: p.name for k, p in paths.items()}
+    metrics["files"] = {k: str(p.relative_to(out)) for k, p in paths.items()}
     paths["json"].write_text(json.dumps(metrics, indent=2) + "\n")
     return paths
 

@@ -34,7 +34,7 @@ def test_cli_maps_a_scenario_and_writes_everything(tmp_path: Path) -> None:
     out = tmp_path / "out"
     done = _run("--scenario", str(scenario), "--out", str(out), "--mode", "frontier")
     assert done.returncode == 0, done.stderr
-    for name in ("map.pgm", "map.yaml", "preview.png", "metrics.json"):
+    for name in ("map.pgm", "map.yaml", "preview.png", "metrics.json", "bag/bag.mcap"):
         assert (out / "a" / name).is_file()
     summary = json.loads((out / "summary.json").read_text())
     assert summary["mode"] == "frontier" and summary["totals"]["hexagons"] == 1
