@@ -51,7 +51,7 @@ BAG_DIR = "bag"
 
 
 @cache
-def _definition(msgtype: str) -> tuple[str, str]:
+def message_definition(msgtype: str) -> tuple[str, str]:
     """The message definition and its RIHS01 hash, as the bag's schema (once per type)."""
     ts = rm.typestore()
     return ts.generate_msgdef(msgtype, ros_version=2)[0], ts.hash_rihs01(msgtype)
@@ -158,7 +158,7 @@ def write_messages(messages: BagMessages, bag_dir: str | Path) -> Path:
     with writer:
         merged: list[tuple[int, int, object, bytes | memoryview]] = []
         for i, (topic, (msgtype, latched, msgs)) in enumerate(messages.topics.items()):
-            msgdef, rihs01 = _definition(msgtype)
+            msgdef, rihs01 = message_definition(msgtype)
             conn = writer.add_connection(
                 topic,
                 msgtype,
