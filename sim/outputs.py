@@ -19,11 +19,16 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from sim.jobs import MappingResult
-from sim.occupancy import FREE_THRESH, OCCUPIED_THRESH, OccupancyGrid
+from sim.occupancy import OccupancyGrid
 from sim.rosbag import BAG_DIR, write_bag
 from sim.world import World
 
 PGM_FREE, PGM_OCCUPIED, PGM_UNKNOWN = 254, 0, 205
+# The YAML's thresholds say how map_server reads the shades back (occupancy = 1 - shade / 255):
+# 254 -> 0.004, 205 -> 0.196, 0 -> 1.0. Free must be below 0.196, or nav2's map_server (free when
+# occupancy < free_thresh) loads every unknown cell as free; ROS map_saver's trinary 0.196 keeps
+# 205 unknown. (The mapper's own log-odds thresholds, 0.65 / 0.25, are in sim.occupancy.)
+YAML_OCCUPIED_THRESH, YAML_FREE_THRESH = 0.65, 0.196
 
 
 def pgm_bytes(trinary: np.ndarray) -> bytes:
@@ -37,6 +42,7 @@ def pgm_bytes(trinary: np.ndarray) -> bytes:
 
 
 def map_yaml(image: str, grid: OccupancyGrid) -> str:
+    """map_server's YAML: the image, resolution, origin (lower-left corner), thresholds."""
     x0, y0 = grid.origin
     return (
         f"image: {image}\n"
@@ -44,8 +50,8 @@ def map_yaml(image: str, grid: OccupancyGrid) -> str:
         f"resolution: {grid.resolution:.6g}\n"
         f"origin: [{x0:.6f}, {y0:.6f}, 0.0]\n"
         "negate: 0\n"
-        f"occupied_thresh: {OCCUPIED_THRESH}\n"
-        f"free_thresh: {FREE_THRESH}\n"
+        f"occupied_thresh: {YAML_OCCUPIED_THRESH}\n"
+        f"free_thresh: {YAML_FREE_THRESH}\n"
     )
 
 
@@ -73,40 +79,8 @@ def write_outputs(result: MappingResult, out_dir: str | Path, bag: bool = True) 
 
 def preview(result: MappingResult, scale: int | None = None) -> Image.Image:
     """The map with the hexagon outline, the planned path (blue) and the driven path (red)."""
-    grid = result.grid
-    ny, nx = grid.shape
-    scale = scale or max(1, math.ceil(600 / max(nx, ny)))
-    t = result.map_trinary()
-    rgb = np.empty((ny, nx, 3), dtype=np.uint8)
-    rgb[:] = (180, 180, 190)  # unknown
-    rgb[t == 0] = (250, 250, 245)
-    rgb[t == 100] = (20, 20, 20)
-    outside = ~result.inside
-    rgb[outside] = (rgb[outside] * 0.55 + np.array([120, 120, 135]) * 0.45).astype(np.uint8)
-    img = Image.fromarray(rgb[::-1]).resize((nx * scale, ny * scale), Image.NEAREST)
-    x0, y0 = grid.origin
-    res = grid.resolution
-
-    def px(xy: np.ndarray) -> list[tuple[float, float]]:
-        xy = np.asarray(xy, float).reshape(-1, 2)
-        u = (xy[:, 0] - x0) / res * scale
-        v = (ny - (xy[:, 1] - y0) / res) * scale
-        return list(zip(u.tolist(), v.tolist(), strict=True))
-
-    draw = ImageDraw.Draw(img)
-    hexagon = px(result.hexagon.polygon)
-    draw.line([*hexagon, hexagon[0]], fill=(40, 90, 200), width=2)
-    planned = result.planned.path
-    if len(planned) > 1:
-        draw.line(px(planned), fill=(70, 130, 255), width=1)
-    traj = result.trajectory[:, 1:3]
-    if len(traj) > 1:
-        draw.line(px(traj), fill=(220, 40, 30), width=2)
-    for (u, v), colour in ((px(traj[:1])[0], (0, 160, 0)), (px(traj[-1:])[0], (220, 40, 30))):
-        draw.ellipse([u - 5, v - 5, u + 5, v + 5], outline=colour, width=2)
-    # Caption below the map.
-    font = ImageFont.load_default()
     q = result.quality
+    res = result.grid.resolution
     lines = [
         f"hexagon {result.hexagon.id}  robot {result.robot}  mode {result.mode}  {res * 100:g} cm/cell",
         f"driven {result.distance_m:.2f} m (planned {result.planned.distance_m:.2f} m)  "
@@ -115,6 +89,64 @@ def preview(result: MappingResult, scale: int | None = None) -> Image.Image:
         f"(strict {q.accuracy_strict:.4f})  {result.stop_reason}",
         "blue: hexagon and planned path   red: driven path   green: start",
     ]
+    return draw_map(
+        result.map_trinary(),
+        result.inside,
+        result.grid.origin,
+        res,
+        result.hexagon.polygon,
+        result.planned.path,
+        result.trajectory[:, 1:3],
+        lines,
+        scale,
+    )
+
+
+def draw_map(
+    trinary: np.ndarray,
+    inside: np.ndarray,
+    origin: tuple[float, float],
+    res: float,
+    polygon: np.ndarray,
+    planned: np.ndarray,
+    driven: np.ndarray,
+    lines: list[str],
+    scale: int | None = None,
+) -> Image.Image:
+    """A trinary map (row 0 = lowest y) drawn north up, cells outside the cell dimmed, with the
+    cell's outline, a planned path (blue), a driven path (red, start green) and caption lines;
+    all coordinates in the frame of `origin`."""
+    ny, nx = trinary.shape
+    scale = scale or max(1, math.ceil(600 / max(nx, ny)))
+    t = trinary
+    rgb = np.empty((ny, nx, 3), dtype=np.uint8)
+    rgb[:] = (180, 180, 190)  # unknown
+    rgb[t == 0] = (250, 250, 245)
+    rgb[t == 100] = (20, 20, 20)
+    outside = ~inside
+    rgb[outside] = (rgb[outside] * 0.55 + np.array([120, 120, 135]) * 0.45).astype(np.uint8)
+    img = Image.fromarray(rgb[::-1]).resize((nx * scale, ny * scale), Image.NEAREST)
+    x0, y0 = origin
+
+    def px(xy: np.ndarray) -> list[tuple[float, float]]:
+        xy = np.asarray(xy, float).reshape(-1, 2)
+        u = (xy[:, 0] - x0) / res * scale
+        v = (ny - (xy[:, 1] - y0) / res) * scale
+        return list(zip(u.tolist(), v.tolist(), strict=True))
+
+    draw = ImageDraw.Draw(img)
+    outline = px(polygon)
+    draw.line([*outline, outline[0]], fill=(40, 90, 200), width=2)
+    if len(planned) > 1:
+        draw.line(px(planned), fill=(70, 130, 255), width=1)
+    traj = np.asarray(driven, float).reshape(-1, 2)
+    if len(traj) > 1:
+        draw.line(px(traj), fill=(220, 40, 30), width=2)
+    if len(traj):
+        for (u, v), colour in ((px(traj[:1])[0], (0, 160, 0)), (px(traj[-1:])[0], (220, 40, 30))):
+            draw.ellipse([u - 5, v - 5, u + 5, v + 5], outline=colour, width=2)
+    # Caption below the map.
+    font = ImageFont.load_default()
     line_h = 14
     canvas = Image.new("RGB", (img.width, img.height + line_h * len(lines) + 8), (255, 255, 255))
     canvas.paste(img, (0, 0))

@@ -63,7 +63,7 @@ def test_yaml_has_the_map_server_fields(written: dict[str, Path], rocky_h4: Mapp
     np.testing.assert_allclose(meta["origin"][:2], rocky_h4.grid.origin)
     assert meta["negate"] == 0
     assert meta["occupied_thresh"] == pytest.approx(0.65)
-    assert meta["free_thresh"] == pytest.approx(0.25)
+    assert meta["free_thresh"] == pytest.approx(0.196)  # 205 (occupancy 0.196) stays unknown
     # The map's extent covers the hexagon.
     img = _read_pgm(written["pgm"])
     x0, y0 = meta["origin"][:2]
