@@ -38,12 +38,11 @@ from agents.pricing import RobotPlanner
 from agents.robot import state as st
 from agents.robot.config import RobotConfig
 from agents.robot.hold import QuietClock
+from agents.robot.mapping_backend import backend_for
 from agents.robot.readiness import Capacity, ChainPace, Smoothed, bid_problem
 from agents.robot.state import JobEntry, RobotState, StateStore
 from agents.site import Site, robot_world
 from sim.geometry import Pose
-from sim.jobs import map_hexagon
-from sim.outputs import write_outputs
 
 log = logging.getLogger("robot")
 
@@ -109,6 +108,7 @@ class RobotAgent:
         self.events = EventFollower(algorand, market.app_id, self.state.events_round)
         grid = market.grid
         self.grid = GoldbergGrid(int(grid.m), int(grid.n), float(grid.radius_m))
+        self.mapping_backend = backend_for(config, self.world, site, self.grid)
 
     # ------------------------------------------------------------------ the loop
 
@@ -532,32 +532,10 @@ class RobotAgent:
     def _make_map(
         self, cell_id: int, resolution_mm: int, min_coverage: int, map_dir: Path
     ) -> tuple[dict[str, Path], dict[str, Any], Pose]:
-        """Runs in the mapping thread: drive through the cell in the simulation (a second, frontier pass if the first one
-        misses the coverage) and write the map files; returns them and the measured figures."""
-        hexagon = self.site.hexagon_of(cell_id)
-        resolution_m = resolution_mm / 1000.0
-        started = time.time()
-        result = map_hexagon(self.world, self.config.name, hexagon, resolution_m, self.config.mode)
-        if result.quality.coverage_permille < min_coverage:
-            again = map_hexagon(self.world, self.config.name, hexagon, resolution_m, "frontier")
-            if again.quality.coverage_permille > result.quality.coverage_permille:
-                result = again
-        wall = time.time() - started
-        path = [[round(float(x), 3), round(float(y), 3)] for _, x, y, _ in result.trajectory[::10]]
-        paths = write_outputs(result, map_dir)
-        real = self.config.cost.real_cost(result.energy_j, result.time_s)
-        figures = {
-            "distance_m": round(result.distance_m, 3),
-            "time_s": round(result.time_s, 2),
-            "energy_j": round(result.energy_j, 2),
-            "coverage_permille": int(result.quality.coverage_permille),
-            "accuracy": round(float(result.quality.accuracy), 4),
-            "odometry_error_m": round(float(result.odometry_error_m), 4),
-            "path": path,
-            "wall_s": round(wall, 3),
-            "real_cost_microalgo": real.cost_microalgo,
-        }
-        return paths, figures, result.end_pose
+        """Runs in the mapping thread: make the cell's map with the configured backend (the
+        simulation, or a real robot's SLAM map) and write its files; returns them, the measured
+        figures and where the robot ended."""
+        return self.mapping_backend.make_map(cell_id, resolution_mm, min_coverage, map_dir)
 
     def _store_map(
         self,

@@ -19,6 +19,8 @@
     hold_rounds = 0                  # start driving only after no auction was open for this
                                      # many rounds (gathers an order's wins; 0 = at once)
     expected_s = 10.0                # how long one mapping takes, until the robot has measured it
+    backend = "simulation"           # or "external": a real robot's SLAM maps, see
+                                     # agents.robot.mapping_backend ([mapping.external], live)
 
     [bidding]                        # jobs the robot accepts to bid on
     max_bond_algo = 2.0              # never risk a bid bond above this
@@ -52,6 +54,7 @@ from typing import Any
 from agents.config import REQUIRED, Table, root_table
 from agents.cost import CostModel
 from agents.errors import ConfigError
+from agents.robot.mapping_backend import SIMULATION, BackendConfig, parse_backend
 from sim.scenario import MODES
 
 
@@ -75,6 +78,7 @@ class RobotConfig:
     poll_s: float
     max_queue: int
     survey: SurveyPolicy
+    backend: BackendConfig = SIMULATION
 
 
 @dataclass(frozen=True)
@@ -96,7 +100,9 @@ def load_robot_config(path: str | Path) -> RobotConfig:
         "enabled", "max_surveys", "idle_s", "list_factor", "undercut", "resolution_m"
     )
     market = root.sub("market").only("app_id")
-    mapping = root.sub("mapping").only("mode", "hold_rounds", "expected_s")
+    mapping = root.sub("mapping").only(
+        "mode", "hold_rounds", "expected_s", "backend", "live", "live_speed", "external"
+    )
     bidding = root.sub("bidding").only("max_bond_algo")
     agent = root.sub("agent").only("state_dir", "out_dir", "poll_s", "max_queue")
     name = root.text("name", REQUIRED)
@@ -130,4 +136,5 @@ def load_robot_config(path: str | Path) -> RobotConfig:
             undercut=survey.number("undercut", 0.9, minimum=0.01),
             resolution_m=survey.number("resolution_m", 0.05, minimum=0.005),
         ),
+        backend=parse_backend(mapping),
     )

@@ -11,7 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from fixtures import slam_bag
+from fixtures.slam_bag import ROCKS, slam_grid
+from rosbags.rosbag2 import Reader
 
 from sim import rosmsgs as rm
 from sim.external_map import (
@@ -31,74 +33,17 @@ from sim.outputs import pgm_bytes, write_outputs
 MOON = GoldbergGrid.for_cell_size(1_737_400.0, 4.0)
 CELL = int(MOON.seven_hexagons(10.0, 20.0).cells[0])
 ORDER = MapRequirement(resolution_mm=50, min_coverage_permille=950)
-ROCKS = [(0.8, 1.1, 0.3), (-1.5, -0.4, 0.25), (2.0, -1.6, 0.2)]  # x, y, radius in the cell frame
 
 
-def _slam_grid(
-    map_in_cell: Pose, res: float = 0.05, extent=(-6.0, -5.0, 12.0, 10.0), seen_radius: float = 5.0
-) -> tuple[np.ndarray, Pose]:
-    """What a SLAM node would publish: a grid in its own `map` frame (whose pose in the cell
-    frame is `map_in_cell`), free within `seen_radius` of the cell's centre, the rocks occupied,
-    unknown beyond. Returns the OccupancyGrid values (row 0 = lowest y) and the grid's origin."""
-    x0, y0, w, h = extent
-    nx, ny = round(w / res), round(h / res)
-    origin = Pose(x0, y0, 0.0)
-    xs = x0 + (np.arange(nx) + 0.5) * res
-    ys = y0 + (np.arange(ny) + 0.5) * res
-    gx, gy = np.meshgrid(xs, ys)  # map frame
-    c, s = math.cos(map_in_cell.theta), math.sin(map_in_cell.theta)
-    cx = map_in_cell.x + c * gx - s * gy  # the same points in the cell frame
-    cy = map_in_cell.y + s * gx + c * gy
-    cells = np.full((ny, nx), -1, np.int8)
-    cells[np.hypot(cx, cy) < seen_radius] = 0
-    for rx, ry, r in ROCKS:
-        cells[np.hypot(cx - rx, cy - ry) < r] = 100
-    return cells, origin
-
-
-def _write_slam_bag(
-    path: Path, map_in_cell: Pose, res: float = 0.05, frame: str = "map", link: bool = True, **kw
-) -> np.ndarray:
-    """A rosbag2 (MCAP) with /map, /tf_static (cell -> map), /tf (map -> odom) and /odom."""
-    cells, origin = _slam_grid(map_in_cell, res, **kw)
-    ts = rm.typestore()
-    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
-        conns = {
-            topic: w.add_connection(topic, msgtype, typestore=ts)
-            for topic, msgtype in (
-                ("/map", rm.OCCUPANCY_GRID),
-                ("/tf_static", rm.TF_MESSAGE),
-                ("/tf", rm.TF_MESSAGE),
-                ("/odom", rm.ODOMETRY),
-            )
-        }
-        if link:
-            static = rm.tf_message(
-                [rm.transform(0.0, rm.cell_frame(CELL), frame, *map_in_cell.as_list())]
-            )
-            w.write(conns["/tf_static"], 0, rm.serialize(static, rm.TF_MESSAGE))
-            w.write(
-                conns["/tf"],
-                0,
-                rm.serialize(
-                    rm.tf_message([rm.transform(0.0, frame, "odom", 0.0, 0.0)]), rm.TF_MESSAGE
-                ),
-            )
-        t = np.linspace(100.0, 160.0, 61)  # a 60 s drive, 0.1 m/s along x in the odom frame
-        odom = np.column_stack([-3.0 + 0.1 * (t - 100.0), np.full_like(t, 0.5), np.zeros_like(t)])
-        rows = rm.odometry_batch(t, odom, "odom", "base_link")
-        for ti, row in zip(rm.to_ns(t).tolist(), rows, strict=True):
-            w.write(conns["/odom"], ti, row.tobytes())
-        grid = rm.occupancy_grid(cells, res, (origin.x, origin.y), frame, 160.0)
-        w.write(conns["/map"], rm.to_ns(160.0), rm.serialize(grid, rm.OCCUPANCY_GRID))
-    return cells
+def write_slam_bag(path: Path, map_in_cell: Pose, **kw) -> np.ndarray:
+    return slam_bag.write_slam_bag(path, CELL, map_in_cell, **kw)
 
 
 def test_a_slam_bag_is_placed_by_its_static_transform_and_copied_cell_for_cell(
     tmp_path: Path,
 ) -> None:
     map_in_cell = Pose(0.35, -0.6, 0.0)  # a whole number of cells: the crop must be an exact copy
-    src_cells = _write_slam_bag(tmp_path / "slam", map_in_cell)
+    src_cells = write_slam_bag(tmp_path / "slam", map_in_cell)
     cm, paths = import_map(
         tmp_path / "slam", MOON, CELL, ORDER, tmp_path / "out", offset=(10.0, 20.0)
     )
@@ -141,7 +86,7 @@ def test_a_slam_bag_is_placed_by_its_static_transform_and_copied_cell_for_cell(
 
 def test_a_rotated_slam_map_puts_the_rocks_where_they_are(tmp_path: Path) -> None:
     map_in_cell = Pose(-0.42, 0.17, math.radians(30.0))
-    _write_slam_bag(tmp_path / "slam.bag", map_in_cell)
+    write_slam_bag(tmp_path / "slam.bag", map_in_cell)
     cm, _ = import_map(tmp_path / "slam.bag" / "slam.bag.mcap", MOON, CELL, ORDER, tmp_path / "out")
     assert cm.coverage_permille == 1000.0
     res = cm.resolution
@@ -156,17 +101,17 @@ def test_a_rotated_slam_map_puts_the_rocks_where_they_are(tmp_path: Path) -> Non
 
 
 def test_refusals_say_what_is_wrong(tmp_path: Path) -> None:
-    _write_slam_bag(tmp_path / "coarse", Pose(0.0, 0.0, 0.0), res=0.1)
+    write_slam_bag(tmp_path / "coarse", Pose(0.0, 0.0, 0.0), res=0.1)
     with pytest.raises(ExternalMapError, match="coarser than the ordered 0.05 m"):
         import_map(tmp_path / "coarse", MOON, CELL, ORDER, tmp_path / "o1")
     # A coarser order accepts it.
     import_map(tmp_path / "coarse", MOON, CELL, MapRequirement(100, 950), tmp_path / "o2")
-    _write_slam_bag(tmp_path / "partial", Pose(0.0, 0.0, 0.0), seen_radius=2.5)
+    write_slam_bag(tmp_path / "partial", Pose(0.0, 0.0, 0.0), seen_radius=2.5)
     with pytest.raises(
         ExternalMapError, match=r"covers \d+ per mille of cell \d+, below the ordered 950"
     ):
         import_map(tmp_path / "partial", MOON, CELL, ORDER, tmp_path / "o3")
-    _write_slam_bag(tmp_path / "unlinked", Pose(0.0, 0.0, 0.0), link=False)
+    write_slam_bag(tmp_path / "unlinked", Pose(0.0, 0.0, 0.0), link=False)
     with pytest.raises(ExternalMapError, match=f"record a static transform cell_{CELL} -> map"):
         import_map(tmp_path / "unlinked", MOON, CELL, ORDER, tmp_path / "o4")
     # ... unless the operator declares where the map frame lies.
@@ -180,7 +125,7 @@ def test_refusals_say_what_is_wrong(tmp_path: Path) -> None:
     with pytest.raises(ExternalMapError, match="no map at"):
         read_map(tmp_path / "missing.mcap")
     # A bag that ties its map to one cell is no map of another cell.
-    _write_slam_bag(tmp_path / "good", Pose(0.0, 0.0, 0.0))
+    write_slam_bag(tmp_path / "good", Pose(0.0, 0.0, 0.0))
     other = int(MOON.seven_hexagons(10.0, 20.0).cells[1])
     with pytest.raises(ExternalMapError, match=f"not the cell's 'cell_{other}'"):
         import_map(tmp_path / "good", MOON, other, ORDER, tmp_path / "o5")
@@ -210,7 +155,7 @@ def test_the_simulations_own_map_files_read_back_exactly(rocky_h4, tmp_path: Pat
 
 
 def test_map_server_files_in_the_cell_frame_import_like_a_bag(tmp_path: Path) -> None:
-    cells, origin = _slam_grid(Pose(0.0, 0.0, 0.0))
+    cells, origin = slam_grid(Pose(0.0, 0.0, 0.0))
     (tmp_path / "m.pgm").write_bytes(pgm_bytes(np.where(cells == 100, 100, cells)))
     (tmp_path / "m.yaml").write_text(
         f"image: m.pgm\nmode: trinary\nresolution: 0.05\norigin: [{origin.x}, {origin.y}, 0.0]\n"
