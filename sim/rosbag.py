@@ -18,8 +18,9 @@ Time is simulated time (the world clock, from 0 at the start of the world).
 
 Scans are subsampled the way the mapper subsamples them: only the scans it integrated (after
 0.1 m of driving, 0.2 rad of turning or 2 s; about a third of the lidar's 10 Hz), so the bag
-replays exactly what the map was made of. `/map`, `/tf_static` and `/hexagon` are recorded
-transient-local ("latched"), so `ros2 bag play` hands them to late subscribers.
+replays exactly what the map was made of. `/map` and `/tf_static` are recorded transient-local
+("latched"), so `ros2 bag play` hands them to late subscribers (only these two: every QoS
+profile costs the writer a YAML dump, a third of the bag's writing time).
 """
 
 from __future__ import annotations
@@ -110,13 +111,7 @@ def job_messages(result: MappingResult) -> BagMessages:
     )
     out.add("/tf_static", rm.TF_MESSAGE, rm.to_ns(t0), rm.serialize(static, rm.TF_MESSAGE), True)
     hexagon = rm.polygon_stamped(result.hexagon.polygon - (cx, cy), cell, t0)
-    out.add(
-        "/hexagon",
-        rm.POLYGON_STAMPED,
-        rm.to_ns(t0),
-        rm.serialize(hexagon, rm.POLYGON_STAMPED),
-        True,
-    )
+    out.add("/hexagon", rm.POLYGON_STAMPED, rm.to_ns(t0), rm.serialize(hexagon, rm.POLYGON_STAMPED))
 
     odom = result.odometry  # x, y, theta as the odometry believed
     tf_rows = rm.tf_batch(
@@ -132,7 +127,7 @@ def job_messages(result: MappingResult) -> BagMessages:
     priced = result.planned.path
     if len(priced) > 1:
         msg = rm.path(priced, rm.MAP_FRAME, t0)
-        out.add("/priced_plan", rm.PATH, rm.to_ns(t0), rm.serialize(msg, rm.PATH), True)
+        out.add("/priced_plan", rm.PATH, rm.to_ns(t0), rm.serialize(msg, rm.PATH))
     for tp, points in result.plans:
         out.add(
             "/plan", rm.PATH, rm.to_ns(tp), rm.serialize(rm.path(points, rm.MAP_FRAME, tp), rm.PATH)

@@ -3,6 +3,7 @@ standard types, REP 105 frames, simulated-time stamps, and a /map equal to the P
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -67,7 +68,7 @@ def test_the_bag_is_mcap_with_the_topics_in_standard_types(written: dict[str, Pa
         "/priced_plan": "nav_msgs/msg/Path",
         "/hexagon": "geometry_msgs/msg/PolygonStamped",
     }
-    assert latched == {"/map", "/tf_static", "/hexagon", "/priced_plan"}
+    assert latched == {"/map", "/tf_static"}
     with Reader(written["bag"]) as raw:  # the .mcap alone opens too (as Foxglove opens it)
         assert {c.topic for c in raw.connections} == set(types)
 
@@ -255,3 +256,50 @@ def test_a_second_write_replaces_the_bag_but_not_other_folders(
     assert (tmp_path / "other" / "bag" / "notes.txt").read_text() == "mine"
     assert not write_outputs(rocky_h4, tmp_path / "nobag", bag=False).get("bag")
     assert not (tmp_path / "nobag" / "bag").exists()
+
+
+def test_a_picture_is_drawn_from_the_bag_alone(written: dict[str, Path], tmp_path: Path) -> None:
+    from sim.bag_plot import main
+
+    out = tmp_path / "job.png"
+    assert main([str(written["bag"]), str(out)]) == 0  # the .mcap alone is enough
+    with Image.open(out) as im:
+        assert im.format == "PNG" and im.size[0] > 600
+        px = np.asarray(im.convert("RGB"))
+    assert (np.abs(px.astype(int) - (61, 220, 132)).sum(-1) < 40).sum() > 200  # the green track
+    assert main([str(tmp_path), str(tmp_path / "x.png")]) == 2  # not a bag: one error line
+
+
+def test_the_committed_foxglove_layout_is_current_and_names_real_topics() -> None:
+    from sim.foxglove_layout import layout_json
+    from sim.live import LiveView
+    from sim.scenario import default_scenario
+    from sim.world import build_world
+
+    committed = Path(__file__).resolve().parents[2] / "docs" / "foxglove" / "lunar-mapping.json"
+    assert committed.read_text() == layout_json()  # regenerate: python -m sim.foxglove_layout
+    data = json.loads(committed.read_text())
+    panels = [
+        data["content"]["items"][0]["content"],
+        *(i["content"] for i in data["content"]["items"][1]["content"]["items"]),
+    ]
+    named = set(panels[0]["config"]["topics"])
+    named |= {s["value"].split(".")[0] for s in panels[1]["config"]["paths"]}
+    named.add(panels[2]["config"]["topicPath"])
+    view = LiveView(build_world(default_scenario()), port=0)
+    try:
+        live_topics = set(view.channels)
+    finally:
+        view.close()
+    bag_topics = {
+        "/map",
+        "/scan",
+        "/odom",
+        "/tf",
+        "/tf_static",
+        "/plan",
+        "/priced_plan",
+        "/hexagon",
+    }
+    assert named <= live_topics | bag_topics, named - live_topics - bag_topics
+    assert {"/r1/scan", "/r1/map", "/map", "/hexagons", "/robots", "/scan"} <= named
