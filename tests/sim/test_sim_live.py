@@ -205,3 +205,35 @@ def test_finished_hexagons_make_one_map_in_the_map_frame() -> None:
         (t.header.frame_id, t.child_frame_id) for _, m in got["/tf_static"] for t in m.transforms
     }
     assert ("map", "cell_h0") in frames and ("r1/base_link", "r1/laser") in frames
+
+
+def test_a_port_in_use_is_one_error_line(tmp_path: Path) -> None:
+    import socket
+
+    scenario = tmp_path / "small.toml"
+    scenario.write_text(SMALL)
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        done = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "sim.run",
+                "--scenario",
+                str(scenario),
+                "--out",
+                str(tmp_path / "o"),
+                "--live",
+                "--live-port",
+                str(port),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert lines[-1].startswith(f"error: cannot serve the live view on 127.0.0.1:{port}")
+    assert "Traceback" not in done.stderr
