@@ -5,7 +5,10 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
+import random
+import shutil
 import socket
+import subprocess
 import threading
 import urllib.parse
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -72,8 +75,54 @@ def test_local_missing_content(tmp_path):
 
 def _raw_cid_by_hand(data: bytes) -> str:
     """The fake node's own CID computation, independent of agents.content."""
-    digest = hashlib.sha256(data).digest()
-    return "b" + base64.b32encode(b"\x01\x55\x12\x20" + digest).decode().lower().rstrip("=")
+    return _cidv1_by_hand(0x55, data)
+
+
+def _cidv1_by_hand(codec: int, block: bytes) -> str:
+    digest = hashlib.sha256(block).digest()
+    return "b" + base64.b32encode(
+        bytes([0x01, codec, 0x12, 0x20]) + digest
+    ).decode().lower().rstrip("=")
+
+
+def _varint(n: int) -> bytes:
+    out = b""
+    while n > 0x7F:
+        out, n = out + bytes([n & 0x7F | 0x80]), n >> 7
+    return out + bytes([n])
+
+
+def _pb(field: int, value: bytes | int) -> bytes:
+    """One protobuf field: bytes (wire type 2) or a varint (wire type 0)."""
+    if isinstance(value, int):
+        return _varint(field << 3) + _varint(value)
+    return _varint(field << 3 | 2) + _varint(len(value)) + value
+
+
+def _file_root_by_hand(data: bytes, raw_leaves: bool) -> bytes:
+    """The dag-pb root block `ipfs add` makes of a file of 2 to 174 chunks of 256 KiB: one
+    link per chunk (Hash, empty Name, Tsize) before the UnixFS Data (File, filesize, blocksizes).
+    Leaves are raw blocks (`--raw-leaves`, CIDv1 links) or UnixFS dag-pb nodes (CIDv0 links)."""
+    chunks = [data[i : i + CHUNK_SIZE] for i in range(0, len(data), CHUNK_SIZE)]
+    assert 2 <= len(chunks) <= 174, "one level of links only"
+    links = b""
+    for chunk in chunks:
+        if raw_leaves:
+            leaf, prefix = chunk, bytes([0x01, 0x55])
+        else:
+            leaf, prefix = _pb(1, _pb(1, 2) + _pb(2, chunk) + _pb(3, len(chunk))), b""
+        link_hash = prefix + b"\x12\x20" + hashlib.sha256(leaf).digest()
+        links += _pb(2, _pb(1, link_hash) + _pb(2, b"") + _pb(3, len(leaf)))
+    unixfs = _pb(1, 2) + _pb(3, len(data)) + b"".join(_pb(4, len(c)) for c in chunks)
+    return links + _pb(1, unixfs)
+
+
+def _kubo_cid_by_hand(data: bytes) -> str:
+    """What a real node answers to `add?cid-version=1&raw-leaves=true`: the raw CID of a file of
+    one chunk, the dag-pb root over raw leaves of a larger one."""
+    if len(data) <= CHUNK_SIZE:
+        return _raw_cid_by_hand(data)
+    return _cidv1_by_hand(0x70, _file_root_by_hand(data, raw_leaves=True))
 
 
 class FakeKubo(BaseHTTPRequestHandler):
@@ -93,10 +142,10 @@ class FakeKubo(BaseHTTPRequestHandler):
             boundary = self.headers["Content-Type"].split("boundary=")[1].encode()
             part = body.split(b"--" + boundary)[1]
             data = part.split(b"\r\n\r\n", 1)[1][: -len(b"\r\n")]
-            cid = _raw_cid_by_hand(data)
+            cid = _kubo_cid_by_hand(data)
             self.blobs[cid] = data
             if self.mode == "wrong-cid":
-                cid = _raw_cid_by_hand(data + b"x")
+                cid = _kubo_cid_by_hand(data + b"x")
             reply = {"Name": "blob", "Hash": cid, "Size": str(len(data))}
             self._send(200, (json.dumps(reply) + "\n").encode())
         elif url.path == "/api/v0/cat":
@@ -143,6 +192,33 @@ def test_kubo_round_trip_uses_cidv1_raw_leaves(kubo):
     assert query["cid-version"] == "1" and query["raw-leaves"] == "true"
     assert query["hash"] == "sha2-256" and query["chunker"] == f"size-{CHUNK_SIZE}"
     assert handler.calls[1][0] == "/api/v0/cat" and handler.calls[1][1]["arg"] == str(cid)
+
+
+@pytest.mark.parametrize("chunks", [1.5, 3, 4])
+def test_kubo_file_over_one_chunk_gets_the_root_cid_a_real_node_gives(kubo, chunks):
+    handler, url = kubo
+    store = KuboContentStore(url)
+    data = random.Random(chunks).randbytes(int(chunks * CHUNK_SIZE))
+    cid = store.put(data)  # the store checks the node's answer against its own computation
+    assert str(cid) == _kubo_cid_by_hand(data) and cid.codec.name == "dag-pb"
+    assert store.get(cid) == data
+    assert store.get(str(cid)) == data
+
+
+def test_the_fake_nodes_dag_is_the_one_ipfs_cid_computes(tmp_path):
+    """The fake's hand-made root is checked against Debian's `ipfs_cid`, which builds the same
+    DAG with dag-pb leaves (plain `ipfs add`) and prints its root as CIDv0 and CIDv1."""
+    tool = shutil.which("ipfs_cid")
+    if tool is None:
+        pytest.fail("ipfs_cid is missing: install Debian's package with `apt-get install ipfs-cid`")
+    for size in (CHUNK_SIZE + 1, 3 * CHUNK_SIZE, 3 * CHUNK_SIZE + 777):
+        data = random.Random(size).randbytes(size)
+        (tmp_path / "file.bin").write_bytes(data)
+        printed = subprocess.run(
+            [tool, str(tmp_path / "file.bin")], capture_output=True, text=True, check=True
+        ).stdout
+        root = _file_root_by_hand(data, raw_leaves=False)
+        assert json.loads(printed)["CIDv1"] == _cidv1_by_hand(0x70, root), size
 
 
 def test_kubo_read_is_verified_locally(kubo):
