@@ -9,6 +9,9 @@ own config file and the network named by the environment.
 
 from __future__ import annotations
 
+import atexit
+import contextlib
+import ctypes
 import json
 import os
 import signal
@@ -235,6 +238,51 @@ def prepare(
 
 
 # ---------------------------------------------------------------------- processes
+#
+# Every process started here ends with the program that started it, however that program ends:
+# `stop()`/`kill()` reach the child's whole process group (anything it started too); a normal
+# exit (a failed test, an uncaught error) stops what is still running through `atexit`; and on
+# Linux each child asks the kernel for SIGTERM when its parent dies (PR_SET_PDEATHSIG), which
+# covers SIGKILL and `os._exit` of the parent, where no Python code runs. A robot agent treats
+# SIGTERM as Ctrl-C: it stops cleanly and its ledger is intact.
+
+_RUNNING: dict[int, AgentProcess | DevnetProcess] = {}  # id() -> started, not yet stopped
+_RUNNING_LOCK = threading.Lock()
+_PR_SET_PDEATHSIG = 1
+try:
+    _prctl = ctypes.CDLL(None, use_errno=True).prctl  # resolved here, not in the forked child
+except (OSError, AttributeError):  # not Linux: the atexit cleanup still applies
+    _prctl = None
+
+
+def _die_with_parent() -> None:
+    """In the child between fork and exec: SIGTERM when the parent dies."""
+    if _prctl is not None:
+        _prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+def _track(process: AgentProcess | DevnetProcess, running: bool) -> None:
+    with _RUNNING_LOCK:
+        if running:
+            _RUNNING[id(process)] = process
+        else:
+            _RUNNING.pop(id(process), None)
+
+
+def running_processes() -> list[AgentProcess | DevnetProcess]:
+    """The agent and devnet processes this program started and has not stopped yet."""
+    with _RUNNING_LOCK:
+        return list(_RUNNING.values())
+
+
+def stop_all_processes() -> None:
+    """Stop every process still running that this program started (robots first)."""
+    for process in sorted(running_processes(), key=lambda p: isinstance(p, DevnetProcess)):
+        with contextlib.suppress(Exception):  # keep stopping the others
+            process.stop()
+
+
+atexit.register(stop_all_processes)
 
 
 def free_port() -> int:
@@ -256,6 +304,7 @@ class DevnetProcess:
             "--port", str(self.ports[0]), "--kmd-port", str(self.ports[1]),
             "--indexer-port", str(self.ports[2]), "--accounts", "2",
         ]  # fmt: skip
+        _track(self, True)  # stopped at exit even if `start` fails half-way
         done = subprocess.run(cmd, cwd=PROJECT_ROOT, capture_output=True, text=True)
         if done.returncode != 0:
             raise RuntimeError(f"the devnet did not start: {done.stderr.strip() or done.stdout}")
@@ -267,6 +316,7 @@ class DevnetProcess:
             cwd=PROJECT_ROOT,
             capture_output=True,
         )
+        _track(self, False)
 
 
 @dataclass
@@ -291,7 +341,10 @@ class AgentProcess:
             stderr=subprocess.STDOUT,
             text=True,
             bufsize=1,
+            process_group=0,  # its own group: stop() reaches whatever it starts
+            preexec_fn=_die_with_parent,
         )
+        _track(self, True)
         self._reader = threading.Thread(target=self._pump, daemon=True)
         self._reader.start()
         return self
@@ -308,16 +361,25 @@ class AgentProcess:
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
 
+    def _signal_group(self, sig: int) -> None:
+        assert self.proc is not None
+        with contextlib.suppress(ProcessLookupError, PermissionError):  # the group is gone
+            os.killpg(self.proc.pid, sig)
+
     def stop(self, timeout_s: float = 5.0) -> int | None:
+        """SIGTERM to the process group (the agent and anything it started), SIGKILL to the
+        group after `timeout_s`; the exit code. (The group is signalled only while its leader
+        is not yet reaped, so its id cannot have been reused.)"""
         if self.proc is None:
             return None
         if self.alive:
-            self.proc.send_signal(signal.SIGTERM)
+            self._signal_group(signal.SIGTERM)
             try:
                 self.proc.wait(timeout_s)
             except subprocess.TimeoutExpired:
-                self.proc.kill()
+                self._signal_group(signal.SIGKILL)
                 self.proc.wait()
+        _track(self, False)
         if self._reader is not None:
             self._reader.join(timeout=2)
         if self._log is not None:
@@ -327,8 +389,9 @@ class AgentProcess:
     def kill(self) -> None:
         """`kill -9`: no chance to clean up (for the fault tests)."""
         if self.proc is not None and self.alive:
-            self.proc.kill()
+            self._signal_group(signal.SIGKILL)
             self.proc.wait()
+        _track(self, False)
         if self._reader is not None:
             self._reader.join(timeout=2)
 

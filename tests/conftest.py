@@ -5,8 +5,28 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import pytest
+from deadlines import time_factor
+from hypothesis import settings
 
 from deploy.devnet.session import ChainSession, chain_session
+
+# Hypothesis' per-example deadline is wall-clock time: on a shared 2-core machine running two
+# pytest workers and other people's devnets, a 200 ms example takes 250 ms now and then, and the
+# test fails as "flaky" for a reason that has nothing to do with the code. The number of
+# examples, not their speed, is what these property tests are about.
+settings.register_profile("shared-machine", deadline=None)
+settings.load_profile("shared-machine")
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    # pytest-timeout's limits are deadlines like any other: scaled by TEST_TIME_FACTOR.
+    factor = time_factor()
+    if factor == 1:
+        return
+    for item in items:
+        marker = item.get_closest_marker("timeout")
+        if marker is not None and marker.args:
+            item.add_marker(pytest.mark.timeout(marker.args[0] * factor), append=False)
 
 
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
@@ -27,3 +47,17 @@ def chain() -> Iterator[ChainSession]:
     ``chain.advance_rounds(n)``, ``chain.last_round()``."""
     with chain_session() as session:
         yield session
+
+
+@pytest.fixture(autouse=True)
+def _processes_end_with_their_test() -> Iterator[None]:
+    """Every robot, orderer or devnet process a test starts is stopped when that test ends,
+    passed or failed (a failing assertion skips the test's own clean-up). Processes of wider
+    fixtures (a package's sandbox market) were started before and are theirs to stop."""
+    from agents.fleet import running_processes
+
+    before = {id(p) for p in running_processes()}
+    yield
+    for process in running_processes():
+        if id(process) not in before:
+            process.stop()

@@ -8,12 +8,15 @@ it and look at its ledger between steps.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from deadlines import seconds
 
 from agents.content import LocalContentStore
 from agents.durable import read_json
@@ -46,12 +49,19 @@ def network_env(chain: ChainSession) -> dict[str, str]:
     return {k: os.environ[k] for k in keys}
 
 
-def seven_cells(market: Market) -> list[int]:
+def seven_cells(market: Market, lat: float = LAT, lon: float = LON) -> list[int]:
     from sim.grid import GoldbergGrid
 
     g = market.grid
     grid = GoldbergGrid(int(g.m), int(g.n), float(g.radius_m))
-    return [int(c) for c in grid.seven_hexagons(LAT, LON).cells]
+    return [int(c) for c in grid.seven_hexagons(lat, lon).cells]
+
+
+def site_of(root: Path) -> tuple[float, float]:
+    """A site centre of the test's own (its folder's name, e.g. test_x0, picks it): tests that
+    share one market never order, map or register maps of the same cells."""
+    digest = int.from_bytes(hashlib.sha256(root.name.encode()).digest()[:4], "big")
+    return LAT, LON + (digest % 4000) * 0.01  # 0.01 degree: about 300 m apart on the Moon
 
 
 @dataclass
@@ -108,13 +118,15 @@ class LiveMarket:
 
 
 def wait_until(predicate: Callable[[], object], timeout_s: float, what: str) -> object:
-    deadline = time.time() + timeout_s
-    while time.time() < deadline:
+    """Poll until `predicate` is truthy; `timeout_s` is for a quiet machine (TEST_TIME_FACTOR)."""
+    limit = seconds(timeout_s)
+    deadline = time.monotonic() + limit
+    while time.monotonic() < deadline:
         value = predicate()
         if value:
             return value
         time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+    raise AssertionError(f"timed out after {limit:.0f} s waiting for {what}")
 
 
 def step_until(
@@ -147,8 +159,9 @@ def live_market(
     order: dict | None = None,
     clock_s: float = 0.2,
 ) -> Iterator[LiveMarket]:
-    """Accounts, configs and a block clock; robots are started by the test."""
-    cells = seven_cells(market)
+    """Accounts, configs and a block clock; robots are started by the test. The seven cells
+    are the test's own (`site_of`)."""
+    cells = seven_cells(market, *site_of(root))
     defaults = {
         "resolution_m": 0.05,
         "min_coverage_permille": 900,

@@ -9,6 +9,7 @@ from __future__ import annotations
 import time
 
 import pytest
+from deadlines import seconds
 from market_harness import TWO_ROBOTS, LiveMarket, fees_since, seven_cells, wait_until
 
 from agents.content import LocalContentStore
@@ -26,6 +27,7 @@ pytestmark = [pytest.mark.devnet, pytest.mark.slow, pytest.mark.timeout(240)]
 
 def test_agents_reconnect_after_the_devnet_restarts(tmp_path):
     devnet = DevnetProcess(tmp_path / "devnet")
+    live: LiveMarket | None = None
     env = devnet.start()
     try:
         algorand = algorand_client(env)
@@ -68,7 +70,7 @@ def test_agents_reconnect_after_the_devnet_restarts(tmp_path):
             env_again = devnet.start()
             assert env_again["ALGOD_PORT"] == env["ALGOD_PORT"]
 
-            assert so.follow(timeout_s=150), "the order finished after the restart"
+            assert so.follow(timeout_s=seconds(150)), "the order finished after the restart"
             assert errors_during_outage > 0  # the outage was real
             for robot in folder.robots:
                 assert live.processes[robot.name].alive, f"{robot.name} survived the outage"
@@ -79,4 +81,6 @@ def test_agents_reconnect_after_the_devnet_restarts(tmp_path):
             fees = fees_since(chain, set(live.addresses()), first_round)
             assert sum(before.values()) == sum(live.balances().values()) + fees
     finally:
+        if live is not None:
+            live.stop_all()  # the robots first: they would only retry a chain that is gone
         devnet.stop()

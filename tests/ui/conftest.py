@@ -3,7 +3,9 @@
 The sandbox (ui.sandbox) runs a chain (a private devnet unless ALGOD_SERVER is set), the market,
 two robots as their own processes, and so-2's listed map; the dashboard for so-1 is served on a
 free port of 127.0.0.1 by a thread of the test process. Set up once for the whole folder, because
-a market with robots takes ~20 s to get ready.
+a market with robots takes ~20 s to get ready; so the folder's tests run on one pytest-xdist
+worker (the `xdist_group` below, with `--dist loadgroup`), and each of them stands alone: none
+relies on what another did in this market before it, in any order.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from deadlines import seconds
 
 from agents.market import Market
 from ui.__main__ import build_dashboard
@@ -68,13 +71,32 @@ class Live:
         return status, payload
 
     def wait_for(self, what: str, predicate, timeout_s: float = 90.0, poll_s: float = 0.3) -> Any:
-        deadline = time.time() + timeout_s
-        while time.time() < deadline:
+        """Poll `predicate`; `timeout_s` is for a quiet machine (times TEST_TIME_FACTOR)."""
+        limit = seconds(timeout_s)
+        deadline = time.monotonic() + limit
+        while time.monotonic() < deadline:
             value = predicate()
             if value:
                 return value
             time.sleep(poll_s)
-        raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for {what}")
+        raise AssertionError(f"timed out after {limit:.0f} s waiting for {what}")
+
+    def last_round(self) -> int:
+        return int(self.box.algorand.client.algod.status()["last-round"])
+
+    def wait_rounds(self, rounds: int) -> int:
+        """Let `rounds` blocks pass (the sandbox's block clock makes them): for "nothing may
+        happen meanwhile", counted in the rounds the market's windows count, not in seconds."""
+        target = self.last_round() + rounds
+        self.wait_for(f"{rounds} more rounds", lambda: self.last_round() >= target, 60, 0.1)
+        return self.last_round()
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    here = Path(__file__).parent
+    for item in items:
+        if here in Path(item.fspath).parents and "live" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group("ui-sandbox-market"))
 
 
 @pytest.fixture(scope="package")
@@ -89,8 +111,8 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Live]:
         dashboard.start()
         thread = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.1})
         thread.start()
-        deadline = time.time() + 30
-        while not dashboard.caught_up() and time.time() < deadline:
+        deadline = time.monotonic() + seconds(30)
+        while not dashboard.caught_up() and time.monotonic() < deadline:
             time.sleep(0.1)  # the market's history so far, read from the blocks
         try:
             yield Live(box, dashboard, server, Market(box.algorand, box.app_id), [])

@@ -4,7 +4,6 @@ content store and the robots' status files say; bad input gets a clear 4xx JSON 
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import pytest
@@ -119,7 +118,7 @@ def test_an_order_with_auto_accept_off_waits_for_the_accept_call(live):
         lambda: (j := _job_of(live, order["order_id"], cell)) and j["awaiting_acceptance"] and j,
     )
     job_id = job["job_id"]
-    time.sleep(1.5)  # several steps of the orderer agent: none of them may accept
+    live.wait_rounds(8)  # several steps of the orderer agent: none of them may accept
     onchain = live.market.job(job_id)
     assert onchain.status == Status.DELIVERED
     so1 = live.box.folder.orderer("so-1").account.address
@@ -277,11 +276,23 @@ def test_bad_input_gets_one_clear_json_error(live, method, path, body, headers, 
 
 
 def test_the_orderers_key_is_never_served(live):
-    for path in ("/", "/static/app.js", "/api/network", "/api/state", "/api/market", "/api/orders"):
+    """Every kind of response the dashboard gives, this test's own (pages, state, a quote, a
+    refused order, every job and map) and those of the tests before it, if any."""
+    pages = [live.call("GET", path)[1] for path in ("/", "/static/app.js", "/static/style.css")]
+    for path in ("/api/network", "/api/state", "/api/market", "/api/orders"):
         live.call("GET", path)
+    cells = [live.box.seven[1], live.box.listed_cell]
+    assert live.call("POST", "/api/quote", {"cells": cells})[0] == 200
+    refused = {"cells": cells[:1], "max_price_algo": 999999}
+    assert live.call("POST", "/api/orders", refused)[0] == 409  # not enough funds
+    _, market = live.call("GET", "/api/market")
+    for job in market["jobs"]:
+        live.call("GET", f"/api/jobs/{job['job_id']}")
+    for nft in market["nfts"]:
+        live.call("GET", f"/api/maps/{nft['asset_id']}")
     phrase = (live.box.root / "keys" / "so-1.mnemonic").read_text().split()
     key = mnemonic.to_private_key(" ".join(phrase))
-    served = "\n".join(live.responses)
-    assert served  # the responses of every test so far, the orders and accepts included
+    served = "\n".join([*live.responses, *(p.decode() for p in pages)])
+    assert market["nfts"] and str(market["nfts"][0]["asset_id"]) in served
     assert " ".join(phrase[:3]) not in served and key not in served
     assert "mnemonic" not in served

@@ -12,6 +12,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from deadlines import seconds
 from playwright.sync_api import expect
 
 from agents.market import Status
@@ -48,7 +49,7 @@ def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator:
             args=CHROMIUM_ARGS,
             viewport={"width": 1280, "height": 900},
         )
-        context.set_default_timeout(30_000)
+        context.set_default_timeout(seconds(30) * 1000)
         yield context
         context.close()
 
@@ -66,6 +67,15 @@ def page(browser, live):
     page.close()
 
 
+@pytest.fixture(autouse=True)
+def no_page_errors(page):
+    """Each test leaves the page without script or console errors (checked after each test,
+    so that none has to run after the others to be checked)."""
+    yield
+    errors, page.errors[:] = list(page.errors), []
+    assert errors == []
+
+
 def cell(page, cell_id: int):
     return page.locator(f'#map .cell[data-cell="{cell_id}"]')
 
@@ -80,8 +90,13 @@ def test_the_map_draws_the_site_cell_states_and_the_robots_from_their_status(pag
     assert page.locator("#legend li").count() == 9
     assert "map listed for sale" in page.locator("#legend").inner_text()
     listed = cell(page, live.box.listed_cell)
-    expect(listed.locator("polygon")).to_have_attribute("class", "s-listed")
-    assert "listed at 0.050000 ALGO" in listed.get_attribute("aria-label")
+    if live.market.listings_for_cell(live.box.listed_cell):  # so-2's map is still for sale
+        expect(listed.locator("polygon")).to_have_attribute("class", "s-listed")
+        assert "listed at 0.050000 ALGO" in listed.get_attribute("aria-label")
+    else:  # the browser test has bought it already: so-1 holds it
+        so1 = live.box.folder.orderer("so-1").account.address
+        assert held_assets(live.box.algorand, so1).get(live.box.listed_asset) == 1
+        expect(listed.locator("polygon")).to_have_attribute("class", "s-accepted")
     for name in ("alpha-1", "beta-1"):
         published = json.loads((live.box.robots_dir / name / "status.json").read_text())
         dot = page.locator(f'#map .robot[data-robot="{name}"] circle')
@@ -97,8 +112,8 @@ def _phase(page) -> str | None:
 
 
 def _wait_phase(page, phases: set[str], timeout_s: float = 60) -> str:
-    deadline = time.time() + timeout_s
-    while time.time() < deadline:
+    deadline = time.monotonic() + seconds(timeout_s)
+    while time.monotonic() < deadline:
         phase = _phase(page)
         if phase in phases:
             return phase
@@ -171,11 +186,11 @@ def test_select_quote_order_watch_the_auction_and_accept_the_map(page, live):
     shot(page, "auction-revealed.png")
 
     # The delivery: the map fetched by CID, verified, waiting for the person's click.
-    page.locator("#btn-accept").wait_for(timeout=60_000)
+    page.locator("#btn-accept").wait_for(timeout=seconds(60) * 1000)
     image = page.locator("#map-image")
     image.wait_for()
-    deadline = time.time() + 10
-    while image.evaluate("img => img.naturalWidth") == 0 and time.time() < deadline:
+    deadline = time.monotonic() + seconds(10)
+    while image.evaluate("img => img.naturalWidth") == 0 and time.monotonic() < deadline:
         page.wait_for_timeout(100)  # the PNG, fetched by CID by the server, has loaded
     assert image.evaluate("img => img.naturalWidth") > 0
     assert "verified" in page.locator("#map-check.ok").inner_text()
@@ -190,7 +205,7 @@ def test_select_quote_order_watch_the_auction_and_accept_the_map(page, live):
 
     # The second job opened once the first was awarded (sequential): accept it from the list.
     button = page.locator(".order").first.locator("button[id^=accept-]")
-    button.wait_for(timeout=60_000)
+    button.wait_for(timeout=seconds(60) * 1000)
     second = int(button.get_attribute("id").split("-")[1])
     assert second != job_id
     button.click()
@@ -200,6 +215,11 @@ def test_select_quote_order_watch_the_auction_and_accept_the_map(page, live):
     for c in (centre, east, listed):
         expect(cell(page, c).locator("polygon")).to_have_attribute("class", "s-accepted")
     shot(page, "accepted.png")
+
+    # The market view shows the purchase: so-1 bought so-2's map.
+    page.click("#tab-market")
+    expect(page.locator("#sales-table tbody")).to_contain_text(str(live.box.listed_asset))
+    page.click("#tab-order")
 
 
 def test_tablet_width_stacks_the_panels_without_sideways_scrolling(page):
@@ -225,10 +245,15 @@ def test_market_view_lists_providers_jobs_bids_nfts_listings_and_sales(page, liv
     assert any("Alpha Robotics" in p for p in providers)
     assert any("Beta Mapping" in p for p in providers)
     expect(page.locator("#jobs-table tbody tr[data-job]")).to_have_count(live.market.job_count())
-    sales = page.locator("#sales-table tbody").inner_text()
-    assert str(live.box.listed_asset) in sales  # so-1 bought so-2's map
+    # NFTs, listings and sales: whatever the chain's events say so far (so-2's listed map at
+    # least, from the sandbox's set-up), not what other tests may have added.
+    history = live.dashboard.history
     nfts = page.locator("#nfts-table tbody tr").count()
-    assert nfts == len(live.dashboard.history.assets) >= 3
+    assert nfts == len(history.assets) >= 1
+    assert str(live.box.listed_asset) in page.locator("#nfts-table tbody").inner_text()
+    sales = page.locator("#sales-table tbody").inner_text()
+    for sale in history.sales:
+        assert str(sale.asset_id) in sales
     shot(page, "market.png")
     page.click("#tab-order")
     assert page.locator("#view-market").is_hidden() and page.locator("#map").is_visible()
@@ -249,7 +274,7 @@ def test_an_area_around_a_pentagon(page, live):
     expect(page.locator("#map .cell")).to_have_count(37)
 
 
-def test_controls_are_labelled_and_the_page_had_no_errors(page):
+def test_controls_are_labelled(page):
     unlabelled = page.evaluate(
         "[...document.querySelectorAll('input, select')].filter(e => !e.labels.length)"
         ".map(e => e.name || e.id)"
@@ -265,4 +290,3 @@ def test_controls_are_labelled_and_the_page_had_no_errors(page):
         " 'checkbox' && c.getAttribute('aria-label').startsWith('Cell '))"
     )
     assert roles
-    assert page.errors == []
