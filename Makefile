@@ -5,11 +5,14 @@ VENV      := .venv
 PY        := $(VENV)/bin/python
 STAMP     := $(VENV)/.installed
 PYTEST_ARGS ?=
+# Two pytest-xdist workers: the machine has two cores. UI tests share one sandbox market, so they
+# stay on one worker (xdist_group, with --dist loadgroup from pyproject's addopts).
+PYTEST_WORKERS ?= 2
 LOCALNET_TOKEN := aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa
 
 .DEFAULT_GOAL := help
 
-.PHONY: help install system-deps build lint format test test-fast test-localnet demo deploy devnet-start devnet-stop sim experiment experiment-fullstack ui analyze bench lock clean
+.PHONY: help install system-deps build lint format test test-fast test-localnet mutation demo deploy devnet-start devnet-stop sim experiment experiment-fullstack ui analyze bench lock clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  make %-20s %s\n", $$1, $$2}'
@@ -39,15 +42,20 @@ system-deps:  ## the Debian packages the tests cross-check against (ipfs-cid, ch
 
 test: $(STAMP) system-deps lint  ## install, build contracts (fails if committed artifacts are stale), lint, run every test
 	$(PY) -m contracts.build --check
-	$(PY) -m pytest $(PYTEST_ARGS)
+	$(PY) -m pytest -n $(PYTEST_WORKERS) --ignore=tests/ui --ignore=tests/agents $(PYTEST_ARGS)
+	@echo "the UI and agent tests, in a random order (pytest-randomly; its seed is printed):"
+	$(PY) -m pytest -n $(PYTEST_WORKERS) -p randomly tests/ui tests/agents $(PYTEST_ARGS)
 
 test-fast: $(STAMP)  ## the tests that need no chain
-	$(PY) -m pytest -m "not devnet" $(PYTEST_ARGS)
+	$(PY) -m pytest -n $(PYTEST_WORKERS) -m "not devnet" $(PYTEST_ARGS)
 
 test-localnet: $(STAMP)  ## the on-chain tests against AlgoKit LocalNet (run `algokit localnet start` first)
 	ALGOD_SERVER=http://localhost ALGOD_PORT=4001 ALGOD_TOKEN=$(LOCALNET_TOKEN) \
 	INDEXER_SERVER=http://localhost INDEXER_PORT=8980 INDEXER_TOKEN=$(LOCALNET_TOKEN) \
-	KMD_PORT=4002 $(PY) -m pytest -m devnet $(PYTEST_ARGS)
+	KMD_PORT=4002 $(PY) -m pytest -n $(PYTEST_WORKERS) -m devnet $(PYTEST_ARGS)
+
+mutation: $(STAMP)  ## mutation testing of the pure rules (mutmut): score per module, every survivor killed or explained
+	$(PY) scripts/mutation.py $(MUTATION_ARGS)
 
 demo: $(STAMP)  ## the main job: the end-to-end demo on the embedded devnet
 	$(PY) -m agents.demo
