@@ -10,15 +10,18 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from agents.cost import (
+    UINT64_MAX,
     CostBreakdown,
     CostModel,
     CostParams,
+    format_algo,
     load_cost_function,
     load_cost_model,
     odometry_sigma_m,
     paper_cost,
     price_to_real_cost_ratio,
     real_cost,
+    to_microalgo,
     uncertainty_factor,
     z_score,
 )
@@ -206,3 +209,101 @@ def test_bad_cost_function_path_is_one_clear_error(path, message):
 def test_default_cost_function_is_the_papers():
     assert load_cost_function("agents.cost:paper_cost") is paper_cost
     assert CostModel.from_config({}).function is paper_cost
+
+
+# --- what a report and a config error show --------------------------------------------------
+
+
+def test_the_breakdown_reports_the_distance_and_margin_it_priced():
+    params = CostParams(**HAND)
+    b = paper_cost(params, 12.5)
+    assert (b.distance_m, b.margin) == (12.5, 0.5)
+    assert isinstance(b.distance_m, float) and paper_cost(params, 3).distance_m == 3.0
+
+
+def test_real_cost_reports_what_was_measured():
+    r = real_cost(CostParams(**HAND), energy_j=6000.0, time_s=300.0)
+    assert (r.energy_j, r.time_s) == (6000.0, 300.0)
+    for energy, time_s in ((1.0, -1.0), (1.0, float("nan"))):
+        with pytest.raises(ValueError, match=r"measured time_s must be a finite number >= 0"):
+            real_cost(CostParams(), energy, time_s)
+
+
+def test_prices_round_up_to_whole_microalgos_but_not_float_noise():
+    assert to_microalgo(100.0) == 100
+    assert to_microalgo(100.000002) == 101  # a real 2e-6 microalgo more: one more microalgo
+    assert to_microalgo(100.0000002) == 100  # below 1e-6: float noise, not a price
+    assert to_microalgo(UINT64_MAX) == UINT64_MAX  # the largest price a uint64 holds
+    with pytest.raises(ValueError, match="does not fit in a uint64"):
+        to_microalgo(UINT64_MAX + 1)
+
+
+def test_algo_amounts_are_shown_to_the_microalgo():
+    assert format_algo(1_234_567) == "1.234567 ALGO"
+    assert format_algo(50_000) == "0.050000 ALGO"
+
+
+def test_unknown_parameter_lists_the_known_ones():
+    with pytest.raises(ValueError) as err:
+        CostParams.from_mapping({"speed": 0.2})
+    known = ", ".join(sorted(f for f in CostParams.__dataclass_fields__))
+    assert str(err.value) == f"unknown cost parameter 'speed' (known: {known})"
+
+
+def test_tables_that_are_not_tables_are_named():
+    with pytest.raises(ValueError, match=r"cost parameter 'extra' must be a table \(got 5\)"):
+        CostParams(extra=5)
+    with pytest.raises(ValueError, match=r"the cost config must be a table \(got 5\)"):
+        CostModel.from_config(5)
+
+
+def test_a_config_file_without_a_cost_table_gives_the_defaults(tmp_path):
+    path = tmp_path / "robot.toml"
+    path.write_text('name = "alpha-1"\n')
+    model = load_cost_model(path)
+    assert model.params == CostParams() and model.function is paper_cost
+
+
+NESTED_PLUGIN = """
+from agents.cost import CostBreakdown
+
+def _breakdown(price):
+    return CostBreakdown(1.0, 0.0, 0.0, 1.0, 1.0, float(price), 0.0, price)
+
+class Rates:
+    @staticmethod
+    def free(params, distance_m):
+        return _breakdown(0)
+
+    @staticmethod
+    def most(params, distance_m):
+        return _breakdown(2**64 - 1)
+
+    @staticmethod
+    def too_much(params, distance_m):
+        return _breakdown(2**64)
+"""
+
+
+def test_plug_in_prices_may_use_the_whole_uint64_range(tmp_path, monkeypatch):
+    (tmp_path / "fleet_rates.py").write_text(NESTED_PLUGIN)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    free = CostModel.from_config({"function": "fleet_rates:Rates.free"})  # a nested attribute
+    assert free.function_path == "fleet_rates:Rates.free"
+    assert free.price(5.0).price_microalgo == 0
+    most = CostModel.from_config({"function": "fleet_rates:Rates.most"})
+    assert most.price(5.0).price_microalgo == UINT64_MAX
+    too_much = CostModel.from_config({"function": "fleet_rates:Rates.too_much"})
+    with pytest.raises(ValueError) as err:
+        too_much.price(5.0)
+    assert str(err.value) == (
+        "cost function 'fleet_rates:Rates.too_much' priced a job at 18446744073709551616 "
+        "microalgo, outside 0..2^64-1"
+    )
+
+
+def test_a_cost_function_path_that_is_not_text_or_has_two_colons_is_named():
+    with pytest.raises(ValueError, match="must look like 'package.module:callable'"):
+        load_cost_function(42)
+    with pytest.raises(ValueError, match="'agents.cost' has no 'paper_cost:x'"):
+        load_cost_function("agents.cost:paper_cost:x")

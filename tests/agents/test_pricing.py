@@ -1,0 +1,191 @@
+"""A robot's marginal price and its queue (agents.pricing.RobotPlanner), against plans made here.
+
+What a robot bids for a hexagon is the cost function of what the hexagon adds to the route
+through everything it has won: the cheapest place to insert it (or the end, when appending), a
+job under way keeps its place. Every expected route and distance below is computed in the test
+from `sim.pricing.plan_job` chained by hand.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import pytest
+
+from agents.cost import CostModel
+from agents.pricing import Quote, RobotPlanner
+from sim.pricing import plan_job
+from sim.scenario import default_scenario
+from sim.world import build_world
+
+
+@pytest.fixture(scope="module")
+def world():
+    return build_world(default_scenario(seed=7))
+
+
+def planner(world, **kw) -> RobotPlanner:
+    return RobotPlanner(world, "r1", CostModel.from_config({}), **kw)
+
+
+def chained(world, start, route) -> tuple[float, object]:
+    """(planned distance of the route from `start`, the pose it ends in), by hand."""
+    total, pose = 0.0, start
+    for h in route:
+        job = plan_job(world, pose, h, "centroids", robot="r1")
+        total, pose = total + job.distance_m, job.end_pose
+    return total, pose
+
+
+def test_a_new_job_goes_where_it_adds_least(world):
+    p = planner(world)
+    for h in ("h4", "h0", "h6"):
+        p.won(h)
+    depot = world.robot("r1").estimate()
+    base, _ = chained(world, depot, p.queue)
+    options = {}
+    for i in range(len(p.queue) + 1):
+        route = (*p.queue[:i], "h2", *p.queue[i:])
+        options[route] = chained(world, depot, route)
+    best = min(options, key=lambda r: options[r][0])
+    quote = p.quote("h2")
+    assert quote.route == best
+    assert quote.marginal_distance_m == pytest.approx(options[best][0] - base)
+    assert (
+        quote.price_microalgo
+        == CostModel.from_config({}).price(quote.marginal_distance_m).price_microalgo
+    )
+    assert quote.end_pose == options[best][1]
+    assert quote.planned.hexagon_id == "h2" and quote.reachable
+
+
+def test_appending_prices_the_job_after_the_whole_queue(world):
+    p = planner(world, insertion=False)
+    p.won("h4")
+    p.won("h0")
+    assert p.queue == ["h4", "h0"]  # in the order won, never re-sequenced
+    end = chained(world, world.robot("r1").estimate(), ["h4", "h0"])[1]
+    assert p.future_pose == end
+    quote = p.quote("h1")
+    alone = plan_job(world, end, "h1", "centroids", robot="r1")
+    assert quote.route == ("h4", "h0", "h1")
+    assert quote.marginal_distance_m == pytest.approx(alone.distance_m)
+    assert quote.end_pose == alone.end_pose
+
+
+def test_winning_by_name_is_winning_the_quote(world):
+    by_name, by_quote = planner(world), planner(world)
+    for h in ("h3", "h5", "h1"):
+        by_name.won(h)
+        by_quote.won(by_quote.quote(h))
+    assert by_name.queue == by_quote.queue
+    assert by_name.future_pose == by_quote.future_pose
+    total, end = chained(world, world.robot("r1").estimate(), by_name.queue)
+    assert by_name.future_pose == end
+    # the queue is the best of all orders insertion could reach: never worse than the won order
+    assert total <= chained(world, world.robot("r1").estimate(), ["h3", "h5", "h1"])[0] + 1e-9
+
+
+def test_the_job_under_way_keeps_its_place(world):
+    p = planner(world)
+    p.won("h6")
+    p.won("h0")
+    head = p.queue[0]
+    p.start(head)
+    assert p.pinned == 1
+    p.start(head)  # starting twice changes nothing
+    p.start(p.queue[1])  # only the head can start
+    assert p.pinned == 1
+    for h in ("h1", "h2", "h3"):
+        assert p.quote(h).route[0] == head
+    # priced from where the job under way is planned to end, not from the depot
+    end_of_head = plan_job(world, world.robot("r1").estimate(), head, "centroids", robot="r1")
+    rest = p.queue[1:]
+    base, _ = chained(world, end_of_head.end_pose, rest)
+    options = [
+        chained(world, end_of_head.end_pose, (*rest[:i], "h3", *rest[i:]))[0]
+        for i in range(len(rest) + 1)
+    ]
+    assert p.quote("h3").marginal_distance_m == pytest.approx(min(options) - base)
+
+
+def test_a_win_on_an_old_quote_keeps_the_job_under_way(world):
+    p = planner(world)
+    old = p.quote("h3")  # quoted while the queue was empty
+    p.won("h4")
+    p.start("h4")
+    p.won(old)
+    assert p.queue[0] == "h4" and sorted(p.queue) == ["h3", "h4"]
+
+
+def test_a_restarted_robot_rebuilds_its_queue(world):
+    p = planner(world)
+    p.restore(["h4", "h3", "h0"], pinned=2)
+    assert (p.queue, p.pinned) == (["h4", "h3", "h0"], 2)
+    depot = world.robot("r1").estimate()
+    assert p.future_pose == chained(world, depot, ["h4", "h3", "h0"])[1]
+    quote = p.quote("h1")
+    assert quote.route[:2] == ("h4", "h3")  # the two pinned jobs stay first, in order
+    assert set(quote.route[2:]) == {"h0", "h1"}
+    after_pinned = chained(world, depot, ["h4", "h3"])[1]
+    base = chained(world, after_pinned, ["h0"])[0]
+    best = min(chained(world, after_pinned, order)[0] for order in (("h1", "h0"), ("h0", "h1")))
+    assert quote.marginal_distance_m == pytest.approx(best - base)
+    empty = planner(world)
+    empty.restore([])
+    assert empty.queue == [] and empty.future_pose == depot
+
+
+def test_a_mapped_job_leaves_the_queue_and_the_rest_is_replanned(world):
+    p = planner(world)
+    p.restore(["h4", "h3", "h0"], pinned=1)
+    p.mapped("h3")  # behind the pinned head
+    assert (p.queue, p.pinned) == (["h4", "h0"], 1)
+    p.mapped("h4")  # the job under way is done
+    assert (p.queue, p.pinned) == (["h0"], 0)
+    here = world.robot("r1").estimate()
+    assert p.future_pose == chained(world, here, ["h0"])[1]
+    p.mapped("h6")  # not queued: nothing changes
+    assert p.queue == ["h0"]
+    p.mapped("h0")
+    assert p.queue == [] and p.future_pose == here
+
+
+def test_a_pinned_job_that_is_dropped_unpins(world):
+    p = planner(world)
+    p.restore(["h4", "h3"], pinned=2)
+    p.mapped("h4")
+    assert (p.queue, p.pinned) == (["h3"], 1)
+    quote = p.quote("h0")
+    assert quote.route[0] == "h3"
+
+
+def test_a_quote_as_a_report_shows_its_figures_rounded(world):
+    p = planner(world)
+    p.won("h4")
+    quote = p.quote("h3")
+    shown = quote.as_dict()
+    b = quote.breakdown
+    assert shown == {
+        "hexagon": "h3",
+        "price_microalgo": quote.price_microalgo,
+        "distance_m": round(b.distance_m, 3),
+        "job_distance_m": round(quote.planned.distance_m, 3),
+        "energy_j": round(b.energy_j, 2),
+        "time_s": round(b.time_s, 2),
+        "lifespan_use": b.lifespan_use,
+        "uncertainty": b.uncertainty,
+        "margin": b.margin,
+        "reachable": True,
+        "route": list(quote.route),
+    }
+    assert isinstance(quote, Quote) and sorted(shown["route"]) == ["h3", "h4"]
+
+
+def test_every_order_of_wins_gives_a_valid_queue(world):
+    for order in itertools.permutations(("h0", "h2", "h5")):
+        p = planner(world)
+        for h in order:
+            p.won(h)
+        assert sorted(p.queue) == ["h0", "h2", "h5"]
+        assert p.future_pose == chained(world, world.robot("r1").estimate(), p.queue)[1]
