@@ -1,4 +1,5 @@
-"""The commands: a --quick run end to end, and bad input as one error line."""
+"""The commands: a --quick run end to end with the records it must give, and bad input as one
+error line."""
 
 from __future__ import annotations
 
@@ -14,15 +15,27 @@ from experiments.analysis import read_rows
 from experiments.cli import CSV_FIELDS, run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
+# The records `python -m experiments.paper --quick` gave when they were last checked by hand;
+# after a change that is meant to change results, regenerate with
+#   python -m experiments.paper --quick --out out/quick && cp out/quick/runs.csv <this file>
+# and say in the commit which figures moved and why.
+PINNED_QUICK_RUNS = Path(__file__).parent / "pinned" / "paper_quick_runs.csv"
+WALL_CLOCK = {"decide_wall_s", "sim_wall_s"}  # the only columns that differ between runs
 
 
-@pytest.mark.slow
-def test_paper_quick_runs_end_to_end(tmp_path):
-    out = tmp_path / "paper"
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
+    out = tmp_path_factory.mktemp("quick") / "paper"
     done = subprocess.run(
         [sys.executable, "-m", "experiments.paper", "--quick", "--out", str(out), "--workers", "2"],
         cwd=ROOT, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
+    return out, done
+
+
+@pytest.mark.slow
+def test_paper_quick_runs_end_to_end(quick_run):
+    out, done = quick_run
     assert done.returncode == 0, done.stderr[-2000:]
     assert "improvement over random" in done.stdout
     assert "[drive" in done.stderr  # progress
@@ -45,6 +58,25 @@ def test_paper_quick_runs_end_to_end(tmp_path):
     assert 1.5 < summary["contracted_to_real_cost_ratio"] < 3.5
     assert summary["setup"]["runtime_s"] > 0
     assert "| k | draws |" in (out / "table.md").read_text()
+
+
+@pytest.mark.slow
+def test_paper_quick_run_gives_the_pinned_records(quick_run):
+    """Seeded: every allocation, distance, time, price and ratio of the short run is the pinned
+    one (a change to pricing, planning, the award rule or the simulation shows up here)."""
+    out, done = quick_run
+    assert done.returncode == 0, done.stderr[-2000:]
+    got, pinned = read_rows(out / "runs.csv"), read_rows(PINNED_QUICK_RUNS)
+    assert len(got) == len(pinned)
+    for new, old in zip(got, pinned, strict=True):
+        assert set(new) == set(old)
+        where = f"{old['method']} k={old['k']} draw={old['draw']}"
+        for column in set(old) - WALL_CLOCK:
+            a, b = new[column], old[column]
+            if isinstance(b, float) and isinstance(a, float | int):
+                assert a == pytest.approx(b, rel=1e-9, abs=1e-6, nan_ok=True), (where, column)
+            else:
+                assert a == b, (where, column)
 
 
 @pytest.mark.parametrize(
