@@ -224,3 +224,42 @@ def test_decisions_respect_budget_and_pick_the_cheapest(listings, prices, budget
         assert budget is not None and d.make_estimate.price_microalgo > budget
         assert all(ls.price_microalgo > budget for ls in suitable)
     assert d.reasons[-1].startswith(f"decision: {d.decision.value}")
+
+
+def test_a_map_with_half_its_figures_missing_is_no_map():
+    order = Order((43,), 0.05, 900)
+    (make,) = decide(order, [], [], AUCTIONS)
+    for resolution, coverage in ((None, 950), (0.05, None)):
+        p = measure_performance(order, make, CellOutcome(43, 1, resolution, coverage, 1.0))
+        assert p.quality_notes == ("no map was obtained",) and not p.quality_met
+        assert p.cell_id == 43
+
+
+def test_paying_exactly_the_budget_is_within_it():
+    order = Order((43,), 0.05, 900, max_price_microalgo=320_000)
+    (make,) = decide(order, [], [], AUCTIONS)
+    at_budget = measure_performance(order, make, CellOutcome(43, 320_000, 0.05, 950, 1.0))
+    over = measure_performance(order, make, CellOutcome(43, 320_001, 0.05, 950, 1.0))
+    assert at_budget.within_budget and not over.within_budget
+    uncapped = Order((43,), 0.05, 900)
+    (make,) = decide(uncapped, [], [], AUCTIONS)
+    assert measure_performance(uncapped, make, CellOutcome(43, 10**9, 0.05, 950, 1.0)).within_budget
+
+
+def test_the_order_summary_counts_every_cell_and_decision():
+    order = Order((42, 43, 44), 0.05, 900)
+    offered = [listing(100_000, cell=42), listing(100_000, listing_id=2, cell=43)]
+    decisions = decide(order, [], offered, AUCTIONS)
+    assert [d.decision for d in decisions] == [Decision.BUY, Decision.BUY, Decision.MAKE]
+    outcomes = [
+        CellOutcome(d.cell_id, 100_000, 0.05, 950, 3.0 + i) for i, d in enumerate(decisions)
+    ]
+    total = summarize(
+        [measure_performance(order, d, o) for d, o in zip(decisions, outcomes, strict=True)]
+    )
+    assert total.cells == 3 and total.by_decision == {"buy": 2, "make": 1}
+    assert total.elapsed_s == 5.0
+    nothing = summarize([])
+    assert (nothing.cells, nothing.paid_microalgo, nothing.elapsed_s, nothing.by_decision) == (
+        0, 0, 0.0, {},
+    )  # fmt: skip
