@@ -181,3 +181,14 @@ def test_unsupported_cids_are_clear_errors():
     with pytest.raises(ValueError, match="not a CID: 'bafy-nonsense'"):
         parse_cid("bafy-nonsense")
     assert parse_cid("ipfs://" + str(raw_cid(b"x"))) == raw_cid(b"x")
+
+
+def test_a_cidv0_names_plain_ipfs_add_only():
+    """CIDv0 is what plain `ipfs add` gives (dag-pb leaves); raw leaves come with CIDv1. The
+    same bytes are not accepted under a CIDv0 root that links raw leaves."""
+    data = _data(CHUNK_SIZE + 10)
+    verify_cid(unixfs_cid(data, cid_version=0, raw_leaves=False), data)
+    odd = unixfs_cid(data, cid_version=0, raw_leaves=True)
+    assert odd.version == 0 and odd.codec.name == "dag-pb"
+    with pytest.raises(ContentIntegrityError, match="does not match its CID"):
+        verify_cid(odd, data)

@@ -95,7 +95,7 @@ class Live:
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     here = Path(__file__).parent
     for item in items:
-        if here in Path(item.fspath).parents and "live" in getattr(item, "fixturenames", ()):
+        if here in item.path.parents and "live" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.xdist_group("ui-sandbox-market"))
 
 

@@ -204,7 +204,8 @@ def test_select_quote_order_watch_the_auction_and_accept_the_map(page, live):
     assert after is None or after.status == Status.SETTLED
 
     # The second job opened once the first was awarded (sequential): accept it from the list.
-    button = page.locator(".order").first.locator("button[id^=accept-]")
+    # (the list may still show the first job's button for a poll or two after it was accepted)
+    button = page.locator(".order").first.locator(f"button[id^=accept-]:not(#accept-{job_id})")
     button.wait_for(timeout=seconds(60) * 1000)
     second = int(button.get_attribute("id").split("-")[1])
     assert second != job_id
