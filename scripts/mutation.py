@@ -138,7 +138,7 @@ def report(modules: list[Module], status: dict[str, str]) -> int:
     header += f"{'timeout':>7} {'score':>7} {'equivalent':>10} {'unexplained':>11}"
     print()
     print(header)
-    unexplained: list[tuple[str, list[str]]] = []
+    unexplained: list[str] = []
     stale: list[str] = []
     for module in modules:
         names = sorted(n for n in status if belongs(n, module))
@@ -146,14 +146,13 @@ def report(modules: list[Module], status: dict[str, str]) -> int:
         alive = [n for n in names if status[n] in (SURVIVED, NO_TESTS)]
         explained = 0
         for name in alive:
-            lines = changed_lines(name)
             known = EQUIVALENT.get(name)
-            if known is not None and known[0] in lines:
+            if known is not None and known[0] in changed_lines(name):
                 explained += 1
                 continue
             if known is not None:
                 stale.append(name)
-            unexplained.append((name, lines))
+            unexplained.append(name)
         killed = counts[KILLED] + counts[TIMEOUT]
         score = 100.0 * killed / len(names) if names else float("nan")
         print(
@@ -166,9 +165,10 @@ def report(modules: list[Module], status: dict[str, str]) -> int:
     for name in stale:
         print(f"stale explanation (the mutant changed): {name}")
     if unexplained:
-        print(f"\n{len(unexplained)} survivor(s) neither killed nor explained:")
-        for name, lines in unexplained:
-            print(f"  {name} ({status[name]}): {' | '.join(lines)}")
+        print(f"\n{len(unexplained)} survivor(s) neither killed nor explained (the change: "
+              "`.venv/bin/python -m mutmut show NAME`):")  # fmt: skip
+        for name in unexplained:
+            print(f"  {name} ({status[name]})")
         return 1
     print("every surviving mutant is explained")
     return 0
