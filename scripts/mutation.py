@@ -197,13 +197,18 @@ def main(argv: list[str] | None = None) -> int:
         print("error: no mutants/ folder: run without --report-only first", file=sys.stderr)
         return 2
     if args.survivors:
+        earlier = results()
         alive = [
             name
-            for name, status in results().items()
+            for name, status in earlier.items()
             if status in (SURVIVED, NO_TESTS) and any(belongs(name, m) for m in modules)
         ]
         if alive:
             run_mutmut(sorted(alive), args.jobs, args.log, fresh=False)
+        # mutmut forgets the verdicts of mutants it was not asked to run (a changed test
+        # selection resets them): a kill stays a kill, since tests are only ever added
+        now = {n: s for n, s in results().items() if s != "not run"}
+        return report(modules, {**earlier, **now})
     elif not args.report_only:
         run_mutmut([p for m in modules for p in m.mutants], args.jobs, args.log)
     return report(modules, results())
