@@ -25,10 +25,10 @@ from agents.robot.mapping_backend import ExternalBackend, SimulationBackend, bac
 from agents.site import load_site, robot_world
 from sim.external_map import ExternalMapError, MapRequirement, import_map
 from sim.geometry import Pose
-from sim.grid import GoldbergGrid
+from sim.grid import GoldbergGrid, seven_hexagons
 
 MOON = GoldbergGrid.for_cell_size(1_737_400.0, 4.0)
-CELLS = [int(c) for c in MOON.seven_hexagons(-5.0, 33.0).cells]  # the harness's site
+CELLS = [int(c) for c in seven_hexagons(MOON, -5.0, 33.0).cells]  # the harness's site
 REQ = MapRequirement(resolution_mm=50, min_coverage_permille=900)
 
 

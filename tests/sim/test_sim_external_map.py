@@ -27,11 +27,11 @@ from sim.external_map import (
     read_map_server,
 )
 from sim.geometry import Pose, points_in_polygon
-from sim.grid import GoldbergGrid
+from sim.grid import GoldbergGrid, seven_hexagons
 from sim.outputs import pgm_bytes, write_outputs
 
 MOON = GoldbergGrid.for_cell_size(1_737_400.0, 4.0)
-CELL = int(MOON.seven_hexagons(10.0, 20.0).cells[0])
+CELL = int(seven_hexagons(MOON, 10.0, 20.0).cells[0])
 ORDER = MapRequirement(resolution_mm=50, min_coverage_permille=950)
 
 
@@ -126,7 +126,7 @@ def test_refusals_say_what_is_wrong(tmp_path: Path) -> None:
         read_map(tmp_path / "missing.mcap")
     # A bag that ties its map to one cell is no map of another cell.
     write_slam_bag(tmp_path / "good", Pose(0.0, 0.0, 0.0))
-    other = int(MOON.seven_hexagons(10.0, 20.0).cells[1])
+    other = int(seven_hexagons(MOON, 10.0, 20.0).cells[1])
     with pytest.raises(ExternalMapError, match=f"not the cell's 'cell_{other}'"):
         import_map(tmp_path / "good", MOON, other, ORDER, tmp_path / "o5")
 
