@@ -48,6 +48,7 @@ class RobotSpecEntry:
     mode: str = "centroids"
     survey: Mapping[str, Any] = field(default_factory=dict)  # agents.robot.config [survey]
     hold_rounds: int = 0  # agents.robot.config [mapping]: gather an order's wins before driving
+    bidding: Mapping[str, Any] = field(default_factory=dict)  # agents.robot.config [bidding]
 
 
 # The demo's market: a site on the western edge of Mare Tranquillitatis, two companies with one
@@ -210,6 +211,8 @@ def prepare(
             config["cost"] = dict(r.cost)
         if r.survey:
             config["survey"] = dict(r.survey)
+        if r.bidding:
+            config["bidding"] = dict(r.bidding)
         path = root / "robots" / f"{r.name}.toml"
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(toml_text(config))

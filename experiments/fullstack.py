@@ -235,8 +235,12 @@ def cost_table(model: CostModel) -> dict[str, Any]:
     return table
 
 
-def robot_entries(problem: Problem, hold_rounds: int = 0) -> list[RobotSpecEntry]:
-    """Each robot of the problem as one company's robot: depot = its start pose."""
+def robot_entries(
+    problem: Problem, hold_rounds: int = 0, *, max_bond_microalgo: int | None = None
+) -> list[RobotSpecEntry]:
+    """Each robot of the problem as one company's robot: depot = its start pose. The model's
+    robots bid on every job, so each accepts to risk the market's bond (`max_bond_microalgo`)."""
+    bidding = {} if max_bond_microalgo is None else {"max_bond_algo": max_bond_microalgo / 1e6}
     out = []
     for r in problem.scenario.robots:
         out.append(
@@ -248,6 +252,7 @@ def robot_entries(problem: Problem, hold_rounds: int = 0) -> list[RobotSpecEntry
                 cost=cost_table(problem.costs[r.name]),
                 mode=problem.scenario.mode,
                 hold_rounds=hold_rounds,
+                bidding=bidding,
             )
         )
     return out
@@ -408,13 +413,16 @@ def run_market(
     algorand, market = session.algorand, session.market
     assert market is not None
     k = len(problem.hexagons)
+    bond = market.bond_for(problem.max_price_microalgo)
     folder = prepare(
         session.new_run_dir(),
         algorand,
         session.app_id,
         SiteSpec(cells=list(site["hexagons"]["cells"]), seed=problem.scenario.seed),
-        robot_entries(problem, options.hold_rounds),
+        robot_entries(problem, options.hold_rounds, max_bond_microalgo=bond),
         ("so",),
+        # a robot may hold every job's bond at once (it wins them all), plus its stake and fees
+        robot_funds_microalgo=k * bond + 20_000_000,
         # per job: the budget, plus the job box, mint reserve and fees
         orderer_funds_microalgo=k * (problem.max_price_microalgo + 2_000_000) + 10_000_000,
         poll_s=options.poll_s,
