@@ -25,11 +25,12 @@ import urllib.error
 import urllib.request
 from pathlib import Path
 
-from . import genesis
+from . import dirlock, genesis, jig
+from .faults import ServiceError
 from .node import ENV_FILE, Devnet, DevnetConfig, DevnetError, read_env_file
 
 DEFAULT_DATA_DIR = Path(__file__).resolve().parents[2] / ".devnet"  # the project's, git-ignored
-PID_FILE = "devnet.pid"
+PID_FILE = "devnet.pid"  # written by earlier versions; removed when found
 LOG_FILE = "devnet.log"
 CONFIG_FILE = "devnet.json"
 START_TIMEOUT_S = 120
@@ -65,6 +66,12 @@ def _parser() -> argparse.ArgumentParser:
         help="0 (default): a block per transaction group; N: gather groups for N ms per block",
     )
     start.add_argument("--accounts", type=int, default=10, help="funded dev accounts at genesis")
+    start.add_argument(
+        "--eval-timeout",
+        type=float,
+        default=jig.EVAL_TIMEOUT_S,
+        help=f"seconds one run of the evaluator may take (default {jig.EVAL_TIMEOUT_S:g})",
+    )
     start.add_argument("--foreground", action="store_true", help="run in this terminal")
     with_dir(sub.add_parser("stop", help="stop the devnet"))
     with_dir(sub.add_parser("status", help="is it running, at which round"))
@@ -76,27 +83,19 @@ def _parser() -> argparse.ArgumentParser:
 
 
 # -- process bookkeeping -------------------------------------------------------------------------
-def _running_pid(data_dir: Path) -> int | None:
-    try:
-        pid = int((data_dir / PID_FILE).read_text().strip())
-    except (FileNotFoundError, ValueError):
-        return None
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return None
-    except PermissionError:
-        return pid
-    return None if _is_zombie(pid) else pid
+def _devnet_pid(data_dir: Path) -> int | None:
+    """The process that is this data dir's devnet (it holds the dir's lock), or None. Never a
+    pid file's word alone: a stale one may name a reused pid."""
+    pids = dirlock.holders(data_dir)
+    return pids[0] if pids else None
 
 
-def _is_zombie(pid: int) -> bool:
-    """A killed devnet whose parent never reaped it still answers os.kill(pid, 0)."""
+def _answers(data_dir: Path) -> int | None:
+    """The devnet's last round, if it answers on the ports its env file names."""
     try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat.rpartition(")")[2].split()[0] in ("Z", "X")
+        return int(_algod_get(data_dir, "/v2/status")["last-round"])
+    except (OSError, KeyError, ValueError, urllib.error.URLError):
+        return None
 
 
 def _algod_get(data_dir: Path, path: str, method: str = "GET") -> dict:
@@ -120,6 +119,8 @@ def _config_from_args(args: argparse.Namespace) -> DevnetConfig:
         raise CliError("--block-ms must be 0 (dev mode) or a positive number of milliseconds")
     if not 0 <= args.accounts <= 1000:
         raise CliError("--accounts must be between 0 and 1000")
+    if not 1 <= args.eval_timeout <= 3600:
+        raise CliError("--eval-timeout must be between 1 and 3600 seconds")
     return DevnetConfig(
         data_dir=args.data_dir,
         host=args.host,
@@ -129,6 +130,7 @@ def _config_from_args(args: argparse.Namespace) -> DevnetConfig:
         token=args.token,
         block_ms=args.block_ms,
         accounts=args.accounts,
+        eval_timeout_s=args.eval_timeout,
     )
 
 
@@ -138,9 +140,15 @@ def _save_config(cfg: DevnetConfig) -> None:
 
 
 def _load_config(data_dir: Path) -> DevnetConfig:
-    saved = json.loads((data_dir / CONFIG_FILE).read_text())
-    saved["data_dir"] = Path(saved["data_dir"])
-    return DevnetConfig(**saved)
+    path = data_dir / CONFIG_FILE
+    try:
+        saved = json.loads(path.read_text())
+        saved["data_dir"] = Path(saved["data_dir"])
+        return DevnetConfig(**saved)
+    except (OSError, ValueError, TypeError, KeyError) as exc:
+        raise CliError(
+            f"{path} is not a devnet config ({exc}): delete it and start again"
+        ) from None
 
 
 def _print_banner(net: Devnet) -> None:
@@ -171,19 +179,33 @@ def _print_accounts(n: int) -> None:
 # -- commands ------------------------------------------------------------------------------------
 def run_foreground(cfg: DevnetConfig, quiet: bool = False) -> int:
     cfg.data_dir.mkdir(parents=True, exist_ok=True)
-    if _running_pid(cfg.data_dir) not in (None, os.getpid()):
-        raise CliError(f"a devnet is already running from {cfg.data_dir}")
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(levelname)s %(message)s")
     stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    serving = threading.Event()
+
+    def on_signal(*_: object) -> None:
+        if serving.is_set():
+            stop.set()
+        else:  # still opening the ledger (maybe waiting for the evaluator lock): give up now
+            raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
     print(f"creating or opening the ledger in {cfg.data_dir} ...", flush=True)
     try:
         net = Devnet(cfg).start()
-    except DevnetError as exc:
+    except dirlock.DataDirBusy as exc:
+        raise CliError(
+            f"{exc}: stop it first with `devnet stop --data-dir {cfg.data_dir}`"
+        ) from None
+    except (DevnetError, ServiceError, jig.JigCrash) as exc:
         raise CliError(str(exc)) from None
+    except KeyboardInterrupt:
+        print("devnet stopped before it was ready", flush=True)
+        return 130
+    (cfg.data_dir / PID_FILE).unlink(missing_ok=True)
     _save_config(cfg)
-    (cfg.data_dir / PID_FILE).write_text(str(os.getpid()))
+    serving.set()
     try:
         if not quiet:
             _print_banner(net)
@@ -191,7 +213,6 @@ def run_foreground(cfg: DevnetConfig, quiet: bool = False) -> int:
         stop.wait()
     finally:
         net.stop()
-        (cfg.data_dir / PID_FILE).unlink(missing_ok=True)
         print("devnet stopped", flush=True)
     return 0
 
@@ -201,23 +222,24 @@ def start(args: argparse.Namespace) -> int:
     if args.foreground:
         return run_foreground(cfg)
     data_dir = cfg.data_dir
-    if _running_pid(data_dir):
-        try:
-            last = _algod_get(data_dir, "/v2/status")["last-round"]
-        except (OSError, KeyError, ValueError) as exc:
-            raise CliError(
-                f"a devnet process runs from {data_dir} but does not answer: {exc}"
-            ) from None
-        print(f"devnet already running from {data_dir} (round {last})")
-        return 0
+    pid = _devnet_pid(data_dir)
+    if pid is not None:
+        last = _answers(data_dir)
+        state = (
+            f"running (pid {pid}, round {last})" if last is not None else f"starting (pid {pid})"
+        )
+        raise CliError(
+            f"a devnet is already {state} from {data_dir}: "
+            f"stop it first with `devnet stop --data-dir {data_dir}`"
+        )
     data_dir.mkdir(parents=True, exist_ok=True)
     log_path = data_dir / LOG_FILE
-    (data_dir / PID_FILE).unlink(missing_ok=True)
     command = [sys.executable, "-m", "deploy.devnet", "start", "--foreground"]
     command += ["--data-dir", str(data_dir), "--port", str(cfg.algod_port)]
     command += ["--kmd-port", str(cfg.kmd_port), "--indexer-port", str(cfg.indexer_port)]
     command += ["--host", cfg.host, "--token", cfg.token, "--block-ms", str(cfg.block_ms)]
-    command += ["--accounts", str(cfg.accounts)]
+    command += ["--accounts", str(cfg.accounts), "--eval-timeout", f"{cfg.eval_timeout_s:g}"]
+    spawned = time.time()
     with open(log_path, "ab") as log:
         proc = subprocess.Popen(
             command,
@@ -228,24 +250,9 @@ def start(args: argparse.Namespace) -> int:
             cwd=os.getcwd(),
         )
     print(f"starting the devnet in {data_dir} (log: {log_path}) ...", flush=True)
-    deadline = time.time() + START_TIMEOUT_S
-    while time.time() < deadline:
-        if proc.poll() is not None:
-            lines = [line for line in log_path.read_text().splitlines() if line.strip()]
-            reason = lines[-1].removeprefix("error: ") if lines else f"see {log_path}"
-            raise CliError(f"the devnet did not start: {reason}")
-        if (data_dir / PID_FILE).exists():
-            try:
-                status = _algod_get(data_dir, "/v2/status")
-                break
-            except (OSError, urllib.error.URLError):
-                pass
-        time.sleep(0.1)
-    else:
-        proc.terminate()
-        raise CliError(f"the devnet did not answer within {START_TIMEOUT_S} s; see {log_path}")
+    last = _wait_until_ready(proc, data_dir, spawned)
     env = read_env_file(data_dir / ENV_FILE)
-    print(f"devnet running (pid {proc.pid}), round {status['last-round']}")
+    print(f"devnet running (pid {proc.pid}), round {last}")
     print(f"  algod   {env['ALGOD_SERVER']}:{env['ALGOD_PORT']}  token {env['ALGOD_TOKEN'][:8]}...")
     print(f"  kmd     {env['KMD_SERVER']}:{env['KMD_PORT']}")
     print(f"  indexer {env['INDEXER_SERVER']}:{env['INDEXER_PORT']}")
@@ -254,32 +261,92 @@ def start(args: argparse.Namespace) -> int:
     return 0
 
 
+def _wait_until_ready(proc: subprocess.Popen, data_dir: Path, spawned: float) -> int:
+    """The round of the devnet we spawned once it answers; its own error line if it exits."""
+    log_path = data_dir / LOG_FILE
+    env_path = data_dir / ENV_FILE
+    deadline = time.time() + START_TIMEOUT_S
+    while time.time() < deadline:
+        if proc.poll() is not None:
+            lines = [line for line in log_path.read_text().splitlines() if line.strip()]
+            reason = lines[-1].removeprefix("error: ") if lines else f"see {log_path}"
+            raise CliError(f"the devnet did not start: {reason}")
+        fresh_env = env_path.exists() and env_path.stat().st_mtime >= spawned - 1
+        if fresh_env and proc.pid in dirlock.holders(data_dir):
+            last = _answers(data_dir)
+            if last is not None:
+                return last
+        time.sleep(0.1)
+    _end(proc)
+    raise CliError(f"the devnet did not answer within {START_TIMEOUT_S} s; see {log_path}")
+
+
+def _end(proc: subprocess.Popen) -> None:
+    """Stop a devnet this command spawned (its own session): TERM, then KILL."""
+    proc.terminate()
+    try:
+        proc.wait(10)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+
+
 def stop(args: argparse.Namespace) -> int:
-    pid = _running_pid(args.data_dir)
+    data_dir = args.data_dir
+    pid = _devnet_pid(data_dir)
+    (data_dir / PID_FILE).unlink(missing_ok=True)
     if pid is None:
-        print(f"no devnet running from {args.data_dir}")
-        (args.data_dir / PID_FILE).unlink(missing_ok=True)
+        print(f"no devnet running from {data_dir}")
         return 0
+    if not dirlock.is_cli_devnet(pid):
+        program = " ".join(dirlock.cmdline(pid))[:120] or "?"
+        raise CliError(
+            f"the devnet of {data_dir} runs inside another program (pid {pid}: {program}); "
+            "stop it there"
+        )
     os.kill(pid, signal.SIGTERM)
-    deadline = time.time() + 30
-    while time.time() < deadline and _running_pid(args.data_dir) == pid:
-        time.sleep(0.05)
-    if _running_pid(args.data_dir) == pid:
-        raise CliError(f"devnet (pid {pid}) did not stop within 30 s")
+    if not _gone(data_dir, pid, 30):
+        os.kill(pid, signal.SIGKILL)  # proven to be this data dir's devnet
+        _gone(data_dir, pid, 10)
+        print(f"devnet (pid {pid}) did not stop within 30 s: killed it")
+        return 0
     print(f"devnet stopped (pid {pid})")
     return 0
 
 
+def _gone(data_dir: Path, pid: int, within_s: float) -> bool:
+    deadline = time.time() + within_s
+    while time.time() < deadline:
+        if not dirlock.alive(pid) or pid not in dirlock.holders(data_dir) and _exited(pid, 5):
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def _exited(pid: int, within_s: float) -> bool:
+    """The lock is released: the process itself ends a moment later."""
+    deadline = time.time() + within_s
+    while dirlock.alive(pid) and time.time() < deadline:
+        time.sleep(0.02)
+    return not dirlock.alive(pid)
+
+
 def status(args: argparse.Namespace) -> int:
-    pid = _running_pid(args.data_dir)
+    data_dir = args.data_dir
+    pid = _devnet_pid(data_dir)
     if pid is None:
-        print(f"stopped (no devnet running from {args.data_dir})")
+        print(f"stopped (no devnet running from {data_dir})")
         return 3
+    if not (data_dir / ENV_FILE).exists():
+        raise CliError(
+            f"devnet pid {pid} runs from {data_dir}, but its settings are gone (was the data "
+            f"dir deleted?): stop it with `devnet stop --data-dir {data_dir}`"
+        )
     try:
-        st = _algod_get(args.data_dir, "/v2/status")
+        st = _algod_get(data_dir, "/v2/status")
     except (OSError, urllib.error.URLError) as exc:
         raise CliError(f"devnet pid {pid} is running but does not answer: {exc}") from None
-    env = read_env_file(args.data_dir / ENV_FILE)
+    env = read_env_file(data_dir / ENV_FILE)
     print(
         f"running (pid {pid}), round {st['last-round']}, algod {env['ALGOD_SERVER']}:{env['ALGOD_PORT']}"
     )
@@ -288,7 +355,7 @@ def status(args: argparse.Namespace) -> int:
 
 def reset(args: argparse.Namespace) -> int:
     data_dir = args.data_dir
-    was_running = _running_pid(data_dir) is not None
+    was_running = _devnet_pid(data_dir) is not None
     cfg = _load_config(data_dir) if was_running and (data_dir / CONFIG_FILE).exists() else None
     if was_running:
         stop(args)
@@ -304,6 +371,7 @@ def reset(args: argparse.Namespace) -> int:
             data_dir=cfg.data_dir, port=cfg.algod_port, kmd_port=cfg.kmd_port,
             indexer_port=cfg.indexer_port, host=cfg.host, token=cfg.token,
             block_ms=cfg.block_ms, accounts=cfg.accounts, foreground=False,
+            eval_timeout=cfg.eval_timeout_s,
         )  # fmt: skip
         return start(ns)
     return 0
@@ -312,7 +380,7 @@ def reset(args: argparse.Namespace) -> int:
 def advance(args: argparse.Namespace) -> int:
     if args.rounds <= 0:
         raise CliError("N must be a positive number of rounds")
-    if _running_pid(args.data_dir) is None:
+    if _devnet_pid(args.data_dir) is None:
         raise CliError(f"no devnet running from {args.data_dir}: start it with `devnet start`")
     try:
         result = _algod_get(args.data_dir, f"/v2/devnet/advance/{args.rounds}", method="POST")

@@ -184,6 +184,7 @@ def algod_router(chain: Chain) -> Router:
             raise ApiError(400, "simulate request body is not valid msgpack") from None
         if not isinstance(request, dict) or not isinstance(request.get("txn-groups"), list):
             raise ApiError(400, "simulate request has no txn-groups")
+        _check_simulate_request(request)
         return chain.simulate(request, req.body)
 
     def block(req: Request) -> Any:
@@ -246,6 +247,24 @@ def algod_router(chain: Chain) -> Router:
         "GET", "/v2/devnet/stats", lambda _: dict(chain.stats, **{"last-round": chain.last_round})
     )
     return r
+
+
+def _check_simulate_request(request: dict[str, Any]) -> None:
+    """The shapes simulate relies on (and echoes back), else a 400 saying which is wrong."""
+    for i, group in enumerate(request["txn-groups"]):
+        if not isinstance(group, dict) or not isinstance(group.get("txns"), list):
+            raise ApiError(400, f"simulate request: txn-groups[{i}] must be a map with a txns list")
+    budget = request.get("extra-opcode-budget")
+    if budget is not None and (
+        isinstance(budget, bool) or not isinstance(budget, int) or not 0 <= budget < 2**64
+    ):
+        raise ApiError(400, "simulate request: extra-opcode-budget must be an unsigned integer")
+    trace = request.get("exec-trace-config")
+    if trace is not None and not (
+        isinstance(trace, dict)
+        and all(isinstance(k, str) and isinstance(v, bool) for k, v in trace.items())
+    ):
+        raise ApiError(400, "simulate request: exec-trace-config must map option names to booleans")
 
 
 def _box_name(raw: str) -> bytes:

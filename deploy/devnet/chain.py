@@ -7,13 +7,21 @@ State the API serves comes from the evaluator's own output: after each block the
 the latest data of the accounts its outer transactions name, and every box. Accounts that only
 inner transactions touch (an app's account, an inner payment's receiver) are marked *dirty*, and
 read again on demand by evaluating zero payments to them on a throw-away copy of the ledger.
+
+One Chain owns its data directory (dirlock: a second one is refused at once). Damaged databases
+are refused when the chain opens; a full disk, a crashed or stuck evaluator are answered as such
+(faults) and leave the in-memory view, the index and the ledger agreeing: the index is written
+before the view changes, and a block the ledger took while the index could not is indexed from
+the ledger before the next one is made.
 """
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import hashlib
 import json
+import logging
 import os
 import re
 import shutil
@@ -29,8 +37,10 @@ from typing import Any
 
 import msgpack
 
-from . import genesis, jig, views
-from .codec import ZERO_ADDRESS, SignedTxn, address, app_address, pack, txid
+from . import faults, genesis, jig, views
+from .codec import ZERO_ADDRESS, SignedTxn, address, app_address, pack, shape_problem, txid
+from .dirlock import DataDirLock
+from .faults import ServiceError
 from .store import Store
 
 MAX_TXN_LIFE = 1000
@@ -38,6 +48,8 @@ SPECULATION_S = 10.0
 BOXES = b"boxes"  # in the dirty set: the box view needs reading again
 MIN_FEE = 1000
 TXID_RE = re.compile(r"\b[A-Z2-7]{52}\b")
+
+log = logging.getLogger("deploy.devnet")
 
 
 class RejectedError(Exception):
@@ -73,6 +85,7 @@ class ChainConfig:
     block_ms: int = 0
     n_accounts: int = 10
     algos_each: int = 1_000_000
+    eval_timeout_s: float = jig.EVAL_TIMEOUT_S
 
 
 @dataclass
@@ -122,6 +135,8 @@ class Chain:
         self.data_dir = config.data_dir
         self.ledger_dir = self.data_dir / "ledger"
         self.data_dir.mkdir(parents=True, exist_ok=True)
+        self._dir_lock = DataDirLock.acquire(self.data_dir)  # DataDirBusy: another devnet here
+        self._ledger_ahead = False  # the ledger may hold a block the index has not taken yet
         self._write = threading.RLock()  # the ledger files: evals and scratch copies
         self._state = threading.Lock()  # the in-memory view below
         self._new_block = threading.Condition(self._state)
@@ -152,7 +167,12 @@ class Chain:
         }
         self._simulated: OrderedDict[tuple[int, bytes], dict[str, Any]] = OrderedDict()
         self.genesis_doc: dict[str, Any] = {}
-        self._open()
+        try:
+            self._open()
+        except BaseException:
+            shutil.rmtree(self._scratch_root, ignore_errors=True)
+            self._dir_lock.release()
+            raise
         if config.block_ms > 0:
             self._block_thread = threading.Thread(target=self._batch_loop, daemon=True)
             self._block_thread.start()
@@ -168,6 +188,7 @@ class Chain:
             self.store = Store(self.data_dir / "index.sqlite")
             self._create()
         else:
+            self._check_databases(genesis_path)
             self.store = Store(self.data_dir / "index.sqlite")
         self.genesis_doc = json.loads(genesis_path.read_text())
         self.accounts = self.store.load_accounts()
@@ -175,9 +196,47 @@ class Chain:
         self.boxes = self.store.load_boxes()
         self.creatables = self.store.load_creatables()
         self.last_round = int(self.store.meta("last_round", "0") or 0)
+        # The binary's own genesis accounts, which no transaction may have named yet.
+        self.dirty |= {genesis.REWARDS_POOL, genesis.FEE_SINK} - set(self.accounts)
         self._recover()
+        self._index_early_blocks()
         header = self.block(self.last_round) if self.last_round else {}
         self.last_header = {k: v for k, v in header.items() if k != "txns"}
+
+    def _check_databases(self, genesis_path: Path) -> None:
+        """Refuse to open damaged databases, naming the file and the way out: the evaluator
+        would otherwise panic on every block. Waits for a binary that a killed devnet left
+        running on this ledger (it holds the machine lock) to finish first."""
+        paths = [self.ledger_dir / jig.BLOCK_DB, self.ledger_dir / jig.TRACKER_DB]
+        if (self.data_dir / "index.sqlite").exists():
+            paths.append(self.data_dir / "index.sqlite")
+        with jig.machine_lock():
+            for path in paths:
+                problem = faults.integrity_problem(path)
+                if problem is not None:
+                    raise faults.LedgerDamaged(faults.damaged_message(path, self.data_dir, problem))
+        try:
+            json.loads(genesis_path.read_text())
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise faults.LedgerDamaged(
+                faults.damaged_message(genesis_path, self.data_dir, f"not JSON: {exc}")
+            ) from None
+
+    def _index_early_blocks(self) -> None:
+        """The genesis block and round 1, which ``init`` makes before the index exists: algod
+        serves them like any other round."""
+        missing = [r for r in (0, 1) if r <= self.last_round and self.store.block(r) is None]
+        if not missing:
+            return
+        db = sqlite3.connect(self.ledger_dir / jig.BLOCK_DB)
+        try:
+            for rnd in missing:
+                row = db.execute("SELECT blkdata FROM blocks WHERE rnd = ?", [rnd]).fetchone()
+                if row is not None:
+                    block = jig.unpack_all(row[0])[0]
+                    self.store.put_block(rnd, _packed(block))
+        finally:
+            db.close()
 
     def _create(self) -> None:
         accounts = genesis.genesis_accounts(self.config.n_accounts, self.config.algos_each)
@@ -190,21 +249,39 @@ class Chain:
         self._apply(output.block, seeded, output.boxes)
         (self.data_dir / "genesis.json").write_text(json.dumps(doc, indent=1))
 
-    def _recover(self) -> None:
-        """Index blocks the ledger has but the index missed (a kill between the two writes)."""
-        ledger_last = self._ledger_last_round()
+    def _recover(self, wait_for_binary: bool = True) -> None:
+        """Index blocks the ledger has but the index missed (a kill between the two writes, a
+        full disk, an evaluator stopped at its time limit after it took the block)."""
+        ledger_last = self._ledger_last_round(wait_for_binary)
         for rnd in range(self.last_round + 1, ledger_last + 1):
             self._apply(self._ledger_block(rnd), None, None)
         if ledger_last > self.last_round:
             raise RuntimeError("ledger recovery did not reach the ledger's last round")
 
-    def _ledger_last_round(self) -> int:
-        with jig.machine_lock():  # a binary left running by a killed devnet finishes first
-            db = sqlite3.connect(self.ledger_dir / jig.BLOCK_DB)
-            try:
-                return int(db.execute("SELECT max(rnd) FROM blocks").fetchone()[0] or 0)
-            finally:
-                db.close()
+    def _ledger_last_round(self, wait_for_binary: bool = True) -> int:
+        """At start, a binary left running by a killed devnet finishes first (it holds the
+        machine lock); later no binary of ours runs while we hold ``_write``."""
+        if wait_for_binary:
+            with jig.machine_lock():
+                return self._ledger_last_round(False)
+        db = sqlite3.connect(self.ledger_dir / jig.BLOCK_DB)
+        try:
+            return int(db.execute("SELECT max(rnd) FROM blocks").fetchone()[0] or 0)
+        finally:
+            db.close()
+
+    def _catch_up(self) -> None:
+        """Must hold _write. Before a new block: index any block the ledger took while the
+        index could not."""
+        if not self._ledger_ahead:
+            return
+        try:
+            self._recover(wait_for_binary=False)
+        except ServiceError:
+            raise
+        except Exception as exc:
+            raise self._fault(exc) from None
+        self._ledger_ahead = False
 
     def _finish_interrupted_swap(self) -> None:
         """A kill during ``_promote`` can leave the new ledger as ``ledger.next`` (or the old
@@ -228,6 +305,7 @@ class Chain:
             self._drop_speculation()
             shutil.rmtree(self._scratch_root, ignore_errors=True)
             shutil.rmtree(self.speculation_root, ignore_errors=True)
+            self._dir_lock.release()
 
     # -- blocks --------------------------------------------------------------------------------
     def block(self, rnd: int) -> dict[str, Any]:
@@ -235,7 +313,7 @@ class Chain:
             cached = self._blocks.get(rnd)
         if cached is not None:
             return cached
-        data = self.store.block(rnd)
+        data = self.store.block(rnd) if 0 <= rnd <= self.last_round else None
         if data is None:
             raise NotFound(f"failed to retrieve information from the ledger: round {rnd} not found")
         block = jig.unpack_all(data)[0]
@@ -288,52 +366,65 @@ class Chain:
         if block.get("txns"):
             effects.touched.add(genesis.FEE_SINK)
         with self._state:
-            for cid, kind, creator, created in effects.created:
-                self.creatables[cid] = (kind, creator, created, None)
+            changed_creatables = {
+                cid: (kind, creator, created, None)
+                for cid, kind, creator, created in effects.created
+            }
             for cid, deleted_round in effects.deleted:
-                if cid in self.creatables:
-                    kind, creator, created, _ = self.creatables[cid]
-                    self.creatables[cid] = (kind, creator, created, deleted_round)
+                entry = changed_creatables.get(cid) or self.creatables.get(cid)
+                if entry is not None:
+                    changed_creatables[cid] = (*entry[:3], deleted_round)
             fresh = dict(reported or {})
             if boxes is None:
                 effects.touched.add(BOXES)
+                new_boxes = self.boxes
                 boxes_set: dict[tuple[int, bytes], bytes] = {}
                 boxes_deleted: list[tuple[int, bytes]] = []
             else:
-                boxes_set, boxes_deleted = self._diff_boxes(boxes)
+                new_boxes, boxes_set, boxes_deleted = self._diff_boxes(boxes)
             fresh_keys = set(fresh) | (set() if boxes is None else {BOXES})
             newly_dirty = effects.touched - fresh_keys
             cleared = self.dirty & fresh_keys
+            try:  # the index first: if it cannot take the block, the view stays as it was
+                self.store.write_block(
+                    rnd,
+                    _packed(block),
+                    effects.rows,
+                    fresh,
+                    newly_dirty,
+                    cleared,
+                    boxes_set,
+                    boxes_deleted,
+                    effects.created,
+                    effects.deleted,
+                )
+            except Exception as exc:
+                self._ledger_ahead = True  # the ledger has the block; the next one indexes it
+                if faults.is_full_error(exc):
+                    raise faults.StorageFull(faults.full_message(self.data_dir)) from None
+                raise
+            self.creatables.update(changed_creatables)
+            self.boxes = new_boxes
             self.accounts.update(fresh)
             self.dirty = (self.dirty - cleared) | newly_dirty
             self.last_round = rnd
             self.last_header = {k: v for k, v in block.items() if k != "txns"}
             self.last_block_time = time.time()
             self._generation += 1
-            self.store.write_block(
-                rnd,
-                msgpack.packb(block, use_bin_type=True, unicode_errors="surrogateescape"),
-                effects.rows,
-                fresh,
-                newly_dirty,
-                cleared,
-                boxes_set,
-                boxes_deleted,
-                effects.created,
-                effects.deleted,
-            )
             self._new_block.notify_all()
         self._cache_block(rnd, block)
 
     def _diff_boxes(
         self, boxes: dict[bytes, bytes]
-    ) -> tuple[dict[tuple[int, bytes], bytes], list[tuple[int, bytes]]]:
-        """Must hold _state. Replace the box view by the evaluator's full list."""
+    ) -> tuple[
+        dict[tuple[int, bytes], bytes], dict[tuple[int, bytes], bytes], list[tuple[int, bytes]]
+    ]:
+        """Must hold _state. The evaluator's full list of boxes as the new box view, and what
+        changed and went since the current one."""
         new = {(int.from_bytes(k[3:11], "big"), k[11:]): v for k, v in boxes.items()}
         changed = {k: v for k, v in new.items() if self.boxes.get(k) != v}
         deleted = [k for k in self.boxes if k not in new]
-        self.boxes = new
-        return changed, deleted
+        return new, changed, deleted
 
     def _walk(self, stxn: dict[str, Any], rnd: int, fx: _BlockEffects) -> None:
         """Collect what a transaction (and its inner ones) touched, created and deleted."""
@@ -374,6 +465,9 @@ class Chain:
         for st in stxns:
             txn = st.obj["txn"]
             tid = st.txid
+            problem = shape_problem(st.obj)
+            if problem:
+                raise RejectedError(f"transaction {tid}: {problem}")
             gh = txn.get("gh")
             if gh != genesis.GENESIS_HASH:
                 got = address(gh) if isinstance(gh, bytes) and len(gh) == 32 else "empty"
@@ -478,7 +572,7 @@ class Chain:
         while remaining:
             data = b"".join(st.raw for i in remaining for st in groups[i])
             try:
-                output = jig.evaluate(self.ledger_dir, data)
+                output = self._evaluate_block(data)
             except jig.JigError as exc:
                 message = str(exc)
                 named = set(TXID_RE.findall(message))
@@ -495,11 +589,61 @@ class Chain:
                 errors[bad] = self.go_error(message, groups[bad])
                 remaining.remove(bad)
                 continue
-            known = [st.txid for i in remaining for st in groups[i]]
-            self._apply(output.block, output.accounts, output.boxes, known)
+            if output is not None:  # None: the block went in, and was indexed from the ledger
+                known = [st.txid for i in remaining for st in groups[i]]
+                self._apply(output.block, output.accounts, output.boxes, known)
             self.stats["blocks_evaluated"] += 1
             break
         return errors
+
+    def _evaluate_block(self, data: bytes) -> jig.EvalOutput | None:
+        """Must hold _write. The next block of the real ledger, or JigError (the ledger's
+        verdict), or a ServiceError. None when the run failed after the block went in (it is
+        then indexed from the ledger itself)."""
+        self._catch_up()
+        faults.check_room(self.data_dir)
+        before = self.last_round
+        try:
+            return jig.evaluate(self.ledger_dir, data, timeout=self.config.eval_timeout_s)
+        except jig.JigError:
+            raise
+        except Exception as exc:
+            self._ledger_ahead = True
+            fault = self._fault(exc)
+        with contextlib.suppress(ServiceError):
+            self._catch_up()
+        if self.last_round > before:
+            return None
+        raise fault
+
+    def _fault(self, exc: BaseException) -> ServiceError:
+        """What a failed evaluation or index write is, for the client: a full disk, a damaged
+        ledger, a stuck evaluator, or a crash of the evaluator. Never the client's fault."""
+        if isinstance(exc, ServiceError):
+            return exc
+        text = str(exc)
+        room = faults.MIN_FREE_BYTES
+        with contextlib.suppress(OSError):
+            room = faults.free_bytes(self.data_dir)
+        if faults.is_full_error(exc) or faults.looks_full(text) or room < faults.MIN_FREE_BYTES:
+            return faults.StorageFull(faults.full_message(self.data_dir))
+        if faults.looks_damaged(text):
+            detail = text.splitlines()[0].rsplit("panic: ", 1)[-1][:200]
+            return faults.LedgerDamaged(faults.damaged_while_running(self.data_dir, detail))
+        if isinstance(exc, jig.JigTimeout):
+            return faults.EvaluatorStuck(f"{text}; the devnet carries on")
+        return ServiceError(
+            f"the evaluator failed ({text.splitlines()[0][:200] if text else exc!r})"
+        )
+
+    def evaluate_scratch(self, ledger: Path, data: bytes) -> jig.EvalOutput:
+        """A block on a throw-away copy of the ledger: JigError, or a ServiceError."""
+        try:
+            return jig.evaluate(ledger, data, timeout=self.config.eval_timeout_s)
+        except jig.JigError:
+            raise
+        except Exception as exc:
+            raise self._fault(exc) from None
 
     def go_error(self, message: str, group: list[SignedTxn]) -> str:
         """go-algorand names the app in a logic error's details (``app=<id>, pc=<n>``), which
@@ -518,8 +662,9 @@ class Chain:
         """Make ``n`` empty blocks; returns the new last round."""
         with self._write:
             for _ in range(n):
-                output = jig.evaluate(self.ledger_dir, b"")
-                self._apply(output.block, output.accounts, output.boxes)
+                output = self._evaluate_block(b"")
+                if output is not None:
+                    self._apply(output.block, output.accounts, output.boxes)
         return self.last_round
 
     # -- reads ---------------------------------------------------------------------------------
@@ -596,11 +741,18 @@ class Chain:
     def scratch_copy(self, root: Path | None = None) -> tuple[Path, int]:
         """A throw-away copy of the ledger, and the ledger generation it was copied at."""
         root = root or self._scratch_root
-        root.mkdir(parents=True, exist_ok=True)
-        scratch = Path(tempfile.mkdtemp(dir=root))
-        with self._write:
-            jig.copy_ledger(self.ledger_dir, scratch)
-            return scratch, self._generation
+        try:
+            root.mkdir(parents=True, exist_ok=True)
+            scratch = Path(tempfile.mkdtemp(dir=root))
+            with self._write:
+                try:
+                    jig.copy_ledger(self.ledger_dir, scratch)
+                except BaseException:
+                    shutil.rmtree(scratch, ignore_errors=True)
+                    raise
+                return scratch, self._generation
+        except OSError as exc:
+            raise self._fault(exc) from None
 
     # A successful simulate of a fully signed group is the very block that sending the group
     # next would make. Kept for a few seconds, it replaces a second evaluation: algokit-utils
@@ -634,6 +786,8 @@ class Chain:
     def _promote(self, spec: Speculation) -> None:
         """Must hold _write. Make the speculated ledger the real one, crash-safely: the swap
         is two renames, and ``_finish_interrupted_swap`` completes a half-done one."""
+        self._catch_up()
+        faults.check_room(self.data_dir)
         for name in os.listdir(spec.ledger):
             _fsync(spec.ledger / name)
         nxt, prev = self.data_dir / "ledger.next", self.data_dir / "ledger.prev"
@@ -663,7 +817,7 @@ class Chain:
                 boxes: dict[bytes, bytes] | None = None
                 for start in range(0, max(len(targets), 1), 4000):
                     chunk = targets[start : start + 4000]
-                    output = jig.evaluate(scratch, self._probe_txns(chunk))
+                    output = self.evaluate_scratch(scratch, self._probe_txns(chunk))
                     for addr in chunk:
                         data = output.accounts.get(addr, {})
                         if addr == genesis.FEE_SINK:
@@ -677,10 +831,18 @@ class Chain:
                 self.accounts.update(fresh)
                 cleared = set(fresh) | ({BOXES} if boxes is not None else set())
                 self.dirty -= cleared
-                changed, deleted = self._diff_boxes(boxes) if boxes is not None else ({}, [])
-                self.store.write_block(
-                    self.last_round, None, [], fresh, [], cleared, changed, deleted, [], []
-                )
+                changed: dict[tuple[int, bytes], bytes] = {}
+                deleted: list[tuple[int, bytes]] = []
+                if boxes is not None:
+                    self.boxes, changed, deleted = self._diff_boxes(boxes)
+                try:
+                    self.store.write_block(
+                        self.last_round, None, [], fresh, [], cleared, changed, deleted, [], []
+                    )
+                except Exception as exc:  # only a cache: the index keeps them dirty (read
+                    if not faults.is_full_error(exc):  # again after a restart)
+                        raise
+                    log.warning("disk full: refreshed accounts kept in memory only")
 
     def _probe_txns(self, targets: Iterable[bytes]) -> bytes:
         nxt = self.last_round + 1
@@ -720,6 +882,10 @@ class Chain:
                 while len(self._simulated) > 256:
                     self._simulated.popitem(last=False)
         return response
+
+
+def _packed(block: dict[str, Any]) -> bytes:
+    return msgpack.packb(block, use_bin_type=True, unicode_errors="surrogateescape")
 
 
 def _fsync(path: Path) -> None:

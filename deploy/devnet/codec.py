@@ -63,6 +63,39 @@ class SignedTxn:
         return cls(obj, pack(obj), txid(obj["txn"]))
 
 
+# Fields the devnet itself reads before the evaluator sees a transaction, with their types.
+_UINT_FIELDS = ("fee", "fv", "lv", "amt", "apid", "apan", "caid", "xaid", "aamt", "faid")
+_ADDRESS_FIELDS = ("snd", "rcv", "close", "rekey", "arcv", "asnd", "aclose", "fadd", "gh", "grp")
+
+
+def shape_problem(stxn: dict[str, Any]) -> str | None:
+    """What is wrongly typed in a decoded SignedTxn, in the fields read here (a string where a
+    round goes, say); None if nothing. The evaluator checks the rest itself."""
+    txn = stxn.get("txn")
+    if not isinstance(txn, dict):
+        return "a signed transaction needs a txn map"
+    for key in _UINT_FIELDS:
+        value = txn.get(key)
+        if value is not None and (
+            isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < 2**64
+        ):
+            return f"field {key} must be an unsigned 64-bit integer, not {type(value).__name__}"
+    for key in _ADDRESS_FIELDS:
+        value = txn.get(key)
+        if value is not None and not (isinstance(value, bytes) and len(value) == 32):
+            return f"field {key} must be 32 bytes, not {type(value).__name__}"
+    if not isinstance(txn.get("snd"), bytes):
+        return "field snd (the sender) is missing"
+    if not isinstance(txn.get("type"), str):
+        return "field type must be a string such as pay or appl"
+    gen = txn.get("gen")
+    if gen is not None and not isinstance(gen, str):
+        return f"field gen must be a string, not {type(gen).__name__}"
+    if "sgnr" in stxn and not (isinstance(stxn["sgnr"], bytes) and len(stxn["sgnr"]) == 32):
+        return "field sgnr must be 32 bytes"
+    return None
+
+
 def split_signed_txns(body: bytes) -> list[SignedTxn]:
     """The concatenated msgpack SignedTxns of a ``POST /v2/transactions`` body, each with the
     bytes it came as (the evaluator gets those, unchanged)."""
@@ -79,7 +112,7 @@ def split_signed_txns(body: bytes) -> list[SignedTxn]:
                 raise ValueError
             out.append(SignedTxn(obj, body[start:end], txid(obj["txn"])))
             start = end
-    except (ValueError, msgpack.UnpackException):
+    except (ValueError, TypeError, OverflowError, msgpack.UnpackException):
         raise ValueError("body is not a sequence of msgpack-encoded signed transactions") from None
     if not out or start != len(body):
         raise ValueError("body is not a sequence of msgpack-encoded signed transactions")

@@ -16,7 +16,7 @@ from algosdk import account as sdk_account
 
 from .codec import DevKey
 from .store import Store
-from .web import ApiError, Request, Router
+from .web import ApiError, Request, Router, text_field
 
 DEFAULT_WALLET = "unencrypted-default-wallet"
 HANDLE_SECONDS = 60
@@ -48,7 +48,7 @@ def kmd_router(store: Store) -> Router:
     lock = threading.Lock()
 
     def wallet_of(body: dict[str, Any]) -> str:
-        token = body.get("wallet_handle_token", "")
+        token = text_field(body, "wallet_handle_token")
         with lock:
             wallet_id = handles.get(token)
         if wallet_id is None:
@@ -65,7 +65,7 @@ def kmd_router(store: Store) -> Router:
         return {"wallets": [_wallet(wid, name) for wid, name in store.kmd_wallets()]}
 
     def create_wallet(req: Request) -> dict[str, Any]:
-        name = req.json().get("wallet_name") or ""
+        name = text_field(req.json(), "wallet_name")
         if not name:
             raise ApiError(400, "wallet_name is required")
         if any(n == name for _, n in store.kmd_wallets()):
@@ -75,7 +75,7 @@ def kmd_router(store: Store) -> Router:
         return {"wallet": _wallet(wallet_id, name)}
 
     def init(req: Request) -> dict[str, Any]:
-        wallet_id, _ = find_wallet(req.json().get("wallet_id", ""))
+        wallet_id, _ = find_wallet(text_field(req.json(), "wallet_id"))
         token = secrets.token_hex(32)
         with lock:
             handles[token] = wallet_id
@@ -83,7 +83,7 @@ def kmd_router(store: Store) -> Router:
 
     def release(req: Request) -> dict[str, Any]:
         with lock:
-            handles.pop(req.json().get("wallet_handle_token", ""), None)
+            handles.pop(text_field(req.json(), "wallet_handle_token"), None)
         return {}
 
     def info(req: Request) -> dict[str, Any]:
@@ -97,8 +97,9 @@ def kmd_router(store: Store) -> Router:
     def export_key(req: Request) -> dict[str, Any]:
         body = req.json()
         wallet_id = wallet_of(body)
+        wanted = text_field(body, "address")
         for addr, private_key in store.kmd_keys(wallet_id):
-            if addr == body.get("address"):
+            if addr == wanted:
                 return {"private_key": private_key}
         raise ApiError(404, "key does not exist in this wallet")
 
@@ -111,7 +112,7 @@ def kmd_router(store: Store) -> Router:
     def import_key(req: Request) -> dict[str, Any]:
         body = req.json()
         wallet_id = wallet_of(body)
-        private_key = body.get("private_key", "")
+        private_key = text_field(body, "private_key")
         try:
             addr = sdk_account.address_from_private_key(private_key)
         except Exception:
@@ -126,13 +127,13 @@ def kmd_router(store: Store) -> Router:
         body = req.json()
         wallet_id = wallet_of(body)
         try:
-            txn = encoding.msgpack_decode(body.get("transaction", ""))
+            txn = encoding.msgpack_decode(text_field(body, "transaction"))
         except Exception:
             raise ApiError(400, "transaction is not a base64 msgpack transaction") from None
         if not isinstance(txn, transaction.Transaction):
             raise ApiError(400, "transaction is not a base64 msgpack transaction")
-        signer = body.get("public_key")
-        wanted = encoding.encode_address(base64.b64decode(signer)) if signer else txn.sender
+        signer = text_field(body, "public_key")
+        wanted = encoding.encode_address(_public_key(signer)) if signer else txn.sender
         for addr, private_key in store.kmd_keys(wallet_id):
             if addr == wanted:
                 signed = AccountTransactionSigner(private_key).sign_transactions([txn], [0])[0]
@@ -153,3 +154,13 @@ def kmd_router(store: Store) -> Router:
     r.add("POST", "/v1/key/import", import_key)
     r.add("POST", "/v1/transaction/sign", sign)
     return r
+
+
+def _public_key(text: str) -> bytes:
+    try:
+        key = base64.b64decode(text, validate=True)
+    except ValueError:
+        key = b""
+    if len(key) != 32:
+        raise ApiError(400, "public_key must be a base64 ed25519 public key (32 bytes)")
+    return key

@@ -7,10 +7,11 @@ import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from . import genesis
+from . import genesis, jig
 from .algod import algod_router
 from .chain import Chain, ChainConfig
 from .codec import DevKey
+from .httpguard import IDLE_TIMEOUT_S
 from .indexer import indexer_router
 from .kmd import kmd_router, seed_default_wallet
 from .web import make_server, serve_in_thread
@@ -34,6 +35,8 @@ class DevnetConfig:
     block_ms: int = 0  # 0: dev mode, one block per group
     accounts: int = 10
     algos_each: int = 1_000_000
+    eval_timeout_s: float = jig.EVAL_TIMEOUT_S  # each run of the evaluator, at most
+    http_timeout_s: float = IDLE_TIMEOUT_S  # an idle or half-open connection is closed then
 
 
 @dataclass
@@ -52,10 +55,12 @@ class Devnet:
                 block_ms=cfg.block_ms,
                 n_accounts=cfg.accounts,
                 algos_each=cfg.algos_each,
+                eval_timeout_s=cfg.eval_timeout_s,
             )
         )
-        seed_default_wallet(self.chain.store, self.genesis_keys())
-        try:
+        try:  # this devnet owns the data dir now: the settings of an earlier run are stale
+            (Path(cfg.data_dir) / ENV_FILE).unlink(missing_ok=True)
+            seed_default_wallet(self.chain.store, self.genesis_keys())
             for name, port, router, headers in (
                 ("algod", cfg.algod_port, algod_router(self.chain), ("X-Algo-API-Token",)),
                 ("kmd", cfg.kmd_port, kmd_router(self.chain.store), ("X-KMD-API-Token",)),
@@ -66,7 +71,7 @@ class Devnet:
                     ("X-Indexer-API-Token", "X-Algo-API-Token"),
                 ),
             ):
-                server = _bind(cfg.host, port, router, cfg.token, headers, name)
+                server = _bind(cfg.host, port, router, cfg.token, headers, name, cfg.http_timeout_s)
                 self._servers.append(server)
                 self.ports[name] = server.server_address[1]
         except BaseException:
@@ -78,9 +83,11 @@ class Devnet:
 
     def stop(self) -> None:
         for server in self._servers:
-            server.shutdown()
+            if self._threads:  # shutdown() waits for serve_forever: only if it ever ran
+                server.shutdown()
             server.server_close()
         self._servers.clear()
+        self._threads.clear()
         if self.chain is not None:
             self.chain.close()
             self.chain = None
@@ -123,9 +130,17 @@ class Devnet:
         return path
 
 
-def _bind(host: str, port: int, router, token: str, headers: tuple[str, ...], name: str):
+def _bind(
+    host: str,
+    port: int,
+    router,
+    token: str,
+    headers: tuple[str, ...],
+    name: str,
+    idle_timeout_s: float,
+):
     try:
-        return make_server(host, port, router, token, headers, name)
+        return make_server(host, port, router, token, headers, name, idle_timeout_s)
     except OSError as exc:
         if exc.errno == errno.EADDRINUSE:
             raise DevnetError(

@@ -19,7 +19,7 @@ import msgpack
 
 from . import jig, views
 from .chain import TXID_RE, Chain, RejectedError, Speculation, group_txids
-from .codec import SignedTxn, pack
+from .codec import SignedTxn, pack, shape_problem
 
 UNNAMED_RESOURCE_RE = re.compile(
     r"unavailable (Account|App|Asset|Local State|Holding)|invalid Box reference|"
@@ -65,9 +65,14 @@ def _simulate_group(
 ) -> dict:
     if not stxns:
         return {"txn-results": [], "failure-message": "empty group", "failed-at": [0]}
-    if not all(isinstance(st, dict) and isinstance(st.get("txn"), dict) for st in stxns):
+    for i, st in enumerate(stxns):
+        problem = shape_problem(st) if isinstance(st, dict) else "not a signed transaction"
+        if problem:
+            return _sim_failure([], f"simulate request: txns[{i}]: {problem}", i)
+    try:
+        signed_txns = [SignedTxn.of(st) for st in stxns]
+    except (TypeError, ValueError, OverflowError):
         return _sim_failure([], "simulate request holds something that is not a signed txn", 0)
-    signed_txns = [SignedTxn.of(st) for st in stxns]
     ids = group_txids(signed_txns)
     unsigned = [i for i, st in enumerate(stxns) if not _is_signed(st)]
     if unsigned and not request.get("allow-empty-signatures"):
@@ -95,7 +100,7 @@ def _simulate_group(
         data = b"".join(evaluated)
         chain.stats["scratch_evals"] += 1
         try:
-            output = jig.evaluate(scratch, data)
+            output = chain.evaluate_scratch(scratch, data)
         except jig.JigError as exc:
             message = chain.go_error(str(exc), signed_txns)
             if UNNAMED_RESOURCE_RE.search(message):

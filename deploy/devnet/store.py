@@ -46,6 +46,12 @@ def _unpack(data: bytes) -> Any:
     return unpack_all(data)[0]
 
 
+def _i64(value: int | None) -> int | None:
+    """SQLite integers are signed 64-bit: a uint64 query bound above that matches nothing
+    more than the largest one does."""
+    return None if value is None else max(-(2**63), min(value, 2**63 - 1))
+
+
 class Store:
     def __init__(self, path: Path) -> None:
         self._db = sqlite3.connect(path, check_same_thread=False, isolation_level=None)
@@ -105,6 +111,8 @@ class Store:
         after: tuple[int, int] | None = None,
     ) -> list[tuple[str, int, int]]:
         where, args = [], []
+        app, min_round, max_round = _i64(app), _i64(min_round), _i64(max_round)
+        after = None if after is None else (_i64(after[0]), _i64(after[1]))
         if sender is not None:
             where.append("sender = ?")
             args.append(sender)
@@ -159,6 +167,11 @@ class Store:
             self._db.execute(
                 "INSERT OR IGNORE INTO kmd_keys VALUES (?, ?, ?)", [wallet, addr, private_key]
             )
+
+    def put_block(self, rnd: int, block: bytes) -> None:
+        """A block older than the last round (the ones made before the index existed)."""
+        with self._lock:
+            self._db.execute("INSERT OR IGNORE INTO blocks VALUES (?, ?)", [rnd, block])
 
     def write_block(
         self,

@@ -19,7 +19,7 @@ from algosdk import encoding, transaction
 from algosdk.error import AlgodHTTPError
 
 from deploy import network
-from deploy.devnet import Devnet, DevnetConfig, jig, read_env_file
+from deploy.devnet import Devnet, DevnetConfig, dirlock, jig, read_env_file
 from deploy.devnet.session import chain_session, scratch_dir
 
 pytestmark = pytest.mark.devnet
@@ -27,13 +27,16 @@ pytestmark = pytest.mark.devnet
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def devnet_cli(*args: str, check: bool = True) -> subprocess.CompletedProcess:
+def devnet_cli(
+    *args: str, check: bool = True, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess:
     proc = subprocess.run(
         [sys.executable, "-m", "deploy.devnet", *args],
         capture_output=True,
         text=True,
         cwd=ROOT,
         timeout=180,
+        env=None if env is None else os.environ | env,
     )
     if check and proc.returncode != 0:
         raise AssertionError(f"devnet {' '.join(args)} failed: {proc.stdout}{proc.stderr}")
@@ -46,7 +49,7 @@ class CliDevnet:
     def __init__(self, data_dir: Path) -> None:
         self.data_dir = data_dir
 
-    def start(self) -> None:
+    def start(self, env: dict[str, str] | None = None) -> None:
         devnet_cli(
             "start",
             "--data-dir",
@@ -59,13 +62,15 @@ class CliDevnet:
             "0",
             "--accounts",
             "2",
+            env=env,
         )
         self.env = read_env_file(self.data_dir / "devnet.env")
         self.algorand = network.algorand_client(self.env)
         self.dispenser = network.dispenser(self.algorand, self.env)
 
     def pid(self) -> int:
-        return int((self.data_dir / "devnet.pid").read_text())
+        (pid,) = dirlock.holders(self.data_dir)
+        return pid
 
     def stop(self) -> None:
         devnet_cli("stop", "--data-dir", str(self.data_dir))
@@ -115,10 +120,25 @@ def test_stop_and_start_keep_state(cli_devnet, probe_client) -> None:
     assert reopened.send.increment(args=(1,)).abi_return == 10
 
 
+def _group_alive(pgid: int) -> bool:
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rpartition(")")[2].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            return True
+    return False
+
+
 @pytest.mark.slow
-def test_kill_9_loses_nothing_confirmed(cli_devnet) -> None:
+def test_kill_9_in_the_middle_of_a_block_loses_nothing_confirmed(cli_devnet, request) -> None:
+    """The devnet is killed while its evaluator is inside a block (held there by the
+    fault-injection hook, not guessed with a sleep); the orphaned evaluator finishes the block
+    on its own, and the restarted devnet indexes it from the ledger."""
     net = cli_devnet
-    net.start()
+    trigger = net.data_dir / "fault-stop-eval"
+    net.start(env={jig.FAULT_STOP_ENV: str(trigger)})
     receiver = net.algorand.account.random().address
     algod = net.algorand.client.algod
     confirmed: list[str] = []
@@ -149,11 +169,22 @@ def test_kill_9_loses_nothing_confirmed(cli_devnet) -> None:
     deadline = time.time() + 30
     while len(confirmed) < 5 and time.time() < deadline:
         time.sleep(0.01)
-    time.sleep(0.03)  # most likely in the middle of a block now
-    os.kill(net.pid(), signal.SIGKILL)
+    trigger.touch()  # the next evaluator run is stopped as it starts
+    pgid_file = Path(f"{trigger}.pgid")
+    while not pgid_file.exists() and time.time() < deadline + 30:
+        time.sleep(0.01)
+    pgid = int(pgid_file.read_text())
+    request.addfinalizer(lambda: _group_alive(pgid) and os.killpg(pgid, signal.SIGKILL))
+    os.kill(net.pid(), signal.SIGKILL)  # the devnet dies with a block under way
     stop.set()
+    os.killpg(pgid, signal.SIGCONT)  # the orphaned evaluator carries on alone
     thread.join(timeout=30)
     assert len(confirmed) >= 5, f"payments failed before the kill: {failures}"
+    while _group_alive(pgid) and time.time() < deadline + 90:
+        time.sleep(0.05)
+    assert not _group_alive(pgid), "the orphaned evaluator did not finish"
+    in_flight = set(sent) - set(confirmed)
+    assert len(in_flight) == 1, "exactly one payment was inside the interrupted block"
 
     net.start()
     landed = []
@@ -165,6 +196,7 @@ def test_kill_9_loses_nothing_confirmed(cli_devnet) -> None:
         assert info["confirmed-round"] > 0
         landed.append(txid)
     assert set(confirmed) <= set(landed), "a confirmed payment was lost"
+    assert in_flight <= set(landed), "the block the evaluator finished alone was not indexed"
     assert net.balance(receiver) == sum(sent[t] for t in landed)
     bob = net.algorand.account.random()
     net.algorand.send.payment(
