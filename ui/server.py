@@ -4,7 +4,8 @@ Local by design: it binds 127.0.0.1 by default and, because it signs with the or
 it accepts only requests that a page it served itself could make: the Host header must name this
 server (no DNS rebinding), a POST must carry JSON (`application/json` forces a browser to ask
 before sending it cross-site, and this server never says yes) and must not come from another
-origin. Errors are JSON objects with one line: `{"error": "..."}`.
+origin. Errors are JSON objects with one line: `{"error": "..."}`, malformed requests included.
+The connection hygiene (body limit, timeouts, quiet hang-ups) is the devnet's httpguard, shared.
 """
 
 from __future__ import annotations
@@ -13,11 +14,18 @@ import json
 import logging
 import re
 import socket
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
+from agents.errors import UserError
+from deploy.devnet.httpguard import (
+    IDLE_TIMEOUT_S,
+    BodyError,
+    ClientGone,
+    GuardedHandler,
+    GuardedServer,
+)
 from ui.api import ROUTES, ApiError, Binary
 from ui.dashboard import ActionError, Dashboard
 
@@ -32,6 +40,7 @@ STATIC_TYPES = {
     ".png": "image/png",
 }
 MAX_BODY = 64 * 1024
+MAX_QUERY_VALUE = 256  # the API's query values are cell ids, "LAT,LON" and ring counts
 SECURITY_HEADERS = {
     "Content-Security-Policy": "default-src 'self'; img-src 'self' data:; "
     "style-src 'self'; script-src 'self'; connect-src 'self'; frame-ancestors 'none'; "
@@ -50,15 +59,20 @@ def _compile(pattern: str) -> re.Pattern[str]:
 COMPILED = [(method, _compile(path), handler) for method, path, handler in ROUTES]
 
 
-class DashboardServer(ThreadingHTTPServer):
-    daemon_threads = True
+class DashboardServer(GuardedServer):
     allow_reuse_address = True
 
-    def __init__(self, address: tuple[str, int], dashboard: Dashboard) -> None:
+    def __init__(
+        self,
+        address: tuple[str, int],
+        dashboard: Dashboard,
+        idle_timeout_s: float = IDLE_TIMEOUT_S,
+    ) -> None:
         self.dashboard = dashboard
         family = socket.AF_INET6 if ":" in address[0] else socket.AF_INET
         self.address_family = family
-        super().__init__(address, Handler)
+        handler = type("TimedHandler", (Handler,), {"timeout": idle_timeout_s})
+        super().__init__(address, handler)
 
     @property
     def port(self) -> int:
@@ -81,16 +95,19 @@ class DashboardServer(ThreadingHTTPServer):
         return host in LOOPBACK
 
 
-class Handler(BaseHTTPRequestHandler):
+class Handler(GuardedHandler):
     server: DashboardServer
     server_version = "market-ui"
     sys_version = ""
-    protocol_version = "HTTP/1.1"
+    max_body = MAX_BODY
 
     # ---- plumbing
 
     def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 (the base's name)
         log.debug("%s %s", self.address_string(), format % args)
+
+    def error_body(self, status: int, message: str) -> dict[str, Any]:
+        return {"error": message}
 
     def _send(self, status: int, body: bytes, content_type: str, cache: bool = False) -> None:
         self.send_response(status)
@@ -138,10 +155,15 @@ class Handler(BaseHTTPRequestHandler):
 
     def _dispatch(self, method: str) -> None:
         self._allowed: list[str] = []
+        if method != "POST" and self.headers.get("Content-Length") not in (None, "0"):
+            self.close_connection = True  # a body nobody reads must not become the next request
         try:
             if not self.server.allowed_host(self.headers.get("Host")):
                 return self._error(403, "this server answers to 127.0.0.1 or localhost only")
             url = urlsplit(self.path)
+            long = [k for k, v in parse_qs(url.query).items() if len(v[-1]) > MAX_QUERY_VALUE]
+            if long:
+                return self._error(400, f"query parameter '{long[0][:40]}' is too long")
             if not url.path.startswith("/api/"):
                 return self._static(method, url.path)
             for route_method, pattern, handler in COMPILED:
@@ -164,6 +186,13 @@ class Handler(BaseHTTPRequestHandler):
             return self._error(404, f"no API endpoint {url.path}")
         except (ApiError, ActionError) as exc:
             return self._error(exc.status, str(exc), exc.details)
+        except ClientGone:
+            self.close_connection = True
+            return None
+        except BodyError as exc:
+            return self.refuse_body(exc, lambda status, data: self._json(status, data))
+        except UserError as exc:  # an agent refusing an order, say: the person's to fix
+            return self._error(400, str(exc))
         except (ConnectionError, TimeoutError, OSError) as exc:
             return self._error(503, f"the chain or the content store is unreachable: {exc}")
         except Exception as exc:  # a bug: log it in full, answer one line
@@ -177,14 +206,9 @@ class Handler(BaseHTTPRequestHandler):
         ctype = (self.headers.get("Content-Type") or "").split(";")[0].strip().lower()
         if ctype != "application/json":
             raise ApiError(415, "send the request body as JSON (Content-Type: application/json)")
-        length = self.headers.get("Content-Length")
-        if length is None or not length.isdigit():
+        if self.headers.get("Content-Length") is None:
             raise ApiError(411, "a Content-Length header is required")
-        if int(length) > MAX_BODY:
-            if int(length) <= 16 * MAX_BODY:  # read it away, so the client sees the answer
-                self.rfile.read(int(length))
-            raise ApiError(413, f"request body over {MAX_BODY} bytes")
-        raw = self.rfile.read(int(length))
+        raw = self.read_body()  # BodyError: malformed length (400), over MAX_BODY (413)
         if not raw.strip():
             return None
         try:
@@ -206,5 +230,10 @@ class Handler(BaseHTTPRequestHandler):
         self._send(200, file.read_bytes(), STATIC_TYPES.get(file.suffix, "text/plain"), cache=True)
 
 
-def make_server(dashboard: Dashboard, host: str = "127.0.0.1", port: int = 8000) -> DashboardServer:
-    return DashboardServer((host, port), dashboard)
+def make_server(
+    dashboard: Dashboard,
+    host: str = "127.0.0.1",
+    port: int = 8000,
+    idle_timeout_s: float = IDLE_TIMEOUT_S,
+) -> DashboardServer:
+    return DashboardServer((host, port), dashboard, idle_timeout_s)
