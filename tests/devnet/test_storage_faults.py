@@ -56,7 +56,12 @@ def pay(algorand, sender, receiver: str, micro: int) -> None:
 def chain_dir(request):
     """A data dir holding a small chain: a payment of 1 ALGO to `bob` (returned)."""
     data_dir = scratch_dir("devnet-storage-")
-    request.addfinalizer(lambda: shutil.rmtree(data_dir, ignore_errors=True))
+
+    def cleanup() -> None:  # a failing test leaves no devnet running
+        cli("stop", "--data-dir", str(data_dir))
+        shutil.rmtree(data_dir, ignore_errors=True)
+
+    request.addfinalizer(cleanup)
     config = DevnetConfig(data_dir=data_dir, algod_port=0, kmd_port=0, indexer_port=0, accounts=1)
     with Devnet(config) as net:
         algorand = network.algorand_client(net.env())
