@@ -27,12 +27,14 @@ from algokit_utils import AlgorandClient, SigningAccount
 
 from agents.chain_events import EventFollower
 from agents.content import ContentStore
+from agents.funds import group_cost, is_funds_error, shortfall, spendable
 from agents.market import Market, Status, new_salt
 from agents.nft_metadata import GoldbergGrid, MapFiles, MapQuality, build_metadata
 from agents.pricing import RobotPlanner
 from agents.robot import state as st
 from agents.robot.config import RobotConfig
 from agents.robot.hold import QuietClock
+from agents.robot.retry import CHAIN, Backoff, failure_kind, local_text
 from agents.robot.state import JobEntry, RobotState, StateStore
 from agents.site import Site, robot_world
 from sim.geometry import Pose
@@ -80,6 +82,7 @@ class RobotAgent:
         self.market = market
         self.store = store
         self.site = site
+        config.state_dir.mkdir(parents=True, exist_ok=True)  # the status file goes there too
         self.ledger = StateStore(config.state_dir / "state.json")
         self.state: RobotState = self.ledger.load(config.name, self.address, market.app_id)
         pose = Pose(*self.state.pose) if self.state.pose else None
@@ -96,6 +99,7 @@ class RobotAgent:
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mapping")
         self._mapping: tuple[str, int, Future] | None = None  # (kind, job id or cell, result)
         self.events = EventFollower(algorand, market.app_id, self.state.events_round)
+        self.registration = Backoff(first_s=max(1.0, config.poll_s * 4))
         grid = market.grid
         self.grid = GoldbergGrid(int(grid.m), int(grid.n), float(grid.radius_m))
 
@@ -105,22 +109,37 @@ class RobotAgent:
         self.ledger.save(self.state)
 
     def run(self, until: float | None = None) -> None:
-        """Tick forever (or until the wall-clock time `until`), riding out network outages."""
-        outage_since: float | None = None
+        """Tick forever (or until the wall-clock time `until`), riding out network outages and
+        local failures (a full disk, a missing folder) with a back-off, each named as what it
+        is. Anything else is a bug and stops the robot."""
+        trouble: tuple[str, str] | None = None  # (kind, text) of the failure being waited out
+        since = 0.0
+        backoff = Backoff(first_s=min(2.0, self.config.poll_s * 4), max_s=5.0)
         while until is None or time.time() < until:
             try:
                 tick = self.tick()
-                if outage_since is not None:
-                    log.info("chain reachable again after %.1f s", time.time() - outage_since)
-                    outage_since = None
-                for action in tick.actions:
-                    log.info("round %d: %s", tick.round, action)
-            except (OSError, ConnectionError, TimeoutError) as exc:
-                if outage_since is None:
-                    outage_since = time.time()
-                    log.warning("chain unreachable (%s); retrying", _short(exc))
-                time.sleep(min(2.0, self.config.poll_s * 4))
+            except Exception as exc:
+                kind = failure_kind(exc)
+                if kind is None:
+                    raise
+                text = _short(exc) if kind == CHAIN else local_text(exc)
+                if trouble is None or trouble[0] != kind:
+                    since = time.time()
+                if trouble != (kind, text):  # say it once, not on every retry
+                    if kind == CHAIN:
+                        log.warning("chain unreachable (%s); retrying", text)
+                    else:
+                        log.warning("local error, not the chain: %s; retrying", text)
+                trouble = (kind, text)
+                time.sleep(backoff.failed())
                 continue
+            if trouble is not None:
+                what = "chain reachable" if trouble[0] == CHAIN else "local error cleared"
+                log.info("%s again after %.1f s", what, time.time() - since)
+                trouble = None
+                backoff.reset()
+            for action in tick.actions:
+                log.info("round %d: %s", tick.round, action)
             time.sleep(self.config.poll_s)
 
     def tick(self) -> Tick:
@@ -129,7 +148,11 @@ class RobotAgent:
         self._auction_running = False  # a job in its commit or reveal window
         current = self._round()
         if not self.state.registered:
-            actions.append(self._register())
+            if self.registration.due():
+                actions.append(self._register())
+            if not self.state.registered:  # nothing to bid with: wait for the next attempt
+                self._write_status(current)
+                return Tick(current, actions)
         job_count = self.market.job_count()
         for job_id in range(self.state.scan_from, job_count + 1):
             action = self._step_job(job_id, current)
@@ -156,13 +179,35 @@ class RobotAgent:
             try:
                 self.market.register_provider(self.address, self.config.company)
             except Exception as exc:
-                return f"registration failed: {_short(exc)}"
+                if failure_kind(exc) == CHAIN:
+                    raise  # an outage, not a refusal: run() waits for the chain
+                why = self._why_refused(
+                    exc,
+                    lambda: self.market.compose_register_provider(
+                        self.address, self.config.company
+                    ),
+                    f"registering as a provider of {self.config.company}",
+                )
+                wait = self.registration.failed()
+                return f"registration failed: {why}; retrying in {wait:.0f} s"
             action = f"registered as a provider of {self.config.company}"
         else:
             action = "already registered as a provider"
+        self.registration.reset()
         self.state.registered = True
         self.save()
         return action
+
+    def _why_refused(self, exc: BaseException, compose: Any, what: str) -> str:
+        """Why the chain refused a group: for a shortfall, the account's figures (the group's
+        cost built again, not sent); else the chain's own words."""
+        if not is_funds_error(exc):
+            return _short(exc)
+        try:
+            need = group_cost(compose(), self.address)
+            return shortfall(self.address, spendable(self.algorand, self.address), need, what)
+        except Exception:  # the explanation must not hide the refusal
+            return f"the account {self.address} cannot pay for it ({_short(exc)})"
 
     # ------------------------------------------------------------------ one job
 
@@ -262,10 +307,18 @@ class RobotAgent:
             entry.reason = "commit window closed before the commitment landed"
             self.save()
             return f"job {job_id}: {entry.reason}"
+        salt = bytes.fromhex(entry.salt)
         try:
-            self.market.commit_bid(self.address, job_id, entry.price, bytes.fromhex(entry.salt))
+            self.market.commit_bid(self.address, job_id, entry.price, salt)
         except Exception as exc:
-            return f"job {job_id}: commit failed, will retry ({_short(exc)})"
+            if failure_kind(exc) == CHAIN:
+                raise
+            why = self._why_refused(
+                exc,
+                lambda: self.market.compose_commit_bid(self.address, job_id, entry.price, salt),
+                f"the bid bond for job {job_id}",
+            )
+            return f"job {job_id}: commit failed, will retry ({why})"
         entry.phase = st.COMMITTED
         self.save()
         return f"job {job_id}: committed a sealed bid for cell {entry.cell_id}"
