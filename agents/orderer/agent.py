@@ -24,7 +24,7 @@ from algosdk import encoding
 
 from agents.chain_events import EventFollower
 from agents.content import ContentStore
-from agents.durable import read_json, write_json_atomic
+from agents.durable import load_state, write_json_atomic
 from agents.make_or_buy import (
     CellDecision,
     Decision,
@@ -35,6 +35,7 @@ from agents.make_or_buy import (
 from agents.market import BID_PREFIX, Detail, Market, Pricing, Status, Windows
 from agents.market_view import fetch_map, listings_for_cell, owned_maps, verify_map_content
 from agents.orderer.config import OrdererConfig
+from agents.orderer.funds import check_order_funds
 
 log = logging.getLogger("orderer")
 
@@ -135,12 +136,9 @@ class OrdererAgent:
         self.market = market
         self.store = store
         self.path = config.state_dir / "state.json"
-        data = read_json(self.path)
-        if data is not None and (data.get("address"), data.get("app_id")) == (
-            self.address,
-            market.app_id,
-        ):
-            self.state = OrdererState.from_json(data)
+        saved = load_state(self.path, OrdererState.from_json)
+        if saved is not None and (saved.address, saved.app_id) == (self.address, market.app_id):
+            self.state = saved
         else:
             self.state = OrdererState(self.address, market.app_id)
         self.events = EventFollower(algorand, market.app_id, self.state.events_round)
@@ -176,8 +174,14 @@ class OrdererAgent:
     def place_order(
         self, order: Order, mode: str, pricing: str, windows: Windows
     ) -> tuple[OrderRecord, list[CellDecision]]:
-        """Record the order and its decisions; buy the listed maps now. Jobs open in `step`."""
+        """Record the order and its decisions; buy the listed maps now. Jobs open in `step`.
+        An order the account cannot pay for is refused (UserError) before anything happens."""
         decisions = self.quote(order)
+        max_price = order.max_price_microalgo or self.config.order.max_price_microalgo
+        waiting = sum(len(o.to_make) + len(o.creating) for o in self.state.orders if not o.done)
+        check_order_funds(
+            self.algorand, self.config.name, self.address, decisions, max_price, waiting
+        )
         record = OrderRecord(
             order_id=len(self.state.orders) + 1,
             cells=list(order.cells),
