@@ -70,10 +70,14 @@ class Table:
             raise ConfigError(f"{self.where}: '{key}' must not be empty")
         return value
 
-    def integer(self, key: str, default: Any = None, minimum: int | None = None) -> Any:
+    def integer(
+        self, key: str, default: Any = None, minimum: int | None = None, maximum: int | None = None
+    ) -> Any:
         value = self._get(key, default, (int,), "an integer")
         if value is not None and minimum is not None and value < minimum:
             raise ConfigError(f"{self.where}: '{key}' must be >= {minimum}, got {value}")
+        if value is not None and maximum is not None and value > maximum:
+            raise ConfigError(f"{self.where}: '{key}' must be <= {maximum}, got {value}")
         return value
 
     def number(self, key: str, default: Any = None, minimum: float | None = None) -> Any:
@@ -113,6 +117,7 @@ class Table:
 
 _REQUIRED = object()
 REQUIRED = _REQUIRED
+MAX_UINT64 = 2**64 - 1  # app, asset and job ids on Algorand
 
 
 def root_table(path: str | Path) -> Table:

@@ -11,12 +11,18 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from agents.errors import UserError
 
-class StateFileError(RuntimeError):
+
+class StateFileError(UserError):
     """The state file exists but cannot be read back (corrupt or not ours)."""
+
+
+ADVICE = "move it aside to start afresh (keep it: it may hold what the agent still owes)"
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
@@ -44,9 +50,30 @@ def read_json(path: Path, default: Any = None) -> Any:
         text = path.read_text()
     except FileNotFoundError:
         return default
+    except UnicodeDecodeError:
+        raise StateFileError(f"state file {path} is not text (not UTF-8): {ADVICE}") from None
+    except OSError as exc:
+        raise StateFileError(f"cannot read state file {path}: {exc.strerror}") from None
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
         raise StateFileError(
-            f"state file {path} is corrupt ({exc.msg} at line {exc.lineno})"
+            f"state file {path} is corrupt ({exc.msg} at line {exc.lineno}): {ADVICE}"
+        ) from None
+
+
+def load_state[T](path: Path, build: Callable[[dict[str, Any]], T]) -> T | None:
+    """A state file read back through ``build`` (None when there is none); a file of the wrong
+    shape (another program's JSON, a list, missing or unknown fields) is a StateFileError, not
+    a TypeError."""
+    data = read_json(path)
+    if data is None:
+        return None
+    try:
+        if not isinstance(data, dict):
+            raise TypeError(f"a JSON {type(data).__name__}, not an object")
+        return build(data)
+    except (TypeError, ValueError, KeyError, AttributeError) as exc:
+        raise StateFileError(
+            f"state file {path} does not hold this agent's state ({exc}): {ADVICE}"
         ) from None

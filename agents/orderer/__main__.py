@@ -28,6 +28,7 @@ from agents.cost import format_algo
 from agents.errors import ConfigError, UserError, run_cli
 from agents.make_or_buy import Order
 from agents.market import Market, Status, Windows
+from agents.market_check import open_market
 from agents.market_view import owned_maps
 from agents.orderer.agent import OrdererAgent
 from agents.orderer.config import MODES, PRICINGS, load_orderer_config
@@ -98,6 +99,7 @@ def build_agent(
     algorand = algorand or algorand_client()
     account = load_account(config.account, algorand)
     app_id = config.app_id
+    where = f"{config.path} [market] app_id"
     if app_id is None:
         from deploy.market import DeployError, recorded_market
 
@@ -105,7 +107,8 @@ def build_agent(
             app_id = recorded_market(algorand).app_id
         except DeployError as exc:
             raise UserError(str(exc)) from None
-    return agent_class(config, algorand, account, Market(algorand, app_id), store)
+        where = "the recorded market"
+    return agent_class(config, algorand, account, open_market(algorand, app_id, where), store)
 
 
 def _order_from_args(agent: OrdererAgent, args: argparse.Namespace) -> Order:

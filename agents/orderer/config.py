@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from agents.config import REQUIRED, Table, root_table
+from agents.config import MAX_UINT64, REQUIRED, Table, root_table
 
 MODES = ("sequential", "parallel")
 PRICINGS = ("first", "second")
@@ -99,7 +99,7 @@ def load_orderer_config(path: str | Path) -> OrdererConfig:
         name=name,
         site_path=root.path("site", None),
         account=root.sub("account"),
-        app_id=market.integer("app_id", None, minimum=1),
+        app_id=market.integer("app_id", None, minimum=1, maximum=MAX_UINT64),
         content=dict(root.data.get("content", {})),
         content_base=root.base_dir,
         order=defaults,

@@ -15,10 +15,11 @@ import time
 
 from agents.accounts import load_account
 from agents.content import content_store_from_config
+from agents.durable import load_state
 from agents.errors import ConfigError, UserError, run_cli
-from agents.market import Market
+from agents.market_check import open_market
 from agents.robot.config import load_robot_config
-from agents.robot.state import StateStore
+from agents.robot.state import RobotState, StateStore
 from agents.site import load_site
 from deploy.network import algorand_client
 
@@ -44,9 +45,16 @@ def build_agent(config_path: str):
         store = content_store_from_config(config.content, base_dir=config.content_base)
     except ValueError as exc:
         raise ConfigError(f"{config.path} [content]: {exc}") from None
+    try:
+        config.state_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(
+            f"{config.path} [agent] state_dir: cannot create {config.state_dir}: {exc.strerror}"
+        ) from None
     algorand = algorand_client()
     account = load_account(config.account, algorand)
-    market = Market(algorand, _market_app_id(config, algorand))
+    where = f"{config.path} [market] app_id" if config.app_id else "the recorded market"
+    market = open_market(algorand, _market_app_id(config, algorand), where)
     return RobotAgent(config, algorand, account, market, store, site)
 
 
@@ -88,14 +96,12 @@ def main(argv: list[str] | None = None) -> int:
         if not data.exists():
             print(f"{config.name}: no ledger yet ({data})")
             return 0
-        from agents.durable import read_json
-
-        state = read_json(data)
-        print(f"{config.name} ({state['address']}) on app {state['app_id']}")
-        for job_id, entry in sorted(state["jobs"].items(), key=lambda kv: int(kv[0])):
+        state = load_state(data, RobotState.from_json)
+        print(f"{config.name} ({state.address}) on app {state.app_id}")
+        for job_id, entry in sorted(state.jobs.items(), key=lambda kv: int(kv[0])):
             print(
-                f"  job {job_id:>4}  cell {entry['cell_id']}  {entry['phase']:<10}"
-                f"  price {entry['price']}  {entry['reason']}"
+                f"  job {job_id:>4}  cell {entry.cell_id}  {entry.phase:<10}"
+                f"  price {entry.price}  {entry.reason}"
             )
         return 0
 

@@ -45,7 +45,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from agents.config import REQUIRED, Table, root_table
+from agents.config import MAX_UINT64, REQUIRED, Table, root_table
 from agents.cost import CostModel
 from agents.errors import ConfigError
 from sim.scenario import MODES
@@ -103,7 +103,7 @@ def load_robot_config(path: str | Path) -> RobotConfig:
         company=root.text("company", REQUIRED),
         site_path=root.path("site", REQUIRED),
         account=root.sub("account"),
-        app_id=market.integer("app_id", None, minimum=1),
+        app_id=market.integer("app_id", None, minimum=1, maximum=MAX_UINT64),
         cost=cost,
         mode=mapping.choice("mode", MODES, "centroids"),
         hold_rounds=mapping.integer("hold_rounds", 0, minimum=0),

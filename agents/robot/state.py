@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from agents.durable import read_json, write_json_atomic
+from agents.durable import load_state, write_json_atomic
 
 STATE_VERSION = 1
 
@@ -99,10 +99,9 @@ class StateStore:
         self.path = path
 
     def load(self, robot: str, address: str, app_id: int) -> RobotState:
-        data = read_json(self.path)
-        if data is None:
+        state = load_state(self.path, RobotState.from_json)
+        if state is None:
             return RobotState(robot=robot, address=address, app_id=app_id)
-        state = RobotState.from_json(data)
         if state.address != address or state.app_id != app_id:
             # Another account or another market: this ledger is not about them. Keep it aside.
             self.path.rename(self.path.with_suffix(f".{state.app_id}.{state.address[:8]}.json"))
