@@ -167,11 +167,14 @@ class Chain:
         }
         self._simulated: OrderedDict[tuple[int, bytes], dict[str, Any]] = OrderedDict()
         self.genesis_doc: dict[str, Any] = {}
+        self._hold_fd: int | None = None
         try:
+            wait = max(config.eval_timeout_s, jig.EVAL_TIMEOUT_S) + jig.LOCK_WAIT_MARGIN_S
+            self._hold_fd = jig.ledger_hold(self.data_dir, wait)  # inherited by every run
             self._open()
         except BaseException:
             shutil.rmtree(self._scratch_root, ignore_errors=True)
-            self._dir_lock.release()
+            self._release_locks()
             raise
         if config.block_ms > 0:
             self._block_thread = threading.Thread(target=self._batch_loop, daemon=True)
@@ -205,16 +208,15 @@ class Chain:
 
     def _check_databases(self, genesis_path: Path) -> None:
         """Refuse to open damaged databases, naming the file and the way out: the evaluator
-        would otherwise panic on every block. Waits for a binary that a killed devnet left
-        running on this ledger (it holds the machine lock) to finish first."""
+        would otherwise panic on every block. (A binary that a killed devnet left running on
+        this ledger has finished: ``ledger_hold`` waited for it.)"""
         paths = [self.ledger_dir / jig.BLOCK_DB, self.ledger_dir / jig.TRACKER_DB]
         if (self.data_dir / "index.sqlite").exists():
             paths.append(self.data_dir / "index.sqlite")
-        with jig.machine_lock():
-            for path in paths:
-                problem = faults.integrity_problem(path)
-                if problem is not None:
-                    raise faults.LedgerDamaged(faults.damaged_message(path, self.data_dir, problem))
+        for path in paths:
+            problem = faults.integrity_problem(path)
+            if problem is not None:
+                raise faults.LedgerDamaged(faults.damaged_message(path, self.data_dir, problem))
         try:
             json.loads(genesis_path.read_text())
         except (ValueError, UnicodeDecodeError) as exc:
@@ -242,28 +244,25 @@ class Chain:
         accounts = genesis.genesis_accounts(self.config.n_accounts, self.config.algos_each)
         if self.ledger_dir.exists():
             shutil.rmtree(self.ledger_dir)
-        output = genesis.create_ledger(self.ledger_dir, accounts)
+        output = genesis.create_ledger(self.ledger_dir, accounts, hold_fd=self._hold_fd)
         doc = genesis.genesis_document(accounts, int(output.block.get("ts", time.time())))
         seeded = {a.key.public: {"algo": a.microalgos} for a in accounts}
         seeded.update(output.accounts)
         self._apply(output.block, seeded, output.boxes)
         (self.data_dir / "genesis.json").write_text(json.dumps(doc, indent=1))
 
-    def _recover(self, wait_for_binary: bool = True) -> None:
+    def _recover(self) -> None:
         """Index blocks the ledger has but the index missed (a kill between the two writes, a
         full disk, an evaluator stopped at its time limit after it took the block)."""
-        ledger_last = self._ledger_last_round(wait_for_binary)
+        ledger_last = self._ledger_last_round()
         for rnd in range(self.last_round + 1, ledger_last + 1):
             self._apply(self._ledger_block(rnd), None, None)
         if ledger_last > self.last_round:
             raise RuntimeError("ledger recovery did not reach the ledger's last round")
 
-    def _ledger_last_round(self, wait_for_binary: bool = True) -> int:
-        """At start, a binary left running by a killed devnet finishes first (it holds the
-        machine lock); later no binary of ours runs while we hold ``_write``."""
-        if wait_for_binary:
-            with jig.machine_lock():
-                return self._ledger_last_round(False)
+    def _ledger_last_round(self) -> int:
+        """Read only while no binary runs on the ledger: at start (``ledger_hold`` waited for
+        any that a killed devnet left), later with ``_write`` held."""
         db = sqlite3.connect(self.ledger_dir / jig.BLOCK_DB)
         try:
             return int(db.execute("SELECT max(rnd) FROM blocks").fetchone()[0] or 0)
@@ -276,7 +275,7 @@ class Chain:
         if not self._ledger_ahead:
             return
         try:
-            self._recover(wait_for_binary=False)
+            self._recover()
         except ServiceError:
             raise
         except Exception as exc:
@@ -305,7 +304,13 @@ class Chain:
             self._drop_speculation()
             shutil.rmtree(self._scratch_root, ignore_errors=True)
             shutil.rmtree(self.speculation_root, ignore_errors=True)
-            self._dir_lock.release()
+            self._release_locks()
+
+    def _release_locks(self) -> None:
+        if self._hold_fd is not None:
+            os.close(self._hold_fd)
+            self._hold_fd = None
+        self._dir_lock.release()
 
     # -- blocks --------------------------------------------------------------------------------
     def block(self, rnd: int) -> dict[str, Any]:
@@ -604,7 +609,9 @@ class Chain:
         faults.check_room(self.data_dir)
         before = self.last_round
         try:
-            return jig.evaluate(self.ledger_dir, data, timeout=self.config.eval_timeout_s)
+            return jig.evaluate(
+                self.ledger_dir, data, timeout=self.config.eval_timeout_s, hold_fd=self._hold_fd
+            )
         except jig.JigError:
             raise
         except Exception as exc:

@@ -135,13 +135,17 @@ def counter_bump_txns(first_valid: int) -> bytes:
 
 
 def create_ledger(
-    ledger_dir: Path, accounts: list[GenesisAccount], timestamp: int | None = None
+    ledger_dir: Path,
+    accounts: list[GenesisAccount],
+    timestamp: int | None = None,
+    hold_fd: int | None = None,
 ) -> jig.EvalOutput:
-    """Write a new ledger into ``ledger_dir``; returns the counter-bump block's evaluation."""
+    """Write a new ledger into ``ledger_dir``; returns the counter-bump block's evaluation.
+    ``hold_fd``: the data dir's evaluator lock, for the binary to inherit."""
     ts = int(time.time()) if timestamp is None else timestamp
     jig.init_ledger(ledger_dir, ts)
     fund_accounts(ledger_dir, accounts)
-    return jig.evaluate(ledger_dir, counter_bump_txns(first_valid=1))
+    return jig.evaluate(ledger_dir, counter_bump_txns(first_valid=1), hold_fd=hold_fd)
 
 
 def genesis_hash_b64() -> str:
