@@ -112,6 +112,35 @@ def test_two_starts_on_one_data_dir_one_runs_the_other_says_so(data_dir: Path) -
     assert cli("stop", "--data-dir", str(data_dir)).returncode == 0
 
 
+def test_sigterm_while_starting_ends_the_start_and_leaves_a_usable_data_dir(data_dir) -> None:
+    """A start used to ignore SIGTERM while it waited in flock, and a later start hung."""
+    command = [sys.executable, "-m", "deploy.devnet", "start", "--foreground"]
+    proc = subprocess.Popen(
+        [*command, "--data-dir", str(data_dir), *PORTS],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        assert "creating or opening the ledger" in proc.stdout.readline()
+        time.sleep(0.3)  # inside the ledger's creation (it takes seconds)
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130 and "stopped before it was ready" in out, out
+    assert processes_using(data_dir) == []
+    started = cli("start", "--data-dir", str(data_dir), *PORTS, timeout=90)
+    assert started.returncode == 0, started.stderr
+    env = read_env_file(data_dir / "devnet.env")
+    algorand = network.algorand_client(env)
+    dispenser = network.dispenser(algorand, env)
+    assert algorand.account.get_information(dispenser.address).amount.algo == 10**10
+
+
 def test_stop_and_status_ignore_a_stale_pid_that_names_a_stranger(data_dir: Path) -> None:
     stranger = subprocess.Popen(["sleep", "300"])
     try:
