@@ -268,6 +268,12 @@ def _wait_until_ready(proc: subprocess.Popen, data_dir: Path, spawned: float) ->
     deadline = time.time() + START_TIMEOUT_S
     while time.time() < deadline:
         if proc.poll() is not None:
+            other = _devnet_pid(data_dir)
+            if other is not None:  # another start won the data dir (the log is shared)
+                raise CliError(
+                    f"a devnet is already starting or running from {data_dir} (pid {other}): "
+                    f"stop it first with `devnet stop --data-dir {data_dir}`"
+                )
             lines = [line for line in log_path.read_text().splitlines() if line.strip()]
             reason = lines[-1].removeprefix("error: ") if lines else f"see {log_path}"
             raise CliError(f"the devnet did not start: {reason}")

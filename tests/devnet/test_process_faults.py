@@ -104,9 +104,7 @@ def test_two_starts_on_one_data_dir_one_runs_the_other_says_so(data_dir: Path) -
     again = cli("start", "--data-dir", str(data_dir), *PORTS, timeout=30)
     assert "already running" in error_line(again)
     assert cli("stop", "--data-dir", str(data_dir)).returncode == 0
-    assert processes_using(data_dir) == []
-    with jig.machine_lock(wait_s=30):  # nobody of ours is sitting on it
-        pass
+    assert processes_using(data_dir) == []  # no devnet, no evaluator (it holds DIR/*.lock)
     single = cli("start", "--data-dir", str(data_dir), *PORTS, timeout=90)
     assert single.returncode == 0, single.stderr
     assert cli("stop", "--data-dir", str(data_dir)).returncode == 0
