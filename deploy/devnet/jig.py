@@ -43,6 +43,7 @@ import msgpack
 
 JIG_DIR = Path("/tmp/jig")
 LOCK_PATH = Path("/tmp/jig.lock")
+TURNSTILE_PATH = Path("/tmp/jig.turnstile")  # see machine_lock
 ANCHOR_DIR = Path("/tmp/jig.anchor")
 LEDGER_FILES = ("jig_ledger.sqlite3.block.sqlite", "jig_ledger.sqlite3.tracker.sqlite")
 BLOCK_DB = LEDGER_FILES[0]
@@ -182,15 +183,29 @@ def lock_holders_text() -> str:
 @contextmanager
 def machine_lock(shared: bool = False, wait_s: float | None = None) -> Iterator[int]:
     """The machine-wide lock on ``/tmp/jig`` (threads and processes alike: each call has its
-    own open file). Yields the lock's file descriptor, for the binary to inherit."""
+    own open file). Yields the lock's file descriptor, for the binary to inherit.
+
+    Writers go first: shared holders (runs in their own mount namespaces) can overlap without
+    a gap for as long as devnets keep evaluating, and flock alone would let an exclusive waiter
+    starve behind them. So every taker passes the turnstile ``/tmp/jig.turnstile`` first: a
+    writer holds it exclusively while it waits and runs, and no new shared holder gets past it
+    meanwhile; a shared taker holds it only while it takes the lock."""
+    wait = EVAL_TIMEOUT_S + LOCK_WAIT_MARGIN_S if wait_s is None else wait_s
+    gate = os.open(TURNSTILE_PATH, os.O_RDONLY | os.O_CREAT, 0o666)
     fd = os.open(LOCK_PATH, os.O_RDONLY | os.O_CREAT, 0o666)  # flock needs no write access
     try:
-        wait = EVAL_TIMEOUT_S + LOCK_WAIT_MARGIN_S if wait_s is None else wait_s
-        _flock(fd, fcntl.LOCK_SH if shared else fcntl.LOCK_EX, wait)
+        _flock(gate, fcntl.LOCK_SH if shared else fcntl.LOCK_EX, wait)
+        try:
+            _flock(fd, fcntl.LOCK_SH if shared else fcntl.LOCK_EX, wait)
+        finally:
+            if shared:
+                fcntl.flock(gate, fcntl.LOCK_UN)
         yield fd
     finally:
         fcntl.flock(fd, fcntl.LOCK_UN)
         os.close(fd)
+        fcntl.flock(gate, fcntl.LOCK_UN)
+        os.close(gate)
 
 
 def namespaces_work() -> bool:

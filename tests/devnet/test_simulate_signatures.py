@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import pytest
 from algosdk import transaction
+from algosdk.atomic_transaction_composer import AccountTransactionSigner
 from algosdk.error import AlgodHTTPError
 from algosdk.v2client.models import SimulateRequest, SimulateRequestTransactionGroup
 
@@ -24,6 +25,10 @@ def unsigned_payment(chain, sender: str, receiver: str, amount: int):
     sp = chain.algorand.client.algod.suggested_params()
     txn = transaction.PaymentTxn(sender, sp, receiver, amount)
     return txn, transaction.SignedTransaction(txn, None)
+
+
+def sign_with(private_key: str, txn):
+    return AccountTransactionSigner(private_key).sign_transactions([txn], [0])[0]
 
 
 def simulate(chain, stxn, **flags) -> dict:
@@ -69,7 +74,7 @@ def test_simulating_unsigned_leaves_the_ledgers_auth_address_alone(chain) -> Non
     info = chain.algorand.client.algod.account_info(alice.address)
     assert "auth-addr" not in info
     txn, _ = unsigned_payment(chain, alice.address, bob, 1_000_000)
-    by_devnet_key = txn.sign(genesis.internal_key().private_key)
+    by_devnet_key = sign_with(genesis.internal_key().private_key, txn)
     with pytest.raises(AlgodHTTPError, match="should have been authorized by"):
         chain.algorand.client.algod.send_transaction(by_devnet_key)
     assert balance(chain, bob) == 0
@@ -88,7 +93,7 @@ def test_a_wrong_signature_sent_right_after_a_correct_simulate_is_refused(chain)
     good = alice.signer.sign_transactions([txn], [0])[0]
     response = simulate(chain, good)
     assert "failure-message" not in response["txn-groups"][0]
-    forged = transaction.SignedTransaction(txn, txn.sign(mallory.private_key).signature)
+    forged = transaction.SignedTransaction(txn, sign_with(mallory.private_key, txn).signature)
     with pytest.raises(AlgodHTTPError, match="signature didn't pass verification"):
         chain.algorand.client.algod.send_transaction(forged)
     assert balance(chain, mallory.address) == 0
