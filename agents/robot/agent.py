@@ -36,13 +36,20 @@ from agents.funds import group_cost, is_funds_error, shortfall, spendable
 from agents.market import MIN_LISTING_PRICE, Market, Status, new_salt
 from agents.nft_metadata import GoldbergGrid, MapFiles, MapQuality, build_metadata
 from agents.pricing import RobotPlanner
-from agents.robot import state as st
 from agents.robot.config import RobotConfig
 from agents.robot.hold import QuietClock
 from agents.robot.mapping_backend import backend_for
 from agents.robot.readiness import Capacity, ChainPace, Smoothed, bid_problem
 from agents.robot.retry import CHAIN, Backoff, failure_kind, local_text
-from agents.robot.state import JobEntry, RobotState, StateStore
+from agents.robot.state import (
+    TERMINAL_PHASES,
+    JobEntry,
+    JobPhase,
+    RobotState,
+    StateStore,
+    SurveyEntry,
+    SurveyPhase,
+)
 from agents.site import Site, robot_world
 from sim.geometry import Pose
 
@@ -225,7 +232,7 @@ class RobotAgent:
 
     def _step_job(self, job_id: int, current: int) -> str | None:
         entry = self.state.entry(job_id)
-        if entry is not None and entry.phase in st.TERMINAL:
+        if entry is not None and entry.phase in TERMINAL_PHASES:
             return None
         job = self.market.job(job_id)
         if job is not None and job.status == Status.OPEN:
@@ -236,16 +243,16 @@ class RobotAgent:
         if job is None:  # the box is gone: the job and every bid on it are settled
             return self._finished(job_id, entry)
         phase = entry.phase
-        if phase == st.COMMITTING:
+        if phase == JobPhase.COMMITTING:
             return self._commit(job_id, job, entry, current)
-        if phase == st.COMMITTED:
+        if phase == JobPhase.COMMITTED:
             return self._reveal(job_id, job, entry, current)
-        if phase == st.REVEALED:
+        if phase == JobPhase.REVEALED:
             return self._await_award(job_id, job, entry, current)
-        if phase == st.DELIVERED:
+        if phase == JobPhase.DELIVERED:
             return self._await_payment(job_id, job, entry, current)
         if (
-            phase == st.WON
+            phase == JobPhase.WON
             and job.winner == self.address
             and job.status
             in (
@@ -254,13 +261,13 @@ class RobotAgent:
                 Status.SETTLED,
             )
         ):  # the delivery landed but the robot stopped before it could write that down
-            entry.phase = st.DELIVERED
+            entry.phase = JobPhase.DELIVERED
             entry.asset = int(job.asset)
             self._unqueue(job_id)
             self.save()
             return f"job {job_id}: delivery found on chain (NFT {entry.asset})"
-        if phase == st.WON and job.status != Status.AWARDED:
-            entry.phase = st.FAILED
+        if phase == JobPhase.WON and job.status != Status.AWARDED:
+            entry.phase = JobPhase.FAILED
             entry.reason = f"job is {Status(job.status).name} before delivery"
             self._unqueue(job_id)
             self.save()
@@ -282,7 +289,7 @@ class RobotAgent:
             return None  # busy: look again next tick while the window is open
         if reason:
             self.state.set(
-                job_id, JobEntry(cell_id=int(job.cell_id), phase=st.PASSED, reason=reason)
+                job_id, JobEntry(cell_id=int(job.cell_id), phase=JobPhase.PASSED, reason=reason)
             )
             self.save()
             return f"job {job_id}: pass ({reason})"
@@ -300,14 +307,14 @@ class RobotAgent:
                 delivery_rounds=int(job.windows.delivery),
             )
         if reason:
-            entry = JobEntry(cell_id=int(job.cell_id), phase=st.PASSED, reason=reason)
+            entry = JobEntry(cell_id=int(job.cell_id), phase=JobPhase.PASSED, reason=reason)
             entry.quote = quote.as_dict()
             self.state.set(job_id, entry)
             self.save()
             return f"job {job_id}: pass ({reason})"
         entry = JobEntry(
             cell_id=int(job.cell_id),
-            phase=st.COMMITTING,
+            phase=JobPhase.COMMITTING,
             price=price,
             salt=new_salt().hex(),
             quote=quote.as_dict(),
@@ -336,11 +343,11 @@ class RobotAgent:
 
     def _commit(self, job_id: int, job: Any, entry: JobEntry, current: int) -> str:
         if self.market.bid(job_id, self.address) is not None:
-            entry.phase = st.COMMITTED
+            entry.phase = JobPhase.COMMITTED
             self.save()
             return f"job {job_id}: commitment found on chain"
         if current + 1 > job.commit_end or job.status != Status.OPEN:
-            entry.phase = st.PASSED
+            entry.phase = JobPhase.PASSED
             entry.reason = "commit window closed before the commitment landed"
             self.save()
             return f"job {job_id}: {entry.reason}"
@@ -356,7 +363,7 @@ class RobotAgent:
                 f"the bid bond for job {job_id}",
             )
             return f"job {job_id}: commit failed, will retry ({why})"
-        entry.phase = st.COMMITTED
+        entry.phase = JobPhase.COMMITTED
         self.save()
         return f"job {job_id}: committed a sealed bid for cell {entry.cell_id}"
 
@@ -364,10 +371,10 @@ class RobotAgent:
         if job.status != Status.OPEN or current + 1 > job.reveal_end:
             bid = self.market.bid(job_id, self.address)
             if bid is not None and bid.revealed:
-                entry.phase = st.REVEALED
+                entry.phase = JobPhase.REVEALED
                 self.save()
                 return None
-            entry.phase = st.FORFEITED
+            entry.phase = JobPhase.FORFEITED
             entry.reason = "reveal window missed: the bond is burned"
             self.save()
             self._settle_own_bid(job_id, entry)
@@ -376,14 +383,14 @@ class RobotAgent:
             return None  # the reveal window opens after commit_end
         bid = self.market.bid(job_id, self.address)
         if bid is not None and bid.revealed:
-            entry.phase = st.REVEALED
+            entry.phase = JobPhase.REVEALED
             self.save()
             return None
         try:
             self._timed(self.market.reveal_bid, job_id, entry.price, bytes.fromhex(entry.salt))
         except Exception as exc:
             return f"job {job_id}: reveal failed, will retry ({_short(exc)})"
-        entry.phase = st.REVEALED
+        entry.phase = JobPhase.REVEALED
         self.save()
         return f"job {job_id}: revealed {entry.price} microalgo"
 
@@ -401,14 +408,14 @@ class RobotAgent:
             if job is None or job.status == Status.OPEN:
                 return None
         if job.winner == self.address and job.status == Status.AWARDED:
-            entry.phase = st.WON
+            entry.phase = JobPhase.WON
             entry.paid = int(job.price)
             self.planner.won(self.site.hexagon_of(entry.cell_id))  # its cheapest place
             self.state.queue.append(job_id)
             self._follow_planner_order()
             self.save()
             return f"job {job_id}: WON cell {entry.cell_id} at {job.price} microalgo"
-        entry.phase = st.LOST
+        entry.phase = JobPhase.LOST
         if job.status != Status.EXPIRED:
             entry.reason = "another bid won"
         elif job.reveals < job.bids:
@@ -442,26 +449,26 @@ class RobotAgent:
                 self.market.claim_payment(self.address, job_id)
             except Exception as exc:
                 return f"job {job_id}: claim failed, will retry ({_short(exc)})"
-            entry.phase = st.DONE
+            entry.phase = JobPhase.DONE
             entry.reason = "claimed: the orderer did not accept in time"
             self.save()
             return f"job {job_id}: claimed {entry.paid} microalgo after the acceptance deadline"
         return None
 
     def _finished(self, job_id: int, entry: JobEntry) -> str | None:
-        if entry.phase == st.DELIVERED:
-            entry.phase = st.DONE
+        if entry.phase == JobPhase.DELIVERED:
+            entry.phase = JobPhase.DONE
             entry.reason = entry.reason or "accepted and paid"
             self.save()
             return f"job {job_id}: paid {entry.paid} microalgo ({entry.reason})"
-        if entry.phase in (st.COMMITTED, st.REVEALED, st.COMMITTING):
-            entry.phase = st.LOST
+        if entry.phase in (JobPhase.COMMITTED, JobPhase.REVEALED, JobPhase.COMMITTING):
+            entry.phase = JobPhase.LOST
             entry.reason = entry.reason or "job finished without us"
             entry.bid_settled = True
             self.save()
             return f"job {job_id}: {entry.reason}"
-        if entry.phase == st.WON:
-            entry.phase = st.FAILED
+        if entry.phase == JobPhase.WON:
+            entry.phase = JobPhase.FAILED
             entry.reason = "job finished before delivery"
             self._unqueue(job_id)
             self.save()
@@ -501,7 +508,7 @@ class RobotAgent:
         if entry is None or job is None or job.status != Status.AWARDED:
             return None  # _step_job settles what became of it
         if current + 1 > job.delivery_end:
-            entry.phase = st.FAILED
+            entry.phase = JobPhase.FAILED
             entry.reason = "delivery deadline passed before the map was made"
             self._unqueue(job_id)
             self.save()
@@ -544,7 +551,7 @@ class RobotAgent:
             return None
         coverage = figures["coverage_permille"]
         if coverage < int(job.detail.min_coverage):
-            entry.phase = st.FAILED
+            entry.phase = JobPhase.FAILED
             entry.reason = (
                 f"coverage {coverage} per mille below the ordered {job.detail.min_coverage}"
             )
@@ -574,7 +581,7 @@ class RobotAgent:
         except Exception as exc:
             return f"job {job_id}: deliver failed, will retry ({_short(exc)})"
         entry.asset = int(result.value)
-        entry.phase = st.DELIVERED
+        entry.phase = JobPhase.DELIVERED
         self._unqueue(job_id)
         self.save()
         return (
@@ -624,7 +631,7 @@ class RobotAgent:
     # ------------------------------------------------------------------ surveys (the buy side)
 
     def _busy(self) -> bool:
-        active = (st.COMMITTING, st.COMMITTED, st.REVEALED, st.WON)
+        active = (JobPhase.COMMITTING, JobPhase.COMMITTED, JobPhase.REVEALED, JobPhase.WON)
         return bool(self.state.queue or self._open_cells) or any(
             e.phase in active for e in self.state.jobs.values()
         )
@@ -641,20 +648,20 @@ class RobotAgent:
         policy = self.config.survey
         if not policy.enabled:
             return None
-        pending = [s for s in self.state.surveys.values() if s.phase in ("publishing", "relisting")]
+        pending = [s for s in self.state.surveys.values() if s.phase in (SurveyPhase.PUBLISHING, SurveyPhase.RELISTING)]
         if pending:
             survey = pending[0]
-            return self._publish(survey) if survey.phase == "publishing" else self._relist(survey)
+            return self._publish(survey) if survey.phase is SurveyPhase.PUBLISHING else self._relist(survey)
         expired = [
             s
             for s in self.state.surveys.values()
-            if s.phase == "listed" and s.expires_round and current >= s.expires_round
+            if s.phase is SurveyPhase.LISTED and s.expires_round and current >= s.expires_round
         ]
         if expired:
-            expired[0].phase = "relisting"
+            expired[0].phase = SurveyPhase.RELISTING
             self.save()
             return self._relist(expired[0])
-        listed = sum(1 for s in self.state.surveys.values() if s.phase == "listed")
+        listed = sum(1 for s in self.state.surveys.values() if s.phase is SurveyPhase.LISTED)
         if listed >= policy.max_surveys:
             return None
         if self._busy() or self._mapping is not None:
@@ -698,8 +705,8 @@ class RobotAgent:
         resolution_mm = self._survey_resolution_mm()
         coverage = int(figures["coverage_permille"])
         if coverage < int(self.market.rules.min_coverage):
-            self.state.surveys[str(cell)] = st.SurveyEntry(
-                cell_id=cell, phase="failed", map_dir=str(paths["pgm"].parent), result=figures
+            self.state.surveys[str(cell)] = SurveyEntry(
+                cell_id=cell, phase=SurveyPhase.FAILED, map_dir=str(paths["pgm"].parent), result=figures
             )
             self.save()
             return (
@@ -708,9 +715,9 @@ class RobotAgent:
             )
         metadata, cid = self._store_map(paths, cell, 0, resolution_mm, figures)
         content_hash = hashlib.sha256(paths["pgm"].read_bytes()).hexdigest()
-        survey = st.SurveyEntry(
+        survey = SurveyEntry(
             cell_id=cell,
-            phase="publishing",
+            phase=SurveyPhase.PUBLISHING,
             price=self._ask(int(figures["real_cost_microalgo"])),
             metadata_cid=str(cid),
             cid_digest=hashlib.sha256(metadata).hexdigest(),
@@ -738,7 +745,7 @@ class RobotAgent:
             ask = min(ask, round(policy.undercut * median))
         return max(ask, real_cost, MIN_LISTING_PRICE)
 
-    def _our_listing(self, survey: st.SurveyEntry) -> tuple[int, Any] | None:
+    def _our_listing(self, survey: SurveyEntry) -> tuple[int, Any] | None:
         """Our listing of this survey's NFT on chain, found by the NFT's reserve (its metadata's
         CID digest): (asset id, listing), or None."""
         for asset, listing in self.market.listings_for_cell(survey.cell_id).items():
@@ -748,10 +755,10 @@ class RobotAgent:
                 return asset, listing
         return None
 
-    def _publish(self, survey: st.SurveyEntry) -> str | None:
+    def _publish(self, survey: SurveyEntry) -> str | None:
         found = self._our_listing(survey)
         if found is not None:  # it landed before a restart
-            survey.asset, survey.phase = found[0], "listed"
+            survey.asset, survey.phase = found[0], SurveyPhase.LISTED
             survey.expires_round = int(found[1].expires_round)
             self.save()
             return f"survey of cell {survey.cell_id} found on chain as NFT {survey.asset}"
@@ -769,7 +776,7 @@ class RobotAgent:
             return (
                 f"publishing the survey of cell {survey.cell_id} failed, will retry ({_short(exc)})"
             )
-        survey.asset, survey.phase = int(result.value), "listed"
+        survey.asset, survey.phase = int(result.value), SurveyPhase.LISTED
         survey.expires_round = int(result.event("Listed").args["expires_round"])
         self.save()
         return (
@@ -777,7 +784,7 @@ class RobotAgent:
             f"{survey.price} microalgo (metadata {survey.metadata_cid})"
         )
 
-    def _relist(self, survey: st.SurveyEntry) -> str | None:
+    def _relist(self, survey: SurveyEntry) -> str | None:
         """Put an expired listing up again: take the NFT back, then list it anew. Either step
         may have landed before a restart; the chain says which."""
         found = self._our_listing(survey)
@@ -795,7 +802,7 @@ class RobotAgent:
                 expires = int(listed.expires_round)
         except Exception as exc:
             return f"relisting NFT {survey.asset} failed, will retry ({_short(exc)})"
-        survey.phase, survey.expires_round = "listed", expires
+        survey.phase, survey.expires_round = SurveyPhase.LISTED, expires
         self.save()
         return (
             f"listing of NFT {survey.asset} (cell {survey.cell_id}) renewed until round {expires}"
@@ -814,7 +821,7 @@ class RobotAgent:
         moved = False
         while self.state.scan_from <= job_count:
             entry = self.state.entry(self.state.scan_from)
-            if entry is not None and entry.phase not in st.TERMINAL:
+            if entry is not None and entry.phase not in TERMINAL_PHASES:
                 break
             if entry is None:
                 job = self.market.job(self.state.scan_from)
@@ -841,7 +848,7 @@ class RobotAgent:
             "jobs": {
                 k: {"cell_id": v.cell_id, "phase": v.phase, "price": v.price, "asset": v.asset}
                 for k, v in self.state.jobs.items()
-                if v.phase != st.PASSED
+                if v.phase != JobPhase.PASSED
             },
         }
         path = self.config.state_dir / "status.json"

@@ -8,6 +8,7 @@ where its last job left it, and what it earned.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -15,24 +16,53 @@ from agents.durable import load_state, write_json_atomic
 
 STATE_VERSION = 1
 
-# Phases of a job in the robot's ledger.
-PASSED = "passed"  # looked at, not bid on (reason recorded)
-COMMITTING = "committing"  # salt and price saved; the commit may or may not have landed
-COMMITTED = "committed"
-REVEALED = "revealed"
-WON = "won"  # queued for mapping
-DELIVERED = "delivered"
-DONE = "done"  # paid (accepted or claimed)
-LOST = "lost"  # another bid won; bond settled back
-FORFEITED = "forfeited"  # not revealed in time: the bond is burned
-FAILED = "failed"  # won but could not deliver a map that meets the order
-TERMINAL = {PASSED, DONE, LOST, FORFEITED, FAILED}
+class JobPhase(StrEnum):
+    """A job in the robot's ledger (stored as its value).
+
+    (new job) --price and windows ok--> COMMITTING --lands--> COMMITTED --> REVEALED --> WON
+    --> DELIVERED --> DONE; or PASSED, LOST, FORFEITED (not revealed: bond burned), FAILED."""
+
+    PASSED = "passed"  # looked at, not bid on (reason recorded)
+    COMMITTING = "committing"  # salt and price saved; the commit may or may not have landed
+    COMMITTED = "committed"
+    REVEALED = "revealed"
+    WON = "won"  # queued for mapping
+    DELIVERED = "delivered"
+    DONE = "done"  # paid (accepted or claimed)
+    LOST = "lost"  # another bid won; bond settled back
+    FORFEITED = "forfeited"  # not revealed in time: the bond is burned
+    FAILED = "failed"  # won but could not deliver a map that meets the order
+
+    @property
+    def terminal(self) -> bool:
+        return self in TERMINAL_PHASES
+
+    @property
+    def delivered(self) -> bool:
+        """A map of this job went out (paid or still waiting)."""
+        return self in (JobPhase.DELIVERED, JobPhase.DONE)
+
+
+TERMINAL_PHASES = frozenset(
+    {JobPhase.PASSED, JobPhase.DONE, JobPhase.LOST, JobPhase.FORFEITED, JobPhase.FAILED}
+)
+
+
+class SurveyPhase(StrEnum):
+    """A map the robot made on its own initiative: PUBLISHING (metadata stored, publish sent or
+    not) --> LISTED; an expired listing goes RELISTING --> LISTED; FAILED: below the market's
+    least coverage."""
+
+    PUBLISHING = "publishing"
+    LISTED = "listed"
+    RELISTING = "relisting"
+    FAILED = "failed"
 
 
 @dataclass
 class JobEntry:
     cell_id: int
-    phase: str
+    phase: JobPhase
     price: int = 0
     salt: str = ""  # hex
     reason: str = ""
@@ -50,9 +80,7 @@ class SurveyEntry:
     """A map the robot made on its own initiative, published and listed for sale."""
 
     cell_id: int
-    # "publishing" (metadata stored, publish sent or not), "listed", "relisting" (an expired
-    # listing being put up again) or "failed" (below the market's least coverage)
-    phase: str
+    phase: SurveyPhase
     price: int = 0
     asset: int = 0
     metadata_cid: str = ""
@@ -92,9 +120,13 @@ class RobotState:
     def from_json(cls, data: dict[str, Any]) -> RobotState:
         data = dict(data)
         data.pop("version", None)
-        jobs = {k: JobEntry(**v) for k, v in data.pop("jobs", {}).items()}
-        surveys = {k: SurveyEntry(**v) for k, v in data.pop("surveys", {}).items()}
+        jobs = {k: _entry(JobEntry, JobPhase, v) for k, v in data.pop("jobs", {}).items()}
+        surveys = {k: _entry(SurveyEntry, SurveyPhase, v) for k, v in data.pop("surveys", {}).items()}
         return cls(jobs=jobs, surveys=surveys, **data)
+
+
+def _entry(cls: type, phases: type[StrEnum], values: dict[str, Any]) -> Any:
+    return cls(**{**values, "phase": phases(values["phase"])})
 
 
 class StateStore:

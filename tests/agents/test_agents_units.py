@@ -15,7 +15,7 @@ from agents.durable import StateFileError, read_json, write_json_atomic
 from agents.errors import ConfigError
 from agents.pricing import RobotPlanner
 from agents.robot.hold import QuietClock
-from agents.robot.state import COMMITTED, JobEntry, RobotState, StateStore
+from agents.robot.state import JobEntry, JobPhase, RobotState, StateStore
 from agents.site import load_site, robot_world
 from sim.pricing import plan_job
 from sim.scenario import default_scenario
@@ -209,7 +209,7 @@ def test_a_site_must_be_grid_cells(tmp_path: Path) -> None:
 def test_the_ledger_round_trips_and_belongs_to_one_account(tmp_path: Path) -> None:
     store = StateStore(tmp_path / "state.json")
     state = store.load("r1", "ADDR1", 1001)
-    state.set(7, JobEntry(cell_id=42, phase=COMMITTED, price=1234, salt="ab" * 32))
+    state.set(7, JobEntry(cell_id=42, phase=JobPhase.COMMITTED, price=1234, salt="ab" * 32))
     state.queue.append(7)
     store.save(state)
     again = store.load("r1", "ADDR1", 1001)
