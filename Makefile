@@ -58,16 +58,16 @@ mutation: $(STAMP)  ## mutation testing of the pure rules (mutmut): score per mo
 	$(PY) scripts/mutation.py $(MUTATION_ARGS)
 
 demo: $(STAMP)  ## the main job: the end-to-end demo on the embedded devnet
-	$(PY) -m agents.demo
+	$(PY) -m fleet.demo
 
 deploy: $(STAMP) build  ## deploy the market idempotently to the network the environment names (devnet by default)
 	$(PY) -m deploy
 
 devnet-start: $(STAMP)  ## start the embedded devnet in the background (LocalNet ports 4001/4002/8980)
-	$(PY) -m deploy.devnet start
+	$(PY) -m devnet start
 
 devnet-stop: $(STAMP)  ## stop the embedded devnet
-	$(PY) -m deploy.devnet stop
+	$(PY) -m devnet stop
 
 sim: $(STAMP)  ## map the paper's 7 hexagons with 2 simulated robots into out/sim (no chain)
 	$(PY) -m sim.run --out out/sim

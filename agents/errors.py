@@ -23,8 +23,8 @@ class ConfigError(UserError):
 
 
 def _user_facing() -> tuple[type[BaseException], ...]:
-    from agents.content import ContentStoreError
     from deploy.network import NetworkError
+    from market.content import ContentStoreError
     from sim.scenario import ScenarioError
 
     return (UserError, ScenarioError, NetworkError, ContentStoreError)

@@ -14,7 +14,7 @@ from algokit_utils import AlgorandClient
 from algosdk.error import AlgodHTTPError
 
 from agents.errors import UserError
-from agents.market import APP_SPEC, Market
+from market.client import APP_SPEC, Market
 
 
 def market_keys() -> set[bytes]:

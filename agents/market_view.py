@@ -13,11 +13,11 @@ from dataclasses import dataclass
 from algokit_utils import AlgorandClient
 from algosdk.error import AlgodHTTPError
 
-from agents.content import ContentStore, ContentStoreError
 from agents.make_or_buy import Listing as ListingOffer
 from agents.make_or_buy import OwnedMap
-from agents.market import Market, cell_of_asset_name
-from agents.nft_metadata import (
+from market.client import Market, cell_of_asset_name
+from market.content import ContentStore, ContentStoreError
+from market.metadata import (
     HexMapMetadata,
     check_arc19_asset,
     resolve_arc19,

@@ -35,9 +35,9 @@ from algokit_utils import AlgoAmount, AppCallParams, AppCreateParams, PaymentPar
 from algosdk import transaction  # noqa: E402
 
 from deploy import network  # noqa: E402
-from deploy.devnet import genesis, jig, read_env_file  # noqa: E402
-from deploy.devnet.codec import DevKey, pack  # noqa: E402
-from deploy.devnet.session import ChainSession, chain_session, scratch_dir  # noqa: E402
+from devnet import genesis, jig, read_env_file  # noqa: E402
+from devnet.codec import DevKey, pack  # noqa: E402
+from fleet.chain import ChainSession, chain_session, scratch_dir  # noqa: E402
 
 APPROVAL = b"#pragma version 10\ntxn ApplicationID\nbz ok\nbyte 0x151f7c75\nlog\nok:\nint 1\n"
 CLEAR = b"#pragma version 10\nint 1\n"
@@ -48,7 +48,7 @@ NOOP = transaction.OnComplete.NoOpOC
 def devnet_process(block_ms: int = 0) -> Iterator[ChainSession]:
     """A devnet started by the CLI, in its own process, on free ports."""
     data_dir = scratch_dir("devnet-bench-")
-    cli = [sys.executable, "-m", "deploy.devnet"]
+    cli = [sys.executable, "-m", "devnet"]
     subprocess.run(
         [*cli, "start", "--data-dir", str(data_dir), "--port", "0", "--kmd-port", "0"]
         + ["--indexer-port", "0", "--accounts", "0", "--block-ms", str(block_ms)],

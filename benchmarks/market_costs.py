@@ -36,9 +36,9 @@ sys.path.insert(0, str(ROOT))
 from algokit_utils import AppCallParams, AppCreateParams  # noqa: E402
 from algosdk.transaction import OnComplete  # noqa: E402
 
-from agents import market as mk  # noqa: E402
-from deploy.devnet.session import ChainSession, chain_session  # noqa: E402
 from deploy.market import DEFAULT_RULES, MarketConfig, deploy_market  # noqa: E402
+from fleet.chain import ChainSession, chain_session  # noqa: E402
+from market import client as mk  # noqa: E402
 
 BUDGET_PER_APP_CALL = 700
 BURNER = """#pragma version 10

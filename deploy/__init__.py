@@ -1,1 +1,1 @@
-"""Deployment to any network, and the embedded devnet (deploy/devnet/)."""
+"""Deployment to any network, and the embedded devnet (devnet/)."""

@@ -26,7 +26,7 @@ from urllib.parse import urlsplit
 import algokit_utils
 from algokit_utils import AlgoAmount, AlgoClientNetworkConfig, AlgorandClient, PaymentParams
 
-from deploy.devnet.node import LOCALNET_TOKEN, read_env_file
+from devnet.node import LOCALNET_TOKEN, read_env_file
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 DEVNET_ENV_FILE = PROJECT_ROOT / ".devnet" / "devnet.env"

@@ -4,7 +4,7 @@ A method gets a `Problem` (and the shared time-zero `Planning`) and returns an `
 for every robot the hexagons it maps, in the order it maps them, and one `Contract` per
 allocated hexagon (who is paid what, and the priced job behind the price). Market methods also
 return their `AuctionRecord`s (every sealed bid and the award), so anyone can check the award
-against `agents.auction.award`.
+against `market.award.award`.
 
 The full-stack mode (contracts on the devnet, robot processes) is one more `Method`: it also
 fills `chain` (transactions, fees) and, because its robots drive themselves, `outcomes` (the
@@ -18,9 +18,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Protocol
 
-from agents.auction import Award, SealedBid
 from agents.cost import CostBreakdown
 from experiments.problem import Planning, Problem
+from market.award import Award, SealedBid
 from sim.jobs import MappingResult
 
 

@@ -46,27 +46,11 @@ from typing import Any
 
 import numpy as np
 
-from agents.auction import Award, PricingRule, SealedBid
-from agents.chain_events import events_in_block, fetch_block, sender
-from agents.content import LocalContentStore
 from agents.cost import DEFAULT_COST_FUNCTION, CostBreakdown, CostModel
 from agents.durable import read_json
-from agents.fleet import (
-    AgentProcess,
-    BlockClock,
-    DevnetProcess,
-    MarketFolder,
-    RobotSpecEntry,
-    SiteSpec,
-    prepare,
-    robot_process,
-    toml_text,
-)
 from agents.make_or_buy import Decision, Order
-from agents.market import Event, Market, Windows
 from agents.orderer.agent import OrdererAgent
 from agents.orderer.config import load_orderer_config
-from deploy.devnet.session import scratch_dir
 from deploy.market import MarketConfig, deploy_market
 from deploy.network import advance_rounds, algorand_client, dispenser, last_round
 from experiments.allocation import (
@@ -78,6 +62,13 @@ from experiments.allocation import (
     JobOutcome,
 )
 from experiments.problem import Planning, Problem
+from fleet.chain import scratch_dir
+from fleet.folder import MarketFolder, RobotSpecEntry, SiteSpec, prepare, toml_text
+from fleet.processes import AgentProcess, BlockClock, DevnetProcess, robot_process
+from market.award import Award, PricingRule, SealedBid
+from market.client import Event, Market, Windows
+from market.content import LocalContentStore
+from market.events import events_in_block, fetch_block, sender
 from sim.grid import GoldbergGrid, GridError, frame_for_cells
 from sim.robot import RobotSpec
 from sim.scenario import Scenario, ScenarioError, scenario_from_dict

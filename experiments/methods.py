@@ -9,7 +9,7 @@
 - `auction_sequential`: the market's default: one sealed-bid auction per hexagon in the SO's
   order; every robot bids its marginal price, the cheapest insertion of the hexagon into the
   queue of jobs it already won (`agents.pricing.RobotPlanner`), the market awards with
-  `agents.auction.award` (the rule the MappingMarket contract applies), and each winner
+  `market.award.award` (the rule the MappingMarket contract applies), and each winner
   re-sequences its queue. `auction_sequential_append`: the same with the simpler pricing that
   appends every won job at the end of the queue (what the agents did before insertion).
 - `auction_all_at_once`: every hexagon auctioned at the same time; each robot prices each job
@@ -32,11 +32,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.auction import Award, PricingRule, SealedBid, award
 from agents.pricing import Quote, RobotPlanner
 from experiments.allocation import Allocation, AuctionRecord, Contract, Method
 from experiments.optimal import optimal_routes
 from experiments.problem import STREAM_COMMIT_ORDER, STREAM_RANDOM_ALLOCATION, Planning, Problem
+from market.award import Award, PricingRule, SealedBid, award
 from sim.pricing import PlannedJob
 
 

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from agents.auction import PricingRule
 from agents.cost import CostModel
+from market.award import PricingRule
 from sim.geometry import Pose
 from sim.pricing import PlannedJob, plan_job
 from sim.scenario import Scenario

@@ -9,7 +9,7 @@ random moments one of them is killed with SIGKILL and started again: the devnet 
 out the outage), a robot (it resumes from its ledger), or the orderer (`orderer follow` takes up
 its open orders). After each kill the world is paused (agents SIGSTOPped, clock and stream
 held), and every account involved is compared with the balance its blocks give it, counted from a
-snapshot taken before the first kill (deploy.devnet.audit); every payment the devnet confirmed
+snapshot taken before the first kill (devnet.audit); every payment the devnet confirmed
 must still be there. Prints its figures at the end; exit status 1 if anything was off.
 
 Not part of `make test`: it takes minutes. The processes it starts are its own and are ended
@@ -36,21 +36,14 @@ sys.path.insert(0, str(ROOT))
 from algosdk import transaction  # noqa: E402
 
 from agents.durable import read_json  # noqa: E402
-from agents.fleet import (  # noqa: E402
-    AgentProcess,
-    DevnetProcess,
-    RobotSpecEntry,
-    SiteSpec,
-    orderer_process,
-    prepare,
-    robot_process,
-)
-from agents.market import Market  # noqa: E402
-from deploy.devnet import dirlock  # noqa: E402
-from deploy.devnet.audit import Audit  # noqa: E402
-from deploy.devnet.session import scratch_dir  # noqa: E402
 from deploy.market import MarketConfig, deploy_market  # noqa: E402
 from deploy.network import advance_rounds, algorand_client, dispenser  # noqa: E402
+from devnet import dirlock  # noqa: E402
+from devnet.audit import Audit  # noqa: E402
+from fleet.chain import scratch_dir  # noqa: E402
+from fleet.folder import RobotSpecEntry, SiteSpec, prepare  # noqa: E402
+from fleet.processes import AgentProcess, DevnetProcess, orderer_process, robot_process  # noqa: E402
+from market.client import Market  # noqa: E402
 
 ROBOTS = (
     RobotSpecEntry("west", "West Robotics", (-11.0, 0.0, 0.0)),

@@ -8,7 +8,7 @@ import pytest
 from deadlines import time_factor
 from hypothesis import settings
 
-from deploy.devnet.session import ChainSession, chain_session
+from fleet.chain import ChainSession, chain_session
 
 # Hypothesis' per-example deadline is wall-clock time: on a shared 2-core machine running two
 # pytest workers and other people's devnets, a 200 ms example takes 250 ms now and then, and the
@@ -54,7 +54,7 @@ def _processes_end_with_their_test() -> Iterator[None]:
     """Every robot, orderer or devnet process a test starts is stopped when that test ends,
     passed or failed (a failing assertion skips the test's own clean-up). Processes of wider
     fixtures (a package's sandbox market) were started before and are theirs to stop."""
-    from agents.fleet import running_processes
+    from fleet.processes import running_processes
 
     before = {id(p) for p in running_processes()}
     yield

@@ -26,8 +26,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from agents.make_or_buy import Order
-from agents.market import Windows, job_payment
 from agents.orderer.config import MODES
+from market.client import Windows, job_payment
 from sim.grid import GridError
 from ui.area import MAX_RINGS
 from ui.dashboard import MICRO, ActionError, Dashboard, OrderRequest

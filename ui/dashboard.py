@@ -21,13 +21,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from agents.chain_events import EventFollower
-from agents.content import ContentStoreError
 from agents.make_or_buy import CellDecision, Order
-from agents.market import Status, Windows
 from agents.market_view import MapInfo, fetch_map, verify_map_content
 from agents.orderer.agent import ACCEPTED, DELIVERED, REJECTED, OrderRecord
 from agents.site import Site
+from market.client import Status, Windows
+from market.content import ContentStoreError
+from market.events import EventFollower
 from sim.grid import GoldbergGrid, LocalFrame
 from ui.area import Area, area_around, site_area, site_frame
 from ui.cells import STATES, cell_states

@@ -3,7 +3,7 @@
 The dashboard shows settled jobs too, whose boxes the contract has deleted; their story is only in
 the events each state change logged on chain. `MarketHistory.apply` folds one event at a time, in
 chain order, into plain records. Nothing here talks to a network: `ui.dashboard` feeds it the
-events an `agents.chain_events.EventFollower` reads from blocks.
+events an `market.events.EventFollower` reads from blocks.
 """
 
 from __future__ import annotations

@@ -23,21 +23,14 @@ from typing import Any
 from algokit_utils import AlgorandClient
 
 from agents.errors import UserError
-from agents.fleet import (
-    DEMO_LAT_LON,
-    DEMO_ROBOTS,
-    BlockClock,
-    MarketFolder,
-    SiteSpec,
-    prepare,
-    robot_process,
-)
 from agents.make_or_buy import Order
-from agents.market import MIN_LISTING_PRICE, Market, Windows
 from agents.orderer.agent import OrdererAgent
-from deploy.devnet.session import chain_session
 from deploy.market import MarketConfig, deploy_market
 from deploy.network import advance_rounds, network_env
+from fleet.chain import chain_session
+from fleet.folder import DEMO_LAT_LON, DEMO_ROBOTS, MarketFolder, SiteSpec, prepare
+from fleet.processes import BlockClock, robot_process
+from market.client import MIN_LISTING_PRICE, Market, Windows
 from ui.orderer import load_orderer
 
 LAT, LON = DEMO_LAT_LON

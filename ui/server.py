@@ -19,7 +19,7 @@ from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
 from agents.errors import UserError
-from deploy.devnet.httpguard import (
+from devnet.httpguard import (
     IDLE_TIMEOUT_S,
     BodyError,
     ClientGone,

@@ -23,16 +23,16 @@ from algokit_utils import AlgorandClient
 
 from agents.accounts import load_account
 from agents.cli_types import latlon
-from agents.content import content_store_from_config
 from agents.cost import format_algo
 from agents.errors import ConfigError, UserError, run_cli
 from agents.make_or_buy import Order
-from agents.market import Market, Status, Windows
 from agents.market_check import open_market
 from agents.market_view import owned_maps
 from agents.orderer.agent import OrdererAgent
 from agents.orderer.config import MODES, load_orderer_config
 from deploy.network import algorand_client
+from market.client import Market, Status, Windows
+from market.content import content_store_from_config
 
 log = logging.getLogger("orderer")
 

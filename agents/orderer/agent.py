@@ -28,8 +28,6 @@ from typing import Any
 from algokit_utils import AlgorandClient, SigningAccount
 from algosdk import encoding
 
-from agents.chain_events import EventFollower
-from agents.content import ContentStore
 from agents.durable import load_state, write_json_atomic
 from agents.errors import UserError
 from agents.make_or_buy import (
@@ -39,10 +37,12 @@ from agents.make_or_buy import (
     Order,
     decide_cell,
 )
-from agents.market import BID_PREFIX, Detail, Market, Status, Windows, windows_problem
 from agents.market_view import fetch_map, listings_for_cell, owned_maps, verify_map_content
 from agents.orderer.config import OrdererConfig
 from agents.orderer.funds import check_order_funds
+from market.client import BID_PREFIX, Detail, Market, Status, Windows, windows_problem
+from market.content import ContentStore
+from market.events import EventFollower
 
 log = logging.getLogger("orderer")
 

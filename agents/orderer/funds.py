@@ -2,7 +2,7 @@
 
 Without this, `orderer order` with an unfunded account (or a budget far beyond its balance)
 exited 0 with "order placed" and then failed `create_job` on every step, forever. An order needs,
-per job to have made, what `create_job` escrows (agents.market.job_payment: the budget, the mint
+per job to have made, what `create_job` escrows (market.client.job_payment: the budget, the mint
 reserve and the job box's deposit), the minimum balance of the map NFT it will hold, and the fees
 of the orderer's own calls over the job's life; per map to buy, the price, the NFT's minimum
 balance and the fees. Jobs of earlier orders that are not open yet are counted too.
@@ -19,7 +19,7 @@ from agents.cost import format_algo
 from agents.errors import UserError
 from agents.funds import spendable
 from agents.make_or_buy import CellDecision, Decision
-from agents.market import ASSET_MBR, MIN_FEE, job_payment
+from market.client import ASSET_MBR, MIN_FEE, job_payment
 
 # The orderer's own transactions over one job's life: create_job (payment and call), closing
 # the auction, the NFT opt-in and accept with its inner transfers, settling losing bids.

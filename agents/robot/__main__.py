@@ -14,7 +14,6 @@ import sys
 import time
 
 from agents.accounts import load_account
-from agents.content import content_store_from_config
 from agents.durable import load_state
 from agents.errors import ConfigError, UserError, run_cli
 from agents.market_check import open_market
@@ -22,6 +21,7 @@ from agents.robot.config import load_robot_config
 from agents.robot.state import RobotState, StateStore
 from agents.site import load_site
 from deploy.network import algorand_client
+from market.content import content_store_from_config
 
 
 def _market_app_id(config, algorand) -> int:

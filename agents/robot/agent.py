@@ -30,11 +30,7 @@ from typing import Any
 
 from algokit_utils import AlgorandClient, SigningAccount
 
-from agents.chain_events import EventFollower
-from agents.content import ContentStore
 from agents.funds import group_cost, is_funds_error, shortfall, spendable
-from agents.market import MIN_LISTING_PRICE, Market, Status, new_salt
-from agents.nft_metadata import GoldbergGrid, MapFiles, MapQuality, build_metadata
 from agents.pricing import RobotPlanner
 from agents.robot.config import RobotConfig
 from agents.robot.hold import QuietClock
@@ -51,6 +47,10 @@ from agents.robot.state import (
     SurveyPhase,
 )
 from agents.site import Site, robot_world
+from market.client import MIN_LISTING_PRICE, Market, Status, new_salt
+from market.content import ContentStore
+from market.events import EventFollower
+from market.metadata import GoldbergGrid, MapFiles, MapQuality, build_metadata
 from sim.geometry import Pose
 
 log = logging.getLogger("robot")
@@ -648,10 +648,18 @@ class RobotAgent:
         policy = self.config.survey
         if not policy.enabled:
             return None
-        pending = [s for s in self.state.surveys.values() if s.phase in (SurveyPhase.PUBLISHING, SurveyPhase.RELISTING)]
+        pending = [
+            s
+            for s in self.state.surveys.values()
+            if s.phase in (SurveyPhase.PUBLISHING, SurveyPhase.RELISTING)
+        ]
         if pending:
             survey = pending[0]
-            return self._publish(survey) if survey.phase is SurveyPhase.PUBLISHING else self._relist(survey)
+            return (
+                self._publish(survey)
+                if survey.phase is SurveyPhase.PUBLISHING
+                else self._relist(survey)
+            )
         expired = [
             s
             for s in self.state.surveys.values()
@@ -706,7 +714,10 @@ class RobotAgent:
         coverage = int(figures["coverage_permille"])
         if coverage < int(self.market.rules.min_coverage):
             self.state.surveys[str(cell)] = SurveyEntry(
-                cell_id=cell, phase=SurveyPhase.FAILED, map_dir=str(paths["pgm"].parent), result=figures
+                cell_id=cell,
+                phase=SurveyPhase.FAILED,
+                map_dir=str(paths["pgm"].parent),
+                result=figures,
             )
             self.save()
             return (

@@ -25,7 +25,7 @@
     [bidding]                        # jobs the robot accepts to bid on
     max_bond_algo = 2.0              # never risk a bid bond above this
 
-    [content]                        # agents.content: store = "local" (dir) or "kubo" (api_url)
+    [content]                        # market.content: store = "local" (dir) or "kubo" (api_url)
     dir = "content"
 
     [survey]                         # map unordered cells of the site when idle, list them for sale
@@ -47,6 +47,7 @@ The network comes from the environment (ALGOD_SERVER ... or the devnet's devnet.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -54,8 +55,55 @@ from typing import Any
 from agents.config import MAX_UINT64, REQUIRED, Table, root_table
 from agents.cost import CostModel
 from agents.errors import ConfigError
-from agents.robot.mapping_backend import SIMULATION, BackendConfig, parse_backend
+from sim.geometry import Pose
 from sim.scenario import MODES
+
+# Where a robot's maps come from (agents.robot.mapping_backend): the simulation, or a real
+# robot's SLAM maps; and an optional live view.
+BACKENDS = ("simulation", "external")
+
+
+@dataclass(frozen=True)
+class BackendConfig:
+    kind: str = "simulation"
+    live: tuple[str, int] | None = None
+    live_speed: float = 4.0
+    maps_dir: Path | None = None
+    topic: str = "/map"
+    wait_s: float = 30.0
+    frame_pose: Pose | None = None
+    accuracy_m: float | None = None
+
+
+SIMULATION = BackendConfig()
+
+
+def parse_backend(mapping: Table) -> BackendConfig:
+    """The backend keys of a robot config's [mapping] table (and its [mapping.external])."""
+    kind = mapping.choice("backend", BACKENDS, "simulation")
+    live = mapping.text("live", None)
+    address = None
+    if live is not None:
+        host, _, port = live.rpartition(":")
+        if not host or not port.isdigit():
+            raise ConfigError(f"{mapping.where}: 'live' must be host:port, got {live!r}")
+        address = (host, int(port))
+    external = mapping.sub("external").only(
+        "maps_dir", "topic", "wait_s", "frame_pose", "accuracy_m"
+    )
+    if kind == "external" and not external.has("maps_dir"):
+        raise ConfigError(f"{mapping.where}: backend 'external' needs [mapping.external] maps_dir")
+    pose = external.numbers("frame_pose", 3, None)
+    return BackendConfig(
+        kind=kind,
+        live=address,
+        live_speed=mapping.number("live_speed", 4.0, minimum=0.0),
+        maps_dir=external.path("maps_dir", None),
+        topic=external.text("topic", "/map"),
+        wait_s=external.number("wait_s", 30.0, minimum=0.0),
+        frame_pose=None if pose is None else Pose(pose[0], pose[1], math.radians(pose[2])),
+        accuracy_m=external.number("accuracy_m", None, minimum=0.0),
+    )
 
 
 @dataclass(frozen=True)

@@ -30,71 +30,23 @@ that fails the checks is renamed `<name>.rejected` with the reason beside it in
 
 from __future__ import annotations
 
-import math
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from agents.config import Table
-from agents.errors import ConfigError
+from agents.robot.config import SIMULATION, BackendConfig, RobotConfig
 from sim.geometry import Pose
 from sim.jobs import map_hexagon
 from sim.outputs import write_outputs
 
 if TYPE_CHECKING:
-    from agents.robot.config import RobotConfig
     from agents.site import Site
     from sim.world import World
 
-BACKENDS = ("simulation", "external")
 MapMade = tuple[dict[str, Path], dict[str, Any], Pose]
-
-
-@dataclass(frozen=True)
-class BackendConfig:
-    kind: str = "simulation"
-    live: tuple[str, int] | None = None
-    live_speed: float = 4.0
-    maps_dir: Path | None = None
-    topic: str = "/map"
-    wait_s: float = 30.0
-    frame_pose: Pose | None = None
-    accuracy_m: float | None = None
-
-
-SIMULATION = BackendConfig()
-
-
-def parse_backend(mapping: Table) -> BackendConfig:
-    """The backend keys of a robot config's [mapping] table (and its [mapping.external])."""
-    kind = mapping.choice("backend", BACKENDS, "simulation")
-    live = mapping.text("live", None)
-    address = None
-    if live is not None:
-        host, _, port = live.rpartition(":")
-        if not host or not port.isdigit():
-            raise ConfigError(f"{mapping.where}: 'live' must be host:port, got {live!r}")
-        address = (host, int(port))
-    external = mapping.sub("external").only(
-        "maps_dir", "topic", "wait_s", "frame_pose", "accuracy_m"
-    )
-    if kind == "external" and not external.has("maps_dir"):
-        raise ConfigError(f"{mapping.where}: backend 'external' needs [mapping.external] maps_dir")
-    pose = external.numbers("frame_pose", 3, None)
-    return BackendConfig(
-        kind=kind,
-        live=address,
-        live_speed=mapping.number("live_speed", 4.0, minimum=0.0),
-        maps_dir=external.path("maps_dir", None),
-        topic=external.text("topic", "/map"),
-        wait_s=external.number("wait_s", 30.0, minimum=0.0),
-        frame_pose=None if pose is None else Pose(pose[0], pose[1], math.radians(pose[2])),
-        accuracy_m=external.number("accuracy_m", None, minimum=0.0),
-    )
 
 
 class MappingBackend(Protocol):

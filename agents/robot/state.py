@@ -16,6 +16,7 @@ from agents.durable import load_state, write_json_atomic
 
 STATE_VERSION = 1
 
+
 class JobPhase(StrEnum):
     """A job in the robot's ledger (stored as its value).
 
@@ -121,7 +122,9 @@ class RobotState:
         data = dict(data)
         data.pop("version", None)
         jobs = {k: _entry(JobEntry, JobPhase, v) for k, v in data.pop("jobs", {}).items()}
-        surveys = {k: _entry(SurveyEntry, SurveyPhase, v) for k, v in data.pop("surveys", {}).items()}
+        surveys = {
+            k: _entry(SurveyEntry, SurveyPhase, v) for k, v in data.pop("surveys", {}).items()
+        }
         return cls(jobs=jobs, surveys=surveys, **data)
 
 

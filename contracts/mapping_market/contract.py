@@ -74,7 +74,7 @@ from .types import (
     Windows,
 )
 
-# Job status (agents.market.Status mirrors it).
+# Job status (market.client.Status mirrors it).
 OPEN = 0  # commit and reveal windows
 AWARDED = 1  # a winner, waiting for delivery
 DELIVERED = 2  # the NFT is minted and held by the app, waiting for acceptance

@@ -6,8 +6,8 @@ from collections.abc import Iterator
 
 import pytest
 
-from agents.market import Market
 from deploy.market import MarketConfig, deploy_market
+from market.client import Market
 
 
 @pytest.fixture(scope="session")

@@ -18,21 +18,14 @@ from pathlib import Path
 
 from deadlines import seconds
 
-from agents.content import LocalContentStore
 from agents.durable import read_json
-from agents.fleet import (
-    AgentProcess,
-    BlockClock,
-    MarketFolder,
-    RobotSpecEntry,
-    SiteSpec,
-    prepare,
-    robot_process,
-)
-from agents.market import Market
 from agents.orderer.agent import OrdererAgent
 from agents.orderer.config import load_orderer_config
-from deploy.devnet.session import ChainSession
+from fleet.chain import ChainSession
+from fleet.folder import MarketFolder, RobotSpecEntry, SiteSpec, prepare
+from fleet.processes import AgentProcess, BlockClock, robot_process
+from market.client import Market
+from market.content import LocalContentStore
 
 LAT, LON = -5.0, 33.0
 
@@ -140,7 +133,7 @@ def step_until(
 
 
 def fees_since(chain: ChainSession, addresses: set[str], first_round: int) -> int:
-    from agents.chain_events import fetch_block, sender
+    from market.events import fetch_block, sender
 
     total = 0
     for rnd in range(first_round, chain.last_round() + 1):

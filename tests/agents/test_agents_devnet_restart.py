@@ -12,15 +12,16 @@ import pytest
 from deadlines import seconds
 from market_harness import TWO_ROBOTS, LiveMarket, fees_since, seven_cells, wait_until
 
-from agents.content import LocalContentStore
-from agents.fleet import BlockClock, DevnetProcess, SiteSpec, prepare, robot_process
 from agents.make_or_buy import Order
-from agents.market import Market, Windows
 from agents.orderer.agent import OrdererAgent
 from agents.orderer.config import load_orderer_config
-from deploy.devnet.session import ChainSession
 from deploy.market import MarketConfig, deploy_market
 from deploy.network import advance_rounds, algorand_client, dispenser
+from fleet.chain import ChainSession
+from fleet.folder import SiteSpec, prepare
+from fleet.processes import BlockClock, DevnetProcess, robot_process
+from market.client import Market, Windows
+from market.content import LocalContentStore
 
 pytestmark = [pytest.mark.devnet, pytest.mark.slow, pytest.mark.timeout(240)]
 

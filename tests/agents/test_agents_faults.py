@@ -11,7 +11,7 @@ import pytest
 from market_harness import fees_since, live_market, step_until, wait_until
 
 from agents.make_or_buy import Order
-from agents.market import Status, Windows
+from market.client import Status, Windows
 
 pytestmark = [pytest.mark.devnet, pytest.mark.slow, pytest.mark.timeout(240)]
 

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import pytest
 
-from agents.auction import PricingRule, SealedBid, award
 from agents.cost import CostModel
 from agents.durable import StateFileError, read_json, write_json_atomic
 from agents.errors import ConfigError
@@ -17,6 +16,7 @@ from agents.pricing import RobotPlanner
 from agents.robot.hold import QuietClock
 from agents.robot.state import JobEntry, JobPhase, RobotState, StateStore
 from agents.site import load_site, robot_world
+from market.award import PricingRule, SealedBid, award
 from sim.pricing import plan_job
 from sim.scenario import default_scenario
 from sim.world import build_world

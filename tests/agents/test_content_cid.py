@@ -20,7 +20,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from multiformats import CID
 
-from agents.content import (
+from market.content import (
     CHUNK_SIZE,
     MAX_LINKS,
     ContentIntegrityError,

@@ -15,7 +15,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import pytest
 
-from agents.content import (
+from market.content import (
     CHUNK_SIZE,
     ContentIntegrityError,
     ContentNotFoundError,
@@ -74,7 +74,7 @@ def test_local_missing_content(tmp_path):
 
 
 def _raw_cid_by_hand(data: bytes) -> str:
-    """The fake node's own CID computation, independent of agents.content."""
+    """The fake node's own CID computation, independent of market.content."""
     return _cidv1_by_hand(0x55, data)
 
 

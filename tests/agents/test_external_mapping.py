@@ -17,12 +17,12 @@ from fixtures.slam_bag import write_slam_bag
 from market_harness import TWO_ROBOTS, fees_since, live_market, step_until, wait_until
 
 from agents.errors import ConfigError
-from agents.fleet import RobotSpecEntry, SiteSpec, toml_text, write_site
 from agents.make_or_buy import Order
-from agents.market import Status, Windows
 from agents.robot.config import load_robot_config
 from agents.robot.mapping_backend import ExternalBackend, SimulationBackend, backend_for
 from agents.site import load_site, robot_world
+from fleet.folder import RobotSpecEntry, SiteSpec, toml_text, write_site
+from market.client import Status, Windows
 from sim.external_map import ExternalMapError, MapRequirement, import_map
 from sim.geometry import Pose
 from sim.grid import GoldbergGrid, seven_hexagons

@@ -14,8 +14,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 from multiformats import CID
 
-from agents.content import LocalContentStore, content_cid, raw_cid
-from agents.nft_metadata import (
+from market.content import LocalContentStore, content_cid, raw_cid
+from market.metadata import (
     GoldbergGrid,
     HexMapMetadata,
     MapFiles,

@@ -16,8 +16,9 @@ from algosdk import account as sdk_account
 from algosdk import mnemonic
 from market_harness import network_env, seven_cells, wait_until
 
-from agents.fleet import RobotSpecEntry, SiteSpec, prepare, robot_process
-from agents.market import Market
+from fleet.folder import RobotSpecEntry, SiteSpec, prepare
+from fleet.processes import robot_process
+from market.client import Market
 
 pytestmark = [pytest.mark.devnet, pytest.mark.timeout(240)]
 

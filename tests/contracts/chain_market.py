@@ -18,8 +18,8 @@ from pathlib import Path
 import pytest
 from algokit_utils.errors import LogicError
 
-from agents import market as mk
 from deploy.market import DEFAULT_RULES, MarketConfig, deploy_market
+from market import client as mk
 
 DETAIL = mk.Detail(resolution_mm=50, min_coverage=900)
 MAX_PRICE = 3_000_000

@@ -16,9 +16,9 @@ from typing import Any
 from algopy import Account, Asset, Bytes, UInt64, arc4
 from algopy_testing import AlgopyTestContext
 
-from agents import market as client
 from contracts.mapping_market.contract import MappingMarket
 from contracts.mapping_market.types import Bounds, Detail, Grid, Hash32, Rules, Windows
+from market import client as client
 from sim.grid.grid import GoldbergGrid
 
 ASSET_CREATE_MBR = 100_000  # the consensus value (the emulator's default differs)

@@ -21,8 +21,8 @@ from chain_market import (
     rejected,
 )
 
-from agents import market as mk
 from deploy.market import DEFAULT_RULES
+from market import client as mk
 
 pytestmark = pytest.mark.devnet
 

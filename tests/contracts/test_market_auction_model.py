@@ -30,7 +30,7 @@ from market_model import (
 )
 from offline_market import CELL, OfflineMarket, W, bond_of
 
-from agents import market as client
+from market import client as client
 
 MAX_PRICE = 1_000
 BOND = bond_of(MAX_PRICE)

@@ -1,4 +1,4 @@
-"""The pure parts of agents.market (what the contract's offline tests do not already pin down),
+"""The pure parts of market.client (what the contract's offline tests do not already pin down),
 held to the contract's own constants, and the deploy defaults."""
 
 from __future__ import annotations
@@ -12,10 +12,10 @@ from algosdk import abi, encoding
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agents import market as mk
 from contracts.mapping_market import contract
 from contracts.mapping_market import types as arc4_types
 from deploy.market import DEFAULT_RULES, MOON_GRID, DeployError, MarketConfig, rules_problem
+from market import client as mk
 from sim.grid.grid import GoldbergGrid
 
 

@@ -36,10 +36,10 @@ from offline_market import (
     make_rules,
 )
 
-from agents import market as client
 from contracts.mapping_market import contract as market_contract
 from contracts.mapping_market.contract import MappingMarket
 from contracts.mapping_market.types import Detail, Grid
+from market import client as client
 
 SALT = b"\x5a" * 32
 NAME = "Selene Robotics"  # the harness's default robot name

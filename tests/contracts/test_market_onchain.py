@@ -1,5 +1,5 @@
 """The MappingMarket's lifecycles running its compiled TEAL on a chain, through the generated typed
-client (wrapped by agents.market). The chain is whatever the `chain` fixture gives: the embedded
+client (wrapped by market.client). The chain is whatever the `chain` fixture gives: the embedded
 devnet by default, AlgoKit LocalNet under `make test-localnet`.
 
 Every lifecycle keeps books (chain_market.Books): the algos of all accounts involved (the app's
@@ -49,9 +49,9 @@ from chain_market import (
     windows,
 )
 
-from agents import market as mk
-from agents import nft_metadata as meta
 from deploy.market import MarketConfig, deploy_market
+from market import client as mk
+from market import metadata as meta
 
 pytestmark = pytest.mark.devnet
 

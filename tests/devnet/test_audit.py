@@ -1,4 +1,4 @@
-"""The balance audit the soak script relies on (deploy.devnet.audit): replaying blocks gives
+"""The balance audit the soak script relies on (devnet.audit): replaying blocks gives
 every account's balance exactly, inner payments and close-outs included, and an account that
 does not match is reported."""
 
@@ -9,7 +9,7 @@ import dataclasses
 import pytest
 from algokit_utils import AlgoAmount, CommonAppCallParams, PaymentParams
 
-from deploy.devnet.audit import Audit
+from devnet.audit import Audit
 
 pytestmark = pytest.mark.devnet
 

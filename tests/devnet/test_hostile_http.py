@@ -16,9 +16,9 @@ import pytest
 from algosdk import encoding, transaction
 
 from deploy import network
-from deploy.devnet import Devnet, DevnetConfig, genesis
-from deploy.devnet.codec import address
-from deploy.devnet.session import scratch_dir
+from devnet import Devnet, DevnetConfig, genesis
+from devnet.codec import address
+from fleet.chain import scratch_dir
 
 pytestmark = pytest.mark.devnet
 

@@ -19,8 +19,8 @@ from algosdk import encoding, transaction
 from algosdk.error import AlgodHTTPError
 
 from deploy import network
-from deploy.devnet import Devnet, DevnetConfig, dirlock, jig, read_env_file
-from deploy.devnet.session import chain_session, scratch_dir
+from devnet import Devnet, DevnetConfig, dirlock, jig, read_env_file
+from fleet.chain import chain_session, scratch_dir
 
 pytestmark = pytest.mark.devnet
 
@@ -31,7 +31,7 @@ def devnet_cli(
     *args: str, check: bool = True, env: dict[str, str] | None = None
 ) -> subprocess.CompletedProcess:
     proc = subprocess.run(
-        [sys.executable, "-m", "deploy.devnet", *args],
+        [sys.executable, "-m", "devnet", *args],
         capture_output=True,
         text=True,
         cwd=ROOT,

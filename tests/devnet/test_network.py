@@ -6,8 +6,8 @@ import pytest
 from algosdk import account
 
 from deploy import network
-from deploy.devnet.node import LOCALNET_TOKEN
-from deploy.devnet.session import chain_session
+from devnet.node import LOCALNET_TOKEN
+from fleet.chain import chain_session
 
 
 def test_localnet_defaults_when_nothing_is_configured(monkeypatch, tmp_path) -> None:

@@ -18,8 +18,8 @@ import pytest
 from algokit_utils import AlgoAmount, PaymentParams
 
 from deploy import network
-from deploy.devnet import Devnet, DevnetConfig, dirlock, jig, read_env_file
-from deploy.devnet.session import chain_session, scratch_dir
+from devnet import Devnet, DevnetConfig, dirlock, jig, read_env_file
+from fleet.chain import chain_session, scratch_dir
 
 pytestmark = pytest.mark.devnet
 
@@ -29,7 +29,7 @@ PORTS = ["--port", "0", "--kmd-port", "0", "--indexer-port", "0", "--accounts", 
 
 def cli(*args: str, timeout: float = 180) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "deploy.devnet", *args],
+        [sys.executable, "-m", "devnet", *args],
         capture_output=True,
         text=True,
         cwd=ROOT,
@@ -84,7 +84,7 @@ def data_dir(request):
 def test_two_starts_on_one_data_dir_one_runs_the_other_says_so(data_dir: Path) -> None:
     """Both used to hang for 120 s and survive their terminate, their evaluator holding the
     machine-wide lock for minutes; a later start hung too."""
-    command = [sys.executable, "-m", "deploy.devnet", "start", "--data-dir", str(data_dir)]
+    command = [sys.executable, "-m", "devnet", "start", "--data-dir", str(data_dir)]
     starts = [
         subprocess.Popen(
             command + PORTS, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
@@ -112,7 +112,7 @@ def test_two_starts_on_one_data_dir_one_runs_the_other_says_so(data_dir: Path) -
 
 def test_sigterm_while_starting_ends_the_start_and_leaves_a_usable_data_dir(data_dir) -> None:
     """A start used to ignore SIGTERM while it waited in flock, and a later start hung."""
-    command = [sys.executable, "-m", "deploy.devnet", "start", "--foreground"]
+    command = [sys.executable, "-m", "devnet", "start", "--foreground"]
     proc = subprocess.Popen(
         [*command, "--data-dir", str(data_dir), *PORTS],
         cwd=ROOT,

@@ -12,7 +12,7 @@ from algosdk.atomic_transaction_composer import AccountTransactionSigner
 from algosdk.error import AlgodHTTPError
 from algosdk.v2client.models import SimulateRequest, SimulateRequestTransactionGroup
 
-from deploy.devnet import genesis
+from devnet import genesis
 
 pytestmark = pytest.mark.devnet
 

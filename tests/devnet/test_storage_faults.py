@@ -18,9 +18,9 @@ from algokit_utils import AlgoAmount, PaymentParams
 from algosdk.error import AlgodHTTPError
 
 from deploy import network
-from deploy.devnet import Devnet, DevnetConfig, jig
-from deploy.devnet.node import LOCALNET_TOKEN
-from deploy.devnet.session import scratch_dir
+from devnet import Devnet, DevnetConfig, jig
+from devnet.node import LOCALNET_TOKEN
+from fleet.chain import scratch_dir
 
 pytestmark = pytest.mark.devnet
 
@@ -30,7 +30,7 @@ PORTS = ["--port", "0", "--kmd-port", "0", "--indexer-port", "0", "--accounts", 
 
 def cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "deploy.devnet", *args],
+        [sys.executable, "-m", "devnet", *args],
         capture_output=True,
         text=True,
         cwd=ROOT,
@@ -131,7 +131,7 @@ def test_a_full_disk_is_reported_and_the_devnet_stays_up_and_consistent(tmp_path
     )  # fmt: skip
     command = [
         *jig._UNSHARE, "sh", "-c", script, str(data_dir),
-        sys.executable, "-m", "deploy.devnet", "start", "--foreground", "--data-dir",
+        sys.executable, "-m", "devnet", "start", "--foreground", "--data-dir",
         str(data_dir), "--port", str(ports[0]), "--kmd-port", str(ports[1]),
         "--indexer-port", str(ports[2]), "--accounts", "1",
     ]  # fmt: skip

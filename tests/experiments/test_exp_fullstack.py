@@ -9,9 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from agents.auction import award
 from agents.cost import CostModel, CostParams
-from agents.fleet import toml_text as site_toml
 from agents.site import load_site
 from experiments import fullstack
 from experiments.fullstack import (
@@ -27,6 +25,8 @@ from experiments.fullstack import (
 from experiments.methods import HOLD_ROUNDS, SequentialAuction
 from experiments.problem import Planning, Problem, default_costs
 from experiments.runner import run_problem
+from fleet.folder import toml_text as site_toml
+from market.award import award
 from sim.scenario import ScenarioError, default_scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]

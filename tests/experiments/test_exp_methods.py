@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import pytest
 
-from agents.auction import PricingRule, award
 from agents.pricing import RobotPlanner
 from experiments.allocation import Allocation
 from experiments.methods import (
@@ -16,6 +15,7 @@ from experiments.methods import (
     SsiAuction,
     make_methods,
 )
+from market.award import PricingRule, award
 
 T7 = ("h5", "h0", "h2", "h6", "h3", "h1", "h4")
 

@@ -23,7 +23,7 @@ from typing import Any
 import pytest
 from deadlines import seconds
 
-from agents.market import Market
+from market.client import Market
 from ui.__main__ import build_dashboard
 from ui.dashboard import Dashboard
 from ui.sandbox import Sandbox, sandbox

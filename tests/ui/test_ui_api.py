@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from algosdk import mnemonic
 
-from agents.content import content_cid
-from agents.market import Status
 from agents.market_view import held_assets
 from agents.site import load_site
+from market.client import Status
+from market.content import content_cid
 from ui.sandbox import LISTING_PRICE
 
 pytestmark = [pytest.mark.devnet, pytest.mark.slow]

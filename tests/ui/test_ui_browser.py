@@ -15,8 +15,8 @@ import pytest
 from deadlines import seconds
 from playwright.sync_api import expect
 
-from agents.market import Status
 from agents.market_view import held_assets
+from market.client import Status
 from ui.sandbox import LISTING_PRICE
 
 pytestmark = [pytest.mark.devnet, pytest.mark.slow]

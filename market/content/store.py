@@ -9,7 +9,7 @@ from typing import Protocol, runtime_checkable
 
 from multiformats import CID
 
-from agents.content.cid import ContentIntegrityError, content_cid, parse_cid, verify_cid
+from market.content.cid import ContentIntegrityError, content_cid, parse_cid, verify_cid
 
 
 class ContentStoreError(RuntimeError):

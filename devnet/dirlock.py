@@ -126,9 +126,9 @@ def cmdline(pid: int) -> list[str]:
 
 def is_cli_devnet(pid: int) -> bool:
     """Whether the process is a devnet server started from the command line (``devnet start``,
-    ``python -m deploy.devnet start``), as opposed to a devnet inside another program."""
+    ``python -m devnet start``), as opposed to a devnet inside another program."""
     args = cmdline(pid)
-    launcher = any(a == "deploy.devnet" or os.path.basename(a) == "devnet" for a in args[:3])
+    launcher = any(a == "devnet" or os.path.basename(a) == "devnet" for a in args[:3])
     return launcher and "start" in args
 
 

@@ -22,7 +22,7 @@ from typing import Any
 from algosdk import encoding
 from multiformats import CID, multihash
 
-from agents.content.cid import CHUNK_SIZE, content_cid, parse_cid, raw_cid
+from market.content.cid import CHUNK_SIZE, content_cid, parse_cid, raw_cid
 
 ARC19_TEMPLATE = "template-ipfs://{ipfscid:1:raw:reserve:sha2-256}"
 ARC3_SUFFIX = "#arc3"  # ARC-3: a URL ending so marks the asset unless its name ends "@arc3"

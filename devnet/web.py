@@ -20,7 +20,7 @@ from urllib.parse import parse_qs, urlsplit
 from .faults import ServiceError
 from .httpguard import IDLE_TIMEOUT_S, BodyError, ClientGone, GuardedHandler, GuardedServer
 
-log = logging.getLogger("deploy.devnet")
+log = logging.getLogger("devnet")
 
 UINT64_MAX = 2**64 - 1
 MAX_BODY = 10 * 1024 * 1024  # algod's own limit on a request body

@@ -1,4 +1,4 @@
-"""``python -m deploy.devnet`` (also the ``devnet`` console script): run the embedded devnet.
+"""``python -m devnet`` (also the ``devnet`` console script): run the embedded devnet.
 
 devnet start   [--data-dir DIR] [--port 4001] [--kmd-port 4002] [--indexer-port 8980]
                [--block-ms 0] [--accounts 10] [--foreground]
@@ -29,7 +29,7 @@ from . import dirlock, genesis, jig
 from .faults import ServiceError
 from .node import ENV_FILE, Devnet, DevnetConfig, DevnetError, read_env_file
 
-DEFAULT_DATA_DIR = Path(__file__).resolve().parents[2] / ".devnet"  # the project's, git-ignored
+DEFAULT_DATA_DIR = Path(__file__).resolve().parents[1] / ".devnet"  # the project's, git-ignored
 PID_FILE = "devnet.pid"  # written by earlier versions; removed when found
 LOG_FILE = "devnet.log"
 CONFIG_FILE = "devnet.json"
@@ -234,7 +234,7 @@ def start(args: argparse.Namespace) -> int:
         )
     data_dir.mkdir(parents=True, exist_ok=True)
     log_path = data_dir / LOG_FILE
-    command = [sys.executable, "-m", "deploy.devnet", "start", "--foreground"]
+    command = [sys.executable, "-m", "devnet", "start", "--foreground"]
     command += ["--data-dir", str(data_dir), "--port", str(cfg.algod_port)]
     command += ["--kmd-port", str(cfg.kmd_port), "--indexer-port", str(cfg.indexer_port)]
     command += ["--host", cfg.host, "--token", cfg.token, "--block-ms", str(cfg.block_ms)]

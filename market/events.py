@@ -17,7 +17,7 @@ from algokit_utils import AlgorandClient
 from algosdk import encoding
 from algosdk.error import AlgodHTTPError
 
-from agents.market import Event, decode_event
+from market.client import Event, decode_event
 
 
 @dataclass(frozen=True)

@@ -23,23 +23,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from agents.chain_events import fetch_block, sender
 from agents.durable import read_json
 from agents.errors import UserError, run_cli
-from agents.fleet import (
-    DEMO_LAT_LON,
-    DEMO_ROBOTS,
-    BlockClock,
-    DevnetProcess,
-    MarketFolder,
-    SiteSpec,
-    orderer_process,
-    prepare,
-    robot_process,
-)
-from agents.market import Market
 from deploy.market import MarketConfig, deploy_market
 from deploy.network import advance_rounds, algorand_client, dispenser
+from fleet.folder import DEMO_LAT_LON, DEMO_ROBOTS, MarketFolder, SiteSpec, prepare
+from fleet.processes import BlockClock, DevnetProcess, orderer_process, robot_process
+from market.client import Market
+from market.events import fetch_block, sender
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 LAT, LON = DEMO_LAT_LON
@@ -209,7 +200,7 @@ def draw_allocation(folder: MarketFolder, rows: list[dict[str, Any]], path: Path
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m agents.demo", description=__doc__.split("\n")[0]
+        prog="python -m fleet.demo", description=__doc__.split("\n")[0]
     )
     parser.add_argument("--out", type=Path, default=PROJECT_ROOT / "out" / "demo")
     parser.add_argument("--mode", choices=("sequential", "parallel"), default="sequential")

@@ -49,7 +49,7 @@ BOXES = b"boxes"  # in the dirty set: the box view needs reading again
 MIN_FEE = 1000
 TXID_RE = re.compile(r"\b[A-Z2-7]{52}\b")
 
-log = logging.getLogger("deploy.devnet")
+log = logging.getLogger("devnet")
 
 
 class RejectedError(Exception):

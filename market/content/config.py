@@ -14,8 +14,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from agents.content.kubo import KuboContentStore, bearer_headers
-from agents.content.store import ContentStore, LocalContentStore
+from market.content.kubo import KuboContentStore, bearer_headers
+from market.content.store import ContentStore, LocalContentStore
 
 DEFAULT_LOCAL_DIR = "out/content"
 _KEYS = {

@@ -4,7 +4,7 @@
 them back by CID, verifying every read. See `cid` for the CID forms, `store`/`kubo` for the stores.
 """
 
-from agents.content.cid import (
+from market.content.cid import (
     CHUNK_SIZE,
     MAX_LINKS,
     ContentIntegrityError,
@@ -16,9 +16,9 @@ from agents.content.cid import (
     unixfs_dag,
     verify_cid,
 )
-from agents.content.config import content_store_from_config
-from agents.content.kubo import KuboContentStore
-from agents.content.store import (
+from market.content.config import content_store_from_config
+from market.content.kubo import KuboContentStore
+from market.content.store import (
     ContentNotFoundError,
     ContentStore,
     ContentStoreError,

@@ -17,8 +17,8 @@ from collections.abc import Mapping
 
 from multiformats import CID
 
-from agents.content.cid import ContentIntegrityError, content_cid, parse_cid, verify_cid
-from agents.content.store import ContentNotFoundError, ContentStoreError
+from market.content.cid import ContentIntegrityError, content_cid, parse_cid, verify_cid
+from market.content.store import ContentNotFoundError, ContentStoreError
 
 
 class KuboContentStore:

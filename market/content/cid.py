@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 from multiformats import CID, multihash
 
-from agents.content.dagpb import PBLink, encode_pbnode, encode_unixfs_file
+from market.content.dagpb import PBLink, encode_pbnode, encode_unixfs_file
 
 CHUNK_SIZE = 256 * 1024  # Kubo's default chunker, size-262144
 MAX_LINKS = 174  # go-unixfs balanced layout: links per node

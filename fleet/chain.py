@@ -14,9 +14,8 @@ import algokit_utils
 from algokit_utils import AlgorandClient
 
 from deploy import network
-
-from .chain import new_temp_dir
-from .node import Devnet, DevnetConfig
+from devnet.chain import new_temp_dir
+from devnet.node import Devnet, DevnetConfig
 
 
 @dataclass

@@ -1,0 +1,229 @@
+"""Setting up a market run: a site, companies' robot accounts and configs, orderers, processes.
+
+The demo, the fault tests and the experiments' full-stack mode all need the same thing: a folder
+holding a site file (the shared operating area), one key file and one config per robot and per
+orderer, and the robot agents running as separate OS processes against one network. This module
+writes that folder and starts and stops the processes; the agents themselves only ever see their
+own config file and the network named by the environment.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from algokit_utils import AlgorandClient, SigningAccount
+from algosdk import mnemonic
+
+from agents.accounts import write_mnemonic_file
+from deploy.network import new_funded_account
+
+PROJECT_ROOT = Path(__file__).resolve().parent.parent
+
+
+@dataclass(frozen=True)
+class RobotSpecEntry:
+    """One robot of one company: its name, depot (x, y metres, heading degrees in the site frame),
+    simulation spec overrides and cost parameters."""
+
+    name: str
+    company: str
+    depot: tuple[float, float, float]
+    spec: Mapping[str, Any] = field(default_factory=dict)
+    cost: Mapping[str, Any] = field(default_factory=dict)
+    mode: str = "centroids"
+    survey: Mapping[str, Any] = field(default_factory=dict)  # agents.robot.config [survey]
+    hold_rounds: int = 0  # agents.robot.config [mapping]: gather an order's wins before driving
+    bidding: Mapping[str, Any] = field(default_factory=dict)  # agents.robot.config [bidding]
+
+
+# The demo's market: a site on the western edge of Mare Tranquillitatis, two companies with one
+# robot each, of different speeds, energy use and margins; Beta's robot surveys when idle.
+DEMO_LAT_LON = (10.0, 20.0)
+
+DEMO_ROBOTS = (
+    RobotSpecEntry(
+        "alpha-1", "Alpha Robotics", (-11.0, 0.0, 0.0), cost={"margin": 1.0, "energy_j_per_m": 40.0}
+    ),
+    RobotSpecEntry(
+        "beta-1",
+        "Beta Mapping",
+        (11.0, 0.0, 180.0),
+        spec={"max_speed_mps": 0.18, "power": {"idle_w": 2.5, "drive_w_per_mps": 11.0}},
+        cost={"margin": 1.1, "energy_j_per_m": 32.0, "speed_m_per_s": 0.18},
+        survey={"enabled": True, "max_surveys": 1, "idle_s": 10.0},
+    ),
+)
+
+
+@dataclass(frozen=True)
+class SiteSpec:
+    """The operating area: Goldberg cells (explicit ids) on the market's grid, and terrain."""
+
+    cells: Sequence[int]
+    seed: int = 11
+    edge_m: float = 4.0
+    body: str = "moon"
+    terrain: Mapping[str, Any] = field(default_factory=dict)
+    name: str = "lunar site"
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} as TOML")
+
+
+def toml_text(data: Mapping[str, Any]) -> str:
+    """A small TOML writer for the configs this module makes (tables and arrays of tables)."""
+    lines: list[str] = []
+
+    def emit(table: Mapping[str, Any], prefix: str) -> None:
+        scalars = {
+            k: v
+            for k, v in table.items()
+            if not isinstance(v, Mapping | list)
+            or (isinstance(v, list) and not (v and isinstance(v[0], Mapping)))
+        }
+        for k, v in scalars.items():
+            lines.append(f"{k} = {_toml_value(v)}")
+        for k, v in table.items():
+            if isinstance(v, Mapping):
+                lines.append("")
+                lines.append(f"[{prefix}{k}]")
+                emit(v, f"{prefix}{k}.")
+            elif isinstance(v, list) and v and isinstance(v[0], Mapping):
+                for item in v:
+                    lines.append("")
+                    lines.append(f"[[{prefix}{k}]]")
+                    emit(item, f"{prefix}{k}.")
+
+    emit(data, "")
+    return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def write_site(path: Path, site: SiteSpec, robots: Sequence[RobotSpecEntry]) -> Path:
+    data: dict[str, Any] = {
+        "name": site.name,
+        "seed": site.seed,
+        "mode": "centroids",
+        "terrain": dict(site.terrain),
+        "hexagons": {
+            "layout": "grid",
+            "body": site.body,
+            "edge_m": site.edge_m,
+            "cells": [int(c) for c in site.cells],
+        },
+        "robots": [
+            {"name": r.name, "start": list(r.depot), **({"spec": dict(r.spec)} if r.spec else {})}
+            for r in robots
+        ],
+    }
+    if not data["terrain"]:
+        del data["terrain"]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(toml_text(data))
+    return path
+
+
+@dataclass
+class Participant:
+    name: str
+    account: SigningAccount
+    config_path: Path
+
+
+@dataclass
+class MarketFolder:
+    """What `prepare` wrote: the site, and the robots' and orderers' accounts and configs."""
+
+    root: Path
+    site_path: Path
+    app_id: int
+    robots: list[Participant]
+    orderers: list[Participant]
+    content_dir: Path
+
+    def robot(self, name: str) -> Participant:
+        return next(p for p in self.robots if p.name == name)
+
+    def orderer(self, name: str) -> Participant:
+        return next(p for p in self.orderers if p.name == name)
+
+
+def prepare(
+    root: Path,
+    algorand: AlgorandClient,
+    app_id: int,
+    site: SiteSpec,
+    robots: Sequence[RobotSpecEntry],
+    orderers: Sequence[str] = ("so-1",),
+    robot_funds_microalgo: int = 20_000_000,
+    orderer_funds_microalgo: int = 100_000_000,
+    order_defaults: Mapping[str, Any] | None = None,
+    poll_s: float = 0.15,
+) -> MarketFolder:
+    """Write the folder and fund one fresh account per robot and per orderer."""
+    root.mkdir(parents=True, exist_ok=True)
+    site_path = write_site(root / "site.toml", site, robots)
+    content_dir = root / "content"
+    content_dir.mkdir(exist_ok=True)
+    made_robots, made_orderers = [], []
+    for r in robots:
+        account = new_funded_account(algorand, robot_funds_microalgo)
+        key = root / "keys" / f"{r.name}.mnemonic"
+        write_mnemonic_file(key, mnemonic.from_private_key(account.private_key))
+        config = {
+            "name": r.name,
+            "company": r.company,
+            "site": "../site.toml",
+            "account": {"mnemonic_file": f"../keys/{r.name}.mnemonic"},
+            "market": {"app_id": app_id},
+            "mapping": {"mode": r.mode, "hold_rounds": r.hold_rounds},
+            "content": {"store": "local", "dir": "../content"},
+            "agent": {
+                "state_dir": f"../state/{r.name}",
+                "out_dir": f"../maps/{r.name}",
+                "poll_s": poll_s,
+            },
+        }
+        if r.cost:
+            config["cost"] = dict(r.cost)
+        if r.survey:
+            config["survey"] = dict(r.survey)
+        if r.bidding:
+            config["bidding"] = dict(r.bidding)
+        path = root / "robots" / f"{r.name}.toml"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(toml_text(config))
+        made_robots.append(Participant(r.name, account, path))
+    for name in orderers:
+        account = new_funded_account(algorand, orderer_funds_microalgo)
+        write_mnemonic_file(
+            root / "keys" / f"{name}.mnemonic", mnemonic.from_private_key(account.private_key)
+        )
+        config = {
+            "name": name,
+            "site": "../site.toml",
+            "account": {"mnemonic_file": f"../keys/{name}.mnemonic"},
+            "market": {"app_id": app_id},
+            "content": {"store": "local", "dir": "../content"},
+            "order": dict(order_defaults or {}),
+            "agent": {"state_dir": f"../state/{name}", "poll_s": poll_s},
+        }
+        if not config["order"]:
+            del config["order"]
+        path = root / "orderers" / f"{name}.toml"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(toml_text(config))
+        made_orderers.append(Participant(name, account, path))
+    return MarketFolder(root, site_path, app_id, made_robots, made_orderers, content_dir)

@@ -1,0 +1,249 @@
+"""The market's OS processes: the devnet and each robot or orderer agent, started the way a user
+would start them (its own config, the network from the environment) and stopped for sure."""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import ctypes
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+from devnet.node import read_env_file
+from fleet.folder import MarketFolder
+
+PROJECT_ROOT = Path(__file__).resolve().parent.parent
+
+# Every process started here ends with the program that started it, however that program ends:
+# `stop()`/`kill()` reach the child's whole process group (anything it started too); a normal
+# exit (a failed test, an uncaught error) stops what is still running through `atexit`; and on
+# Linux each child asks the kernel for SIGTERM when its parent dies (PR_SET_PDEATHSIG), which
+# covers SIGKILL and `os._exit` of the parent, where no Python code runs. A robot agent treats
+# SIGTERM as Ctrl-C: it stops cleanly and its ledger is intact.
+
+_RUNNING: dict[int, AgentProcess | DevnetProcess] = {}  # id() -> started, not yet stopped
+_RUNNING_LOCK = threading.Lock()
+_PR_SET_PDEATHSIG = 1
+try:
+    _prctl = ctypes.CDLL(None, use_errno=True).prctl  # resolved here, not in the forked child
+except (OSError, AttributeError):  # not Linux: the atexit cleanup still applies
+    _prctl = None
+
+
+def _die_with_parent() -> None:
+    """In the child between fork and exec: SIGTERM when the parent dies."""
+    if _prctl is not None:
+        _prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+def _track(process: AgentProcess | DevnetProcess, running: bool) -> None:
+    with _RUNNING_LOCK:
+        if running:
+            _RUNNING[id(process)] = process
+        else:
+            _RUNNING.pop(id(process), None)
+
+
+def running_processes() -> list[AgentProcess | DevnetProcess]:
+    """The agent and devnet processes this program started and has not stopped yet."""
+    with _RUNNING_LOCK:
+        return list(_RUNNING.values())
+
+
+def stop_all_processes() -> None:
+    """Stop every process still running that this program started (robots first)."""
+    for process in sorted(running_processes(), key=lambda p: isinstance(p, DevnetProcess)):
+        with contextlib.suppress(Exception):  # keep stopping the others
+            process.stop()
+
+
+atexit.register(stop_all_processes)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class DevnetProcess:
+    """The embedded devnet as a background process of its own (as a user would run it)."""
+
+    def __init__(self, data_dir: Path) -> None:
+        self.data_dir = data_dir
+        self.ports = [free_port() for _ in range(3)]  # kept across a restart
+
+    def start(self) -> dict[str, str]:
+        cmd = [
+            sys.executable, "-m", "devnet", "start", "--data-dir", str(self.data_dir),
+            "--port", str(self.ports[0]), "--kmd-port", str(self.ports[1]),
+            "--indexer-port", str(self.ports[2]), "--accounts", "2",
+        ]  # fmt: skip
+        _track(self, True)  # stopped at exit even if `start` fails half-way
+        done = subprocess.run(cmd, cwd=PROJECT_ROOT, capture_output=True, text=True)
+        if done.returncode != 0:
+            raise RuntimeError(f"the devnet did not start: {done.stderr.strip() or done.stdout}")
+        return read_env_file(self.data_dir / "devnet.env")
+
+    def stop(self) -> None:
+        subprocess.run(
+            [sys.executable, "-m", "devnet", "stop", "--data-dir", str(self.data_dir)],
+            cwd=PROJECT_ROOT,
+            capture_output=True,
+        )
+        _track(self, False)
+
+
+@dataclass
+class AgentProcess:
+    name: str
+    command: list[str]
+    log_path: Path
+    env: dict[str, str]
+    on_line: Callable[[str, str], None] | None = None
+    proc: subprocess.Popen | None = None
+    _log: IO[str] | None = None
+    _reader: threading.Thread | None = None
+
+    def start(self) -> AgentProcess:
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        self._log = self.log_path.open("a")
+        self.proc = subprocess.Popen(
+            self.command,
+            cwd=PROJECT_ROOT,
+            env=self.env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            bufsize=1,
+            process_group=0,  # its own group: stop() reaches whatever it starts
+            preexec_fn=_die_with_parent,
+        )
+        _track(self, True)
+        self._reader = threading.Thread(target=self._pump, daemon=True)
+        self._reader.start()
+        return self
+
+    def _pump(self) -> None:
+        assert self.proc is not None and self.proc.stdout is not None and self._log is not None
+        for line in self.proc.stdout:
+            self._log.write(line)
+            self._log.flush()
+            if self.on_line is not None:
+                self.on_line(self.name, line.rstrip("\n"))
+
+    @property
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def _signal_group(self, sig: int) -> None:
+        assert self.proc is not None
+        with contextlib.suppress(ProcessLookupError, PermissionError):  # the group is gone
+            os.killpg(self.proc.pid, sig)
+
+    def stop(self, timeout_s: float = 5.0) -> int | None:
+        """SIGTERM to the process group (the agent and anything it started), SIGKILL to the
+        group after `timeout_s`; the exit code. (The group is signalled only while its leader
+        is not yet reaped, so its id cannot have been reused.)"""
+        if self.proc is None:
+            return None
+        if self.alive:
+            self._signal_group(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self._signal_group(signal.SIGKILL)
+                self.proc.wait()
+        _track(self, False)
+        if self._reader is not None:
+            self._reader.join(timeout=2)
+        if self._log is not None:
+            self._log.close()
+        return self.proc.returncode
+
+    def kill(self) -> None:
+        """`kill -9`: no chance to clean up (for the fault tests)."""
+        if self.proc is not None and self.alive:
+            self._signal_group(signal.SIGKILL)
+            self.proc.wait()
+        _track(self, False)
+        if self._reader is not None:
+            self._reader.join(timeout=2)
+
+
+def child_env(network_env: Mapping[str, str]) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update(network_env)
+    env["PYTHONUNBUFFERED"] = "1"
+    env.setdefault("AGENTS_DEBUG", "1")  # logs keep the traceback of anything unexpected
+    return env
+
+
+def robot_process(
+    folder: MarketFolder,
+    name: str,
+    network_env: Mapping[str, str],
+    on_line: Callable[[str, str], None] | None = None,
+) -> AgentProcess:
+    p = folder.robot(name)
+    return AgentProcess(
+        name=name,
+        command=[sys.executable, "-m", "agents.robot", "run", "--config", str(p.config_path)],
+        log_path=folder.root / "logs" / f"{name}.log",
+        env=child_env(network_env),
+        on_line=on_line,
+    )
+
+
+def orderer_process(
+    folder: MarketFolder,
+    name: str,
+    args: Sequence[str],
+    network_env: Mapping[str, str],
+    on_line: Callable[[str, str], None] | None = None,
+) -> AgentProcess:
+    p = folder.orderer(name)
+    return AgentProcess(
+        name=name,
+        command=[sys.executable, "-m", "agents.orderer", *args, "--config", str(p.config_path)],
+        log_path=folder.root / "logs" / f"{name}.log",
+        env=child_env(network_env),
+        on_line=on_line,
+    )
+
+
+class BlockClock:
+    """Makes the chain advance with time, like a real network's block interval: on a dev-mode
+    chain rounds only move with transactions, and the market's windows are counted in rounds."""
+
+    def __init__(self, advance: Callable[[], Any], interval_s: float = 0.25) -> None:
+        self.advance = advance
+        self.interval_s = interval_s
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self.errors = 0
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.interval_s):
+            try:
+                self.advance()
+            except Exception:  # the chain restarting, say: keep ticking
+                self.errors += 1
+                time.sleep(self.interval_s)
+
+    def __enter__(self) -> BlockClock:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
