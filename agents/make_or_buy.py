@@ -7,7 +7,7 @@ or a function, and each decision carries its reasons, prefixed by the step that 
    optional budget per cell);
 2. own maps: does the SO already hold a map NFT of the cell that meets the order (`OwnedMap`)?
 3. supply: which maps of the cell are listed for sale on the market, and which meet the order
-   (`Listing`)?
+   (`ListingOffer`)?
 4. cost estimates: the cheapest suitable listing (buy) against the expected price of having the map
    made (`estimate_make_price`, from recent auction prices or robots' published cost parameters);
 5. decision: owned / buy / make / none affordable (`decide`);
@@ -78,7 +78,7 @@ class OwnedMap:
 
 
 @dataclass(frozen=True)
-class Listing:
+class ListingOffer:
     """Step 3: a map NFT listed for sale on the market."""
 
     cell_id: int
@@ -167,7 +167,7 @@ class CellDecision:
     decision: Decision
     reasons: tuple[str, ...]
     owned: OwnedMap | None = None  # the suitable map already held
-    listing: Listing | None = None  # the cheapest suitable listing, bought or not
+    listing: ListingOffer | None = None  # the cheapest suitable listing, bought or not
     make_estimate: MakeEstimate | None = None
     expected_cost_microalgo: int | None = None  # of the chosen action; None if unknown
 
@@ -190,7 +190,7 @@ def decide_cell(
     order: Order,
     cell_id: int,
     owned: Sequence[OwnedMap],
-    listings: Sequence[Listing],
+    listings: Sequence[ListingOffer],
     evidence: MakeEvidence,
 ) -> CellDecision:
     """Steps 2-5 for one cell of the order (supply and cost are looked at even for an owned map,
@@ -297,7 +297,7 @@ def decide_cell(
 def decide(
     order: Order,
     owned: Sequence[OwnedMap],
-    listings: Sequence[Listing],
+    listings: Sequence[ListingOffer],
     evidence: MakeEvidence | Mapping[int, MakeEvidence],
 ) -> tuple[CellDecision, ...]:
     """Steps 2-5 for every cell; `evidence` is one for all cells or one per cell id."""
@@ -401,7 +401,7 @@ def summarize(performances: Sequence[Performance]) -> OrderPerformance:
     )
 
 
-def _listing_name(ls: Listing) -> str:
+def _listing_name(ls: ListingOffer) -> str:
     seller = ls.seller if len(ls.seller) <= 12 else f"{ls.seller[:6]}…{ls.seller[-4:]}"
     return f"listing {ls.listing_id} (NFT {ls.asset_id} by {seller})"
 

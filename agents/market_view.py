@@ -13,8 +13,7 @@ from dataclasses import dataclass
 from algokit_utils import AlgorandClient
 from algosdk.error import AlgodHTTPError
 
-from agents.make_or_buy import Listing as ListingOffer
-from agents.make_or_buy import OwnedMap
+from agents.make_or_buy import ListingOffer, OwnedMap
 from market.client import Market, cell_of_asset_name
 from market.content import ContentStore, ContentStoreError
 from market.metadata import (

@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from agents.cost import CostBreakdown, CostModel
+from sim.estimate import PlannedJob, plan_job
 from sim.geometry import Pose
-from sim.pricing import PlannedJob, plan_job
 from sim.world import World
 
 
@@ -58,7 +58,7 @@ class Quote:
 
 
 @dataclass
-class RobotPlanner:
+class JobPricer:
     """A robot's view of its own schedule: where it will be, and what a new job would add.
 
     `queue` holds the hexagons won but not yet mapped, in the order the robot will map them; the

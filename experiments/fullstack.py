@@ -66,7 +66,7 @@ from fleet.chain import scratch_dir
 from fleet.folder import MarketFolder, RobotSpecEntry, SiteSpec, prepare, toml_text
 from fleet.processes import AgentProcess, BlockClock, DevnetProcess, robot_process
 from market.award import Award, PricingRule, SealedBid
-from market.client import Event, Market, Windows
+from market.client import Event, Market, Windows, goldberg_grid
 from market.content import LocalContentStore
 from market.events import events_in_block, fetch_block, sender
 from sim.grid import GoldbergGrid, GridError, frame_for_cells
@@ -129,8 +129,7 @@ def _changed(value: Any, default: Any) -> dict[str, Any]:
 
 
 def market_grid(config: MarketConfig | None = None) -> GoldbergGrid:
-    g = (config or MarketConfig()).grid
-    return GoldbergGrid(int(g.m), int(g.n), float(g.radius_m))
+    return goldberg_grid((config or MarketConfig()).grid)
 
 
 def grid_cells(scenario: Scenario, grid: GoldbergGrid) -> list[int]:

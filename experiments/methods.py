@@ -8,7 +8,7 @@
   up front on the plan so that it can be executed like every other allocation).
 - `auction_sequential`: the market's default: one sealed-bid auction per hexagon in the SO's
   order; every robot bids its marginal price, the cheapest insertion of the hexagon into the
-  queue of jobs it already won (`agents.pricing.RobotPlanner`), the market awards with
+  queue of jobs it already won (`agents.pricing.JobPricer`), the market awards with
   `market.award.award` (the rule the MappingMarket contract applies), and each winner
   re-sequences its queue. `auction_sequential_append`: the same with the simpler pricing that
   appends every won job at the end of the queue (what the agents did before insertion).
@@ -32,17 +32,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.pricing import Quote, RobotPlanner
+from agents.pricing import JobPricer, Quote
 from experiments.allocation import Allocation, AuctionRecord, Contract, Method
 from experiments.optimal import optimal_routes
 from experiments.problem import STREAM_COMMIT_ORDER, STREAM_RANDOM_ALLOCATION, Planning, Problem
 from market.award import Award, PricingRule, SealedBid, award
-from sim.pricing import PlannedJob
+from sim.estimate import PlannedJob
 
 
 @dataclass
-class SharedPlanRobotPlanner(RobotPlanner):
-    """`agents.pricing.RobotPlanner` (the robot agent's pricing, unchanged) whose planned jobs
+class SharedPlanPricer(JobPricer):
+    """`agents.pricing.JobPricer` (the robot agent's pricing, unchanged) whose planned jobs
     come from the shared time-zero cache: the same `plan_job` call with the same arguments, made
     once (the SSI auction asks for the same job many times)."""
 
@@ -55,11 +55,11 @@ class SharedPlanRobotPlanner(RobotPlanner):
 
 def robot_planners(
     problem: Problem, planning: Planning, insertion: bool = True
-) -> dict[str, RobotPlanner]:
+) -> dict[str, JobPricer]:
     """Each robot's own pricing view (the one its agent bids with), at time zero; `insertion`
     False prices appending at the end of the queue only (and keeps the queue in won order)."""
     return {
-        r: SharedPlanRobotPlanner(
+        r: SharedPlanPricer(
             planning.world,
             r,
             problem.costs[r],
@@ -158,7 +158,7 @@ def _sealed_bids(quotes: Mapping[str, Quote], commit_order: Sequence[str]) -> tu
 
 def _sealed_auction(
     problem: Problem,
-    planners: Mapping[str, RobotPlanner],
+    planners: Mapping[str, JobPricer],
     hexagon: str,
     rng: np.random.Generator,
     rule: PricingRule,

@@ -98,7 +98,7 @@ def paper_summary(rows: Sequence[dict[str, Any]], methods: Sequence[str]) -> dic
         "auction_to_optimal_ratio": ratio["mean"],
         "contracted_to_real_cost_ratio": costs["ratio"],
         "definitions": {
-            "auction": f"{AUCTION}: one sealed-bid auction per hexagon in the SO's order, marginal-cost bids (agents.pricing.RobotPlanner), award = market.award.award, first price",
+            "auction": f"{AUCTION}: one sealed-bid auction per hexagon in the SO's order, marginal-cost bids (agents.pricing.JobPricer), award = market.award.award, first price",
             "baseline": f"{BASELINE}: each hexagon to a uniformly random robot, each robot maps its hexagons nearest first",
             "improvement_vs_random_pct": "100 * (1 - sum of auction distance / sum of random distance) over all draws; distance = measured in the simulation (all robots)",
             "auction_to_optimal_ratio": "mean over draws (k <= 7) of the auction's planned total distance / the exact optimum's (DP over subsets on the robots' planner)",

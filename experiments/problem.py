@@ -16,8 +16,8 @@ import numpy as np
 
 from agents.cost import CostModel
 from market.award import PricingRule
+from sim.estimate import PlannedJob, plan_job
 from sim.geometry import Pose
-from sim.pricing import PlannedJob, plan_job
 from sim.scenario import Scenario
 from sim.world import World, build_world
 

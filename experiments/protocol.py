@@ -30,7 +30,14 @@ import numpy as np
 from experiments.allocation import Allocation, JobOutcome
 from experiments.methods import make_methods
 from experiments.problem import Problem
-from experiments.runner import Decision, RunRecord, decide, execute_routes, record, with_ratios
+from experiments.runner import (
+    PlannedAllocation,
+    RunRecord,
+    decide,
+    execute_routes,
+    record,
+    with_ratios,
+)
 from sim.scenario import Scenario, scenario_to_dict
 
 LABEL_FIELDS = (
@@ -144,7 +151,9 @@ def _hms(s: float) -> str:
 # -- the three phases -----------------------------------------------------------------------
 
 
-def _decide_task(problem: Problem, methods: tuple[str, ...], optimal_max_k: int) -> list[Decision]:
+def _decide_task(
+    problem: Problem, methods: tuple[str, ...], optimal_max_k: int
+) -> list[PlannedAllocation]:
     return decide(problem, make_methods(methods, optimal_max_k))
 
 
@@ -193,7 +202,7 @@ class TrialResults:
     """Everything a set of trials produced."""
 
     trials: list[Trial]
-    decisions: list[list[Decision]]
+    decisions: list[list[PlannedAllocation]]
     records: list[list[RunRecord]]
     sim_runs: int
     wall_s: float
@@ -263,7 +272,7 @@ def run_trials(
         t = trials[i]
         tally.done(i, f"{t.experiment} {t.config} draw {t.draw}")
 
-    decisions: list[list[Decision]] = _pool_map(
+    decisions: list[list[PlannedAllocation]] = _pool_map(
         _decide_task,
         [(t.problem, tuple(t.methods or methods), optimal_max_k) for t in trials],
         workers,
@@ -343,7 +352,7 @@ class _Tally:
         self.progress.step(self.phase, self.count, len(self.weights), fraction, elapsed, what)
 
 
-def _run_weight(d: Decision) -> float:
+def _run_weight(d: PlannedAllocation) -> float:
     """Expected simulation effort of a run: about its planned robot-time, plus per hexagon."""
     return d.planned_makespan_s + 60.0 * sum(len(q) for q in d.allocation.routes.values())
 

@@ -112,7 +112,7 @@ def _check_outcomes(allocation: Allocation, outcomes: Sequence[JobOutcome]) -> N
 
 
 @dataclass(frozen=True)
-class Decision:
+class PlannedAllocation:
     """A method's allocation with its planned figures (computed where the planner is)."""
 
     allocation: Allocation
@@ -122,7 +122,7 @@ class Decision:
 
 def decide(
     problem: Problem, methods: Sequence[Method], planning: Planning | None = None
-) -> list[Decision]:
+) -> list[PlannedAllocation]:
     """Every applicable method's allocation of the problem, with its planned figures."""
     planning = planning or Planning(problem)
     out = []
@@ -132,7 +132,7 @@ def decide(
         alloc = m.allocate(problem, planning)
         chains = [planning.chain(r, q) for r, q in alloc.routes.items()]
         out.append(
-            Decision(
+            PlannedAllocation(
                 alloc,
                 sum(j.distance_m for js in chains for j in js),
                 max((sum(j.time_s for j in js) for js in chains), default=0.0),
@@ -143,7 +143,7 @@ def decide(
 
 def record(
     problem: Problem,
-    decision: Decision,
+    decision: PlannedAllocation,
     outcomes: Sequence[JobOutcome],
     *,
     sim_run: int = 0,
@@ -244,7 +244,7 @@ def run_problem(
     methods: Sequence[Method],
     *,
     on_run: Callable[[str, float], None] | None = None,
-) -> tuple[list[RunRecord], list[Decision]]:
+) -> tuple[list[RunRecord], list[PlannedAllocation]]:
     """Allocate with every method that applies, drive each distinct allocation once, record.
 
     (One process; `experiments.protocol` does the same for many draws on several cores.)

@@ -237,10 +237,9 @@ def main(argv: list[str] | None = None) -> int:
             f"   algod {env['ALGOD_SERVER']}:{env['ALGOD_PORT']}; MappingMarket app {app_id} deployed"
         )
 
-        from sim.grid import GoldbergGrid, seven_hexagons
+        from sim.grid import seven_hexagons
 
-        g = market.grid
-        grid = GoldbergGrid(int(g.m), int(g.n), float(g.radius_m))
+        grid = market.goldberg_grid()
         seven = [int(c) for c in seven_hexagons(grid, LAT, LON).cells]
         site_cells = [int(c) for c in grid.disk(seven[0], 2)]
         folder = prepare(
@@ -248,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
             order_defaults=ORDER_DEFAULTS,
         )  # fmt: skip
         say(
-            f"2. site of {len(site_cells)} cells of GP({g.m}, {g.n}) near {LAT} N {LON} E; "
+            f"2. site of {len(site_cells)} cells of GP({grid.m}, {grid.n}) near {LAT} N {LON} E; "
             f"robots {', '.join(r.name for r in folder.robots)} and orderers so-1, so-2 funded"
         )
         everyone = [p.account.address for p in folder.robots + folder.orderers] + [market.address]

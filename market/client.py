@@ -50,6 +50,7 @@ from contracts.artifacts.mapping_market.mapping_market_client import (
     Rules,
     Windows,
 )
+from sim.grid import GoldbergGrid
 
 __all__ = [
     "APP_SPEC",
@@ -178,6 +179,11 @@ def registration_payment(rules: Rules, name: str) -> int:
 def job_payment(max_price: int) -> int:
     """What `create_job` must pay: max_price, the mint reserve and the job box's deposit."""
     return max_price + MINT_RESERVE + JOB_BOX_MBR
+
+
+def goldberg_grid(grid: Grid) -> GoldbergGrid:
+    """sim.grid's GoldbergGrid for the contract's grid struct (m, n, radius_m)."""
+    return GoldbergGrid(int(grid.m), int(grid.n), float(grid.radius_m))
 
 
 def job_bond(rules: Rules, max_price: int) -> int:
@@ -328,9 +334,20 @@ def events_of_confirmation(confirmation: dict[str, Any]) -> list[Event]:
 
 @dataclass(frozen=True)
 class MarketEvent:
+    """One ARC-28 event of the market and where it happened (tx_id: "" when read from a block
+    whose transactions are not indexed)."""
+
     round: int
-    tx_id: str
     event: Event
+    tx_id: str = ""
+
+    @property
+    def name(self) -> str:
+        return self.event.name
+
+    @property
+    def args(self) -> dict[str, Any]:
+        return self.event.args
 
 
 @dataclass(frozen=True)
@@ -382,6 +399,10 @@ class Market:
         if self._grid is None:
             self._grid = self.client.state.global_state.grid
         return self._grid
+
+    def goldberg_grid(self) -> GoldbergGrid:
+        """The market's grid as sim.grid's GoldbergGrid: cell ids, centres and neighbours."""
+        return goldberg_grid(self.grid)
 
     def job_count(self) -> int:
         return int(self.client.state.global_state.job_count)
@@ -471,7 +492,7 @@ class Market:
             )
             for txn in page.get("transactions", []):
                 for event in events_of_confirmation(txn):
-                    out.append(MarketEvent(int(txn["confirmed-round"]), txn["id"], event))
+                    out.append(MarketEvent(int(txn["confirmed-round"]), event, txn["id"]))
             token = page.get("next-token")
             if not token or not page.get("transactions"):
                 return out

@@ -17,21 +17,7 @@ from algokit_utils import AlgorandClient
 from algosdk import encoding
 from algosdk.error import AlgodHTTPError
 
-from market.client import Event, decode_event
-
-
-@dataclass(frozen=True)
-class MarketEvent:
-    round: int
-    event: Event
-
-    @property
-    def name(self) -> str:
-        return self.event.name
-
-    @property
-    def args(self) -> dict[str, Any]:
-        return self.event.args
+from market.client import Event, MarketEvent, decode_event
 
 
 def fetch_block(algorand: AlgorandClient, rnd: int) -> dict[str, Any]:

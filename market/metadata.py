@@ -43,7 +43,7 @@ def arc19_url() -> str:
 
 
 @dataclass(frozen=True)
-class GoldbergGrid:
+class GridParams:
     """The grid a cell id belongs to: GP(m, n) over a sphere of radius body_radius_m."""
 
     m: int
@@ -90,7 +90,7 @@ class MapFiles:
 
 
 @dataclass(frozen=True)
-class MapQuality:
+class DeclaredQuality:
     """What the delivered map is worth: coverage, resolution, accuracy, and what it took."""
 
     coverage_permille: int  # share of the cell's area observed, 0..1000
@@ -110,14 +110,14 @@ class MapQuality:
 class HexMapMetadata:
     """Everything the NFT's metadata JSON says."""
 
-    grid: GoldbergGrid
+    grid: GridParams
     cell_id: int
     files: MapFiles
     robot_address: str
     company: str
     job_id: int
     app_id: int
-    quality: MapQuality
+    quality: DeclaredQuality
 
     def __post_init__(self) -> None:
         _check_int("cell_id", self.cell_id, 0, 2**64 - 1)
@@ -190,14 +190,14 @@ class HexMapMetadata:
 
 def build_metadata(
     *,
-    grid: GoldbergGrid,
+    grid: GridParams,
     cell_id: int,
     files: MapFiles,
     robot_address: str,
     company: str,
     job_id: int,
     app_id: int,
-    quality: MapQuality,
+    quality: DeclaredQuality,
 ) -> bytes:
     """The ARC-3 metadata JSON bytes of a hex-map NFT (deterministic)."""
     return HexMapMetadata(
@@ -227,7 +227,7 @@ def parse_metadata(data: bytes) -> HexMapMetadata:
     if _get(doc, "image", str) != _get(files, "png", str, "properties.files"):
         raise ValueError("metadata: image is not the PNG preview of properties.files")
     return HexMapMetadata(
-        grid=GoldbergGrid(
+        grid=GridParams(
             _get(grid, "m", int, "properties.grid"),
             _get(grid, "n", int, "properties.grid"),
             _get(grid, "body_radius_m", (int, float), "properties.grid"),
@@ -244,7 +244,7 @@ def parse_metadata(data: bytes) -> HexMapMetadata:
         company=_get(robot, "company", str, "properties.robot"),
         job_id=_get(props, "job_id", int, "properties"),
         app_id=_get(props, "app_id", int, "properties"),
-        quality=MapQuality(
+        quality=DeclaredQuality(
             **{key: _get(quality, key, (int, float), "properties.quality") for key in _QUALITY_KEYS}
         ),
     )

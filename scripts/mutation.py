@@ -14,7 +14,7 @@ that checks what a user would see, or be listed in `scripts/mutation_equivalents
 reason it cannot be told apart; the script exits 1 while any survivor is neither.
 
 Not part of `make test`: it takes several minutes (each mutant runs its own tests). The award rule
-(`market/award.py`) joins the list once its rewrite has landed. `sim/pricing.py` (plan_job) is
+(`market/award.py`) joins the list once its rewrite has landed. `sim/estimate.py` (plan_job) is
 not on it: it plans on a pymunk world, and the tests that pin its numbers drive simulations (tens
 of seconds per mutant, hours for its mutants); the experiments' pinned records cover it instead.
 """

@@ -136,10 +136,8 @@ class Soak:
             self.algorand, funder, MarketConfig(bond=200_000), self.root / "deployments.json"
         )
         self.market = Market(self.algorand, deployed.deployment.app_id)
-        from sim.grid import GoldbergGrid
 
-        g = self.market.grid
-        grid = GoldbergGrid(int(g.m), int(g.n), float(g.radius_m))
+        grid = self.market.goldberg_grid()
         centre = int(grid.seven_hexagons(-5.0, 33.0).cells[0])
         self.cells = [int(c) for c in grid.disk(centre, 2)]
         self.folder = prepare(

@@ -1,6 +1,6 @@
 """Mapping jobs: drive a robot through a hexagon and map it (`map_hexagon`, `run_jobs`).
 
-Jobs are priced beforehand with `sim.pricing.plan_job` (re-exported here); each job keeps the plan
+Jobs are priced beforehand with `sim.estimate.plan_job` (re-exported here); each job keeps the plan
 it started from, so what was priced and what was driven can be compared.
 
 `map_hexagon` drives one robot through one hexagon in the physics world: lidar scans at the
@@ -22,13 +22,13 @@ from typing import Any
 import numpy as np
 
 from sim.controller import Follower, FollowParams
+from sim.estimate import PlannedJob, plan_job
 from sim.explore import centroid_tour, choose_frontier, frontier_mask, frontiers
 from sim.geometry import Hexagon, Pose, wrap_angle
 from sim.lidar import LidarSpec
 from sim.metrics import MapQuality, ground_truth, map_quality
 from sim.occupancy import OccupancyGrid
 from sim.planner import Corridor, corridor, plan
-from sim.pricing import PlannedJob, plan_job
 from sim.robot import Robot
 from sim.scenario import MODES
 from sim.world import World

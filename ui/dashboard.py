@@ -28,7 +28,7 @@ from agents.site import Site
 from market.client import Status, Windows
 from market.content import ContentStoreError
 from market.events import EventFollower
-from sim.grid import GoldbergGrid, LocalFrame
+from sim.grid import LocalFrame
 from ui.area import Area, area_around, site_area, site_frame
 from ui.cells import STATES, cell_states
 from ui.history import ACTIVE, MarketHistory
@@ -76,8 +76,7 @@ class Dashboard:
         self.network = dict(network or {})
         self.poll_s = poll_s
         self.default_centre: int | None = None  # the area's centre when there is no site
-        g = self.market.grid
-        self.grid = GoldbergGrid(int(g.m), int(g.n), float(g.radius_m))
+        self.grid = self.market.goldberg_grid()
         self.site_cells = sorted(site.cell_ids) if site is not None else []
         self.site_frame: LocalFrame | None = (
             site_frame(self.grid, self.site_cells) if self.site_cells else None

@@ -108,10 +108,9 @@ def sandbox(
         )
         app_id = deployed.deployment.app_id
         market = Market(algorand, app_id)
-        from sim.grid import GoldbergGrid, seven_hexagons
+        from sim.grid import seven_hexagons
 
-        g = market.grid
-        grid = GoldbergGrid(int(g.m), int(g.n), float(g.radius_m))
+        grid = market.goldberg_grid()
         seven = [int(c) for c in seven_hexagons(grid, LAT, LON).cells]
         site_cells = [int(c) for c in grid.disk(seven[0], 2)]
         folder = prepare(

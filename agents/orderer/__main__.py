@@ -48,16 +48,15 @@ def _cells(text: str) -> list[int]:
 
 
 def select_cells(market: Market, args: argparse.Namespace) -> list[int]:
-    from sim.grid import GoldbergGrid, GridError, seven_hexagons
+    from sim.grid import GridError, seven_hexagons
 
-    g = market.grid
-    grid = GoldbergGrid(int(g.m), int(g.n), float(g.radius_m))
+    grid = market.goldberg_grid()
     try:
         if args.cells:
             bad = [c for c in args.cells if not grid.is_valid(c)]
             if bad:
                 raise UserError(
-                    f"cell {bad[0]} is not a cell of the market's grid GP({g.m}, {g.n})"
+                    f"cell {bad[0]} is not a cell of the market's grid GP({grid.m}, {grid.n})"
                 )
             return list(dict.fromkeys(args.cells))
         if args.seven:
@@ -68,7 +67,7 @@ def select_cells(market: Market, args: argparse.Namespace) -> list[int]:
         k = math.ceil(radius / (1.5 * grid.nominal_edge_m)) + 1
         candidates = grid.disk(centre, k)
         clat, clon = grid.cell_tolatlon(candidates)
-        dist = _great_circle_m(lat, lon, clat, clon, float(g.radius_m))
+        dist = _great_circle_m(lat, lon, clat, clon, grid.radius_m)
         chosen = [int(c) for c, d in zip(candidates, dist, strict=True) if d <= radius]
         return chosen or [centre]
     except GridError as exc:

@@ -31,7 +31,7 @@ from typing import Any
 from algokit_utils import AlgorandClient, SigningAccount
 
 from agents.funds import group_cost, is_funds_error, shortfall, spendable
-from agents.pricing import RobotPlanner
+from agents.pricing import JobPricer
 from agents.robot.config import RobotConfig
 from agents.robot.hold import QuietClock
 from agents.robot.mapping_backend import backend_for
@@ -50,7 +50,7 @@ from agents.site import Site, robot_world
 from market.client import MIN_LISTING_PRICE, Market, Status, new_salt
 from market.content import ContentStore
 from market.events import EventFollower
-from market.metadata import GoldbergGrid, MapFiles, MapQuality, build_metadata
+from market.metadata import DeclaredQuality, GridParams, MapFiles, build_metadata
 from sim.geometry import Pose
 
 log = logging.getLogger("robot")
@@ -101,7 +101,7 @@ class RobotAgent:
         self.state: RobotState = self.ledger.load(config.name, self.address, market.app_id)
         pose = Pose(*self.state.pose) if self.state.pose else None
         self.world = robot_world(site, config.name, pose)
-        self.planner = RobotPlanner(self.world, config.name, config.cost, config.mode)
+        self.planner = JobPricer(self.world, config.name, config.cost, config.mode)
         self.planner.restore(  # where the robot will be after the jobs it has won
             [h for h in (self._hexagon(j) for j in self.state.queue) if h]
         )
@@ -117,8 +117,7 @@ class RobotAgent:
         self._mapping: tuple[str, int, Future] | None = None  # (kind, job id or cell, result)
         self.events = EventFollower(algorand, market.app_id, self.state.events_round)
         self.registration = Backoff(first_s=max(1.0, config.poll_s * 4))
-        grid = market.grid
-        self.grid = GoldbergGrid(int(grid.m), int(grid.n), float(grid.radius_m))
+        self.grid = market.goldberg_grid()
         self.mapping_backend = backend_for(config, self.world, site, self.grid)
 
     # ------------------------------------------------------------------ the loop
@@ -609,7 +608,7 @@ class RobotAgent:
         pgm, yaml, png = (paths[k].read_bytes() for k in ("pgm", "yaml", "png"))
         for data in (pgm, yaml, png):
             self.store.put(data)
-        quality = MapQuality(
+        quality = DeclaredQuality(
             coverage_permille=int(figures["coverage_permille"]),
             resolution_m=resolution_mm / 1000.0,
             accuracy_m=float(figures.get("odometry_error_m", 0.0)),
@@ -617,7 +616,7 @@ class RobotAgent:
             energy_j=float(figures["energy_j"]),
         )
         metadata = build_metadata(
-            grid=self.grid,
+            grid=GridParams(self.grid.m, self.grid.n, self.grid.radius_m),
             cell_id=cell_id,
             files=MapFiles.from_bytes(pgm, yaml, png),
             robot_address=self.address,

@@ -39,6 +39,7 @@ import numpy as np
 
 from agents.robot.config import SIMULATION, BackendConfig, RobotConfig
 from sim.geometry import Pose
+from sim.grid import GoldbergGrid
 from sim.jobs import map_hexagon
 from sim.outputs import write_outputs
 
@@ -55,7 +56,9 @@ class MappingBackend(Protocol):
     ) -> MapMade: ...
 
 
-def backend_for(config: RobotConfig, world: World, site: Site, grid: Any) -> MappingBackend:
+def backend_for(
+    config: RobotConfig, world: World, site: Site, grid: GoldbergGrid
+) -> MappingBackend:
     """The backend a robot's config names. `grid` is the market's Goldberg grid (m, n, radius)."""
     chosen = getattr(config, "backend", SIMULATION)
     if chosen.kind == "external":
@@ -115,14 +118,15 @@ class ExternalBackend:
     (sim.external_map), write the same files a simulated job leaves."""
 
     def __init__(
-        self, config: RobotConfig, backend: BackendConfig, world: World, site: Site, grid: Any
+        self,
+        config: RobotConfig,
+        backend: BackendConfig,
+        world: World,
+        site: Site,
+        grid: GoldbergGrid,
     ) -> None:
-        from sim.grid import GoldbergGrid
-
         self.config, self.backend, self.world, self.site = config, backend, world, site
-        m, n = int(grid.m), int(grid.n)
-        radius = float(getattr(grid, "body_radius_m", getattr(grid, "radius_m", 0.0)))
-        self.grid = GoldbergGrid(m, n, radius)
+        self.grid = grid
         assert backend.maps_dir is not None
         self.maps_dir = backend.maps_dir
 
@@ -159,6 +163,7 @@ class ExternalBackend:
     def make_map(
         self, cell_id: int, resolution_mm: int, min_coverage: int, map_dir: Path
     ) -> MapMade:
+        from sim.estimate import plan_job
         from sim.external_map import (
             ExternalMapError,
             MapRequirement,
@@ -167,7 +172,6 @@ class ExternalBackend:
             read_map,
             write_cell_map,
         )
-        from sim.pricing import plan_job
 
         started = time.time()
         hexagon_id = self.site.hexagon_of(cell_id)

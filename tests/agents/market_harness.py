@@ -43,10 +43,9 @@ def network_env(chain: ChainSession) -> dict[str, str]:
 
 
 def seven_cells(market: Market, lat: float = LAT, lon: float = LON) -> list[int]:
-    from sim.grid import GoldbergGrid, seven_hexagons
+    from sim.grid import seven_hexagons
 
-    g = market.grid
-    grid = GoldbergGrid(int(g.m), int(g.n), float(g.radius_m))
+    grid = market.goldberg_grid()
     return [int(c) for c in seven_hexagons(grid, lat, lon).cells]
 
 

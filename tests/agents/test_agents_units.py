@@ -12,12 +12,12 @@ import pytest
 from agents.cost import CostModel
 from agents.durable import StateFileError, read_json, write_json_atomic
 from agents.errors import ConfigError
-from agents.pricing import RobotPlanner
+from agents.pricing import JobPricer
 from agents.robot.hold import QuietClock
 from agents.robot.state import JobEntry, JobPhase, RobotState, StateStore
 from agents.site import load_site, robot_world
 from market.award import PricingRule, SealedBid, award
-from sim.pricing import plan_job
+from sim.estimate import plan_job
 from sim.scenario import default_scenario
 from sim.world import build_world
 
@@ -31,7 +31,7 @@ def world():
 
 def test_a_quote_is_the_cost_function_of_the_planned_distance(world) -> None:
     cost = CostModel.from_config({})
-    planner = RobotPlanner(world, "r1", cost)
+    planner = JobPricer(world, "r1", cost)
     quote = planner.quote("h4")
     planned = plan_job(world, "r1", "h4", "centroids")
     assert quote.breakdown.distance_m == pytest.approx(planned.distance_m)
@@ -40,7 +40,7 @@ def test_a_quote_is_the_cost_function_of_the_planned_distance(world) -> None:
 
 
 def test_pricing_is_marginal_from_where_the_won_jobs_leave_the_robot(world) -> None:
-    planner = RobotPlanner(world, "r1", CostModel.from_config({}))
+    planner = JobPricer(world, "r1", CostModel.from_config({}))
     from_depot = planner.quote("h3")
     won = planner.quote("h4")
     planner.won(won)

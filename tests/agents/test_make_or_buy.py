@@ -10,7 +10,7 @@ from agents.cost import CostParams, paper_cost
 from agents.make_or_buy import (
     CellOutcome,
     Decision,
-    Listing,
+    ListingOffer,
     MakeEvidence,
     Order,
     OwnedMap,
@@ -28,7 +28,7 @@ AUCTIONS = MakeEvidence(recent_prices_microalgo=(300_000, 320_000, 340_000))  # 
 
 
 def listing(price, resolution=0.05, coverage=950, listing_id=1, cell=42):
-    return Listing(cell, listing_id, 5000 + listing_id, SELLER, price, resolution, coverage)
+    return ListingOffer(cell, listing_id, 5000 + listing_id, SELLER, price, resolution, coverage)
 
 
 def reasons_text(decision) -> str:

@@ -16,10 +16,10 @@ from multiformats import CID
 
 from market.content import LocalContentStore, content_cid, raw_cid
 from market.metadata import (
-    GoldbergGrid,
+    DeclaredQuality,
+    GridParams,
     HexMapMetadata,
     MapFiles,
-    MapQuality,
     arc19_url,
     build_metadata,
     check_arc19_asset,
@@ -37,14 +37,14 @@ PGM, YAML, PNG = (
     b"\x89PNG..",
 )
 FIELDS = dict(
-    grid=GoldbergGrid(m=120, n=7, body_radius_m=1_737_400.0),
+    grid=GridParams(m=120, n=7, body_radius_m=1_737_400.0),
     cell_id=123_456_789_012,
     files=MapFiles.from_bytes(PGM, YAML, PNG),
     robot_address=ROBOT,
     company="Selene Surveys",
     job_id=7,
     app_id=1001,
-    quality=MapQuality(
+    quality=DeclaredQuality(
         coverage_permille=962, resolution_m=0.05, accuracy_m=0.08, distance_m=41.5, energy_j=1660.0
     ),
 )
@@ -147,7 +147,7 @@ def test_parse_round_trip():
     company=st.text(min_size=1, max_size=30).filter(str.strip),
 )
 def test_any_valid_record_round_trips(coverage, resolution, accuracy, distance, cell, company):
-    quality = MapQuality(coverage, resolution, accuracy, distance, distance * 40)
+    quality = DeclaredQuality(coverage, resolution, accuracy, distance, distance * 40)
     fields = {**FIELDS, "quality": quality, "cell_id": cell, "company": company}
     data = build_metadata(**fields)
     parsed = parse_metadata(data)
@@ -225,13 +225,13 @@ def test_bad_fields_are_clear_errors(changes, message):
 
 def test_bad_quality_and_hashes_are_clear_errors():
     with pytest.raises(ValueError, match="grid: m \\+ n must be at least 1"):
-        GoldbergGrid(0, 0, 1.0)
+        GridParams(0, 0, 1.0)
     with pytest.raises(ValueError, match="grid.body_radius_m must be a finite number > 0"):
-        GoldbergGrid(1, 1, 0.0)
+        GridParams(1, 1, 0.0)
     with pytest.raises(ValueError, match="quality.coverage_permille must be an integer in 0..1000"):
-        MapQuality(1001, 0.05, 0.1, 1.0, 1.0)
+        DeclaredQuality(1001, 0.05, 0.1, 1.0, 1.0)
     with pytest.raises(ValueError, match="quality.resolution_m must be a finite number > 0"):
-        MapQuality(900, 0.0, 0.1, 1.0, 1.0)
+        DeclaredQuality(900, 0.0, 0.1, 1.0, 1.0)
     with pytest.raises(ValueError, match="files.pgm_sha256 must be 64 lowercase hex"):
         MapFiles(raw_cid(b"a"), raw_cid(b"b"), raw_cid(b"c"), "abc", "0" * 64)
     with pytest.raises(ValueError, match="not an Algorand address"):

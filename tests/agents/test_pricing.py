@@ -1,9 +1,9 @@
-"""A robot's marginal price and its queue (agents.pricing.RobotPlanner), against plans made here.
+"""A robot's marginal price and its queue (agents.pricing.JobPricer), against plans made here.
 
 What a robot bids for a hexagon is the cost function of what the hexagon adds to the route
 through everything it has won: the cheapest place to insert it (or the end, when appending), a
 job under way keeps its place. Every expected route and distance below is computed in the test
-from `sim.pricing.plan_job` chained by hand.
+from `sim.estimate.plan_job` chained by hand.
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ import itertools
 import pytest
 
 from agents.cost import CostModel
-from agents.pricing import Quote, RobotPlanner
-from sim.pricing import plan_job
+from agents.pricing import JobPricer, Quote
+from sim.estimate import plan_job
 from sim.scenario import default_scenario
 from sim.world import build_world
 
@@ -24,8 +24,8 @@ def world():
     return build_world(default_scenario(seed=7))
 
 
-def planner(world, **kw) -> RobotPlanner:
-    return RobotPlanner(world, "r1", CostModel.from_config({}), **kw)
+def planner(world, **kw) -> JobPricer:
+    return JobPricer(world, "r1", CostModel.from_config({}), **kw)
 
 
 def chained(world, start, route) -> tuple[float, object]:

@@ -85,14 +85,14 @@ def metadata_for(market: mk.Market, job_id: int, cell_id: int, robot, company: s
         b"P5\n2 2\n255\n\x00\x00\x00\x00", b"resolution: 0.04\n", b"png"
     )
     return meta.build_metadata(
-        grid=meta.GoldbergGrid(market.grid.m, market.grid.n, float(market.grid.radius_m)),
+        grid=meta.GridParams(market.grid.m, market.grid.n, float(market.grid.radius_m)),
         cell_id=cell_id,
         files=files,
         robot_address=robot.address,
         company=company,
         job_id=job_id,
         app_id=market.app_id,
-        quality=meta.MapQuality(950, 0.04, 0.1, 120.0, 5_000.0),
+        quality=meta.DeclaredQuality(950, 0.04, 0.1, 120.0, 5_000.0),
     )
 
 

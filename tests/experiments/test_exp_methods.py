@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from agents.pricing import RobotPlanner
+from agents.pricing import JobPricer
 from experiments.allocation import Allocation
 from experiments.methods import (
     AllAtOnceAuction,
@@ -25,7 +25,7 @@ def test_sequential_auction_reproduces_award_and_marginal_quotes(problem_of, pap
     alloc = SequentialAuction().allocate(problem, planning)
     assert [a.hexagon for a in alloc.auctions] == list(T7)  # auctioned in the SO's order
     # replay: each robot's own planner, told what it won, quotes the next job
-    planners = {r: RobotPlanner(planning.world, r, problem.costs[r]) for r in problem.robots}
+    planners = {r: JobPricer(planning.world, r, problem.costs[r]) for r in problem.robots}
     for auction in alloc.auctions:
         quotes = {r: p.quote(auction.hexagon) for r, p in planners.items()}
         assert {b.bidder: b.price_microalgo for b in auction.bids} == {
@@ -47,7 +47,7 @@ def test_ssi_awards_the_cheapest_open_job_each_round(problem_of, paper_scenario)
     problem, planning = problem_of(paper_scenario, T7, seed=4)
     alloc = SsiAuction().allocate(problem, planning)
     assert sorted(a.hexagon for a in alloc.auctions) == sorted(T7) and not alloc.unallocated
-    planners = {r: RobotPlanner(planning.world, r, problem.costs[r]) for r in problem.robots}
+    planners = {r: JobPricer(planning.world, r, problem.costs[r]) for r in problem.robots}
     left = list(T7)
     for a in alloc.auctions:  # in award order
         # every open job's cheapest bid this round; the awarded one is the cheapest of all
@@ -63,7 +63,7 @@ def test_ssi_awards_the_cheapest_open_job_each_round(problem_of, paper_scenario)
 
 
 def test_sequential_auction_bids_the_cheapest_insertion(problem_of, paper_scenario):
-    """The market default (the agents' RobotPlanner) prices the cheapest insertion into the
+    """The market default (the agents' JobPricer) prices the cheapest insertion into the
     queue and re-sequences it, checked here against a brute force over insertion places."""
     problem, planning = problem_of(paper_scenario, T7, seed=6)
     alloc = SequentialAuction().allocate(problem, planning)
@@ -100,7 +100,7 @@ def test_second_price_pays_the_second_lowest_bid(problem_of, paper_scenario):
 def test_all_at_once_prices_every_job_from_the_start(problem_of, paper_scenario):
     problem, planning = problem_of(paper_scenario, T7, seed=3)
     alloc = AllAtOnceAuction().allocate(problem, planning)
-    fresh = {r: RobotPlanner(planning.world, r, problem.costs[r]) for r in problem.robots}
+    fresh = {r: JobPricer(planning.world, r, problem.costs[r]) for r in problem.robots}
     for a in alloc.auctions:
         assert {b.bidder: b.price_microalgo for b in a.bids} == {
             r: p.quote(a.hexagon).price_microalgo for r, p in fresh.items()
@@ -147,7 +147,7 @@ def test_contracts_pay_the_robot_its_own_quote_in_route_order(problem_of, paper_
     problem, planning = problem_of(paper_scenario, ("h2", "h5", "h6"))
     alloc = GreedyNearest().allocate(problem, planning)
     for robot, route in alloc.routes.items():
-        planner = RobotPlanner(planning.world, robot, problem.costs[robot])
+        planner = JobPricer(planning.world, robot, problem.costs[robot])
         for h in route:
             q = planner.quote(h)
             planner.won(q)

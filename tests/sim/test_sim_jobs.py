@@ -9,10 +9,10 @@ import numpy as np
 import pymunk
 import pytest
 
+from sim.estimate import plan_job
 from sim.geometry import Pose, point_segment_distance, regular_hexagon
 from sim.jobs import MappingResult, map_hexagon, run_jobs
 from sim.occupancy import OccupancyGrid
-from sim.pricing import plan_job
 from sim.robot import Robot, RobotSpec
 from sim.scenario import RobotStart, Scenario, default_scenario, open_scenario
 from sim.terrain import TerrainParams

@@ -142,7 +142,7 @@ SHIPPED = Path(__file__).resolve().parents[2] / "sim" / "scenarios"
 
 @pytest.mark.parametrize("name", ["paper", "moon_grid", "open_hexagon"])
 def test_shipped_scenarios_build_and_price(name: str) -> None:
-    from sim.pricing import plan_job
+    from sim.estimate import plan_job
     from sim.world import build_world
 
     s = load_scenario(SHIPPED / f"{name}.toml")

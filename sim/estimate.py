@@ -1,4 +1,4 @@
-"""Pricing a job before bidding: the planned distance, time and energy of mapping a hexagon.
+"""Estimating a job before pricing it: the planned distance, time and energy of mapping a hexagon.
 
 `plan_job` is pure: it reads what the robot knows (its own map; unknown ground counts as free)
 and returns the planned distance dD (travel to the hexagon plus the exploration tour, from the
