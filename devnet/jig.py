@@ -391,7 +391,9 @@ def init_ledger(ledger_dir: Path, timestamp: int) -> None:
     for name in os.listdir(ledger_dir):
         if name.startswith("jig_ledger") or name == "stxns":
             (ledger_dir / name).unlink()
-    if namespaces_work():
+    # A private /tmp hides whatever lives under /tmp: a project (and its venv) checked out there
+    # would lose the binary itself, so it takes the exclusive way.
+    if namespaces_work() and not binary_path().resolve().is_relative_to("/tmp"):
         private_tmp = ledger_dir.parent / f".init-{os.getpid()}-{time.time_ns()}"
         private_tmp.mkdir()
         try:
