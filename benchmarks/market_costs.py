@@ -156,7 +156,9 @@ def one_job(meter: Meter, orderer, robots, cell: int) -> JobCost:
     windows = mk.Windows(commit=max(1, n), reveal=max(1, n), delivery=3, accept=3)
     created = meter.send(
         "create_job",
-        lambda: market.compose_create_job(orderer.address, cell, MAX_PRICE, DETAIL, windows),
+        lambda: market.compose_create_job(
+            orderer.address, cell, max_price=MAX_PRICE, detail=DETAIL, windows=windows
+        ),
     )
     results.append(created)
     job_id = created.value
@@ -167,7 +169,7 @@ def one_job(meter: Meter, orderer, robots, cell: int) -> JobCost:
             meter.send(
                 "commit_bid",
                 lambda r=r: market.compose_commit_bid(
-                    r.address, job_id, prices[r.address], salts[r.address]
+                    r.address, job_id, price=prices[r.address], salt=salts[r.address]
                 ),
             )
         )
@@ -178,7 +180,7 @@ def one_job(meter: Meter, orderer, robots, cell: int) -> JobCost:
             meter.send(
                 "reveal_bid",
                 lambda r=r: market.compose_reveal_bid(
-                    r.address, job_id, prices[r.address], salts[r.address]
+                    r.address, job_id, price=prices[r.address], salt=salts[r.address]
                 ),
             )
         )
@@ -190,7 +192,14 @@ def one_job(meter: Meter, orderer, robots, cell: int) -> JobCost:
     results.append(
         meter.send(
             "deliver",
-            lambda: market.compose_deliver(winner, job_id, b"\x01" * 32, b"\x02" * 32, 950, 40),
+            lambda: market.compose_deliver(
+                winner,
+                job_id,
+                cid_digest=b"\x01" * 32,
+                content_hash=b"\x02" * 32,
+                coverage=950,
+                resolution_mm=40,
+            ),
         )
     )
     for r in robots:
@@ -198,7 +207,7 @@ def one_job(meter: Meter, orderer, robots, cell: int) -> JobCost:
             results.append(
                 meter.send(
                     "settle_bid (revealed)",
-                    lambda r=r: market.compose_settle_bid(r.address, job_id, r.address),
+                    lambda r=r: market.compose_settle_bid(r.address, job_id, bidder=r.address),
                 )
             )
     results.append(
@@ -222,11 +231,13 @@ def one_job(meter: Meter, orderer, robots, cell: int) -> JobCost:
 def awarded(meter: Meter, orderer, robot, cell: int, windows: mk.Windows) -> int:
     """A job with one revealed bid, awarded."""
     chain, market = meter.chain, meter.market
-    job_id = market.create_job(orderer.address, cell, MAX_PRICE, DETAIL, windows).value
+    job_id = market.create_job(
+        orderer.address, cell, max_price=MAX_PRICE, detail=DETAIL, windows=windows
+    ).value
     salt = mk.new_salt()
-    market.commit_bid(robot.address, job_id, 7, salt)
+    market.commit_bid(robot.address, job_id, price=7, salt=salt)
     land_at(chain, market.job(job_id).commit_end + 1)
-    market.reveal_bid(robot.address, job_id, 7, salt)
+    market.reveal_bid(robot.address, job_id, price=7, salt=salt)
     land_at(chain, market.job(job_id).reveal_end + 1)
     market.close_auction(orderer.address, job_id)
     return job_id
@@ -238,14 +249,16 @@ def other_paths(meter: Meter, orderer, robots) -> None:
     robot, other = robots[0], robots[1]
     w = mk.Windows(commit=2, reveal=1, delivery=2, accept=2)
     # Void: a bid left sealed (its bond burned).
-    job_id = market.create_job(orderer.address, cell(1), MAX_PRICE, DETAIL, w).value
-    market.commit_bid(other.address, job_id, 5, mk.new_salt())
+    job_id = market.create_job(
+        orderer.address, cell(1), max_price=MAX_PRICE, detail=DETAIL, windows=w
+    ).value
+    market.commit_bid(other.address, job_id, price=5, salt=mk.new_salt())
     land_at(chain, market.job(job_id).reveal_end + 1)
     market.close_auction(orderer.address, job_id)
     meter.send("reclaim (expired)", lambda: market.compose_reclaim(orderer.address, job_id))
     meter.send(
         "settle_bid (sealed: burned, last box)",
-        lambda: market.compose_settle_bid(orderer.address, job_id, other.address),
+        lambda: market.compose_settle_bid(orderer.address, job_id, bidder=other.address),
     )
     # A missed delivery.
     job_id = awarded(meter, orderer, robot, cell=cell(2), windows=w)
@@ -253,7 +266,14 @@ def other_paths(meter: Meter, orderer, robots) -> None:
     meter.send("reclaim (missed delivery)", lambda: market.compose_reclaim(orderer.address, job_id))
     # A payment claimed after the acceptance deadline; the NFT collected later.
     job_id = awarded(meter, orderer, robot, cell=cell(3), windows=w)
-    asset = market.deliver(robot.address, job_id, b"\x03" * 32, b"\x04" * 32, 950, 40).value
+    asset = market.deliver(
+        robot.address,
+        job_id,
+        cid_digest=b"\x03" * 32,
+        content_hash=b"\x04" * 32,
+        coverage=950,
+        resolution_mm=40,
+    ).value
     land_at(chain, market.job(job_id).accept_end + 1)
     meter.send("claim_payment", lambda: market.compose_claim_payment(robot.address, job_id))
     meter.send(
@@ -261,15 +281,21 @@ def other_paths(meter: Meter, orderer, robots) -> None:
         lambda: market.compose_accept(orderer.address, job_id),
     )
     # Listings.
-    meter.send("list_map", lambda: market.compose_list_map(orderer.address, asset, 2_000_000))
+    meter.send("list_map", lambda: market.compose_list_map(orderer.address, asset, price=2_000_000))
     meter.send("buy_map (with opt-in)", lambda: market.compose_buy_map(robot.address, asset))
-    market.list_map(robot.address, asset, 3_000_000)
+    market.list_map(robot.address, asset, price=3_000_000)
     meter.send("delist_map", lambda: market.compose_delist_map(robot.address, asset))
     # A provider's own survey of a cell nobody ordered: minted and listed in one call.
     meter.send(
         "publish_map (mint and list)",
         lambda: market.compose_publish_map(
-            robot.address, cell(9), b"\x05" * 32, b"\x06" * 32, 950, 40, 1_500_000
+            robot.address,
+            cell(9),
+            cid_digest=b"\x05" * 32,
+            content_hash=b"\x06" * 32,
+            coverage=950,
+            resolution_mm=40,
+            price=1_500_000,
         ),
     )
     # Providers.

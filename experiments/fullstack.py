@@ -47,10 +47,10 @@ from typing import Any
 import numpy as np
 
 from agents.cost import DEFAULT_COST_FUNCTION, CostBreakdown, CostModel
-from agents.durable import read_json
 from agents.make_or_buy import Decision, Order
 from agents.orderer.agent import OrdererAgent
 from agents.orderer.config import load_orderer_config
+from agents.robot.state import JobEntry, RobotState
 from deploy.market import MarketConfig, deploy_market
 from deploy.network import advance_rounds, algorand_client, dispenser, last_round
 from experiments.allocation import (
@@ -76,8 +76,6 @@ from sim.terrain import TerrainParams
 
 NAME = "auction_fullstack"
 MARKET_NAME = "ExperimentsMarket"  # the app's name (its own, so it is never another's app)
-DELIVERED_PHASES = ("delivered", "done")
-TERMINAL_PHASES = ("passed", "done", "lost", "forfeited", "failed")
 POLYGON_TOLERANCE_M = 1e-3  # the site the robots load must draw the scenario's cells this well
 
 
@@ -384,7 +382,7 @@ class MarketRun:
     folder: MarketFolder
     jobs: dict[str, int]  # hexagon -> job id
     robot_of: dict[str, str]  # address -> robot name
-    ledgers: dict[str, dict[str, Any]]  # robot -> its state.json
+    ledgers: dict[str, RobotState]  # robot -> its ledger at the end
     events: list[tuple[int, Event]]  # (round, event) of this run's jobs, in chain order
     chain: ChainStats
     registration_transactions: int
@@ -542,18 +540,11 @@ def _place_order(agent: OrdererAgent, problem: Problem, options: MarketOptions) 
 
 
 def _all_settled(ledgers: Mapping[str, Mapping[str, Any]]) -> bool:
-    return all(
-        e["phase"] in TERMINAL_PHASES
-        for ledger in ledgers.values()
-        for e in ledger.get("jobs", {}).values()
-    )
+    return all(e.phase.terminal for ledger in ledgers.values() for e in ledger.jobs.values())
 
 
-def _ledgers(folder: MarketFolder) -> dict[str, dict[str, Any]]:
-    return {
-        p.name: read_json(folder.root / "state" / p.name / "state.json") or {"jobs": {}}
-        for p in folder.robots
-    }
+def _ledgers(folder: MarketFolder) -> dict[str, RobotState]:
+    return {p.name: folder.robot_state(p.name) for p in folder.robots}
 
 
 def _read_chain(
@@ -586,27 +577,26 @@ def _read_chain(
 # ---------------------------------------------------------------------- the allocation
 
 
-def bid_breakdown(model: CostModel, entry: Mapping[str, Any]) -> tuple[CostBreakdown, bool]:
+def bid_breakdown(model: CostModel, entry: JobEntry) -> tuple[CostBreakdown, bool]:
     """The `CostBreakdown` a robot bid with, rebuilt from its ledger entry: its cost model's
     price of the quote's distance, carrying the committed price (the ledger keeps the distance
     to the millimetre, a few microalgo). Also whether the two agree to 0.1 % (if not, the
     robot priced something other than that distance)."""
-    quote = entry.get("quote") or {}
-    rebuilt = model.price(float(quote.get("distance_m", 0.0)))
-    price = int(entry.get("price", rebuilt.price_microalgo))
+    rebuilt = model.price(float(entry.quote.get("distance_m", 0.0)))
+    price = entry.price or rebuilt.price_microalgo
     agrees = abs(rebuilt.price_microalgo - price) <= max(2, price // 1000)
     return dataclasses.replace(rebuilt, price_microalgo=price), agrees
 
 
-def _outcome(robot: str, hexagon: str, entry: Mapping[str, Any]) -> JobOutcome:
+def _outcome(robot: str, hexagon: str, entry: JobEntry) -> JobOutcome:
     """The measured job: the map folder's metrics.json (as sim.outputs writes it), or the
     figures the robot kept in its ledger."""
     metrics: dict[str, Any] = {}
-    if entry.get("map_dir"):
-        path = Path(entry["map_dir"]) / "metrics.json"
+    if entry.map_dir:
+        path = Path(entry.map_dir) / "metrics.json"
         if path.is_file():
             metrics = json.loads(path.read_text())
-    figures = metrics or entry.get("result") or {}
+    figures = metrics or (dataclasses.asdict(entry.result) if entry.result else {})
     return JobOutcome(
         robot=robot,
         hexagon=hexagon,
@@ -628,7 +618,7 @@ def allocation_of(run: MarketRun, name: str = NAME) -> Allocation:
     entries = {
         (robot, int(job_id)): entry
         for robot, ledger in run.ledgers.items()
-        for job_id, entry in ledger.get("jobs", {}).items()
+        for job_id, entry in ledger.jobs.items()
     }
     auctions, contracts, outcomes, unallocated = [], [], [], []
     delivered_order: list[tuple[int, str, str]] = []  # (position, robot, hexagon)
@@ -652,10 +642,10 @@ def allocation_of(run: MarketRun, name: str = NAME) -> Allocation:
             award = Award(winner, price[winner], int(awarded.args["price"]))
         auctions.append(AuctionRecord(h, bids, award))
         entry = entries.get((award.winner, job_id)) if award else None
-        if award is None or entry is None or entry["phase"] not in DELIVERED_PHASES:
+        if award is None or entry is None or not entry.phase.delivered:
             unallocated.append(h)
             if award is not None:
-                why = (entry or {}).get("reason", "no ledger entry")
+                why = entry.reason if entry is not None else "no ledger entry"
                 failed.append(f"{h} ({award.winner}: {why})")
             continue
         bid, agrees = bid_breakdown(problem.costs[award.winner], entry)

@@ -23,8 +23,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from agents.durable import read_json
 from agents.errors import UserError, run_cli
+from agents.orderer.state import JobState
+from agents.robot.state import JobEntry, SurveyEntry, SurveyPhase
 from deploy.market import MarketConfig, deploy_market
 from deploy.network import advance_rounds, algorand_client, dispenser
 from fleet.folder import DEMO_LAT_LON, DEMO_ROBOTS, MarketFolder, SiteSpec, prepare
@@ -88,39 +89,38 @@ def printer(prefix_width: int = 8):
 
 def collect(folder: MarketFolder, market: Market) -> list[dict[str, Any]]:
     """Per cell of the first order: who mapped it, for how much, at what real cost."""
-    so = read_json(folder.root / "state" / "so-1" / "state.json")
-    robot_jobs: dict[int, tuple[str, dict]] = {}
+    so = folder.orderer_state("so-1")
+    robot_jobs: dict[int, tuple[str, JobEntry]] = {}
     for r in folder.robots:
-        state = read_json(folder.root / "state" / r.name / "state.json") or {"jobs": {}}
-        for job_id, entry in state["jobs"].items():
-            if entry["phase"] in ("delivered", "done"):
+        for job_id, entry in folder.robot_state(r.name).jobs.items():
+            if entry.phase.delivered:
                 robot_jobs[int(job_id)] = (r.name, entry)
     rows = []
-    order = so["orders"][0]
-    for cell in order["cells"]:
-        job_id = order["jobs"].get(str(cell))
-        job = so["jobs"].get(str(job_id)) if job_id else None
-        robot, entry = robot_jobs.get(job_id, ("-", {})) if job_id else ("-", {})
-        result = entry.get("result", {})
+    order = so.orders[0]
+    for cell in order.cells:
+        job_id = order.jobs.get(str(cell))
+        job = so.jobs.get(str(job_id)) if job_id else None
+        robot, entry = robot_jobs.get(job_id, ("-", None)) if job_id else ("-", None)
+        result = entry.result if entry is not None else None
         rows.append(
             {
                 "cell_id": cell,
                 "job_id": job_id,
-                "state": job["state"] if job else "-",
+                "state": str(job.state) if job else "-",
                 "winner": robot,
-                "price_microalgo": job["price"] if job else 0,
-                "real_cost_microalgo": result.get("real_cost_microalgo"),
-                "distance_m": result.get("distance_m"),
-                "time_s": result.get("time_s"),
-                "energy_j": result.get("energy_j"),
-                "coverage_permille": result.get("coverage_permille"),
-                "nft": job["asset"] if job else 0,
-                "metadata_cid": entry.get("metadata_cid", ""),
-                "map_png": str(Path(entry["map_dir"]) / "preview.png")
-                if entry.get("map_dir")
+                "price_microalgo": job.price if job else 0,
+                "real_cost_microalgo": result.real_cost_microalgo if result else None,
+                "distance_m": result.distance_m if result else None,
+                "time_s": result.time_s if result else None,
+                "energy_j": result.energy_j if result else None,
+                "coverage_permille": result.coverage_permille if result else None,
+                "nft": job.asset if job else 0,
+                "metadata_cid": entry.metadata_cid if entry else "",
+                "map_png": str(Path(entry.map_dir) / "preview.png")
+                if entry and entry.map_dir
                 else "",
-                "path": result.get("path", []),
-                "bids": job["bids"] if job else 0,
+                "path": result.path if result else [],
+                "bids": job.bids if job else 0,
             }
         )
     return rows
@@ -277,23 +277,22 @@ def main(argv: list[str] | None = None) -> int:
             rows = collect(folder, market)
 
             say("4. idle, beta-1 surveys an unmapped cell on its own and lists the map for sale")
-            beta_state = out / "state" / "beta-1" / "state.json"
 
-            def survey_listed() -> dict | None:
-                surveys = (read_json(beta_state) or {}).get("surveys", {})
-                return next((s for s in surveys.values() if s["phase"] == "listed"), None)
+            def survey_listed() -> SurveyEntry | None:
+                surveys = folder.robot_state("beta-1").surveys.values()
+                return next((s for s in surveys if s.phase is SurveyPhase.LISTED), None)
 
             wait_for(survey_listed, 60, "beta-1's survey to be listed")
             survey = survey_listed()
-            resale = {"cell_id": survey["cell_id"], "nft": survey["asset"]}
-            say(f"5. so-2 needs cell {survey['cell_id']}: make or buy?")
+            resale = {"cell_id": survey.cell_id, "nft": survey.asset}
+            say(f"5. so-2 needs cell {survey.cell_id}: make or buy?")
             so2 = orderer_process(
-                folder, "so-2", ["order", "--cells", str(survey["cell_id"])], env, on_line
+                folder, "so-2", ["order", "--cells", str(survey.cell_id)], env, on_line
             ).start()
             so2.proc.wait(timeout=120)
             so2.stop()
-            so2_state = read_json(out / "state" / "so-2" / "state.json")
-            bought = so2_state["orders"][0]["purchases"].get(str(resale["cell_id"]))
+            so2_state = folder.orderer_state("so-2")
+            bought = so2_state.orders[0].purchases.get(str(resale["cell_id"]))
         for p in processes:
             p.stop()
         last_round = int(algorand.client.algod.status()["last-round"])
@@ -325,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
         )
 
         print_table(rows)
-        made = [r for r in rows if r["state"] == "accepted"]
+        made = [r for r in rows if r["state"] == JobState.ACCEPTED]
         total_price = sum(r["price_microalgo"] for r in made)
         total_real = sum(r["real_cost_microalgo"] or 0 for r in made)
         total_dist = sum(r["distance_m"] or 0 for r in made)

@@ -19,6 +19,9 @@ from algokit_utils import AlgorandClient, SigningAccount
 from algosdk import mnemonic
 
 from agents.accounts import write_mnemonic_file
+from agents.durable import load_state
+from agents.orderer.state import OrdererState
+from agents.robot.state import RobotState
 from deploy.network import new_funded_account
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
@@ -158,6 +161,22 @@ class MarketFolder:
 
     def orderer(self, name: str) -> Participant:
         return next(p for p in self.orderers if p.name == name)
+
+    def state_path(self, name: str) -> Path:
+        """Where the agent `name` keeps its ledger (its config's [agent] state_dir)."""
+        return self.root / "state" / name / "state.json"
+
+    def robot_state(self, name: str) -> RobotState:
+        """The robot's ledger as it last saved it (empty before its first save)."""
+        p = self.robot(name)
+        saved = load_state(self.state_path(name), RobotState.from_json)
+        return saved or RobotState(robot=name, address=p.account.address, app_id=self.app_id)
+
+    def orderer_state(self, name: str) -> OrdererState:
+        """The orderer's ledger as it last saved it (empty before its first save)."""
+        p = self.orderer(name)
+        saved = load_state(self.state_path(name), OrdererState.from_json)
+        return saved or OrdererState(address=p.account.address, app_id=self.app_id)
 
 
 def prepare(

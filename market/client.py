@@ -476,7 +476,7 @@ class Market:
                     found[encoding.encode_address(name[9:])] = decode_struct("Bid", raw)
         return found
 
-    def events(self, min_round: int = 0, max_round: int | None = None) -> list[MarketEvent]:
+    def events(self, *, min_round: int = 0, max_round: int | None = None) -> list[MarketEvent]:
         """Every market event since `min_round`, in chain order, from the indexer: what an agent
         needs to follow the market from the chain alone."""
         indexer = self.algorand.client.indexer
@@ -596,6 +596,7 @@ class Market:
         self,
         sender: str,
         cell_id: int,
+        *,
         max_price: int,
         detail: Detail,
         windows: Windows,
@@ -615,13 +616,18 @@ class Market:
         self,
         sender: str,
         cell_id: int,
+        *,
         max_price: int,
         detail: Detail,
         windows: Windows,
         **kw: Any,
     ) -> CallResult:
         """Returns the job id as `value`."""
-        return self.send(self.compose_create_job(sender, cell_id, max_price, detail, windows, **kw))
+        return self.send(
+            self.compose_create_job(
+                sender, cell_id, max_price=max_price, detail=detail, windows=windows, **kw
+            )
+        )
 
     # ---- sealed bids
 
@@ -629,6 +635,7 @@ class Market:
         self,
         sender: str,
         job_id: int,
+        *,
         price: int,
         salt: bytes,
         payment: Transaction | None = None,
@@ -642,19 +649,19 @@ class Market:
         return self._group().commit_bid((job_id, sealed, pay), self._params(sender, boxes=boxes))
 
     def commit_bid(
-        self, sender: str, job_id: int, price: int, salt: bytes, **kw: Any
+        self, sender: str, job_id: int, *, price: int, salt: bytes, **kw: Any
     ) -> CallResult:
         """Returns the bid's sequence number as `value`."""
-        return self.send(self.compose_commit_bid(sender, job_id, price, salt, **kw))
+        return self.send(self.compose_commit_bid(sender, job_id, price=price, salt=salt, **kw))
 
     def compose_reveal_bid(
-        self, sender: str, job_id: int, price: int, salt: bytes
+        self, sender: str, job_id: int, *, price: int, salt: bytes
     ) -> MappingMarketComposer:
         boxes = [job_box(job_id), bid_box(job_id, sender)]
         return self._group().reveal_bid((job_id, price, salt), self._params(sender, boxes=boxes))
 
-    def reveal_bid(self, sender: str, job_id: int, price: int, salt: bytes) -> CallResult:
-        return self.send(self.compose_reveal_bid(sender, job_id, price, salt))
+    def reveal_bid(self, sender: str, job_id: int, *, price: int, salt: bytes) -> CallResult:
+        return self.send(self.compose_reveal_bid(sender, job_id, price=price, salt=salt))
 
     def compose_close_auction(self, sender: str, job_id: int) -> MappingMarketComposer:
         return self._group().close_auction((job_id,), self._params(sender, boxes=[job_box(job_id)]))
@@ -662,7 +669,7 @@ class Market:
     def close_auction(self, sender: str, job_id: int) -> CallResult:
         return self.send(self.compose_close_auction(sender, job_id))
 
-    def compose_settle_bid(self, sender: str, job_id: int, bidder: str) -> MappingMarketComposer:
+    def compose_settle_bid(self, sender: str, job_id: int, *, bidder: str) -> MappingMarketComposer:
         job = self._require_job(job_id)
         box_goes = job.status == Status.SETTLED and job.open_bids == 1
         owes_nothing = job.status in (Status.SETTLED, Status.PAID)
@@ -676,15 +683,15 @@ class Market:
         )
         return self._group().settle_bid((job_id, bidder), params)
 
-    def settle_bid(self, sender: str, job_id: int, bidder: str) -> CallResult:
-        return self.send(self.compose_settle_bid(sender, job_id, bidder))
+    def settle_bid(self, sender: str, job_id: int, *, bidder: str) -> CallResult:
+        return self.send(self.compose_settle_bid(sender, job_id, bidder=bidder))
 
     def settle_all(self, sender: str, job_id: int) -> list[CallResult]:
         """Settle every bid of a closed job but the winner's (anyone may): the losers' bonds go
         back, unrevealed ones are burned, and the last settlement releases the job box."""
         job = self._require_job(job_id)
         return [
-            self.settle_bid(sender, job_id, bidder)
+            self.settle_bid(sender, job_id, bidder=bidder)
             for bidder in self.bids_of_job(job_id)
             if bidder != job.winner  # the zero address when the job expired
         ]
@@ -695,6 +702,7 @@ class Market:
         self,
         sender: str,
         job_id: int,
+        *,
         cid_digest: bytes,
         content_hash: bytes,
         coverage: int,
@@ -708,6 +716,7 @@ class Market:
         self,
         sender: str,
         job_id: int,
+        *,
         cid_digest: bytes,
         content_hash: bytes,
         coverage: int,
@@ -715,7 +724,14 @@ class Market:
     ) -> CallResult:
         """Returns the minted NFT's asset id as `value`."""
         return self.send(
-            self.compose_deliver(sender, job_id, cid_digest, content_hash, coverage, resolution_mm)
+            self.compose_deliver(
+                sender,
+                job_id,
+                cid_digest=cid_digest,
+                content_hash=content_hash,
+                coverage=coverage,
+                resolution_mm=resolution_mm,
+            )
         )
 
     def compose_accept(self, sender: str, job_id: int) -> MappingMarketComposer:
@@ -778,6 +794,7 @@ class Market:
         self,
         sender: str,
         asset_id: int,
+        *,
         price: int,
         payment: Transaction | None = None,
         transfer: Transaction | None = None,
@@ -792,8 +809,8 @@ class Market:
         params = self._params(sender, boxes=[listing_box(cell, asset_id)], assets=[asset_id])
         return self._group().list_map((pay, axfer, price), params)
 
-    def list_map(self, sender: str, asset_id: int, price: int, **kw: Any) -> CallResult:
-        return self.send(self.compose_list_map(sender, asset_id, price, **kw))
+    def list_map(self, sender: str, asset_id: int, *, price: int, **kw: Any) -> CallResult:
+        return self.send(self.compose_list_map(sender, asset_id, price=price, **kw))
 
     def compose_buy_map(
         self, sender: str, asset_id: int, payment: Transaction | None = None
@@ -842,6 +859,7 @@ class Market:
         self,
         sender: str,
         cell_id: int,
+        *,
         cid_digest: bytes,
         content_hash: bytes,
         coverage: int,
@@ -858,11 +876,11 @@ class Market:
         args = (pay, cell_id, cid_digest, content_hash, coverage, resolution_mm, price)
         return self._group().publish_map(args, self._params(sender, inner=1, boxes=boxes))
 
-    def publish_map(self, sender: str, cell_id: int, *args: Any, **kw: Any) -> CallResult:
+    def publish_map(self, sender: str, cell_id: int, **kw: Any) -> CallResult:
         """Returns the minted NFT's asset id as `value`. The listing box is named after the
         asset the call mints: on the devnet (one block per group) the guessed ids cover it; on
         other networks simulate reports it and algokit-utils adds it."""
-        group = self.compose_publish_map(sender, cell_id, *args, **kw)
+        group = self.compose_publish_map(sender, cell_id, **kw)
         return self.send(group, populate=not self._on_devnet())
 
     def _round(self) -> int:

@@ -10,41 +10,42 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
+from enum import StrEnum
 
-from ui.history import (
-    ACTIVE,
-    AWARDED,
-    CLOSING,
-    COMMIT,
-    DELIVERED,
-    EXPIRED,
-    PAID,
-    RECLAIMED,
-    REVEAL,
-    MarketHistory,
-)
+from ui.history import AuctionPhase, MarketHistory, Outcome
 
-UNMAPPED, LISTED, QUEUED, ACCEPTED_MAP = "unmapped", "listed", "queued", "accepted"
-JOB_OPEN = "open"  # the auction's windows are over; it waits to be closed
 
-# Every state the map can show, in legend order, with its label.
+class MapState(StrEnum):
+    """Every state the map can show, in legend order (labels in STATES)."""
+
+    UNMAPPED = "unmapped"
+    LISTED = "listed"
+    QUEUED = "queued"
+    COMMIT = "commit"
+    REVEAL = "reveal"
+    JOB_OPEN = "open"  # the auction's windows are over; it waits to be closed
+    AWARDED = "awarded"
+    DELIVERED = "delivered"
+    ACCEPTED = "accepted"
+
+
 STATES: dict[str, str] = {
-    UNMAPPED: "unmapped",
-    LISTED: "map listed for sale",
-    QUEUED: "ordered, job not open yet",
-    COMMIT: "job open: sealed bids (commit)",
-    REVEAL: "job open: bids revealed (reveal)",
-    JOB_OPEN: "job open: auction closing",
-    AWARDED: "awarded, being mapped",
-    DELIVERED: "delivered, awaiting acceptance",
-    ACCEPTED_MAP: "accepted: map NFT exists",
+    MapState.UNMAPPED: "unmapped",
+    MapState.LISTED: "map listed for sale",
+    MapState.QUEUED: "ordered, job not open yet",
+    MapState.COMMIT: "job open: sealed bids (commit)",
+    MapState.REVEAL: "job open: bids revealed (reveal)",
+    MapState.JOB_OPEN: "job open: auction closing",
+    MapState.AWARDED: "awarded, being mapped",
+    MapState.DELIVERED: "delivered, awaiting acceptance",
+    MapState.ACCEPTED: "accepted: map NFT exists",
 }
 
 
 @dataclass(frozen=True)
 class CellState:
     cell_id: int
-    state: str
+    state: MapState
     job_id: int | None = None
     asset: int | None = None  # the cell's newest map NFT
     listing_price: int | None = None  # the cheapest listing
@@ -69,28 +70,29 @@ def cell_state(
     newest_map = maps[-1].asset_id if maps else None
     listings = history.listings_of_cell(cell_id)
     cheapest = listings[0].price if listings else None
-    if job is not None and job.outcome in ACTIVE:
+    if job is not None and job.outcome.active:
         phase = job.phase(last_round)
         state = {
-            COMMIT: COMMIT,
-            REVEAL: REVEAL,
-            CLOSING: JOB_OPEN,
-            AWARDED: AWARDED,
-            DELIVERED: DELIVERED,
-            PAID: DELIVERED,
+            AuctionPhase.COMMIT: MapState.COMMIT,
+            AuctionPhase.REVEAL: MapState.REVEAL,
+            AuctionPhase.CLOSING: MapState.JOB_OPEN,
+            Outcome.AWARDED: MapState.AWARDED,
+            Outcome.DELIVERED: MapState.DELIVERED,
+            Outcome.PAID: MapState.DELIVERED,
         }[phase]
-        note = "the winner claimed payment; the NFT waits for the orderer" if phase == PAID else ""
+        paid = phase == Outcome.PAID
+        note = "the winner claimed payment; the NFT waits for the orderer" if paid else ""
         return CellState(cell_id, state, job.job_id, newest_map, cheapest, note)
     note = ""
-    if job is not None and job.outcome in (EXPIRED, RECLAIMED):
+    if job is not None and job.outcome in (Outcome.EXPIRED, Outcome.RECLAIMED):
         note = f"job {job.job_id} ended without a map ({job.outcome})"
     if listings:
-        return CellState(cell_id, LISTED, None, newest_map, cheapest, note)
+        return CellState(cell_id, MapState.LISTED, None, newest_map, cheapest, note)
     if newest_map is not None:
-        return CellState(cell_id, ACCEPTED_MAP, maps[-1].job_id, newest_map, None, note)
+        return CellState(cell_id, MapState.ACCEPTED, maps[-1].job_id, newest_map, None, note)
     if queued:
-        return CellState(cell_id, QUEUED, None, None, None, note)
-    return CellState(cell_id, UNMAPPED, None, None, None, note)
+        return CellState(cell_id, MapState.QUEUED, None, None, None, note)
+    return CellState(cell_id, MapState.UNMAPPED, None, None, None, note)
 
 
 def cell_states(

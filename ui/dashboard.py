@@ -23,7 +23,7 @@ from typing import Any
 
 from agents.make_or_buy import CellDecision, Order
 from agents.market_view import MapInfo, fetch_map, verify_map_content
-from agents.orderer.agent import ACCEPTED, DELIVERED, REJECTED, OrderRecord
+from agents.orderer.state import JobState, OrderRecord
 from agents.site import Site
 from market.client import Status, Windows
 from market.content import ContentStoreError
@@ -31,7 +31,7 @@ from market.events import EventFollower
 from sim.grid import LocalFrame
 from ui.area import Area, area_around, site_area, site_frame
 from ui.cells import STATES, cell_states
-from ui.history import ACTIVE, MarketHistory
+from ui.history import MarketHistory
 from ui.orderer import DashboardOrderer
 from ui.robots import STALE_S, read_robots
 
@@ -420,7 +420,7 @@ class Dashboard:
                         "orderer": j.orderer,
                         "orderer_name": names.get(j.orderer, ""),
                         "phase": j.phase(last),
-                        "active": j.outcome in ACTIVE,
+                        "active": j.outcome.active,
                         "bids": len(j.bids),
                         "reveals": j.reveals,
                         "max_price": j.max_price,
@@ -586,12 +586,12 @@ class Dashboard:
                 raise ActionError(
                     404, f"job {job_id} is not one of {self.agent.config.name}'s jobs"
                 )
-            if job.state == ACCEPTED:
+            if job.state is JobState.ACCEPTED:
                 raise ActionError(409, f"job {job_id} is already accepted (NFT {job.asset})")
             onchain = self.market.job(job_id)
             if onchain is None or onchain.status not in (Status.DELIVERED, Status.PAID):
                 raise ActionError(409, f"job {job_id} has no delivery waiting for acceptance")
-            if job.state not in (DELIVERED, REJECTED):
+            if job.state not in (JobState.DELIVERED, JobState.REJECTED):
                 raise ActionError(409, f"job {job_id} is {job.state}: the orderer has not seen "
                                   "its delivery yet, try again in a moment")  # fmt: skip
             job.asset = int(onchain.asset)
@@ -605,6 +605,6 @@ class Dashboard:
             message = self.agent.accept_now(job)
             self.note(message)
             self._snapshot_orders()
-            if job.state != ACCEPTED:
+            if job.state is not JobState.ACCEPTED:
                 raise ActionError(502, message)
             return {"job_id": job_id, "state": job.state, "asset": job.asset, "message": message}

@@ -9,32 +9,42 @@ events an `market.events.EventFollower` reads from blocks.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any
 
-# What became of a job, from its events (the contract's `Status`, plus how it ended).
-OPEN, AWARDED, EXPIRED, DELIVERED, PAID, ACCEPTED, RECLAIMED = (
-    "open",
-    "awarded",
-    "expired",
-    "delivered",
-    "paid",  # the winner claimed after the acceptance deadline; the NFT still waits
-    "accepted",
-    "reclaimed",
-)
-ACTIVE = {OPEN, AWARDED, DELIVERED, PAID}
 
-# Phases of an open job's auction, by round (the contract's window checks: a transaction sent
-# after round r is evaluated in round r + 1).
-COMMIT, REVEAL, CLOSING = "commit", "reveal", "closing"
+class Outcome(StrEnum):
+    """What became of a job, from its events (the contract's `Status`, plus how it ended)."""
+
+    OPEN = "open"
+    AWARDED = "awarded"
+    EXPIRED = "expired"
+    DELIVERED = "delivered"
+    PAID = "paid"  # the winner claimed after the acceptance deadline; the NFT still waits
+    ACCEPTED = "accepted"
+    RECLAIMED = "reclaimed"
+
+    @property
+    def active(self) -> bool:
+        return self in (Outcome.OPEN, Outcome.AWARDED, Outcome.DELIVERED, Outcome.PAID)
+
+
+class AuctionPhase(StrEnum):
+    """An open job's auction, by round (the contract's window checks: a transaction sent after
+    round r is evaluated in round r + 1)."""
+
+    COMMIT = "commit"
+    REVEAL = "reveal"
+    CLOSING = "closing"
 
 
 def auction_phase(last_round: int, commit_end: int, reveal_end: int) -> str:
     """Which window an open job is in, seen from the chain's last round."""
     if last_round < commit_end:
-        return COMMIT
+        return AuctionPhase.COMMIT
     if last_round < reveal_end:
-        return REVEAL
-    return CLOSING
+        return AuctionPhase.REVEAL
+    return AuctionPhase.CLOSING
 
 
 @dataclass
@@ -66,7 +76,7 @@ class JobRecord:
     commit_end: int
     reveal_end: int
     delivery_end: int = 0  # set by the award
-    outcome: str = OPEN
+    outcome: Outcome = Outcome.OPEN
     bids: dict[str, BidRecord] = field(default_factory=dict)
     winner: str = ""
     price: int = 0
@@ -83,7 +93,7 @@ class JobRecord:
 
     def phase(self, last_round: int) -> str:
         """The auction window for an open job, else its outcome."""
-        if self.outcome == OPEN:
+        if self.outcome == Outcome.OPEN:
             return auction_phase(last_round, self.commit_end, self.reveal_end)
         return self.outcome
 
@@ -198,13 +208,13 @@ class MarketHistory:
     def _on_Awarded(self, rnd: int, a: dict[str, Any]) -> None:
         job = self._job(a)
         if job is not None:
-            job.outcome, job.winner, job.price = AWARDED, a["winner"], int(a["price"])
+            job.outcome, job.winner, job.price = Outcome.AWARDED, a["winner"], int(a["price"])
             job.awarded_round, job.delivery_end = rnd, int(a["delivery_end"])
 
     def _on_Expired(self, rnd: int, a: dict[str, Any]) -> None:
         job = self._job(a)
         if job is not None:
-            job.outcome, job.finished_round = EXPIRED, rnd
+            job.outcome, job.finished_round = Outcome.EXPIRED, rnd
 
     def _on_BidSettled(self, rnd: int, a: dict[str, Any]) -> None:
         job = self._job(a)
@@ -216,7 +226,7 @@ class MarketHistory:
         asset = int(a["asset"])
         job = self._job(a)
         if job is not None:
-            job.outcome, job.asset, job.delivered_round = DELIVERED, asset, rnd
+            job.outcome, job.asset, job.delivered_round = Outcome.DELIVERED, asset, rnd
             job.coverage_permille = int(a["coverage"])
             job.resolution_mm = int(a["resolution_mm"])
             job.metadata_digest = bytes(a["cid_digest"]).hex()
@@ -248,13 +258,13 @@ class MarketHistory:
         job = self._job(a)
         if job is not None:
             job.paid_round = rnd
-            if job.outcome == DELIVERED:
-                job.outcome = PAID
+            if job.outcome == Outcome.DELIVERED:
+                job.outcome = Outcome.PAID
 
     def _on_Accepted(self, rnd: int, a: dict[str, Any]) -> None:
         job = self._job(a)
         if job is not None:
-            job.outcome, job.finished_round = ACCEPTED, rnd
+            job.outcome, job.finished_round = Outcome.ACCEPTED, rnd
         asset = self.assets.get(int(a["asset"]))
         if asset is not None:
             asset.holder, asset.state = a["orderer"], "held"
@@ -262,7 +272,7 @@ class MarketHistory:
     def _on_Reclaimed(self, rnd: int, a: dict[str, Any]) -> None:
         job = self._job(a)
         if job is not None:
-            job.outcome, job.finished_round, job.refund = RECLAIMED, rnd, int(a["amount"])
+            job.outcome, job.finished_round, job.refund = Outcome.RECLAIMED, rnd, int(a["amount"])
 
     def _on_Listed(self, rnd: int, a: dict[str, Any]) -> None:
         asset_id = int(a["asset"])

@@ -20,7 +20,8 @@ from algokit_utils import AlgorandClient
 
 from agents.durable import read_json, write_json_atomic
 from agents.orderer.__main__ import build_agent
-from agents.orderer.agent import OrderedJob, OrdererAgent
+from agents.orderer.agent import OrdererAgent
+from agents.orderer.state import JobState, OrderedJob
 
 POLICY_FILE = "dashboard.json"
 
@@ -73,13 +74,13 @@ class DashboardOrderer(OrdererAgent):
     def accept_now(self, job: OrderedJob) -> str:
         """The person's click: accept (the agent's own acceptance, with its retries)."""
         message = super().accept_delivery(job)
-        if job.state == "accepted":
+        if job.state is JobState.ACCEPTED:
             self.policy.release(job.job_id)
         self.save()
         return message
 
     def awaiting_acceptance(self, job: OrderedJob) -> bool:
-        return job.job_id in self.policy.waiting and job.state == "delivered"
+        return job.job_id in self.policy.waiting and job.state is JobState.DELIVERED
 
 
 def load_orderer(

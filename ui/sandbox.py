@@ -25,6 +25,7 @@ from algokit_utils import AlgorandClient
 from agents.errors import UserError
 from agents.make_or_buy import Order
 from agents.orderer.agent import OrdererAgent
+from agents.orderer.state import JobState
 from deploy.market import MarketConfig, deploy_market
 from deploy.network import advance_rounds, network_env
 from fleet.chain import chain_session
@@ -157,8 +158,8 @@ def _seed_listing(box: Sandbox, say: Callable[[str], None]) -> None:
         )
         agent.follow(timeout_s=90)
         job = next((j for j in agent.state.jobs.values() if j.cell_id == cell and j.asset), None)
-        if job is not None and job.state == "accepted":
-            agent.market.list_map(agent.address, job.asset, LISTING_PRICE)
+        if job is not None and job.state is JobState.ACCEPTED:
+            agent.market.list_map(agent.address, job.asset, price=LISTING_PRICE)
             box.listed_cell, box.listed_asset = cell, job.asset
             say(f"sandbox: so-2 lists its map NFT {job.asset} of cell {cell} for 0.1 ALGO")
             return

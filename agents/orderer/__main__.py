@@ -257,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
         }
         if args.asset not in held:
             raise UserError(f"{agent.config.name} holds no map NFT {args.asset} of this market")
-        agent.market.list_map(agent.address, args.asset, round(args.price * 1e6))
+        agent.market.list_map(agent.address, args.asset, price=round(args.price * 1e6))
         print(f"listed NFT {args.asset} (cell {held[args.asset].cell_id}) for {args.price} ALGO")
         return 0
     if args.command == "delist":

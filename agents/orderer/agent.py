@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -40,24 +40,13 @@ from agents.make_or_buy import (
 from agents.market_view import fetch_map, listings_for_cell, owned_maps, verify_map_content
 from agents.orderer.config import OrdererConfig
 from agents.orderer.funds import check_order_funds
+from agents.orderer.state import JobState, OrderedJob, OrdererState, OrderRecord
 from market.client import BID_PREFIX, Detail, Market, Status, Windows, windows_problem
 from market.content import ContentStore
 from market.events import EventFollower
 
 log = logging.getLogger("orderer")
 
-# Job states in the orderer's ledger.
-OPEN, AWARDED, DELIVERED, ACCEPTED, REJECTED, RECLAIMED, EXPIRED, COLLECTED = (
-    "open",
-    "awarded",
-    "delivered",
-    "accepted",
-    "rejected",  # a delivery that failed validation: not accepted, the winner may claim later
-    "reclaimed",
-    "expired",
-    "collected",  # the winner claimed after the deadline; we took the NFT and closed the job
-)
-FINAL = {ACCEPTED, RECLAIMED, COLLECTED}
 # Rounds after the auction closes before the orderer settles a revealed losing bid itself (each
 # robot settles its own; this only frees the job box when a robot has gone quiet).
 SETTLE_GRACE_ROUNDS = 8
@@ -73,72 +62,6 @@ def _short(exc: BaseException) -> str:
         if "logic eval error" in line:
             return line[:300]
     return lines[0][:300]
-
-
-@dataclass
-class OrderedJob:
-    job_id: int
-    cell_id: int
-    order_id: int
-    state: str = OPEN
-    winner: str = ""
-    price: int = 0
-    asset: int = 0
-    max_price: int = 0
-    created_round: int = 0
-    created_time: float = 0.0
-    awarded_round: int = 0
-    closed_round: int = 0
-    finished_time: float = 0.0
-    bids: int = 0
-    reveals: int = 0
-    notes: list[str] = field(default_factory=list)
-    bids_settled: bool = False
-
-
-@dataclass
-class OrderRecord:
-    order_id: int
-    cells: list[int]
-    mode: str
-    resolution_m: float
-    min_coverage_permille: int
-    max_price_microalgo: int
-    windows: dict[str, int]
-    created_time: float
-    decisions: list[dict[str, Any]] = field(default_factory=list)
-    to_make: list[int] = field(default_factory=list)  # cells whose job is not open yet
-    creating: dict[str, int] = field(default_factory=dict)  # cell -> round: create_job sent
-    jobs: dict[str, int] = field(default_factory=dict)  # cell -> job id
-    purchases: dict[str, dict[str, int]] = field(default_factory=dict)  # cell -> asset, price
-    done: bool = False
-
-
-@dataclass
-class OrdererState:
-    address: str
-    app_id: int
-    orders: list[OrderRecord] = field(default_factory=list)
-    jobs: dict[str, OrderedJob] = field(default_factory=dict)
-    events_round: int = 0  # the next block to read for events (0: not started)
-    award_prices: list[int] = field(default_factory=list)  # the market's recent winning prices
-
-    def to_json(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_json(cls, data: dict[str, Any]) -> OrdererState:
-        data = dict(data)
-        orders = [_known(OrderRecord, o) for o in data.pop("orders", [])]
-        jobs = {k: _known(OrderedJob, v) for k, v in data.pop("jobs", {}).items()}
-        return cls(orders=orders, jobs=jobs, **data)
-
-
-def _known(cls: type, values: dict[str, Any]) -> Any:
-    """A record from a ledger written by an older version: fields it no longer has are dropped
-    (an order's "pricing", say: the market pays first price only)."""
-    names = {f.name for f in fields(cls)}
-    return cls(**{k: v for k, v in values.items() if k in names})
 
 
 class OrdererAgent:
@@ -268,7 +191,7 @@ class OrdererAgent:
             if not record.done:
                 actions.extend(self._open_jobs(record, current))
         for job in self.state.jobs.values():
-            if job.state not in FINAL or not job.bids_settled:
+            if not job.state.final or not job.bids_settled:
                 action = self._step_job(job, current)
                 if action:
                     actions.append(action)
@@ -280,14 +203,13 @@ class OrdererAgent:
         return actions
 
     def open_jobs(self) -> list[OrderedJob]:
-        return [j for j in self.state.jobs.values() if j.state not in FINAL]
+        return [j for j in self.state.jobs.values() if not j.state.final]
 
     def _order_finished(self, record: OrderRecord) -> bool:
         if record.to_make or record.creating:
             return False
         return all(
-            self.state.jobs[str(job_id)].state in FINAL
-            and self.state.jobs[str(job_id)].bids_settled
+            self.state.jobs[str(job_id)].state.final and self.state.jobs[str(job_id)].bids_settled
             for job_id in record.jobs.values()
         )
 
@@ -308,7 +230,7 @@ class OrdererAgent:
         rules = self.market.rules
         while record.to_make:
             if record.mode == "sequential" and any(
-                self.state.jobs[str(j)].state == OPEN for j in record.jobs.values()
+                self.state.jobs[str(j)].state == JobState.OPEN for j in record.jobs.values()
             ):
                 break  # the next job opens once the previous one is awarded
             cell = record.to_make.pop(0)
@@ -325,12 +247,12 @@ class OrdererAgent:
                 result = self.market.create_job(
                     self.address,
                     cell,
-                    record.max_price_microalgo,
-                    Detail(
+                    max_price=record.max_price_microalgo,
+                    detail=Detail(
                         resolution_mm=round(record.resolution_m * 1000),
                         min_coverage=record.min_coverage_permille,
                     ),
-                    windows,
+                    windows=windows,
                 )
             except Exception as exc:
                 del record.creating[str(cell)]
@@ -378,8 +300,8 @@ class OrdererAgent:
         onchain = self.market.job(job.job_id)
         if onchain is None:  # box deleted: everything about the job is settled
             job.bids_settled = True
-            if job.state not in FINAL:
-                job.state = ACCEPTED if job.asset else RECLAIMED
+            if not job.state.final:
+                job.state = JobState.ACCEPTED if job.asset else JobState.RECLAIMED
                 job.finished_time = job.finished_time or time.time()
             return None
         job.bids, job.reveals = int(onchain.bids), int(onchain.reveals)
@@ -396,11 +318,11 @@ class OrdererAgent:
                 job.closed_round = current
                 return f"job {job.job_id}: auction closed"
             return None
-        if job.state == OPEN:
+        if job.state == JobState.OPEN:
             job.closed_round = job.closed_round or current
             self._settle_losing_bids(job, onchain, current)
             if status == Status.EXPIRED:
-                job.state = EXPIRED
+                job.state = JobState.EXPIRED
                 if onchain.bids == 0:
                     job.notes.append("no bid")
                 elif onchain.reveals == onchain.bids:
@@ -411,7 +333,7 @@ class OrdererAgent:
                         f"void: {sealed} of {onchain.bids} bids left sealed (their bonds burned)"
                     )
             else:
-                job.state = AWARDED
+                job.state = JobState.AWARDED
                 job.winner = str(onchain.winner)
                 job.price = int(onchain.price)
                 job.awarded_round = current
@@ -430,32 +352,35 @@ class OrdererAgent:
                 again = self.market.job(job.job_id)
                 if again is not None and again.status in (Status.EXPIRED, Status.AWARDED):
                     return f"job {job.job_id}: reclaim failed ({_short(exc)})"
-            job.state = RECLAIMED
+            job.state = JobState.RECLAIMED
             job.finished_time = time.time()
             self._settle_losing_bids(job, None, current)
             return f"job {job.job_id}: escrow reclaimed ({job.notes[-1]})"
-        if status in (Status.DELIVERED, Status.PAID) and job.state in (AWARDED, OPEN):
+        if status in (Status.DELIVERED, Status.PAID) and job.state in (
+            JobState.AWARDED,
+            JobState.OPEN,
+        ):
             job.asset = int(onchain.asset)
-            job.state = DELIVERED
+            job.state = JobState.DELIVERED
             problems = self.validate(job, onchain)
             if problems:
-                job.state = REJECTED
+                job.state = JobState.REJECTED
                 job.notes.extend(problems)
                 return f"job {job.job_id}: delivery NOT accepted: {'; '.join(problems)}"
             return self.accept_delivery(job)
-        if status == Status.PAID and job.state in (REJECTED, DELIVERED):
+        if status == Status.PAID and job.state in (JobState.REJECTED, JobState.DELIVERED):
             try:  # the winner was paid by its claim; collect the NFT so the job can close
                 self.market.accept(self.address, job.job_id)
             except Exception as exc:
                 return f"job {job.job_id}: collecting the NFT failed ({_short(exc)})"
-            job.state = COLLECTED
+            job.state = JobState.COLLECTED
             job.finished_time = time.time()
             job.notes.append("the winner claimed payment after the acceptance deadline")
             return f"job {job.job_id}: {job.notes[-1]}; NFT {job.asset} collected"
-        if status == Status.DELIVERED and job.state == DELIVERED:
+        if status == Status.DELIVERED and job.state == JobState.DELIVERED:
             return self.accept_delivery(job)  # an earlier acceptance did not land
         if status == Status.SETTLED:
-            job.state = job.state if job.state in FINAL else ACCEPTED
+            job.state = job.state if job.state.final else JobState.ACCEPTED
             self._settle_losing_bids(job, onchain, current)
         return None
 
@@ -464,7 +389,7 @@ class OrdererAgent:
             self.market.accept(self.address, job.job_id)
         except Exception as exc:
             return f"job {job.job_id}: accept failed, will retry ({_short(exc)})"
-        job.state = ACCEPTED
+        job.state = JobState.ACCEPTED
         job.finished_time = time.time()
         return f"job {job.job_id}: delivery validated and accepted: NFT {job.asset} is ours"
 
@@ -513,14 +438,14 @@ class OrdererAgent:
                 remaining += 1
                 continue
             try:
-                self.market.settle_bid(self.address, job.job_id, bidder)
+                self.market.settle_bid(self.address, job.job_id, bidder=bidder)
             except Exception as exc:
                 if self.market.bid(job.job_id, bidder) is not None:
                     remaining += 1
                     log.info(
                         "job %d: settling %s's bid failed (%s)", job.job_id, bidder[:8], _short(exc)
                     )
-        job.bids_settled = remaining == 0 and job.state in FINAL
+        job.bids_settled = remaining == 0 and job.state.final
 
     # ------------------------------------------------------------------ running
 

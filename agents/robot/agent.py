@@ -41,6 +41,7 @@ from agents.robot.state import (
     TERMINAL_PHASES,
     JobEntry,
     JobPhase,
+    MappedJob,
     RobotState,
     StateStore,
     SurveyEntry,
@@ -333,10 +334,10 @@ class RobotAgent:
             max_bond=self.config.max_bond_microalgo,
         )
 
-    def _timed(self, call: Any, *args: Any) -> Any:
+    def _timed(self, call: Any, *args: Any, **kwargs: Any) -> Any:
         """Send one transaction, learning how long the robot's sends take to land."""
         started = time.monotonic()
-        result = call(self.address, *args)
+        result = call(self.address, *args, **kwargs)
         self.send_time.add(time.monotonic() - started)
         return result
 
@@ -352,13 +353,15 @@ class RobotAgent:
             return f"job {job_id}: {entry.reason}"
         salt = bytes.fromhex(entry.salt)
         try:
-            self._timed(self.market.commit_bid, job_id, entry.price, salt)
+            self._timed(self.market.commit_bid, job_id, price=entry.price, salt=salt)
         except Exception as exc:
             if failure_kind(exc) == CHAIN:
                 raise
             why = self._why_refused(
                 exc,
-                lambda: self.market.compose_commit_bid(self.address, job_id, entry.price, salt),
+                lambda: self.market.compose_commit_bid(
+                    self.address, job_id, price=entry.price, salt=salt
+                ),
                 f"the bid bond for job {job_id}",
             )
             return f"job {job_id}: commit failed, will retry ({why})"
@@ -386,7 +389,9 @@ class RobotAgent:
             self.save()
             return None
         try:
-            self._timed(self.market.reveal_bid, job_id, entry.price, bytes.fromhex(entry.salt))
+            self._timed(
+                self.market.reveal_bid, job_id, price=entry.price, salt=bytes.fromhex(entry.salt)
+            )
         except Exception as exc:
             return f"job {job_id}: reveal failed, will retry ({_short(exc)})"
         entry.phase = JobPhase.REVEALED
@@ -432,7 +437,7 @@ class RobotAgent:
             self.save()
             return
         try:
-            self.market.settle_bid(self.address, job_id, self.address)
+            self.market.settle_bid(self.address, job_id, bidder=self.address)
         except Exception as exc:
             if self.market.bid(job_id, self.address) is not None:
                 log.info("job %d: settling our bid failed, will retry (%s)", job_id, _short(exc))
@@ -532,23 +537,23 @@ class RobotAgent:
             return None
         self._mapping = None
         try:
-            paths, figures, end_pose = future.result()
+            paths, mapped, end_pose = future.result()
         except Exception as exc:  # a simulation failure: try again next tick
             log.exception("mapping %s %s failed", kind, key)
             return f"mapping {kind} {key} failed, will retry ({_short(exc)})"
         self.state.pose = end_pose.as_list()
-        self.last_path = figures["path"]
-        self.mapping_time.add(float(figures["wall_s"]))
+        self.last_path = mapped.path
+        self.mapping_time.add(mapped.wall_s)
         if kind == "survey":
-            return self._survey_mapped(key, paths, figures)
+            return self._survey_mapped(key, paths, mapped)
         job_id, entry = key, self.state.entry(key)
         job = self.market.job(job_id)
-        entry.result = figures
+        entry.result = mapped
         entry.map_dir = str(paths["pgm"].parent)
         if job is None or job.status != Status.AWARDED:
             self.save()
             return None
-        coverage = figures["coverage_permille"]
+        coverage = mapped.coverage_permille
         if coverage < int(job.detail.min_coverage):
             entry.phase = JobPhase.FAILED
             entry.reason = (
@@ -558,24 +563,25 @@ class RobotAgent:
             self.save()
             return f"job {job_id}: {entry.reason}"
         metadata, cid = self._store_map(
-            paths, entry.cell_id, job_id, int(job.detail.resolution_mm), figures
+            paths, entry.cell_id, job_id, int(job.detail.resolution_mm), mapped
         )
         entry.metadata_cid = str(cid)
-        entry.result["metadata_sha256"] = hashlib.sha256(metadata).hexdigest()
-        entry.result["content_hash"] = hashlib.sha256(paths["pgm"].read_bytes()).hexdigest()
+        mapped.cid_digest = hashlib.sha256(metadata).hexdigest()
+        mapped.content_hash = hashlib.sha256(paths["pgm"].read_bytes()).hexdigest()
         self.save()
         return self._deliver(job_id, entry, job)
 
     def _deliver(self, job_id: int, entry: JobEntry, job: Any) -> str:
-        coverage = int(entry.result["coverage_permille"])
+        assert entry.result is not None  # delivered only once mapped
+        coverage = entry.result.coverage_permille
         try:
             result = self._timed(
                 self.market.deliver,
                 job_id,
-                bytes.fromhex(entry.result["metadata_sha256"]),
-                bytes.fromhex(entry.result["content_hash"]),
-                coverage,
-                int(job.detail.resolution_mm),
+                cid_digest=bytes.fromhex(entry.result.cid_digest),
+                content_hash=bytes.fromhex(entry.result.content_hash),
+                coverage=coverage,
+                resolution_mm=int(job.detail.resolution_mm),
             )
         except Exception as exc:
             return f"job {job_id}: deliver failed, will retry ({_short(exc)})"
@@ -602,18 +608,18 @@ class RobotAgent:
         cell_id: int,
         job_id: int,
         resolution_mm: int,
-        figures: dict[str, Any],
+        mapped: MappedJob,
     ) -> tuple[bytes, Any]:
         """Put the map files and their ARC-3 metadata in the content store (by CID)."""
         pgm, yaml, png = (paths[k].read_bytes() for k in ("pgm", "yaml", "png"))
         for data in (pgm, yaml, png):
             self.store.put(data)
         quality = DeclaredQuality(
-            coverage_permille=int(figures["coverage_permille"]),
+            coverage_permille=mapped.coverage_permille,
             resolution_m=resolution_mm / 1000.0,
-            accuracy_m=float(figures.get("odometry_error_m", 0.0)),
-            distance_m=float(figures["distance_m"]),
-            energy_j=float(figures["energy_j"]),
+            accuracy_m=float(mapped.odometry_error_m),
+            distance_m=float(mapped.distance_m),
+            energy_j=float(mapped.energy_j),
         )
         metadata = build_metadata(
             grid=GridParams(self.grid.m, self.grid.n, self.grid.radius_m),
@@ -707,32 +713,32 @@ class RobotAgent:
         self._mapping = ("survey", cell, future)
         return f"idle: surveying cell {cell} on its own initiative"
 
-    def _survey_mapped(self, cell: int, paths: dict[str, Path], figures: dict[str, Any]) -> str:
+    def _survey_mapped(self, cell: int, paths: dict[str, Path], mapped: MappedJob) -> str:
         self.planner.restore(self.planner.queue)  # the robot moved: plan from where it is
         resolution_mm = self._survey_resolution_mm()
-        coverage = int(figures["coverage_permille"])
+        coverage = mapped.coverage_permille
         if coverage < int(self.market.rules.min_coverage):
             self.state.surveys[str(cell)] = SurveyEntry(
                 cell_id=cell,
                 phase=SurveyPhase.FAILED,
                 map_dir=str(paths["pgm"].parent),
-                result=figures,
+                result=mapped,
             )
             self.save()
             return (
                 f"surveyed cell {cell} ({coverage} per mille): below the market's "
                 f"{self.market.rules.min_coverage}, not published"
             )
-        metadata, cid = self._store_map(paths, cell, 0, resolution_mm, figures)
-        content_hash = hashlib.sha256(paths["pgm"].read_bytes()).hexdigest()
+        metadata, cid = self._store_map(paths, cell, 0, resolution_mm, mapped)
+        mapped.cid_digest = hashlib.sha256(metadata).hexdigest()
+        mapped.content_hash = hashlib.sha256(paths["pgm"].read_bytes()).hexdigest()
         survey = SurveyEntry(
             cell_id=cell,
             phase=SurveyPhase.PUBLISHING,
-            price=self._ask(int(figures["real_cost_microalgo"])),
+            price=self._ask(mapped.real_cost_microalgo),
             metadata_cid=str(cid),
-            cid_digest=hashlib.sha256(metadata).hexdigest(),
             map_dir=str(paths["pgm"].parent),
-            result=figures | {"content_hash": content_hash},
+            result=mapped,
         )
         self.state.surveys[str(cell)] = survey
         self.save()
@@ -760,7 +766,7 @@ class RobotAgent:
         CID digest): (asset id, listing), or None."""
         for asset, listing in self.market.listings_for_cell(survey.cell_id).items():
             if str(listing.seller) == self.address and (
-                asset == survey.asset or self._reserve_digest(asset) == survey.cid_digest
+                asset == survey.asset or self._reserve_digest(asset) == survey.result.cid_digest
             ):
                 return asset, listing
         return None
@@ -776,11 +782,11 @@ class RobotAgent:
             result = self.market.publish_map(
                 self.address,
                 survey.cell_id,
-                bytes.fromhex(survey.cid_digest),
-                bytes.fromhex(survey.result["content_hash"]),
-                int(survey.result["coverage_permille"]),
-                self._survey_resolution_mm(),
-                survey.price,
+                cid_digest=bytes.fromhex(survey.result.cid_digest),
+                content_hash=bytes.fromhex(survey.result.content_hash),
+                coverage=survey.result.coverage_permille,
+                resolution_mm=self._survey_resolution_mm(),
+                price=survey.price,
             )
         except Exception as exc:
             return (
@@ -806,7 +812,7 @@ class RobotAgent:
                     self.market.delist_map(self.address, survey.asset)
                 listed = None
             if listed is None:
-                result = self.market.list_map(self.address, survey.asset, survey.price)
+                result = self.market.list_map(self.address, survey.asset, price=survey.price)
                 expires = int(result.event("Listed").args["expires_round"])
             else:
                 expires = int(listed.expires_round)

@@ -33,11 +33,12 @@ from __future__ import annotations
 import threading
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from agents.robot.config import SIMULATION, BackendConfig, RobotConfig
+from agents.robot.state import MappedJob
 from sim.geometry import Pose
 from sim.grid import GoldbergGrid
 from sim.jobs import map_hexagon
@@ -47,7 +48,7 @@ if TYPE_CHECKING:
     from agents.site import Site
     from sim.world import World
 
-MapMade = tuple[dict[str, Path], dict[str, Any], Pose]
+MapMade = tuple[dict[str, Path], MappedJob, Pose]
 
 
 class MappingBackend(Protocol):
@@ -99,18 +100,18 @@ class SimulationBackend:
         path = [[round(float(x), 3), round(float(y), 3)] for _, x, y, _ in result.trajectory[::10]]
         paths = write_outputs(result, map_dir)
         real = self.config.cost.real_cost(result.energy_j, result.time_s)
-        figures = {
-            "distance_m": round(result.distance_m, 3),
-            "time_s": round(result.time_s, 2),
-            "energy_j": round(result.energy_j, 2),
-            "coverage_permille": int(result.quality.coverage_permille),
-            "accuracy": round(float(result.quality.accuracy), 4),
-            "odometry_error_m": round(float(result.odometry_error_m), 4),
-            "path": path,
-            "wall_s": round(wall, 3),
-            "real_cost_microalgo": real.cost_microalgo,
-        }
-        return paths, figures, result.end_pose
+        mapped = MappedJob(
+            distance_m=round(result.distance_m, 3),
+            time_s=round(result.time_s, 2),
+            energy_j=round(result.energy_j, 2),
+            coverage_permille=int(result.quality.coverage_permille),
+            accuracy=round(float(result.quality.accuracy), 4),
+            odometry_error_m=round(float(result.odometry_error_m), 4),
+            path=path,
+            wall_s=round(wall, 3),
+            real_cost_microalgo=real.cost_microalgo,
+        )
+        return paths, mapped, result.end_pose
 
 
 class ExternalBackend:
@@ -222,20 +223,20 @@ class ExternalBackend:
             [round(float(x + offset[0]), 3), round(float(y + offset[1]), 3)]
             for x, y in cm.trajectory[::10]
         ]
-        figures = {
-            "distance_m": round(distance, 3),
-            "time_s": round(time_s, 2),
-            "energy_j": round(energy, 2),
-            "coverage_permille": int(cm.coverage_permille),
-            "accuracy": None,  # no ground truth outside the simulation
-            "odometry_error_m": self.backend.accuracy_m
+        mapped = MappedJob(
+            distance_m=round(distance, 3),
+            time_s=round(time_s, 2),
+            energy_j=round(energy, 2),
+            coverage_permille=int(cm.coverage_permille),
+            accuracy=None,  # no ground truth outside the simulation
+            odometry_error_m=self.backend.accuracy_m
             if self.backend.accuracy_m is not None
             else cm.resolution,
-            "path": path,
-            "wall_s": round(time.time() - started, 3),
-            "real_cost_microalgo": real.cost_microalgo,
-            "backend": "external",
-            "source": str(source),
-            "distance_from": source_of,
-        }
-        return paths, figures, end
+            path=path,
+            wall_s=round(time.time() - started, 3),
+            real_cost_microalgo=real.cost_microalgo,
+            backend="external",
+            source=str(source),
+            distance_from=source_of,
+        )
+        return paths, mapped, end

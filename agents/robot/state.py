@@ -7,14 +7,14 @@ where its last job left it, and what it earned.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
 from agents.durable import load_state, write_json_atomic
 
-STATE_VERSION = 1
+STATE_VERSION = 2  # 2: typed map results (MappedJob), one name for the metadata digest
 
 
 class JobPhase(StrEnum):
@@ -61,6 +61,37 @@ class SurveyPhase(StrEnum):
 
 
 @dataclass
+class MappedJob:
+    """What making one cell's map gave: the figures the robot measured (and prices and declares
+    from), and the digests it delivers or publishes."""
+
+    distance_m: float
+    time_s: float
+    energy_j: float
+    coverage_permille: int
+    odometry_error_m: float  # the map's estimated position error (declared as its accuracy)
+    wall_s: float  # how long making it took here (the robot learns its pace from it)
+    real_cost_microalgo: int
+    accuracy: float | None = None  # against ground truth: the simulation only
+    path: list[list[float]] = field(default_factory=list)  # every tenth pose, metres
+    backend: str = "simulation"  # or "external": a real robot's SLAM map (source, distance_from)
+    source: str = ""
+    distance_from: str = ""
+    cid_digest: str = ""  # hex sha2-256 of the ARC-3 metadata: ARC-19 reserve, NFT metadata hash
+    content_hash: str = ""  # hex sha2-256 of map.pgm
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any] | None) -> MappedJob | None:
+        if not data:
+            return None
+        data = dict(data)
+        if "metadata_sha256" in data:  # the name ledgers before version 2 used
+            data["cid_digest"] = data.pop("metadata_sha256")
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in data.items() if k in names})
+
+
+@dataclass
 class JobEntry:
     cell_id: int
     phase: JobPhase
@@ -72,8 +103,11 @@ class JobEntry:
     metadata_cid: str = ""
     paid: int = 0
     map_dir: str = ""
-    result: dict[str, Any] = field(default_factory=dict)
+    result: MappedJob | None = None
     bid_settled: bool = False
+
+    def __post_init__(self) -> None:
+        self.phase = JobPhase(self.phase)  # a ledger stores the value
 
 
 @dataclass
@@ -85,9 +119,8 @@ class SurveyEntry:
     price: int = 0
     asset: int = 0
     metadata_cid: str = ""
-    cid_digest: str = ""  # hex: finds the NFT on chain if the robot stopped before noting it
     map_dir: str = ""
-    result: dict[str, Any] = field(default_factory=dict)
+    result: MappedJob | None = None  # its cid_digest finds the NFT if the robot stopped early
     expires_round: int = 0  # the listing can be bought until this round
 
 
@@ -129,7 +162,12 @@ class RobotState:
 
 
 def _entry(cls: type, phases: type[StrEnum], values: dict[str, Any]) -> Any:
-    return cls(**{**values, "phase": phases(values["phase"])})
+    values = dict(values)
+    result = MappedJob.from_json(values.get("result"))
+    if result is not None and values.get("cid_digest"):  # a survey of a version-1 ledger
+        result.cid_digest = values["cid_digest"]
+    values.pop("cid_digest", None)
+    return cls(**{**values, "phase": phases(values["phase"]), "result": result})
 
 
 class StateStore:

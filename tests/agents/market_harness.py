@@ -18,9 +18,9 @@ from pathlib import Path
 
 from deadlines import seconds
 
-from agents.durable import read_json
 from agents.orderer.agent import OrdererAgent
 from agents.orderer.config import load_orderer_config
+from agents.robot.state import JobEntry, JobPhase
 from fleet.chain import ChainSession
 from fleet.folder import MarketFolder, RobotSpecEntry, SiteSpec, prepare
 from fleet.processes import AgentProcess, BlockClock, robot_process
@@ -79,11 +79,13 @@ class LiveMarket:
         for proc in self.processes.values():
             proc.stop()
 
-    def robot_ledger(self, name: str) -> dict:
-        return read_json(self.folder.root / "state" / name / "state.json") or {"jobs": {}}
+    def robot_job(self, name: str, job_id: int) -> JobEntry | None:
+        """The robot's ledger entry for a job, as it last saved it."""
+        return self.folder.robot_state(name).entry(job_id)
 
-    def robot_job(self, name: str, job_id: int) -> dict | None:
-        return self.robot_ledger(name)["jobs"].get(str(job_id))
+    def robot_phase(self, name: str, job_id: int | None) -> JobPhase | None:
+        entry = self.robot_job(name, job_id) if job_id else None
+        return entry.phase if entry is not None else None
 
     def log(self, name: str) -> str:
         path = self.folder.root / "logs" / f"{name}.log"

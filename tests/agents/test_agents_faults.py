@@ -11,6 +11,8 @@ import pytest
 from market_harness import fees_since, live_market, step_until, wait_until
 
 from agents.make_or_buy import Order
+from agents.orderer.state import JobState
+from agents.robot.state import JobPhase
 from market.client import Status, Windows
 
 pytestmark = [pytest.mark.devnet, pytest.mark.slow, pytest.mark.timeout(240)]
@@ -41,8 +43,7 @@ def _until_won(live, so, record, robot: str) -> int:
     def won() -> int | None:
         so.step()
         job_id = record.jobs.get(cell)
-        phase = (live.robot_job(robot, job_id) or {}).get("phase") if job_id else None
-        return job_id if phase == "won" else None
+        return job_id if live.robot_phase(robot, job_id) is JobPhase.WON else None
 
     return wait_until(won, 90, f"{robot} to win the first job")
 
@@ -61,8 +62,8 @@ def _settled_phase(live, robot: str, job_id: int) -> str:
     the award a tick after the orderer does)."""
 
     def settled() -> str | None:
-        phase = (live.robot_job(robot, job_id) or {}).get("phase")
-        return phase if phase in ("done", "lost") else None
+        phase = live.robot_phase(robot, job_id)
+        return phase if phase in (JobPhase.DONE, JobPhase.LOST) else None
 
     return wait_until(settled, 30, f"{robot} to see job {job_id} settled")
 
@@ -82,7 +83,7 @@ def test_robot_killed_in_the_commit_window_reveals_after_restart(chain, market, 
         so.step()
         job_id = record.jobs[str(live.cells[0])]
         wait_until(
-            lambda: (live.robot_job("west", job_id) or {}).get("phase") == "committed",
+            lambda: live.robot_phase("west", job_id) is JobPhase.COMMITTED,
             30,
             "west to commit",
         )
@@ -93,7 +94,7 @@ def test_robot_killed_in_the_commit_window_reveals_after_restart(chain, market, 
         assert _settled_phase(live, "west", job_id) in ("done", "lost")
         assert "revealed" in live.log("west")
         job = so.state.jobs[str(job_id)]
-        assert job.state == "accepted" and job.reveals == 2, job
+        assert job.state is JobState.ACCEPTED and job.reveals == 2, job
         live.stop_all()
         _conserved(live, before, first_round)
 
@@ -108,7 +109,7 @@ def test_robot_killed_while_mapping_delivers_after_restart(chain, market, tmp_pa
         assert market.job(job_id).status == Status.AWARDED
         live.start_robot("west")
         step_until(so, lambda: so.state.orders[0].done, 120, "the delivery after restart")
-        assert so.state.jobs[str(job_id)].state == "accepted"
+        assert so.state.jobs[str(job_id)].state is JobState.ACCEPTED
         assert _settled_phase(live, "west", job_id) == "done"
         live.stop_all()
         _conserved(live, before, first_round)
@@ -125,7 +126,7 @@ def test_winner_that_never_delivers_loses_its_bond_to_the_burn(chain, market, tm
         so_address = live.folder.orderer("so-1").account.address
         step_until(so, lambda: so.state.orders[0].done, 120, "the orderer to reclaim")
         job = so.state.jobs[str(job_id)]
-        assert job.state == "reclaimed" and "did not deliver" in " ".join(job.notes)
+        assert job.state is JobState.RECLAIMED and "did not deliver" in " ".join(job.notes)
         after = live.balances()
         fees_so = fees_since(chain, {so_address}, first_round)
         # The orderer got its whole escrow back, and nothing of the winner's bond: it is burned.
@@ -183,11 +184,10 @@ def test_winner_claims_payment_when_the_orderer_does_not_accept(chain, market, t
             return job is not None and job.status == Status.DELIVERED
 
         wait_until(delivered, 90, "the delivery")
-        west = live.robot_job
-        wait_until(lambda: west("west", job_id)["phase"] == "done", 60, "west to claim")
-        assert "claimed" in west("west", job_id)["reason"]
+        wait_until(lambda: live.robot_phase("west", job_id) is JobPhase.DONE, 60, "west to claim")
+        assert "claimed" in live.robot_job("west", job_id).reason
         assert market.job(job_id).status == Status.PAID
         step_until(so, lambda: so.state.orders[0].done, 60, "the orderer to collect the NFT")
-        assert so.state.jobs[str(job_id)].state in ("collected", "accepted")
+        assert so.state.jobs[str(job_id)].state in (JobState.COLLECTED, JobState.ACCEPTED)
         live.stop_all()
         _conserved(live, before, first_round)

@@ -18,8 +18,10 @@ from market_harness import TWO_ROBOTS, fees_since, live_market, step_until, wait
 
 from agents.errors import ConfigError
 from agents.make_or_buy import Order
+from agents.orderer.state import JobState
 from agents.robot.config import load_robot_config
 from agents.robot.mapping_backend import ExternalBackend, SimulationBackend, backend_for
+from agents.robot.state import JobPhase
 from agents.site import load_site, robot_world
 from fleet.folder import RobotSpecEntry, SiteSpec, toml_text, write_site
 from market.client import Status, Windows
@@ -90,7 +92,7 @@ def test_an_external_map_lands_in_the_site_like_a_simulated_one(tmp_path: Path) 
     backend = _backend(tmp_path)
     cell = CELLS[0]
     write_slam_bag(tmp_path / "incoming" / str(cell), cell, Pose(0.35, -0.6, 0.0))
-    paths, figures, end = backend.make_map(cell, 50, 900, tmp_path / "maps" / "job-1")
+    paths, mapped, end = backend.make_map(cell, 50, 900, tmp_path / "maps" / "job-1")
     assert {"pgm", "yaml", "png", "json", "bag"} <= set(paths)
     # The same map the pure import makes, its YAML moved into the site's flat frame.
     cm, alone = import_map(tmp_path / "incoming" / str(cell), MOON, cell, REQ, tmp_path / "alone")
@@ -101,11 +103,11 @@ def test_an_external_map_lands_in_the_site_like_a_simulated_one(tmp_path: Path) 
     np.testing.assert_allclose(meta["origin"][:2], np.array(cm.origin) + offset, atol=1e-6)
     assert meta["origin"][0] <= hexagon.bbox[0] and meta["origin"][1] <= hexagon.bbox[1]
     # Figures from the bag's odometry; the robot now stands where the real one stopped.
-    assert figures["coverage_permille"] == 1000 and figures["backend"] == "external"
-    assert figures["distance_m"] == pytest.approx(6.0) and figures["time_s"] == pytest.approx(60.0)
-    assert figures["distance_from"] == "odometry" and figures["accuracy"] is None
-    assert figures["odometry_error_m"] == pytest.approx(0.05)  # one map cell, none declared
-    assert figures["energy_j"] == pytest.approx(6.0 * backend.config.cost.params.energy_j_per_m)
+    assert mapped.coverage_permille == 1000 and mapped.backend == "external"
+    assert mapped.distance_m == pytest.approx(6.0) and mapped.time_s == pytest.approx(60.0)
+    assert mapped.distance_from == "odometry" and mapped.accuracy is None
+    assert mapped.odometry_error_m == pytest.approx(0.05)  # one map cell, none declared
+    assert mapped.energy_j == pytest.approx(6.0 * backend.config.cost.params.energy_j_per_m)
     expected_end = np.array([-3.0 + 6.0 + 0.35, 0.5 - 0.6]) + offset
     np.testing.assert_allclose([end.x, end.y], expected_end, atol=1e-6)
     robot = backend.world.robot("west")
@@ -136,10 +138,10 @@ def test_a_map_that_fails_is_set_aside_with_the_reason_and_a_late_map_is_waited_
     thread = threading.Thread(target=drop)
     started = time.monotonic()
     thread.start()
-    paths, figures, _ = backend.make_map(cell, 50, 900, tmp_path / "maps" / "job-2")
+    paths, mapped, _ = backend.make_map(cell, 50, 900, tmp_path / "maps" / "job-2")
     thread.join()
-    assert time.monotonic() - started >= 1.5 and figures["wall_s"] >= 1.5
-    assert figures["source"].endswith(f"{cell}.mcap") and paths["pgm"].is_file()
+    assert time.monotonic() - started >= 1.5 and mapped.wall_s >= 1.5
+    assert mapped.source.endswith(f"{cell}.mcap") and paths["pgm"].is_file()
     quick = _backend(tmp_path / "other", wait_s=0.5)
     with pytest.raises(FileNotFoundError, match=f"no map of cell {cell}"):
         quick.make_map(cell, 50, 900, tmp_path / "maps" / "job-3")
@@ -181,20 +183,23 @@ def test_a_map_from_a_slam_bag_is_delivered_validated_and_paid(
         )
         job_id = record.jobs[str(cell)]
         job = so.state.jobs[str(job_id)]
-        assert job.state == "accepted" and job.winner == west, (job, live.log("west")[-3000:])
+        assert job.state is JobState.ACCEPTED and job.winner == west, (
+            job,
+            live.log("west")[-3000:],
+        )
         entry = wait_until(
-            lambda: (e := live.robot_job("west", job_id)) and e.get("phase") == "done" and e,
+            lambda: (e := live.robot_job("west", job_id)) and e.phase is JobPhase.DONE and e,
             30,
             "west to see its payment",
         )
-        assert entry["result"]["backend"] == "external"
-        assert Path(entry["result"]["source"]).resolve() == bag.resolve()
+        assert entry.result.backend == "external"
+        assert Path(entry.result.source).resolve() == bag.resolve()
         # What the orderer checked and paid for (content hash on chain = the delivered PGM's) is
         # the bag's map cut to the cell.
         _, alone = import_map(bag, MOON, cell, REQ, tmp_path / "alone")
         pgm = alone["pgm"].read_bytes()
-        assert entry["result"]["content_hash"] == hashlib.sha256(pgm).hexdigest()
-        assert (Path(entry["map_dir"]) / "bag" / "bag.mcap").is_file()
+        assert entry.result.content_hash == hashlib.sha256(pgm).hexdigest()
+        assert (Path(entry.map_dir) / "bag" / "bag.mcap").is_file()
         # Paid: the robot's balance grew by the price, less the fees it sent (bond and box
         # deposits came back).
         live.stop_all()

@@ -150,18 +150,25 @@ def run_auction(
     the auction."""
     n_reveals = sum(1 for _, _, r in bids if r)
     w = job_windows or windows(len(bids), n_reveals)
-    created = market.create_job(orderer.address, cell_id, max_price, DETAIL, w)
+    created = market.create_job(
+        orderer.address, cell_id, max_price=max_price, detail=DETAIL, windows=w
+    )
     job_id = books(created, orderer.address).value
     salts = {}
     for robot, price, _ in bids:
         salts[robot.address] = mk.new_salt()
-        books(market.commit_bid(robot.address, job_id, price, salts[robot.address]), robot.address)
+        books(
+            market.commit_bid(robot.address, job_id, price=price, salt=salts[robot.address]),
+            robot.address,
+        )
     job = market.job(job_id)
     land_at(chain, job.commit_end + 1)
     for i in reveal_order if reveal_order is not None else range(len(bids)):
         robot, price, reveals = bids[i]
         if reveals:
-            result = market.reveal_bid(robot.address, job_id, price, salts[robot.address])
+            result = market.reveal_bid(
+                robot.address, job_id, price=price, salt=salts[robot.address]
+            )
             books(result, robot.address)
     land_at(chain, job.reveal_end + 1)
     books(market.close_auction(orderer.address, job_id), orderer.address)
@@ -172,4 +179,7 @@ def settle_losers(market: mk.Market, books: Books, auction: Auction, bidders) ->
     """Each losing bidder settles its own bid (its bond comes back)."""
     for robot in bidders:
         if robot.address != auction.job.winner:
-            books(market.settle_bid(robot.address, auction.job_id, robot.address), robot.address)
+            books(
+                market.settle_bid(robot.address, auction.job_id, bidder=robot.address),
+                robot.address,
+            )

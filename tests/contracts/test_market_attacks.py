@@ -36,7 +36,12 @@ SHORTEST = mk.Windows(
     delivery=RULES.delivery.min_rounds,
     accept=RULES.accept.min_rounds,
 )
-GOOD_MAP = (b"\x11" * 32, b"\x22" * 32, 950, 40)  # cid digest, content hash, coverage, mm
+GOOD_MAP = {
+    "cid_digest": b"\x11" * 32,
+    "content_hash": b"\x22" * 32,
+    "coverage": 950,
+    "resolution_mm": 40,
+}
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +71,10 @@ def open_job(market, books, orderer, bids: int = 1, windows=SHORTEST, cell=None)
     cell = next(CELLS) if cell is None else cell
     windows = mk.Windows(**{**windows.__dict__, "commit": max(windows.commit, bids + 1)})
     result = books(
-        market.create_job(orderer.address, cell, 5 * ALGO, DETAIL, windows), orderer.address
+        market.create_job(
+            orderer.address, cell, max_price=5 * ALGO, detail=DETAIL, windows=windows
+        ),
+        orderer.address,
     )
     return result.value, cell
 
@@ -75,12 +83,18 @@ def commit_all(market, books, job_id: int, bids) -> dict[str, bytes]:
     salts = {}
     for robot, price in bids:
         salts[robot.address] = mk.new_salt()
-        books(market.commit_bid(robot.address, job_id, price, salts[robot.address]), robot.address)
+        books(
+            market.commit_bid(robot.address, job_id, price=price, salt=salts[robot.address]),
+            robot.address,
+        )
     return salts
 
 
 def reveal(market, books, job_id: int, robot, price: int, salts) -> None:
-    books(market.reveal_bid(robot.address, job_id, price, salts[robot.address]), robot.address)
+    books(
+        market.reveal_bid(robot.address, job_id, price=price, salt=salts[robot.address]),
+        robot.address,
+    )
 
 
 def close(chain, market, books, job_id: int, closer) -> mk.JobRequest:
@@ -101,7 +115,9 @@ def settle_everything(market, books, job_id: int, payer) -> None:
 def refused_windows(market, orderer, **change) -> None:
     windows = mk.Windows(**{**SHORTEST.__dict__, **change})
     with rejected("window out of bounds"):
-        market.create_job(orderer.address, next(CELLS), ALGO, DETAIL, windows)
+        market.create_job(
+            orderer.address, next(CELLS), max_price=ALGO, detail=DETAIL, windows=windows
+        )
 
 
 # ------------------------------------------------------------------ 1-4: the orderer's windows
@@ -138,7 +154,7 @@ def test_1_the_longest_windows_cannot_overflow_a_deadline(chain, market, orderer
     reveal(market, books, job_id, robot, ALGO, salts)
     job = close(chain, market, books, job_id, orderer)
     assert job.delivery_end == chain.last_round() + RULES.delivery.max_rounds
-    delivered = books(market.deliver(robot.address, job_id, *GOOD_MAP), robot.address)
+    delivered = books(market.deliver(robot.address, job_id, **GOOD_MAP), robot.address)
     job = market.job(job_id)
     assert job.accept_end == delivered.round + RULES.accept.max_rounds
     books(market.accept(orderer.address, job_id), orderer.address)
@@ -162,7 +178,7 @@ def test_2_the_delivery_deadline_counts_from_the_award(chain, market, orderer, h
     land_at(chain, job.delivery_end)  # the orderer burns every round it can
     with rejected("delivery deadline not passed"):
         market.reclaim(orderer.address, job_id)
-    books(market.deliver(robot.address, job_id, *GOOD_MAP), robot.address)
+    books(market.deliver(robot.address, job_id, **GOOD_MAP), robot.address)
     books(market.accept(orderer.address, job_id), orderer.address)
     assert books.delta(robot.address) == 2 * ALGO
     assert books.delta(orderer.address) == -(2 * ALGO + mk.MINT_RESERVE)
@@ -183,7 +199,7 @@ def test_3_an_orderer_gains_nothing_from_reveals_it_crowds_out(
     land_at(chain, job.reveal_end)  # the orderer spends all but the last reveal round
     reveal(market, books, job_id, a, ALGO, salts)  # in the last round: counts
     with rejected("reveal window closed"):
-        market.reveal_bid(b.address, job_id, 2 * ALGO, salts[b.address])
+        market.reveal_bid(b.address, job_id, price=2 * ALGO, salt=salts[b.address])
     job = close(chain, market, books, job_id, orderer)
     assert job.status == mk.Status.EXPIRED  # b's bid stayed sealed: no award
     books(market.reclaim(orderer.address, job_id), orderer.address)
@@ -208,7 +224,7 @@ def test_4_the_winner_is_never_locked_beyond_the_acceptance_bound(
     to_reveals(chain, market, job_id)
     reveal(market, books, job_id, robot, 3 * ALGO, salts)
     close(chain, market, books, job_id, orderer)
-    books(market.deliver(robot.address, job_id, *GOOD_MAP), robot.address)
+    books(market.deliver(robot.address, job_id, **GOOD_MAP), robot.address)
     job = market.job(job_id)
     assert job.accept_end - chain.last_round() == RULES.accept.min_rounds
     land_at(chain, job.accept_end + 1)
@@ -262,7 +278,7 @@ def test_5_revealed_shills_change_nothing_under_first_price(chain, market, order
         reveal(market, books, job_id, robot, price, salts)
     job = close(chain, market, books, job_id, orderer)
     assert (job.winner, job.price) == (a.address, ALGO)
-    books(market.deliver(a.address, job_id, *GOOD_MAP), a.address)
+    books(market.deliver(a.address, job_id, **GOOD_MAP), a.address)
     books(market.accept(orderer.address, job_id), orderer.address)
     settle_everything(market, books, job_id, orderer)
     assert books.delta(a.address) == ALGO  # paid its own price, not less
@@ -306,7 +322,7 @@ def test_7_an_orderer_cannot_cancel_its_auction_for_free(chain, market, orderer,
     with rejected("cannot bid on its own job"):
         market.register_provider(orderer.address, "Orderer Itself")
         job_id, _ = open_job(market, Books(chain, market, [orderer.address]), orderer)
-        market.commit_bid(orderer.address, job_id, 0, mk.new_salt())
+        market.commit_bid(orderer.address, job_id, price=0, salt=mk.new_salt())
     shill = provider(chain, market, "Orderer's Shill", algos=5)
     books = Books(chain, market, [orderer.address, shill.address, robot.address])
     job_id, _ = open_job(market, books, orderer, bids=2)
@@ -340,29 +356,40 @@ def test_8_a_survey_cannot_replace_a_cells_map(chain, market, orderer, honest) -
     to_reveals(chain, market, job_id)
     reveal(market, books, job_id, robot, ALGO, salts)
     close(chain, market, books, job_id, orderer)
-    asset = books(market.deliver(robot.address, job_id, *GOOD_MAP), robot.address).value
+    asset = books(market.deliver(robot.address, job_id, **GOOD_MAP), robot.address).value
     books(market.accept(orderer.address, job_id), orderer.address)
     assert market.map_of_cell(cell).asset == asset
 
-    junk = (b"\x33" * 32, b"\x44" * 32)
+    junk = {"cid_digest": b"\x33" * 32, "content_hash": b"\x44" * 32}
     with rejected("coverage below the market's"):
-        market.publish_map(vandal.address, cell, *junk, 0, 40, ALGO)
+        market.publish_map(vandal.address, cell, **junk, coverage=0, resolution_mm=40, price=ALGO)
     with rejected("resolution below the market's"):
-        market.publish_map(vandal.address, cell, *junk, 950, 10**9, ALGO)
-    floor = (RULES.min_coverage, RULES.max_resolution_mm)
-    survey = books(market.publish_map(vandal.address, cell, *junk, *floor, ALGO), vandal.address)
+        market.publish_map(
+            vandal.address, cell, **junk, coverage=950, resolution_mm=10**9, price=ALGO
+        )
+    floor = {"coverage": RULES.min_coverage, "resolution_mm": RULES.max_resolution_mm}
+    survey = books(
+        market.publish_map(vandal.address, cell, **junk, **floor, price=ALGO), vandal.address
+    )
     assert market.map_of_cell(cell).asset == asset  # listed, not recorded
     assert survey.value in market.listings_for_cell(cell)
 
     # A colluding orderer orders the cell at the market's floor and accepts its shill's map.
     worse = mk.Detail(resolution_mm=RULES.max_resolution_mm, min_coverage=RULES.min_coverage)
-    created = market.create_job(colluder.address, cell, 100_000, worse, SHORTEST)
+    created = market.create_job(
+        colluder.address, cell, max_price=100_000, detail=worse, windows=SHORTEST
+    )
     job2 = books(created, colluder.address).value
     salts = commit_all(market, books, job2, [(vandal, 100_000)])
     to_reveals(chain, market, job2)
     reveal(market, books, job2, vandal, 100_000, salts)
     close(chain, market, books, job2, colluder)
-    books(market.deliver(vandal.address, job2, b"\x55" * 32, b"\x66" * 32, *floor), vandal.address)
+    books(
+        market.deliver(
+            vandal.address, job2, cid_digest=b"\x55" * 32, content_hash=b"\x66" * 32, **floor
+        ),
+        vandal.address,
+    )
     accepted = books(market.accept(colluder.address, job2), colluder.address)
     assert "Recorded" not in [e.name for e in accepted.events]
     assert market.map_of_cell(cell).asset == asset
@@ -375,9 +402,17 @@ def test_9_cell_ids_must_name_cells_of_the_grid(chain, market, orderer, honest) 
     past_the_end = (12 << 38) | 5
     for bad in (2**64 - 1, past_the_end, (last_tile << 38) | (302_078 << 19)):
         with rejected("not a cell of the grid"):
-            market.create_job(orderer.address, bad, ALGO, DETAIL, SHORTEST)
+            market.create_job(orderer.address, bad, max_price=ALGO, detail=DETAIL, windows=SHORTEST)
         with rejected("not a cell of the grid"):
-            market.publish_map(honest[0].address, bad, b"\x01" * 32, b"\x02" * 32, 950, 40, ALGO)
+            market.publish_map(
+                honest[0].address,
+                bad,
+                cid_digest=b"\x01" * 32,
+                content_hash=b"\x02" * 32,
+                coverage=950,
+                resolution_mm=40,
+                price=ALGO,
+            )
 
 
 # ------------------------------------------------------------------ 10-11: listings, identities
@@ -390,14 +425,20 @@ def test_10_a_closed_sellers_listing_can_still_be_bought(chain, market, honest) 
     seller, sink, buyer = chain.new_account(5), chain.new_account(1), chain.new_account(5)
     maker = honest[0]
     published = market.publish_map(
-        maker.address, next(CELLS), b"\x07" * 32, b"\x08" * 32, 950, 40, 200_000
+        maker.address,
+        next(CELLS),
+        cid_digest=b"\x07" * 32,
+        content_hash=b"\x08" * 32,
+        coverage=950,
+        resolution_mm=40,
+        price=200_000,
     )
     asset = published.value
     market.buy_map(seller.address, asset)  # the seller owns the NFT
     with pytest.raises(ValueError, match="at least 100000"):
-        market.list_map(seller.address, asset, 99_999)
+        market.list_map(seller.address, asset, price=99_999)
     books = Books(chain, market, [seller.address, sink.address, buyer.address])
-    books(market.list_map(seller.address, asset, mk.MIN_LISTING_PRICE), seller.address)
+    books(market.list_map(seller.address, asset, price=mk.MIN_LISTING_PRICE), seller.address)
     opt_out = chain.algorand.send.asset_transfer(
         AssetTransferParams(
             sender=seller.address,
@@ -436,7 +477,15 @@ def test_10_an_expired_listing_cannot_be_bought_and_goes_back(chain, tmp_path) -
     maker, buyer = provider(chain, short, "Lister", algos=5), chain.new_account(5)
     books = Books(chain, short, [maker.address, buyer.address])
     published = books(
-        short.publish_map(maker.address, next(CELLS), b"\x09" * 32, b"\x0a" * 32, 950, 40, ALGO),
+        short.publish_map(
+            maker.address,
+            next(CELLS),
+            cid_digest=b"\x09" * 32,
+            content_hash=b"\x0a" * 32,
+            coverage=950,
+            resolution_mm=40,
+            price=ALGO,
+        ),
         maker.address,
     )
     expires = published.event("Listed").args["expires_round"]

@@ -114,7 +114,15 @@ def test_full_job_first_price(chain, market, orderer, robots) -> None:
     digest = hashlib.sha256(metadata).digest()
     content = hashlib.sha256(b"the map").digest()
     delivered = books(
-        market.deliver(winner.address, auction.job_id, digest, content, 950, 40), winner.address
+        market.deliver(
+            winner.address,
+            auction.job_id,
+            cid_digest=digest,
+            content_hash=content,
+            coverage=950,
+            resolution_mm=40,
+        ),
+        winner.address,
     )
     asset_id = delivered.value
     assert delivered.event("Delivered").args["asset"] == asset_id
@@ -224,7 +232,8 @@ def test_a_bid_left_sealed_voids_the_auction_and_burns_its_bond(
     assert auction.job.status == mk.Status.EXPIRED
     assert (auction.job.bids, auction.job.reveals) == (2, 1)
     settled = books(
-        market.settle_bid(orderer.address, auction.job_id, robots[1].address), orderer.address
+        market.settle_bid(orderer.address, auction.job_id, bidder=robots[1].address),
+        orderer.address,
     )
     bond = int(auction.job.bond)
     assert settled.event("BidSettled").args == {
@@ -248,7 +257,14 @@ def test_delivery_timeout_and_reclaim(chain, market, orderer, robots) -> None:
         market.reclaim(orderer.address, auction.job_id)
     land_at(chain, auction.job.delivery_end + 1)
     with rejected("delivery deadline passed"):
-        market.deliver(robot.address, auction.job_id, b"\x05" * 32, b"\x06" * 32, 950, 40)
+        market.deliver(
+            robot.address,
+            auction.job_id,
+            cid_digest=b"\x05" * 32,
+            content_hash=b"\x06" * 32,
+            coverage=950,
+            resolution_mm=40,
+        )
     books(market.reclaim(orderer.address, auction.job_id), orderer.address)
     assert market.job(auction.job_id) is None
     bond = int(auction.job.bond)
@@ -264,7 +280,14 @@ def test_acceptance_timeout_and_claim(chain, market, orderer, robots) -> None:
     books = Books(chain, market, [orderer.address, robot.address])
     auction = auction_on_a_fresh_cell(market, chain, books, orderer, [(robot, 1_000_000, True)])
     delivered = books(
-        market.deliver(robot.address, auction.job_id, b"\x07" * 32, b"\x08" * 32, 950, 40),
+        market.deliver(
+            robot.address,
+            auction.job_id,
+            cid_digest=b"\x07" * 32,
+            content_hash=b"\x08" * 32,
+            coverage=950,
+            resolution_mm=40,
+        ),
         robot.address,
     )
     job = market.job(auction.job_id)
@@ -307,7 +330,7 @@ def test_a_bidder_closing_its_account_cannot_block_the_orderer(chain, market, or
     books.pay_fee(silent.address, close_account(chain, silent, sink.address))
     books(market.reclaim(orderer.address, auction.job_id), orderer.address)
     settled = books(
-        market.settle_bid(orderer.address, auction.job_id, silent.address), orderer.address
+        market.settle_bid(orderer.address, auction.job_id, bidder=silent.address), orderer.address
     )
     assert settled.event("BidSettled").args["refunded"] == 0
     assert market.job(auction.job_id) is None
@@ -336,45 +359,58 @@ def test_a_winner_closing_its_account_cannot_block_the_reclaim(chain, market, or
 
 def test_late_commit_early_and_late_reveal(chain, market, orderer, robots) -> None:
     cell = next(FRESH_CELLS)
-    job_id = market.create_job(orderer.address, cell, MAX_PRICE, DETAIL, windows(2, 1)).value
+    job_id = market.create_job(
+        orderer.address, cell, max_price=MAX_PRICE, detail=DETAIL, windows=windows(2, 1)
+    ).value
     salt = mk.new_salt()
-    market.commit_bid(robots[0].address, job_id, 10, salt)
+    market.commit_bid(robots[0].address, job_id, price=10, salt=salt)
     job = market.job(job_id)
     with rejected("reveal window not open yet"):
-        market.reveal_bid(robots[0].address, job_id, 10, salt)
+        market.reveal_bid(robots[0].address, job_id, price=10, salt=salt)
     land_at(chain, job.commit_end + 1)
     with rejected("commit window closed"):
-        market.commit_bid(robots[1].address, job_id, 10, salt)
+        market.commit_bid(robots[1].address, job_id, price=10, salt=salt)
     land_at(chain, job.reveal_end + 1)
     with rejected("reveal window closed"):
-        market.reveal_bid(robots[0].address, job_id, 10, salt)
+        market.reveal_bid(robots[0].address, job_id, price=10, salt=salt)
     market.close_auction(orderer.address, job_id)
     market.reclaim(orderer.address, job_id)
-    market.settle_bid(orderer.address, job_id, robots[0].address)
+    market.settle_bid(orderer.address, job_id, bidder=robots[0].address)
     assert market.job(job_id) is None
 
 
 def test_wrong_reveal_double_bid_and_unregistered_bidder(chain, market, orderer, robots) -> None:
     stranger = chain.new_account(2)
     job_id = market.create_job(
-        orderer.address, next(FRESH_CELLS), MAX_PRICE, DETAIL, windows(3, 3)
+        orderer.address,
+        next(FRESH_CELLS),
+        max_price=MAX_PRICE,
+        detail=DETAIL,
+        windows=windows(3, 3),
     ).value
     salt = mk.new_salt()
     with rejected("not a registered provider"):
-        market.commit_bid(stranger.address, job_id, 10, salt)
-    market.commit_bid(robots[0].address, job_id, 10, salt)
+        market.commit_bid(stranger.address, job_id, price=10, salt=salt)
+    market.commit_bid(robots[0].address, job_id, price=10, salt=salt)
     with rejected("one bid per bidder per job"):
-        market.commit_bid(robots[0].address, job_id, 20, mk.new_salt())
+        market.commit_bid(robots[0].address, job_id, price=20, salt=mk.new_salt())
     land_at(chain, market.job(job_id).commit_end + 1)
     with rejected("does not match the commitment"):
-        market.reveal_bid(robots[0].address, job_id, 11, salt)
+        market.reveal_bid(robots[0].address, job_id, price=11, salt=salt)
     with rejected("does not match the commitment"):
-        market.reveal_bid(robots[0].address, job_id, 10, mk.new_salt())
-    market.reveal_bid(robots[0].address, job_id, 10, salt)
+        market.reveal_bid(robots[0].address, job_id, price=10, salt=mk.new_salt())
+    market.reveal_bid(robots[0].address, job_id, price=10, salt=salt)
     land_at(chain, market.job(job_id).reveal_end + 1)
     market.close_auction(orderer.address, job_id)
     with rejected("only the winner delivers"):
-        market.deliver(robots[1].address, job_id, b"\x09" * 32, b"\x0a" * 32, 950, 40)
+        market.deliver(
+            robots[1].address,
+            job_id,
+            cid_digest=b"\x09" * 32,
+            content_hash=b"\x0a" * 32,
+            coverage=950,
+            resolution_mm=40,
+        )
     land_at(chain, market.job(job_id).delivery_end + 1)
     market.reclaim(orderer.address, job_id)
     assert market.job(job_id) is None
@@ -385,13 +421,17 @@ def test_wrong_payment_amount_receiver_and_asset(chain, market, orderer, robots)
     cell = next(FRESH_CELLS)
     short = market._payment(o, mk.job_payment(MAX_PRICE) - 1)
     with rejected("wrong payment amount"):
-        market.create_job(o, cell, MAX_PRICE, DETAIL, windows(1, 1), payment=short)
-    job_id = market.create_job(o, cell, MAX_PRICE, DETAIL, windows(1, 1)).value
+        market.create_job(
+            o, cell, max_price=MAX_PRICE, detail=DETAIL, windows=windows(1, 1), payment=short
+        )
+    job_id = market.create_job(
+        o, cell, max_price=MAX_PRICE, detail=DETAIL, windows=windows(1, 1)
+    ).value
     robot = robots[0].address
     bond = market.bond_for(MAX_PRICE)
     elsewhere = market._payment(robot, mk.bid_payment(bond), receiver=o)
     with rejected("payment not to the app"):
-        market.commit_bid(robot, job_id, 10, mk.new_salt(), payment=elsewhere)
+        market.commit_bid(robot, job_id, price=10, salt=mk.new_salt(), payment=elsewhere)
     # A market-looking NFT made by someone else cannot be listed.
     fake = chain.algorand.send.asset_create(
         AssetCreateParams(
@@ -399,7 +439,7 @@ def test_wrong_payment_amount_receiver_and_asset(chain, market, orderer, robots)
         )
     ).asset_id
     with pytest.raises(ValueError, match="not a map NFT"):
-        market.list_map(robot, fake, 1_000_000)
+        market.list_map(robot, fake, price=1_000_000)
     # Sent anyway, the ledger refuses it first: the app never opts in to an asset it did not
     # create (the contract's own creator check is exercised offline).
     with pytest.raises(AlgodHTTPError, match="must optin"):
@@ -426,7 +466,11 @@ def test_rekey_to_and_close_to_are_refused(chain, market, orderer, robots) -> No
     robot = robots[1].address
     thief = chain.new_account(1)
     job_id = market.create_job(
-        orderer.address, next(FRESH_CELLS), MAX_PRICE, DETAIL, windows(1, 1)
+        orderer.address,
+        next(FRESH_CELLS),
+        max_price=MAX_PRICE,
+        detail=DETAIL,
+        windows=windows(1, 1),
     ).value
     amount = mk.bid_payment(market.bond_for(MAX_PRICE))
     boxes = [mk.job_box(job_id), mk.bid_box(job_id, robot), mk.provider_box(robot)]
@@ -466,12 +510,19 @@ def test_listing_buying_and_delisting(chain, market, orderer, robots) -> None:
     books = Books(chain, market, [orderer.address, robot.address, buyer.address])
     auction = run_auction(market, chain, books, orderer, [(robot, 500_000, True)], cell)
     asset_id = books(
-        market.deliver(robot.address, auction.job_id, b"\x0b" * 32, b"\x0c" * 32, 950, 40),
+        market.deliver(
+            robot.address,
+            auction.job_id,
+            cid_digest=b"\x0b" * 32,
+            content_hash=b"\x0c" * 32,
+            coverage=950,
+            resolution_mm=40,
+        ),
         robot.address,
     ).value
     books(market.accept(orderer.address, auction.job_id), orderer.address)
 
-    listed = books(market.list_map(orderer.address, asset_id, 2_000_000), orderer.address)
+    listed = books(market.list_map(orderer.address, asset_id, price=2_000_000), orderer.address)
     assert listed.event("Listed").args == {
         "asset": asset_id,
         "cell_id": cell,
@@ -492,7 +543,7 @@ def test_listing_buying_and_delisting(chain, market, orderer, robots) -> None:
     assert holding["asset-holding"]["amount"] == 1
     assert market.listings_for_cell(cell) == {}
 
-    books(market.list_map(buyer.address, asset_id, 3_000_000), buyer.address)
+    books(market.list_map(buyer.address, asset_id, price=3_000_000), buyer.address)
     books(market.delist_map(buyer.address, asset_id), buyer.address)
     holding = chain.algorand.client.algod.account_asset_info(buyer.address, asset_id)
     assert holding["asset-holding"]["amount"] == 1
@@ -509,14 +560,30 @@ def test_a_provider_publishes_its_own_survey_for_sale(chain, market, orderer, ro
     books = Books(chain, market, [surveyor.address, buyer.address])
     digest = hashlib.sha256(b"survey metadata").digest()
     with rejected("not a registered provider"):
-        market.publish_map(buyer.address, cell, digest, b"\x01" * 32, 990, 40, 700_000)
+        market.publish_map(
+            buyer.address,
+            cell,
+            cid_digest=digest,
+            content_hash=b"\x01" * 32,
+            coverage=990,
+            resolution_mm=40,
+            price=700_000,
+        )
     with rejected("wrong payment amount"):
         market.publish_map(
-            surveyor.address, cell, digest, b"\x01" * 32, 990, 40, 700_000,
+            surveyor.address, cell, cid_digest=digest, content_hash=b"\x01" * 32, coverage=990, resolution_mm=40, price=700_000,
             payment=market._payment(surveyor.address, market.publish_payment() - 1),
         )  # fmt: skip
     published = books(
-        market.publish_map(surveyor.address, cell, digest, b"\x01" * 32, 990, 40, 700_000),
+        market.publish_map(
+            surveyor.address,
+            cell,
+            cid_digest=digest,
+            content_hash=b"\x01" * 32,
+            coverage=990,
+            resolution_mm=40,
+            price=700_000,
+        ),
         surveyor.address,
     )
     asset_id = published.value
@@ -536,7 +603,15 @@ def test_a_provider_publishes_its_own_survey_for_sale(chain, market, orderer, ro
     assert books.delta(buyer.address) == -700_000
 
     unsold = books(
-        market.publish_map(surveyor.address, cell, digest, b"\x02" * 32, 990, 40, 900_000),
+        market.publish_map(
+            surveyor.address,
+            cell,
+            cid_digest=digest,
+            content_hash=b"\x02" * 32,
+            coverage=990,
+            resolution_mm=40,
+            price=900_000,
+        ),
         surveyor.address,
     ).value
     assert market.map_of_cell(cell) is None

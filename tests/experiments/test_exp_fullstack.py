@@ -3,6 +3,7 @@ processes, the orderer agent) allocates a problem, and the runner records what i
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -10,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from agents.cost import CostModel, CostParams
+from agents.robot.state import JobEntry, JobPhase
 from agents.site import load_site
 from experiments import fullstack
 from experiments.fullstack import (
@@ -67,10 +69,10 @@ def test_robot_cost_tables_carry_the_problems_cost_model():
 def test_the_bid_is_rebuilt_from_the_ledgers_quote():
     model = CostModel()
     exact = model.price(17.5)
-    entry = {"price": exact.price_microalgo, "quote": {"distance_m": 17.5}}
+    entry = JobEntry(7, JobPhase.REVEALED, price=exact.price_microalgo, quote={"distance_m": 17.5})
     bid, agrees = bid_breakdown(model, entry)
     assert bid == exact and agrees
-    far = {"price": exact.price_microalgo * 2, "quote": {"distance_m": 17.5}}
+    far = dataclasses.replace(entry, price=exact.price_microalgo * 2)
     bid, agrees = bid_breakdown(model, far)
     assert bid.price_microalgo == exact.price_microalgo * 2 and not agrees
 

@@ -15,13 +15,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from agents.orderer.agent import OrderedJob
+from agents.orderer.state import JobState, OrderedJob
 from sim.grid import GoldbergGrid, GridError
 from sim.scenario import scenario_from_dict
 from ui.__main__ import main
 from ui.area import MAX_RINGS, area_around, site_area, site_frame
 from ui.cells import STATES, cell_state, cell_states
-from ui.history import ACCEPTED, AWARDED, RECLAIMED, MarketHistory, auction_phase
+from ui.history import MarketHistory, Outcome, auction_phase
 from ui.orderer import AcceptancePolicy, DashboardOrderer
 from ui.robots import parse_status, read_robots
 from ui.server import make_server
@@ -90,14 +90,19 @@ def test_a_jobs_story_from_its_events():
     assert job.phase(12) == "reveal" and job.reveals == 2
     h.apply(16, "Awarded", {"job_id": 1, "winner": BETA, "price": 140_000, "delivery_end": 416})
     h.apply(16, "BidSettled", {"job_id": 1, "bidder": ALPHA, "refunded": 250_000, "burned": 0})
-    assert (job.outcome, job.winner, job.price, job.awarded_round) == (AWARDED, BETA, 140_000, 16)
+    assert (job.outcome, job.winner, job.price, job.awarded_round) == (
+        Outcome.AWARDED,
+        BETA,
+        140_000,
+        16,
+    )
     assert job.bids[ALPHA].refunded == 250_000 and job.bids[BETA].refunded is None
     h.apply(20, "Delivered", delivered(1, 1050))
     assert job.phase(21) == "delivered" and job.asset == 1050 and job.coverage_permille == 990
     assert h.assets[1050].state == "awaiting acceptance" and h.assets[1050].holder == ""
     h.apply(22, "Paid", {"job_id": 1, "winner": BETA, "amount": 140_000})
     h.apply(22, "Accepted", {"job_id": 1, "orderer": SO, "asset": 1050})
-    assert job.outcome == ACCEPTED and job.finished_round == 22
+    assert job.outcome is Outcome.ACCEPTED and job.finished_round == 22
     assert (h.assets[1050].holder, h.assets[1050].state) == (SO, "held")
     assert h.providers[ALPHA].name == "Alpha Robotics"
     assert h.events_seen == 11
@@ -139,7 +144,7 @@ def test_cell_states_most_pressing_first():
     h.apply(30, "JobCreated", created(2, OTHER, 40, 45))
     h.apply(46, "Expired", {"job_id": 2, "orderer": SO, "bids": 0, "reveals": 0})
     h.apply(47, "Reclaimed", {"job_id": 2, "orderer": SO, "amount": 1_000_000})
-    assert h.jobs[2].outcome == RECLAIMED
+    assert h.jobs[2].outcome is Outcome.RECLAIMED
     states = cell_states(h, 50, queued=[CELL + 7])
     assert states[OTHER].state == "unmapped" and "ended without a map" in states[OTHER].note
     assert states[CELL + 7].state == "queued"
@@ -267,10 +272,10 @@ def test_a_manual_order_holds_its_validated_deliveries_until_accept_now(tmp_path
     agent.market, agent.address = _RefusingMarket(), SO
     agent.save = lambda: None
     agent.policy.hold(2)
-    held = OrderedJob(job_id=7, cell_id=CELL, order_id=2, state="delivered")
+    held = OrderedJob(job_id=7, cell_id=CELL, order_id=2, state=JobState.DELIVERED)
     assert agent.accept_delivery(held) == ""  # nothing sent: the person decides
-    assert agent.awaiting_acceptance(held) and held.state == "delivered"
-    automatic = OrderedJob(job_id=8, cell_id=OTHER, order_id=1, state="delivered")
+    assert agent.awaiting_acceptance(held) and held.state is JobState.DELIVERED
+    automatic = OrderedJob(job_id=8, cell_id=OTHER, order_id=1, state=JobState.DELIVERED)
     assert "accept failed" in agent.accept_delivery(automatic)  # the agent's own acceptance
     assert not agent.awaiting_acceptance(automatic)
     assert "accept failed" in agent.accept_now(held)  # the click goes to the chain
