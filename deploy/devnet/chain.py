@@ -45,6 +45,7 @@ from .store import Store
 
 MAX_TXN_LIFE = 1000
 SPECULATION_S = 10.0
+SPARE_IDLE_S = 60.0  # no spare evaluator is kept after this long without a block
 BOXES = b"boxes"  # in the dirty set: the box view needs reading again
 MIN_FEE = 1000
 TXID_RE = re.compile(r"\b[A-Z2-7]{52}\b")
@@ -164,11 +165,18 @@ class Chain:
             "blocks_promoted": 0,
             "scratch_evals": 0,
             "simulate_cache_hits": 0,
+            "evaluator_runs": 0,  # runs of the binary on the real ledger
+            "evaluator_starts": 0,  # spares started
+            "spares_used": 0,
         }
         self._simulated: OrderedDict[tuple[int, bytes], dict[str, Any]] = OrderedDict()
         self.genesis_doc: dict[str, Any] = {}
         self._hold_fd: int | None = None
+        self._spare: jig.Spare | None = None  # an evaluator waiting for the next block
+        self._last_block_at = time.monotonic()
+        self._spare_thread: threading.Thread | None = None
         try:
+            jig.stop_orphan_spare(self.data_dir / jig.SPARE_FILE)
             wait = max(config.eval_timeout_s, jig.EVAL_TIMEOUT_S) + jig.LOCK_WAIT_MARGIN_S
             self._hold_fd = jig.ledger_hold(self.data_dir, wait)  # inherited by every run
             self._open()
@@ -179,6 +187,11 @@ class Chain:
         if config.block_ms > 0:
             self._block_thread = threading.Thread(target=self._batch_loop, daemon=True)
             self._block_thread.start()
+        if spares_wanted():
+            with self._write:
+                self._start_spare()
+            self._spare_thread = threading.Thread(target=self._spare_loop, daemon=True)
+            self._spare_thread.start()
 
     # -- life cycle ----------------------------------------------------------------------------
     def _open(self) -> None:
@@ -299,7 +312,10 @@ class Chain:
         self._queue_event.set()
         if self._block_thread is not None:
             self._block_thread.join(timeout=30)
+        if self._spare_thread is not None:
+            self._spare_thread.join(timeout=30)
         with self._write:
+            self._drop_spare()
             self.store.close()
             self._drop_speculation()
             shutil.rmtree(self._scratch_root, ignore_errors=True)
@@ -608,20 +624,83 @@ class Chain:
         self._catch_up()
         faults.check_room(self.data_dir)
         before = self.last_round
+        spare = self._take_spare()
+        self.stats["evaluator_runs"] += 1
         try:
             return jig.evaluate(
-                self.ledger_dir, data, timeout=self.config.eval_timeout_s, hold_fd=self._hold_fd
+                self.ledger_dir,
+                data,
+                timeout=self.config.eval_timeout_s,
+                hold_fd=self._hold_fd,
+                spare=spare,
             )
         except jig.JigError:
             raise
         except Exception as exc:
             self._ledger_ahead = True
             fault = self._fault(exc)
+        finally:
+            self._last_block_at = time.monotonic()
+            self._start_spare()
         with contextlib.suppress(ServiceError):
             self._catch_up()
         if self.last_round > before:
             return None
         raise fault
+
+    # -- the spare evaluator -------------------------------------------------------------------
+    # Go's start-up and the ledger's open are most of a small block: a spare evaluator does them
+    # before the next group arrives (jig.Spare). Only the real ledger has one, and anything else
+    # that changes the ledger's files (a promoted simulate, closing) discards it first.
+    def _take_spare(self) -> jig.Spare | None:
+        """Must hold _write. The waiting spare if it can make the next block."""
+        spare, self._spare = self._spare, None
+        if spare is not None and not spare.fresh():
+            spare.discard()
+            return None
+        if spare is not None:
+            self.stats["spares_used"] += 1
+        return spare
+
+    def _start_spare(self) -> None:
+        """Must hold _write."""
+        if self._spare is not None or self._stopping.is_set() or not spares_wanted():
+            return
+        if not (self.ledger_dir / jig.BLOCK_DB).exists():
+            return
+        try:
+            self._spare = jig.Spare(
+                self.ledger_dir,
+                self.config.eval_timeout_s,
+                self._hold_fd,
+                self.data_dir / jig.SPARE_FILE,
+            )
+            self.stats["evaluator_starts"] += 1
+        except Exception as exc:  # only an optimisation: the next block starts its own
+            log.debug("no spare evaluator: %s", exc)
+
+    def _drop_spare(self) -> None:
+        """Must hold _write."""
+        spare, self._spare = self._spare, None
+        if spare is not None:
+            spare.discard()
+
+    def _spare_loop(self) -> None:
+        """Keep the spare young (its block's timestamp is its start) while blocks come, and
+        let it go after a minute without any: an idle devnet then costs nothing."""
+        period = jig.SPARE_MAX_AGE_S / 2
+        while not self._stopping.wait(period):
+            if not self._write.acquire(blocking=False):
+                continue  # a block is being made: it starts the next spare itself
+            try:
+                spare = self._spare
+                if spare is not None and not spare.fresh():
+                    self._drop_spare()
+                recent = time.monotonic() - self._last_block_at < SPARE_IDLE_S
+                if recent and not self._stopping.is_set():
+                    self._start_spare()
+            finally:
+                self._write.release()
 
     def _fault(self, exc: BaseException) -> ServiceError:
         """What a failed evaluation or index write is, for the client: a full disk, a damaged
@@ -795,6 +874,7 @@ class Chain:
         is two renames, and ``_finish_interrupted_swap`` completes a half-done one."""
         self._catch_up()
         faults.check_room(self.data_dir)
+        self._drop_spare()
         for name in os.listdir(spec.ledger):
             _fsync(spec.ledger / name)
         nxt, prev = self.data_dir / "ledger.next", self.data_dir / "ledger.prev"
@@ -808,6 +888,8 @@ class Chain:
         output = spec.output
         self._apply(output.block, output.accounts, output.boxes)
         self.stats["blocks_promoted"] += 1
+        self._last_block_at = time.monotonic()
+        self._start_spare()
 
     def refresh(self) -> None:
         """Read the dirty accounts (and boxes) again, by evaluating a zero payment to each on a
@@ -889,6 +971,12 @@ class Chain:
                 while len(self._simulated) > 256:
                     self._simulated.popitem(last=False)
         return response
+
+
+def spares_wanted() -> bool:
+    """Spare evaluators need private mount namespaces; ``DEVNET_NO_SPARE=1`` turns them off
+    (to measure what they save)."""
+    return not os.environ.get("DEVNET_NO_SPARE") and jig.namespaces_work()
 
 
 def _packed(block: dict[str, Any]) -> bytes:

@@ -4,8 +4,10 @@ The binary's genesis holds only the rewards pool and the fee sink. Funding accou
 their rows to the tracker database (and their amounts to the offline totals, or the ledger's
 totals check fails, and emptying the accounts' merkle trie so that it is rebuilt with them)
 before the first block is evaluated. Then one block of zero payments moves
-the transaction counter to 1000, so that the first app or asset id is 1001 as on LocalNet (the
-AVM refuses lookups of ids up to 255).
+the transaction counter to 256, so that the first app or asset id is 257 (the AVM refuses
+resources with ids below 256). Not 1000 as LocalNet: after every block the binary looks up the
+creator of every id below the counter, about 0.1 ms each, so each unit of the counter is paid
+on every block (see README.md, "Where a block's time goes").
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from .codec import DevKey, address, address_bytes
 
 MICROALGOS_PER_ALGO = 1_000_000
 REWARD_UNIT = 1_000_000
-COUNTER_BUMP = 1000
+COUNTER_BUMP = 256
 GENESIS_ID = "algojig"
 GENESIS_HASH = (
     b"\x9b\x01\x08\xe3\xf2Q-6\x1f\xd9\x01z\x9c\x07\x8a`\xe3\x8dR\xc5D\xe9<W\xeb\xd89\xa9\xb9\xdfw@"

@@ -22,6 +22,7 @@ it was killed, and its lock goes with it. Waiting for the machine-wide lock is b
 from __future__ import annotations
 
 import base64
+import errno
 import fcntl
 import importlib.util
 import io
@@ -34,7 +35,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager, suppress
+from contextlib import ExitStack, contextmanager, suppress
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -53,6 +54,8 @@ EVAL_TIMEOUT_S = float(os.environ.get("DEVNET_EVAL_TIMEOUT_S") or 60)  # per run
 LOCK_WAIT_MARGIN_S = 30.0  # beyond the holder's own time limit
 EVAL_LOCK_FILE = "evaluator.lock"  # in a data dir: held by the runs of the binary on its ledger
 FAULT_STOP_ENV = "DEVNET_FAULT_STOP_EVAL"  # fault injection, see fault_stop_hook
+SPARE_FILE = "evaluator.spare"  # in a data dir: the process group of a spare that waits
+SPARE_MAX_AGE_S = 2.0  # a spare's block is stamped when it starts: used only this young
 
 _namespaces: bool | None = None  # can this process make private mount namespaces?
 
@@ -270,7 +273,20 @@ def _point_at(ledger_dir: Path) -> None:
     os.replace(tmp, JIG_DIR)
 
 
-def _run(
+@dataclass
+class _Started:
+    """A run of the binary under way: its process and the files it writes."""
+
+    proc: subprocess.Popen
+    command: list[str]
+    args: list[str]
+    limit: float
+    watchdog: bool
+    started: float
+    files: list[Any]
+
+
+def _start(
     args: list[str],
     stdin: bytes | None = None,
     timeout: float | None = None,
@@ -278,11 +294,11 @@ def _run(
     mount: Path | None = None,
     mount_at: str = "/tmp/jig",
     hold_fd: int | None = None,
-) -> subprocess.CompletedProcess:
-    """Run the binary, in a process group of its own under a watchdog that stops it after
+) -> _Started:
+    """Start the binary, in a process group of its own under a watchdog that stops it after
     ``timeout`` seconds even if this process dies first; with ``mount``, in a private mount
     namespace where ``mount_at`` is that directory. The binary inherits ``lock_fd`` and
-    ``hold_fd`` (locks that must stay held while it runs). Raises JigTimeout at the limit."""
+    ``hold_fd`` (locks that must stay held while it runs)."""
     limit = EVAL_TIMEOUT_S if timeout is None else timeout
     command = [str(binary_path()), *args]
     if mount is not None:
@@ -291,10 +307,10 @@ def _run(
     watchdog = shutil.which("timeout")
     if watchdog:  # TERM at the limit, KILL 2 s later; exit status 124
         command = [watchdog, "-k", "2", f"{limit:g}", *command]
-    started = time.monotonic()
     # Files, not pipes: a binary whose devnet was killed mid-block must not die of SIGPIPE
     # when it prints its result, but finish the block it is writing (and then its lock goes).
-    with _spool() as out, _spool() as err, _spool() as inp:
+    out, err, inp = _spool(), _spool(), _spool()
+    try:
         if stdin:
             inp.write(stdin)
             inp.seek(0)
@@ -307,24 +323,56 @@ def _run(
             env=_binary_env(),
             start_new_session=True,  # its own process group: the watchdog and the binary only
         )
+    except BaseException:
+        for f in (out, err, inp):
+            f.close()
+        raise
+    return _Started(proc, command, args, limit, bool(watchdog), time.monotonic(), [out, err, inp])
+
+
+def _finish(run: _Started, hooks: bool = True) -> subprocess.CompletedProcess:
+    """Wait for a started run; raises JigTimeout at its limit. ``hooks``: call ``run_hooks``
+    (a spare calls them when it is fed, not when it starts)."""
+    proc = run.proc
+    out, err, _ = run.files
+    try:
         try:
-            for hook in list(run_hooks):
-                hook(proc.pid)
+            if hooks:
+                for hook in list(run_hooks):
+                    hook(proc.pid)
             # The watchdog ends the run in time; a blocking wait wakes at once (a wait with a
             # timeout polls, adding tens of milliseconds to every block).
-            proc.wait(timeout=None if watchdog else limit)
+            proc.wait(timeout=None if run.watchdog else run.limit)
         except subprocess.TimeoutExpired:  # no watchdog here: the limit is ours to keep
             _kill_group(proc)
-            raise JigTimeout(_timeout_text(args, limit)) from None
+            raise JigTimeout(_timeout_text(run.args, run.limit)) from None
         except BaseException:  # interrupted (SIGTERM while starting, say): leave nothing behind
             _kill_group(proc)
             raise
         out.seek(0)
         err.seek(0)
-        result = subprocess.CompletedProcess(command, proc.returncode, out.read(), err.read())
-    if watchdog and proc.returncode in (124, 137) and time.monotonic() - started >= limit:
-        raise JigTimeout(_timeout_text(args, limit))
+        result = subprocess.CompletedProcess(run.command, proc.returncode, out.read(), err.read())
+    finally:
+        for f in run.files:
+            f.close()
+    elapsed = time.monotonic() - run.started
+    if run.watchdog and proc.returncode in (124, 137) and elapsed >= run.limit:
+        raise JigTimeout(_timeout_text(run.args, run.limit))
     return result
+
+
+def _run(
+    args: list[str],
+    stdin: bytes | None = None,
+    timeout: float | None = None,
+    lock_fd: int | None = None,
+    mount: Path | None = None,
+    mount_at: str = "/tmp/jig",
+    hold_fd: int | None = None,
+) -> subprocess.CompletedProcess:
+    """Run the binary to the end (see ``_start``). Raises JigTimeout at the limit."""
+    started = _start(args, stdin, timeout, lock_fd, mount, mount_at, hold_fd)
+    return _finish(started)
 
 
 def _spool():
@@ -420,19 +468,31 @@ def init_ledger(ledger_dir: Path, timestamp: int) -> None:
 
 
 def evaluate(
-    ledger_dir: Path, stxns: bytes, timeout: float | None = None, hold_fd: int | None = None
+    ledger_dir: Path,
+    stxns: bytes,
+    timeout: float | None = None,
+    hold_fd: int | None = None,
+    spare: Spare | None = None,
 ) -> EvalOutput:
     """Evaluate concatenated msgpack SignedTxns as the next block of the ledger in ``ledger_dir``.
+    ``spare``: an evaluator already started on this ledger (see ``Spare``), used up here.
 
     Raises JigError with go-algorand's message when any group is invalid; the ledger is then
     unchanged (the binary stops before adding the block). JigCrash (JigTimeout when the run
     hit its time limit) says nothing about the transactions: the block may or may not be in."""
     if not (ledger_dir / BLOCK_DB).exists():
+        if spare is not None:
+            spare.discard()
         raise JigCrash(f"no ledger in {ledger_dir}")
-    (ledger_dir / "stxns").write_bytes(stxns)
     global _namespaces
-    proc = None
-    if namespaces_work():
+    proc = spare.feed(stxns) if spare is not None else None
+    if proc is not None and proc.returncode == 97:  # the mount failed: the usual ways below
+        _namespaces = False
+        proc = None
+    if proc is None:
+        (ledger_dir / "stxns").unlink(missing_ok=True)  # perhaps a spare's FIFO
+        (ledger_dir / "stxns").write_bytes(stxns)
+    if proc is None and namespaces_work():
         with machine_lock(shared=True) as lock_fd:
             _ensure_anchor(lock_fd)
             proc = _run(
@@ -445,6 +505,10 @@ def evaluate(
         with machine_lock() as lock_fd:
             _point_at(ledger_dir)
             proc = _run(["eval"], lock_fd=lock_fd, timeout=timeout, hold_fd=hold_fd)
+    return _eval_output(proc)
+
+
+def _eval_output(proc: subprocess.CompletedProcess) -> EvalOutput:
     if proc.returncode != 0:
         message = _error_text(proc.stderr)
         if message.startswith("panic:") or "goroutine " in message or not message:
@@ -462,6 +526,132 @@ def evaluate(
     )
 
 
+class Spare:
+    """An ``eval`` started before its block's transactions are known.
+
+    Most of a one-transaction block is not the block: Go's start-up (about 45 ms of package
+    initialisation on an idle machine) and the ledger's open (SQLite, the trackers' replay of the
+    rounds newer than their last commit) come before the binary reads ``/tmp/jig/stxns``. A
+    spare does that while the devnet waits for the next group: ``stxns`` is a FIFO, and the
+    binary waits in its ``open`` until ``feed`` writes the group into it.
+
+    Only in a private mount namespace (it holds the machine-wide lock shared while it waits,
+    which blocks no other devnet that runs the same way). The block's timestamp is taken when
+    the binary starts, so a spare older than ``SPARE_MAX_AGE_S`` is not used. Nothing else may
+    change the ledger while a spare waits on it (the spare read its state): discard it first.
+    The spare's process group is written to ``marker`` until it is fed, so that a devnet
+    started after a ``kill -9`` can stop a spare that would otherwise wait for its time limit
+    holding the data dir's evaluator lock (``stop_orphan_spare``)."""
+
+    def __init__(
+        self, ledger_dir: Path, timeout: float, hold_fd: int | None, marker: Path | None
+    ) -> None:
+        self.ledger_dir = ledger_dir
+        self.fifo = ledger_dir / "stxns"
+        self.marker = marker
+        self.born = time.monotonic()
+        self.waited_s = 0.0
+        self._locks = ExitStack()
+        self.fifo.unlink(missing_ok=True)
+        os.mkfifo(self.fifo, 0o600)
+        try:
+            # Not worth a wait: a devnet taking the lock exclusively goes first (no spare).
+            lock_fd = self._locks.enter_context(machine_lock(shared=True, wait_s=0.05))
+            _ensure_anchor(lock_fd)
+            limit = timeout + SPARE_MAX_AGE_S
+            self._run: _Started | None = _start(
+                ["eval"], lock_fd=lock_fd, mount=ledger_dir, timeout=limit, hold_fd=hold_fd
+            )
+            if marker is not None:
+                _write_atomic(marker, str(self._run.proc.pid))
+        except BaseException:
+            self._locks.close()
+            self.fifo.unlink(missing_ok=True)
+            raise
+
+    def fresh(self) -> bool:
+        """Young enough for its timestamp, and still waiting."""
+        run = self._run
+        return (
+            run is not None
+            and run.proc.poll() is None
+            and time.monotonic() - self.born < SPARE_MAX_AGE_S
+        )
+
+    def feed(self, stxns: bytes) -> subprocess.CompletedProcess:
+        """Give the waiting binary its transactions and wait for its block."""
+        run = self._run
+        assert run is not None, "a spare is fed once"
+        self._run = None
+        try:
+            if self.marker is not None:
+                self.marker.unlink(missing_ok=True)
+            began = time.monotonic()
+            fd = self._open_writer(run)
+            self.waited_s = time.monotonic() - began  # still starting: not ready in time
+            if fd is not None:
+                try:
+                    os.set_blocking(fd, True)
+                    view = memoryview(stxns)
+                    while view:
+                        view = view[os.write(fd, view) :]
+                except OSError:  # the binary went: its exit status tells why
+                    pass
+                finally:
+                    os.close(fd)
+            return _finish(run)
+        finally:
+            self._locks.close()
+            self.fifo.unlink(missing_ok=True)
+
+    def _open_writer(self, run: _Started) -> int | None:
+        """The FIFO's writing end, once the binary waits at its reading end (None if it
+        exited first). A spare fed right after it started is still opening the ledger."""
+        while True:
+            try:
+                return os.open(self.fifo, os.O_WRONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+            except OSError as exc:
+                if exc.errno != errno.ENXIO:
+                    raise
+            if run.proc.poll() is not None:
+                return None
+            time.sleep(0.001)
+
+    def discard(self) -> None:
+        """Stop the spare without a block (it has written nothing to the ledger yet)."""
+        run, self._run = self._run, None
+        if run is not None:
+            _kill_group(run.proc)
+            for f in run.files:
+                f.close()
+        if self.marker is not None:
+            self.marker.unlink(missing_ok=True)
+        self._locks.close()
+        self.fifo.unlink(missing_ok=True)
+
+
+def stop_orphan_spare(marker: Path) -> None:
+    """A spare left waiting by a devnet that was killed: stop it (it holds no block)."""
+    try:
+        pgid = int(marker.read_text())
+    except (OSError, ValueError):
+        return
+    try:
+        cmdline = Path(f"/proc/{pgid}/cmdline").read_bytes()
+    except OSError:
+        cmdline = b""
+    if str(binary_path()).encode() in cmdline and b"eval" in cmdline:
+        with suppress(ProcessLookupError, PermissionError):
+            os.killpg(pgid, signal.SIGKILL)
+    marker.unlink(missing_ok=True)
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f"{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
 def compile_teal(source: bytes) -> tuple[bytes, dict[str, Any]]:
     """Assemble TEAL; returns the program and go-algorand's source map (version 3)."""
     proc = _run(["compile", "-"], stdin=source, timeout=60)
@@ -473,8 +663,9 @@ def compile_teal(source: bytes) -> tuple[bytes, dict[str, Any]]:
 
 def copy_ledger(src: Path, dst: Path) -> None:
     """A consistent copy of a ledger directory that no binary is writing (the caller holds the
-    devnet's own lock). SQLite's WAL side files go along."""
+    devnet's own lock, and a spare evaluator only reads). The WAL goes along."""
     dst.mkdir(parents=True, exist_ok=True)
     for name in os.listdir(src):
-        if name.startswith("jig_ledger"):
+        # Not the WAL index (-shm): a spare evaluator may have it open, and SQLite rebuilds it.
+        if name.startswith("jig_ledger") and not name.endswith("-shm"):
             shutil.copyfile(src / name, dst / name)

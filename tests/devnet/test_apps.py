@@ -32,7 +32,7 @@ def probe(chain, probe_client, owner):
 
 
 def test_create_call_and_read_global_state(probe) -> None:
-    assert probe.app_id > 1000
+    assert probe.app_id > 255  # the AVM refuses resources with lower ids
     assert probe.send.increment(args=(5,)).abi_return == 5
     assert probe.send.increment(args=(7,)).abi_return == 12
     assert probe.state.global_state.count == 12

@@ -48,7 +48,7 @@ def test_asset_create_opt_in_transfer_and_close(chain) -> None:
         )
     )
     asset_id = created.asset_id
-    assert asset_id > 1000  # ids start above the range the AVM refuses (<= 255), as on LocalNet
+    assert asset_id > 255  # ids start above the range the AVM refuses (<= 255)
     asset = chain.algorand.asset.get_by_id(asset_id)
     assert (asset.creator, asset.total, asset.decimals, asset.unit_name) == (
         creator.address,
