@@ -309,6 +309,7 @@ def _start(
         command = [watchdog, "-k", "2", f"{limit:g}", *command]
     # Files, not pipes: a binary whose devnet was killed mid-block must not die of SIGPIPE
     # when it prints its result, but finish the block it is writing (and then its lock goes).
+    started = time.monotonic()  # the watchdog's clock starts after this
     out, err, inp = _spool(), _spool(), _spool()
     try:
         if stdin:
@@ -327,7 +328,7 @@ def _start(
         for f in (out, err, inp):
             f.close()
         raise
-    return _Started(proc, command, args, limit, bool(watchdog), time.monotonic(), [out, err, inp])
+    return _Started(proc, command, args, limit, bool(watchdog), started, [out, err, inp])
 
 
 def _finish(run: _Started, hooks: bool = True) -> subprocess.CompletedProcess:

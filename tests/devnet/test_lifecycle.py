@@ -303,6 +303,7 @@ def test_blocks_the_index_missed_are_recovered(probe_client) -> None:
         signed = built.signers[0].sign_transactions([call], [0])[0]
         chain = net.chain
         with chain._write:  # straight into the ledger, as if the index write never happened
+            chain._drop_spare()  # one binary on a ledger at a time, as the devnet runs them
             jig.evaluate(chain.ledger_dir, base64.b64decode(encoding.msgpack_encode(signed)))
         round_in_index = chain.last_round
     finally:

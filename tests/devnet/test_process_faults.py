@@ -190,6 +190,9 @@ def test_a_stuck_evaluator_is_stopped_and_no_other_devnet_waits_on_it(
     if isolation == "mount namespaces" and not jig.namespaces_work():
         pytest.skip("this machine does not allow private mount namespaces (unshare)")
     monkeypatch.setattr(jig, "_namespaces", isolation == "mount namespaces")
+    # A binary that waits forever on opening the ledger: a spare evaluator would have opened it
+    # before the database was taken.
+    monkeypatch.setenv("DEVNET_NO_SPARE", "1")
     groups: list[int] = []
     monkeypatch.setattr(jig, "run_hooks", [groups.append])
     data_dir = scratch_dir("devnet-stuck-")
