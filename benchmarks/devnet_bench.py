@@ -42,7 +42,14 @@ from algosdk import transaction  # noqa: E402
 
 from deploy import network  # noqa: E402
 from deploy.devnet import genesis, jig, read_env_file  # noqa: E402
-from deploy.devnet.codec import DevKey, SignedTxn, pack, sha512_256  # noqa: E402
+from deploy.devnet.codec import (  # noqa: E402
+    DevKey,
+    SignedTxn,
+    address,
+    app_address,
+    pack,
+    sha512_256,
+)
 from deploy.devnet.session import ChainSession, chain_session, scratch_dir  # noqa: E402
 
 APPROVAL = b"#pragma version 10\ntxn ApplicationID\nbz ok\nbyte 0x151f7c75\nlog\nok:\nint 1\n"
@@ -494,7 +501,7 @@ def make_boxes(net: ChainSession, n: int) -> None:
     net.algorand.send.payment(
         PaymentParams(
             sender=net.dispenser.address,
-            receiver=algokit_utils.get_application_address(app_id),
+            receiver=address(app_address(app_id)),
             amount=AlgoAmount.from_micro_algo(100_000 + n * (2500 + 400 * 16)),
         )
     )
