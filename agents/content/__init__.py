@@ -1,7 +1,9 @@
 """Content-addressed storage of map files and NFT metadata, with the CIDs IPFS would give them.
 
-`content_cid(data)` is the CID (`ipfs add --cid-version 1 --raw-leaves`); stores put bytes and get
-them back by CID, verifying every read. See `cid` for the CID forms, `store`/`kubo` for the stores.
+`content_cid(data)` is the CID (plain `ipfs add`: CIDv0); stores put bytes and get them back by
+CID, verifying every read. See `cid` for the CID forms; `store` (a local folder), `kubo` (any node
+through the Kubo RPC API) and `node_store` (a Kubo node in this process) for the stores, and
+`node` for a company's node as a process of its own.
 """
 
 from agents.content.cid import (
@@ -22,6 +24,7 @@ from agents.content.store import (
     ContentNotFoundError,
     ContentStore,
     ContentStoreError,
+    Fetch,
     LocalContentStore,
 )
 
@@ -32,6 +35,7 @@ __all__ = [
     "ContentNotFoundError",
     "ContentStore",
     "ContentStoreError",
+    "Fetch",
     "KuboContentStore",
     "LocalContentStore",
     "UnixFSDag",

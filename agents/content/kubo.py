@@ -1,15 +1,19 @@
 """An IPFS node as content store, through the Kubo RPC API (`/api/v0/add`, `/api/v0/cat`).
 
-The node adds files with `cid-version=1&raw-leaves=true`, which is how `content_cid` computes
-CIDs, so the node's answer is checked against the local computation on every put, and every read
-is hashed here: a node (or a gateway in front of it) is never trusted to return the right bytes.
+The node adds files as plain `ipfs add` does (CIDv0, dag-pb leaves, 256 KiB chunks), which is how
+`content_cid` computes CIDs, so the node's answer is checked against the local computation on
+every put, and every read is hashed here: a node (or a gateway in front of it) is never trusted
+to return the right bytes. A node that says which peers served a read (the company node host,
+`agents.content.node`, sends `X-Served-By`) has that recorded in `fetches`.
 """
 
 from __future__ import annotations
 
+import collections
 import json
 import os
 import secrets
+import time
 import urllib.error
 import urllib.parse
 import urllib.request
@@ -18,7 +22,7 @@ from collections.abc import Mapping
 from multiformats import CID
 
 from agents.content.cid import ContentIntegrityError, content_cid, parse_cid, verify_cid
-from agents.content.store import ContentNotFoundError, ContentStoreError
+from agents.content.store import ContentNotFoundError, ContentStoreError, Fetch
 
 
 class KuboContentStore:
@@ -41,6 +45,7 @@ class KuboContentStore:
         self.timeout_s = float(timeout_s)
         self.pin = pin
         self._headers = dict(headers or {})
+        self.fetches: collections.deque[Fetch] = collections.deque(maxlen=100)
 
     def __repr__(self) -> str:  # headers may hold a token: never shown
         return f"KuboContentStore({self.api_url!r})"
@@ -58,8 +63,8 @@ class KuboContentStore:
             + f"\r\n--{boundary}--\r\n".encode()
         )
         params = {
-            "cid-version": "1",
-            "raw-leaves": "true",
+            "cid-version": "0",
+            "raw-leaves": "false",
             "hash": "sha2-256",
             "chunker": "size-262144",
             "pin": "true" if self.pin else "false",
@@ -75,15 +80,19 @@ class KuboContentStore:
         if got != expected:
             raise ContentIntegrityError(
                 f"IPFS node at {self.api_url} stored the content as {got}, but its CID is "
-                f"{expected} (the node must add with cid-version=1, raw-leaves, 256 KiB chunks)"
+                f"{expected} (the node must add with cid-version=0, no raw leaves, 256 KiB chunks)"
             )
         return expected
 
     def get(self, cid: CID | str) -> bytes:
         cid = parse_cid(cid)
         timeout = f"{max(1, int(self.timeout_s))}s"
-        data = self._call("cat", {"arg": str(cid), "timeout": timeout})
+        start = time.perf_counter()
+        headers: dict[str, str] = {}
+        data = self._call("cat", {"arg": str(cid), "timeout": timeout}, reply_headers=headers)
         verify_cid(cid, data)
+        served_by = tuple(p for p in headers.get("x-served-by", "").split(",") if p)
+        self.fetches.append(Fetch(str(cid), len(data), time.perf_counter() - start, served_by))
         return data
 
     def _call(
@@ -92,6 +101,7 @@ class KuboContentStore:
         params: Mapping[str, str],
         body: bytes = b"",
         content_type: str | None = None,
+        reply_headers: dict[str, str] | None = None,
     ) -> bytes:
         url = f"{self.api_url}/api/v0/{command}?{urllib.parse.urlencode(params)}"
         headers = dict(self._headers)
@@ -100,6 +110,8 @@ class KuboContentStore:
         request = urllib.request.Request(url, data=body, headers=headers, method="POST")
         try:
             with urllib.request.urlopen(request, timeout=self.timeout_s) as response:
+                if reply_headers is not None:
+                    reply_headers.update({k.lower(): v for k, v in response.headers.items()})
                 return response.read()
         except urllib.error.HTTPError as exc:
             message = _error_message(exc)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
@@ -21,6 +22,21 @@ class ContentNotFoundError(ContentStoreError, KeyError):
 
     def __str__(self) -> str:  # KeyError would quote the message
         return str(self.args[0]) if self.args else ""
+
+
+@dataclass(frozen=True)
+class Fetch:
+    """One read from an IPFS node: what came, how long it took, and which peers sent the
+    blocks (by peer id; empty when the node had them itself, or cannot tell)."""
+
+    cid: str
+    size: int
+    seconds: float
+    served_by: tuple[str, ...]
+
+    def describe(self) -> str:
+        source = ", ".join(self.served_by) if self.served_by else "the node itself"
+        return f"{self.cid} ({self.size} bytes in {self.seconds * 1000:.0f} ms from {source})"
 
 
 @runtime_checkable
