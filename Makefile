@@ -4,6 +4,9 @@
 VENV      := .venv
 PY        := $(VENV)/bin/python
 STAMP     := $(VENV)/.installed
+# The AlgoKit CLI lives in a venv of its own: it pins click==8.1.8, the dev tools need click>=8.4.
+ALGOKIT_VENV  := .venv-algokit
+ALGOKIT_STAMP := $(ALGOKIT_VENV)/.installed
 PYTEST_ARGS ?=
 # Two pytest-xdist workers: the machine has two cores. UI tests share one sandbox market, so they
 # stay on one worker (xdist_group, with --dist loadgroup from pyproject's addopts).
@@ -12,7 +15,7 @@ LOCALNET_TOKEN := aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa
 
 .DEFAULT_GOAL := help
 
-.PHONY: help install system-deps build lint format test test-fast test-localnet mutation demo deploy devnet-start devnet-stop sim experiment experiment-fullstack ui analyze bench lock clean
+.PHONY: help install algokit system-deps build lint format test test-fast test-localnet mutation demo deploy devnet-start devnet-stop sim experiment experiment-fullstack ui analyze bench lock clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  make %-20s %s\n", $$1, $$2}'
@@ -25,6 +28,14 @@ $(STAMP): pyproject.toml requirements.lock scripts/find-python.sh
 	@touch $@
 
 install: $(STAMP)  ## create .venv and install the locked dependencies
+
+$(ALGOKIT_STAMP): scripts/algokit/requirements.lock scripts/find-python.sh
+	@python=$$(scripts/find-python.sh) || exit 1; \
+	if [ ! -x $(ALGOKIT_VENV)/bin/python ]; then "$$python" -m venv $(ALGOKIT_VENV) || exit 1; fi
+	$(ALGOKIT_VENV)/bin/python -m pip install --quiet --disable-pip-version-check --require-hashes -r scripts/algokit/requirements.lock
+	@touch $@
+
+algokit: $(ALGOKIT_STAMP)  ## install the AlgoKit CLI (locked) into .venv-algokit: .venv-algokit/bin/algokit
 
 build: $(STAMP)  ## compile every contract (puyapy, AVM 10) into contracts/artifacts/ with typed clients
 	$(PY) -m contracts.build
@@ -40,7 +51,7 @@ format: $(STAMP)  ## apply ruff's fixes and formatting
 system-deps:  ## the Debian packages the tests cross-check against (ipfs-cid, chromium)
 	@scripts/system-deps.sh
 
-test: $(STAMP) system-deps lint  ## install, build contracts (fails if committed artifacts are stale), lint, run every test
+test: $(STAMP) $(ALGOKIT_STAMP) system-deps lint  ## install, build contracts (fails if committed artifacts are stale), lint, run every test
 	$(PY) -m contracts.build --check
 	$(PY) -m pytest -n $(PYTEST_WORKERS) --ignore=tests/ui --ignore=tests/agents $(PYTEST_ARGS)
 	@echo "the UI and agent tests, in a random order (pytest-randomly; its seed is printed):"
@@ -97,4 +108,4 @@ lock:  ## re-resolve requirements.lock from pyproject.toml (needs network to PyP
 	@python=$$(scripts/find-python.sh) || exit 1; scripts/lock.sh "$$python"
 
 clean:  ## remove the venv, caches and outputs (keeps committed artifacts)
-	rm -rf $(VENV) .pytest_cache .ruff_cache out .devnet build *.egg-info
+	rm -rf $(VENV) $(ALGOKIT_VENV) .pytest_cache .ruff_cache out .devnet build *.egg-info

@@ -24,6 +24,8 @@ from pathlib import Path
 from typing import Any
 
 from agents.chain_events import fetch_block, sender
+from agents.content.node import wait_ready
+from agents.content.store import ContentStoreError
 from agents.durable import read_json
 from agents.errors import UserError, run_cli
 from agents.fleet import (
@@ -33,6 +35,7 @@ from agents.fleet import (
     DevnetProcess,
     MarketFolder,
     SiteSpec,
+    node_process,
     orderer_process,
     prepare,
     robot_process,
@@ -214,6 +217,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=PROJECT_ROOT / "out" / "demo")
     parser.add_argument("--mode", choices=("sequential", "parallel"), default="sequential")
     parser.add_argument(
+        "--content",
+        choices=("ipfs", "local"),
+        default="ipfs",
+        help="ipfs (default): an IPFS node per company, maps fetched from the seller's node; "
+        "local: one shared folder",
+    )
+    parser.add_argument(
         "--hold-rounds",
         type=int,
         default=0,
@@ -254,8 +264,23 @@ def main(argv: list[str] | None = None) -> int:
         site_cells = [int(c) for c in grid.disk(seven[0], 2)]
         folder = prepare(
             out, algorand, app_id, SiteSpec(cells=site_cells), robots, ("so-1", "so-2"),
-            order_defaults=ORDER_DEFAULTS,
+            order_defaults=ORDER_DEFAULTS, ipfs=args.content == "ipfs",
         )  # fmt: skip
+        if folder.nodes:
+            t_nodes = time.time()
+            for plan in folder.nodes:
+                processes.append(node_process(folder, plan).start())
+            try:
+                for plan in folder.nodes:
+                    wait_ready(plan.api_url)
+            except ContentStoreError as exc:
+                raise UserError(str(exc)) from None
+            say(
+                f"   {len(folder.nodes)} IPFS nodes, one per company, no shared folder "
+                f"(started in {time.time() - t_nodes:.1f} s):"
+            )
+            for plan in folder.nodes:
+                say(f"     {plan.name:<16} peer {plan.identity.peer_id}")
         say(
             f"2. site of {len(site_cells)} cells of GP({g.m}, {g.n}) near {LAT} N {LON} E; "
             f"robots {', '.join(r.name for r in folder.robots)} and orderers so-1, so-2 funded"
@@ -264,8 +289,15 @@ def main(argv: list[str] | None = None) -> int:
         start_round = int(algorand.client.algod.status()["last-round"]) + 1
         before = balances(algorand, everyone)
 
+        fetch_lines: list[tuple[str, str]] = []
+        show = printer()
+
+        def on_line(name: str, line: str) -> None:
+            if "over IPFS from" in line:
+                fetch_lines.append((name, line))
+            show(name, line)
+
         with BlockClock(lambda: advance_rounds(algorand, 1), interval_s=0.25):
-            on_line = printer()
             for r in folder.robots:
                 processes.append(robot_process(folder, r.name, env, on_line).start())
             wait_for(
@@ -381,12 +413,35 @@ def main(argv: list[str] | None = None) -> int:
             "conservation": conservation,
             "wall_s": round(time.time() - started, 1),
         }
+        own = {p.name: p.identity.peer_id for p in folder.nodes}
+        peer_names = {v: k for k, v in own.items()}
+        served = [
+            (name, peer_names.get(peer, peer))
+            for name, line in fetch_lines
+            for peer in line.split("over IPFS from peer ", 1)[-1].split(" in ")[0].split(", ")
+            if "over IPFS from peer " in line
+        ]
+        summary["ipfs"] = {
+            "nodes": own,
+            "accepted_fetches": len(fetch_lines),
+            "served_by": [{"orderer": n, "company_node": c} for n, c in served],
+            "every_fetch_from_another_node": bool(fetch_lines)
+            and len(served) >= len(fetch_lines)
+            and all(company != orderer for orderer, company in served),
+        }
+        if folder.nodes:
+            say(
+                f"IPFS: {len(fetch_lines)} accepted maps fetched by the orderers from other "
+                f"companies' nodes: " + ", ".join(f"{n} <- {c}" for n, c in served)
+            )
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         say(
             f"wrote {out / 'summary.json'}, {out / 'allocation.png'} and map pictures in {pictures}"
         )
         say(f"demo finished in {time.time() - started:.0f} s")
         ok = conservation["ok"] and len(made) == len(rows) and bool(bought)
+        if folder.nodes:
+            ok = ok and summary["ipfs"]["every_fetch_from_another_node"]
         return 0 if ok else 1
     finally:
         for p in processes:

@@ -29,6 +29,8 @@ from algokit_utils import AlgorandClient, SigningAccount
 from algosdk import mnemonic
 
 from agents.accounts import write_mnemonic_file
+from agents.content.ipfs_repo import NodeIdentity
+from agents.content.node import NodePlan, mesh
 from deploy.devnet.node import read_env_file
 from deploy.network import new_funded_account
 
@@ -163,6 +165,7 @@ class MarketFolder:
     robots: list[Participant]
     orderers: list[Participant]
     content_dir: Path
+    nodes: list[NodePlan] = field(default_factory=list)  # one IPFS node per company, if any
 
     def robot(self, name: str) -> Participant:
         return next(p for p in self.robots if p.name == name)
@@ -182,12 +185,27 @@ def prepare(
     orderer_funds_microalgo: int = 100_000_000,
     order_defaults: Mapping[str, Any] | None = None,
     poll_s: float = 0.15,
+    ipfs: bool = False,
 ) -> MarketFolder:
-    """Write the folder and fund one fresh account per robot and per orderer."""
+    """Write the folder and fund one fresh account per robot and per orderer.
+
+    With `ipfs`, every company (each robot company, and each orderer as a company of its own)
+    gets an IPFS node of its own under `ipfs/` (`nodes`, started with `node_process`), and its
+    agents' [content] tables point at that node's API: no two companies share a folder.
+    Otherwise every agent uses the one local folder `content/`."""
     root.mkdir(parents=True, exist_ok=True)
     site_path = write_site(root / "site.toml", site, robots)
     content_dir = root / "content"
     content_dir.mkdir(exist_ok=True)
+    companies = list(dict.fromkeys([r.company for r in robots] + list(orderers)))
+    nodes = ipfs_nodes(root / "ipfs", companies) if ipfs else []
+    by_company = {n.name: n for n in nodes}
+
+    def content(company: str) -> dict[str, Any]:
+        if company not in by_company:
+            return {"store": "local", "dir": "../content"}
+        return {"store": "kubo", "api_url": by_company[company].api_url, "timeout_s": 20}
+
     made_robots, made_orderers = [], []
     for r in robots:
         account = new_funded_account(algorand, robot_funds_microalgo)
@@ -200,7 +218,7 @@ def prepare(
             "account": {"mnemonic_file": f"../keys/{r.name}.mnemonic"},
             "market": {"app_id": app_id},
             "mapping": {"mode": r.mode, "hold_rounds": r.hold_rounds},
-            "content": {"store": "local", "dir": "../content"},
+            "content": content(r.company),
             "agent": {
                 "state_dir": f"../state/{r.name}",
                 "out_dir": f"../maps/{r.name}",
@@ -227,7 +245,7 @@ def prepare(
             "site": "../site.toml",
             "account": {"mnemonic_file": f"../keys/{name}.mnemonic"},
             "market": {"app_id": app_id},
-            "content": {"store": "local", "dir": "../content"},
+            "content": content(name),
             "order": dict(order_defaults or {}),
             "agent": {"state_dir": f"../state/{name}", "poll_s": poll_s},
         }
@@ -237,7 +255,25 @@ def prepare(
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(toml_text(config))
         made_orderers.append(Participant(name, account, path))
-    return MarketFolder(root, site_path, app_id, made_robots, made_orderers, content_dir)
+    return MarketFolder(root, site_path, app_id, made_robots, made_orderers, content_dir, nodes)
+
+
+def ipfs_nodes(root: Path, companies: Sequence[str]) -> list[NodePlan]:
+    """One IPFS node per company on free loopback ports, each keeping the others connected;
+    their repositories are written (identities made here, so every peer id is known)."""
+    plans = mesh(
+        [
+            NodePlan(company, root / _slug(company), NodeIdentity.new(), free_port(), free_port())
+            for company in companies
+        ]
+    )
+    for plan in plans:
+        plan.write()
+    return plans
+
+
+def _slug(name: str) -> str:
+    return "".join(c if c.isalnum() else "-" for c in name.lower()).strip("-") or "node"
 
 
 # ---------------------------------------------------------------------- processes
@@ -419,6 +455,19 @@ def robot_process(
         command=[sys.executable, "-m", "agents.robot", "run", "--config", str(p.config_path)],
         log_path=folder.root / "logs" / f"{name}.log",
         env=child_env(network_env),
+        on_line=on_line,
+    )
+
+
+def node_process(
+    folder: MarketFolder, plan: NodePlan, on_line: Callable[[str, str], None] | None = None
+) -> AgentProcess:
+    """A company's IPFS node host (`python -m agents.content.node`) as a process of its own."""
+    return AgentProcess(
+        name=f"ipfs {plan.name}",
+        command=plan.command(),
+        log_path=folder.root / "logs" / f"ipfs-{_slug(plan.name)}.log",
+        env=plan.environment(),
         on_line=on_line,
     )
 

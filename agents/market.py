@@ -88,7 +88,7 @@ JOB_PREFIX, BID_PREFIX, PROVIDER_PREFIX, REGISTRY_PREFIX, LISTING_PREFIX = (
 )
 UNIT_NAME = "HEXMAP"
 NAME_PREFIX, NAME_SUFFIX = "HexMap ", "@arc3"
-ARC19_URL = "template-ipfs://{ipfscid:1:raw:reserve:sha2-256}"
+ARC19_URL = "template-ipfs://{ipfscid:0:dag-pb:reserve:sha2-256}"
 MAX_COVERAGE = 1_000  # per mille
 
 

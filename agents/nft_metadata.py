@@ -1,11 +1,14 @@
 """The hex-map NFT's ARC-3 metadata JSON and its ARC-19 link to it.
 
-The metadata is serialised deterministically (sorted keys, no spaces, UTF-8) and stored as ONE raw
-block, so its CID is the raw CIDv1 of its bytes and its multihash digest is sha256(metadata): the
-32 bytes that the NFT's reserve address holds (ARC-19) and also the ARC-3 metadata hash `am`.
-A wallet resolves the URL `template-ipfs://{ipfscid:1:raw:reserve:sha2-256}` by rebuilding the
-CID from the reserve address; `check_arc19_asset` is that resolution plus the ARC-3 rules, run by
-a buyer or orderer before trusting an NFT.
+The metadata is serialised deterministically (sorted keys, no spaces, UTF-8) and added to IPFS as
+plain `ipfs add` does, in ONE chunk, so its CID is a CIDv0: the dag-pb node holding the bytes,
+whose sha2-256 digest is the 32 bytes the NFT's reserve address holds (ARC-19). That is the form
+every company's Kubo node can serve (the in-process node makes no other). The market sets the
+ARC-3 metadata hash `am` to that same digest, which commits to the JSON through its CID (ARC-3
+proper would have sha256 of the JSON bytes: the market takes one digest per delivery). A wallet resolves the URL
+`template-ipfs://{ipfscid:0:dag-pb:reserve:sha2-256}` by rebuilding the CID from the reserve
+address; `check_arc19_asset` is that resolution plus the ARC-3 rules, run by a buyer or orderer
+before trusting an NFT.
 """
 
 from __future__ import annotations
@@ -22,9 +25,9 @@ from typing import Any
 from algosdk import encoding
 from multiformats import CID, multihash
 
-from agents.content.cid import CHUNK_SIZE, content_cid, parse_cid, raw_cid
+from agents.content.cid import CHUNK_SIZE, content_cid, parse_cid
 
-ARC19_TEMPLATE = "template-ipfs://{ipfscid:1:raw:reserve:sha2-256}"
+ARC19_TEMPLATE = "template-ipfs://{ipfscid:0:dag-pb:reserve:sha2-256}"
 ARC3_SUFFIX = "#arc3"  # ARC-3: a URL ending so marks the asset unless its name ends "@arc3"
 SCHEMA = "lunar-hex-map/1"
 PGM_MIMETYPE = "image/x-portable-graymap"
@@ -183,8 +186,8 @@ class HexMapMetadata:
             ensure_ascii=False,
             allow_nan=False,
         ).encode()
-        if len(data) > CHUNK_SIZE:  # beyond one chunk IPFS would not store it as one raw block
-            raise ValueError(f"metadata is {len(data)} bytes; at most {CHUNK_SIZE} fit a raw block")
+        if len(data) > CHUNK_SIZE:  # beyond one chunk IPFS would not store it as one block
+            raise ValueError(f"metadata is {len(data)} bytes; at most {CHUNK_SIZE} fit one block")
         return data
 
 
@@ -254,10 +257,10 @@ def parse_metadata(data: bytes) -> HexMapMetadata:
 
 
 def metadata_cid(metadata: bytes) -> CID:
-    """The raw CIDv1 the metadata is stored under (its digest is sha256(metadata))."""
+    """The CIDv0 the metadata is stored under: one dag-pb block holding the JSON bytes."""
     if len(metadata) > CHUNK_SIZE:
-        raise ValueError(f"metadata is {len(metadata)} bytes; at most {CHUNK_SIZE} fit a raw block")
-    return raw_cid(metadata)
+        raise ValueError(f"metadata is {len(metadata)} bytes; at most {CHUNK_SIZE} fit one block")
+    return content_cid(metadata)
 
 
 def reserve_address_from_cid(cid: CID | str) -> str:
@@ -268,7 +271,7 @@ def reserve_address_from_cid(cid: CID | str) -> str:
     return encoding.encode_address(bytes(cid.raw_digest))
 
 
-def cid_from_reserve_address(address: str, codec: str = "raw", version: int = 1) -> CID:
+def cid_from_reserve_address(address: str, codec: str = "dag-pb", version: int = 0) -> CID:
     """The CID a wallet rebuilds from an ARC-19 reserve address (`ipfscid:version:codec`)."""
     try:
         digest = encoding.decode_address(address)
@@ -316,8 +319,8 @@ def check_arc19_asset(asset: Any, metadata: bytes) -> Arc19Check:
     `asset` is algod's asset JSON (`{"index":..., "params": {...}}` or just the params, with
     keys url, reserve, metadata-hash (base64), total, decimals, name) or an object with the
     algokit-utils attribute names (url, reserve, metadata_hash, total, decimals, asset_name).
-    Checks: the URL template, ARC-3 marking, reserve = the metadata's CID, metadata hash =
-    sha256(metadata), total 1, decimals 0, and that the metadata is hex-map metadata.
+    Checks: the URL template, ARC-3 marking, reserve = the metadata's CID, metadata hash = that
+    CID's digest, total 1, decimals 0, and that the metadata is hex-map metadata.
     """
     p = _asset_fields(asset)
     problems: list[str] = []
@@ -327,8 +330,8 @@ def check_arc19_asset(asset: Any, metadata: bytes) -> Arc19Check:
         problems.append(f"URL is {url!r}, expected {ARC19_TEMPLATE!r} (optionally + '#arc3')")
     if not (url.endswith(ARC3_SUFFIX) or name == "arc3" or name.endswith("@arc3")):
         problems.append("not marked ARC-3: URL must end with '#arc3' or the name with '@arc3'")
-    expected_cid = raw_cid(metadata)
-    digest = hashlib.sha256(metadata).digest()
+    expected_cid = metadata_cid(metadata) if len(metadata) <= CHUNK_SIZE else content_cid(metadata)
+    digest = bytes(expected_cid.raw_digest)
     reserve = p["reserve"] or ""
     if base_url == ARC19_TEMPLATE:
         try:
@@ -342,9 +345,9 @@ def check_arc19_asset(asset: Any, metadata: bytes) -> Arc19Check:
             problems.append(f"reserve: {exc}")
     am = p["metadata_hash"]
     if am is None:
-        problems.append("no metadata hash: ARC-3 wants sha256(metadata) there")
+        problems.append("no metadata hash: the market puts the metadata CID's digest there")
     elif am != digest:
-        problems.append(f"metadata hash {am.hex()} is not sha256(metadata) {digest.hex()}")
+        problems.append(f"metadata hash {am.hex()} is not the metadata CID's digest {digest.hex()}")
     if p["total"] != 1:
         problems.append(f"total is {p['total']}, an NFT has total 1")
     if p["decimals"] != 0:

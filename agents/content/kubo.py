@@ -45,7 +45,8 @@ class KuboContentStore:
         self.timeout_s = float(timeout_s)
         self.pin = pin
         self._headers = dict(headers or {})
-        self.fetches: collections.deque[Fetch] = collections.deque(maxlen=100)
+        self.fetches: collections.deque[Fetch] = collections.deque(maxlen=100)  # the latest reads
+        self.fetch_count = 0  # reads ever made: a caller takes the ones after its own count
 
     def __repr__(self) -> str:  # headers may hold a token: never shown
         return f"KuboContentStore({self.api_url!r})"
@@ -93,6 +94,7 @@ class KuboContentStore:
         verify_cid(cid, data)
         served_by = tuple(p for p in headers.get("x-served-by", "").split(",") if p)
         self.fetches.append(Fetch(str(cid), len(data), time.perf_counter() - start, served_by))
+        self.fetch_count += 1
         return data
 
     def _call(
@@ -109,7 +111,9 @@ class KuboContentStore:
             headers["Content-Type"] = content_type
         request = urllib.request.Request(url, data=body, headers=headers, method="POST")
         try:
-            with urllib.request.urlopen(request, timeout=self.timeout_s) as response:
+            # The node is told the deadline (cat's `timeout`); the socket waits a little longer,
+            # so the caller hears the node's own answer rather than a bare socket timeout.
+            with urllib.request.urlopen(request, timeout=self.timeout_s + 5) as response:
                 if reply_headers is not None:
                     reply_headers.update({k.lower(): v for k, v in response.headers.items()})
                 return response.read()

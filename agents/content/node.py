@@ -26,6 +26,7 @@ import sys
 import threading
 import time
 import urllib.parse
+import urllib.request
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -73,6 +74,22 @@ class NodePlan:
         env.update(libkubo.golog_environment(self.repo / BITSWAP_LOG))
         env["PYTHONUNBUFFERED"] = "1"
         return env
+
+
+def wait_ready(api_url: str, timeout_s: float = 30.0) -> str:
+    """Wait until the node host at `api_url` answers; its peer id. ContentStoreError if not."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            request = urllib.request.Request(f"{api_url}/api/v0/id", data=b"", method="POST")
+            with urllib.request.urlopen(request, timeout=2) as response:
+                return json.loads(response.read())["ID"]
+        except (OSError, ValueError, KeyError) as exc:
+            if time.monotonic() > deadline:
+                raise ContentStoreError(
+                    f"the IPFS node at {api_url} did not start: {exc}"
+                ) from None
+            time.sleep(0.1)
 
 
 def mesh(plans: Sequence[NodePlan]) -> list[NodePlan]:

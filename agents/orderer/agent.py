@@ -436,13 +436,17 @@ class OrdererAgent:
             return f"job {job.job_id}: escrow reclaimed ({job.notes[-1]})"
         if status in (Status.DELIVERED, Status.PAID) and job.state in (AWARDED, OPEN):
             job.asset = int(onchain.asset)
-            job.state = DELIVERED
+            before, job.state = job.state, DELIVERED
+            fetched = getattr(self.store, "fetch_count", 0)
             problems = self.validate(job, onchain)
+            if problems and status == Status.DELIVERED and all(UNAVAILABLE in p for p in problems):
+                job.state = before  # the seller's node may be back later: fetch again next poll
+                return f"job {job.job_id}: map not fetched yet, will retry: {'; '.join(problems)}"
             if problems:
                 job.state = REJECTED
                 job.notes.extend(problems)
                 return f"job {job.job_id}: delivery NOT accepted: {'; '.join(problems)}"
-            return self.accept_delivery(job)
+            return self.accept_delivery(job) + _fetched_from(self.store, fetched)
         if status == Status.PAID and job.state in (REJECTED, DELIVERED):
             try:  # the winner was paid by its claim; collect the NFT so the job can close
                 self.market.accept(self.address, job.job_id)
@@ -555,3 +559,19 @@ def _decision_dict(d: CellDecision) -> dict[str, Any]:
 
 def state_path(config: OrdererConfig) -> Path:
     return config.state_dir / "state.json"
+
+
+UNAVAILABLE = "not available"  # agents.market_view's word for content that could not be fetched
+
+
+def _fetched_from(store: ContentStore, count_before: int) -> str:
+    """Where the reads since `count_before` came from, for stores that record it (IPFS nodes)."""
+    new = getattr(store, "fetch_count", 0) - count_before
+    if new <= 0:
+        return ""
+    fetches = list(store.fetches)[-new:]  # type: ignore[attr-defined]
+    peers = sorted({p for f in fetches for p in f.served_by})
+    source = f"peer {', '.join(peers)}" if peers else "its own node"
+    ms = sum(f.seconds for f in fetches) * 1000
+    size = sum(f.size for f in fetches)
+    return f" (fetched {len(fetches)} files, {size} bytes, over IPFS from {source} in {ms:.0f} ms)"

@@ -555,7 +555,7 @@ class RobotAgent:
             paths, entry.cell_id, job_id, int(job.detail.resolution_mm), figures
         )
         entry.metadata_cid = str(cid)
-        entry.result["metadata_sha256"] = hashlib.sha256(metadata).hexdigest()
+        entry.result["metadata_cid_digest"] = bytes(cid.raw_digest).hex()  # the reserve address
         entry.result["content_hash"] = hashlib.sha256(paths["pgm"].read_bytes()).hexdigest()
         self.save()
         return self._deliver(job_id, entry, job)
@@ -566,7 +566,7 @@ class RobotAgent:
             result = self._timed(
                 self.market.deliver,
                 job_id,
-                bytes.fromhex(entry.result["metadata_sha256"]),
+                bytes.fromhex(entry.result["metadata_cid_digest"]),
                 bytes.fromhex(entry.result["content_hash"]),
                 coverage,
                 int(job.detail.resolution_mm),
@@ -713,7 +713,7 @@ class RobotAgent:
             phase="publishing",
             price=self._ask(int(figures["real_cost_microalgo"])),
             metadata_cid=str(cid),
-            cid_digest=hashlib.sha256(metadata).hexdigest(),
+            cid_digest=bytes(cid.raw_digest).hex(),
             map_dir=str(paths["pgm"].parent),
             result=figures | {"content_hash": content_hash},
         )

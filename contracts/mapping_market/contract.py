@@ -111,7 +111,7 @@ MAX_GRID_BITS = 28
 UNIT_NAME = b"HEXMAP"
 NAME_PREFIX = b"HexMap "
 NAME_SUFFIX = b"@arc3"  # ARC-3: the name marks the asset, the URL stays the ARC-19 template
-ARC19_URL = b"template-ipfs://{ipfscid:1:raw:reserve:sha2-256}"
+ARC19_URL = b"template-ipfs://{ipfscid:0:dag-pb:reserve:sha2-256}"
 DIGITS = b"0123456789"
 
 

@@ -93,8 +93,9 @@ def _raw_cid_by_hand(data: bytes) -> str:
 def test_raw_cid_and_store_cid_of_one_chunk(size):
     data = _data(size)
     assert str(raw_cid(data)) == _raw_cid_by_hand(data)
-    # `ipfs add --cid-version 1 --raw-leaves` keeps a one-chunk file as one raw block.
-    assert content_cid(data) == raw_cid(data)
+    # Plain `ipfs add` wraps even one chunk in a UnixFS dag-pb node: the store's CID is not raw.
+    assert content_cid(data) == unixfs_cid(data, cid_version=0, raw_leaves=False)
+    assert content_cid(data).version == 0 and content_cid(data) != raw_cid(data)
 
 
 def _read_pb(buf: bytes) -> list[tuple[int, int | bytes]]:
@@ -122,10 +123,10 @@ def _varint(buf: bytes, i: int) -> tuple[int, int]:
 
 
 def test_raw_leaves_dag_of_a_large_file():
-    # Beyond one chunk the store's CID is a dag-pb root over raw leaves, as Kubo makes it.
+    # `ipfs add --raw-leaves` makes a dag-pb root over raw leaves (the store's form is CIDv0).
     data = _data(2 * CHUNK_SIZE + 5)
     dag = unixfs_dag(data)
-    assert dag.root == content_cid(data)
+    assert dag.root == unixfs_cid(data, cid_version=1, raw_leaves=True)
     assert dag.root.codec.name == "dag-pb" and dag.root.version == 1
     root = _read_pb(dag.blocks[dag.root])
     links = [dict(_read_pb(v)) for k, v in root if k == 2]

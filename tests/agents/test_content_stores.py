@@ -117,12 +117,24 @@ def _file_root_by_hand(data: bytes, raw_leaves: bool) -> bytes:
     return links + _pb(1, unixfs)
 
 
+def _base58(raw: bytes) -> str:
+    alphabet = "123456789ABCDEFGHJKLMNPQRSTUVWXYZabcdefghijkmnopqrstuvwxyz"
+    number, out = int.from_bytes(raw, "big"), ""
+    while number:
+        number, digit = divmod(number, 58)
+        out = alphabet[digit] + out
+    return "1" * (len(raw) - len(raw.lstrip(b"\0"))) + out
+
+
 def _kubo_cid_by_hand(data: bytes) -> str:
-    """What a real node answers to `add?cid-version=1&raw-leaves=true`: the raw CID of a file of
-    one chunk, the dag-pb root over raw leaves of a larger one."""
+    """What a real node answers to plain `add` (cid-version=0): the base58 multihash of the
+    UnixFS dag-pb leaf of a file of one chunk, of the dag-pb root over such leaves otherwise."""
     if len(data) <= CHUNK_SIZE:
-        return _raw_cid_by_hand(data)
-    return _cidv1_by_hand(0x70, _file_root_by_hand(data, raw_leaves=True))
+        unixfs = _pb(1, 2) + (_pb(2, data) if data else b"") + _pb(3, len(data))
+        block = _pb(1, unixfs)
+    else:
+        block = _file_root_by_hand(data, raw_leaves=False)
+    return _base58(b"\x12\x20" + hashlib.sha256(block).digest())
 
 
 class FakeKubo(BaseHTTPRequestHandler):
@@ -180,16 +192,16 @@ def kubo():
     thread.join()
 
 
-def test_kubo_round_trip_uses_cidv1_raw_leaves(kubo):
+def test_kubo_round_trip_uses_plain_ipfs_add_cids(kubo):
     handler, url = kubo
     store = KuboContentStore(url)
     data = b"P5\n2 2\n255\n\x00\x10\x20\x30"
     cid = store.put(data)
-    assert str(cid) == _raw_cid_by_hand(data)
+    assert str(cid) == _kubo_cid_by_hand(data) and str(cid).startswith("Qm")
     assert store.get(cid) == data
     path, query, _ = handler.calls[0]
     assert path == "/api/v0/add"
-    assert query["cid-version"] == "1" and query["raw-leaves"] == "true"
+    assert query["cid-version"] == "0" and query["raw-leaves"] == "false"
     assert query["hash"] == "sha2-256" and query["chunker"] == f"size-{CHUNK_SIZE}"
     assert handler.calls[1][0] == "/api/v0/cat" and handler.calls[1][1]["arg"] == str(cid)
 

@@ -14,7 +14,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from multiformats import CID
 
-from agents.content import LocalContentStore, content_cid, raw_cid
+from agents.content import LocalContentStore, content_cid, raw_cid, unixfs_cid
 from agents.nft_metadata import (
     GoldbergGrid,
     HexMapMetadata,
@@ -57,7 +57,7 @@ def _asset(metadata: bytes, **changes) -> dict:
         "name": f"HexMap {FIELDS['cell_id']}@arc3",
         "unit-name": "HEXMAP",
         "reserve": reserve_address_from_cid(metadata_cid(metadata)),
-        "metadata-hash": base64.b64encode(hashlib.sha256(metadata).digest()).decode(),
+        "metadata-hash": base64.b64encode(metadata_cid(metadata).raw_digest).decode(),
         "total": 1,
         "decimals": 0,
     }
@@ -105,12 +105,16 @@ def test_metadata_names_everything_and_is_canonical():
 def test_reserve_is_the_metadata_hash_and_round_trips():
     data = build_metadata(**FIELDS)
     cid = metadata_cid(data)
-    assert cid == raw_cid(data) and cid.codec.name == "raw" and cid.version == 1
+    # Plain `ipfs add` of one chunk: a CIDv0 (Qm...) of the UnixFS dag-pb node holding the JSON,
+    # the only form every company's node can serve.
+    assert cid == unixfs_cid(data, cid_version=0, raw_leaves=False)
+    assert cid.codec.name == "dag-pb" and cid.version == 0 and str(cid).startswith("Qm")
     reserve = reserve_address_from_cid(cid)
-    assert encoding.decode_address(reserve) == hashlib.sha256(data).digest()  # = ARC-3 `am`
+    assert encoding.decode_address(reserve) == bytes(cid.raw_digest)  # = the market's `am`
+    assert encoding.decode_address(reserve) != hashlib.sha256(data).digest()
     assert cid_from_reserve_address(reserve) == cid
     assert resolve_arc19(arc19_url(), reserve) == cid
-    assert arc19_url() == "template-ipfs://{ipfscid:1:raw:reserve:sha2-256}"
+    assert arc19_url() == "template-ipfs://{ipfscid:0:dag-pb:reserve:sha2-256}"
 
 
 def test_stored_metadata_gets_the_cid_the_reserve_names(tmp_path):
@@ -161,7 +165,7 @@ def test_check_accepts_algokit_style_asset_objects():
         url=arc19_url() + "#arc3",
         asset_name="HexMap 123456789012",
         reserve=reserve_address_from_cid(metadata_cid(data)),
-        metadata_hash=hashlib.sha256(data).digest(),
+        metadata_hash=bytes(metadata_cid(data).raw_digest),
         total=1,
         decimals=0,
     )
@@ -176,12 +180,12 @@ OTHER = build_metadata(**{**FIELDS, "job_id": 8})
     ("changes", "problem"),
     [
         ({"url": "ipfs://bafkreixyz"}, "URL is 'ipfs://bafkreixyz', expected"),
-        ({"url": "template-ipfs://{ipfscid:1:dag-pb:reserve:sha2-256}"}, "expected 'template-ipfs"),
+        ({"url": "template-ipfs://{ipfscid:1:raw:reserve:sha2-256}"}, "expected 'template-ipfs"),
         ({"name": "HexMap 42"}, "not marked ARC-3"),
         ({"reserve": reserve_address_from_cid(metadata_cid(OTHER))}, "but the metadata's CID is"),
         (
             {"metadata-hash": base64.b64encode(hashlib.sha256(OTHER).digest()).decode()},
-            "is not sha256\\(metadata\\)",
+            "is not the metadata CID's digest",
         ),
         ({"metadata-hash": None}, "no metadata hash"),
         ({"total": 2}, "total is 2, an NFT has total 1"),

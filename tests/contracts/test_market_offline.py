@@ -842,7 +842,7 @@ def test_deliver_mints_the_arc19_nft_and_leaves_the_registry_alone(market: Offli
     assert int(asset.total) == 1 and int(asset.decimals) == 0
     assert asset.unit_name.value == b"HEXMAP"
     assert asset.name.value == f"HexMap {CELLS[-1]}@arc3".encode()
-    assert asset.url.value == b"template-ipfs://{ipfscid:1:raw:reserve:sha2-256}"
+    assert asset.url.value == b"template-ipfs://{ipfscid:0:dag-pb:reserve:sha2-256}"
     assert asset.reserve.bytes.value == digest
     assert asset.metadata_hash.value == digest
     assert asset.manager == market.app.address

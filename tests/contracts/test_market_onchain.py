@@ -111,7 +111,7 @@ def test_full_job_first_price(chain, market, orderer, robots) -> None:
     assert (auction.job.winner, auction.job.price) == (winner.address, 700_000)
 
     metadata = metadata_for(market, auction.job_id, cell, winner, NAMES[1])
-    digest = hashlib.sha256(metadata).digest()
+    digest = bytes(meta.metadata_cid(metadata).raw_digest)  # what the reserve address holds
     content = hashlib.sha256(b"the map").digest()
     delivered = books(
         market.deliver(winner.address, auction.job_id, digest, content, 950, 40), winner.address
