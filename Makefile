@@ -103,6 +103,7 @@ bench: $(STAMP)  ## every benchmark script (figures printed, nothing asserted)
 	$(PY) benchmarks/grid_bench.py
 	$(PY) benchmarks/sim_bench.py
 	$(PY) benchmarks/market_costs.py
+	$(PY) benchmarks/ipfs_bench.py
 
 lock:  ## re-resolve requirements.lock from pyproject.toml (needs network to PyPI)
 	@python=$$(scripts/find-python.sh) || exit 1; scripts/lock.sh "$$python"
