@@ -8,7 +8,6 @@ import contextlib
 import ctypes
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -19,7 +18,8 @@ from pathlib import Path
 from typing import IO, Any
 
 from devnet.node import read_env_file
-from fleet.folder import MarketFolder
+from fleet.folder import MarketFolder, free_port, slug
+from market.content.node import NodePlan
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 
@@ -67,12 +67,6 @@ def stop_all_processes() -> None:
 
 
 atexit.register(stop_all_processes)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class DevnetProcess:
@@ -200,6 +194,19 @@ def robot_process(
         command=[sys.executable, "-m", "agents.robot", "run", "--config", str(p.config_path)],
         log_path=folder.root / "logs" / f"{name}.log",
         env=child_env(network_env),
+        on_line=on_line,
+    )
+
+
+def node_process(
+    folder: MarketFolder, plan: NodePlan, on_line: Callable[[str, str], None] | None = None
+) -> AgentProcess:
+    """A company's IPFS node host (`python -m market.content.node`) as a process of its own."""
+    return AgentProcess(
+        name=f"ipfs {plan.name}",
+        command=plan.command(),
+        log_path=folder.root / "logs" / f"ipfs-{slug(plan.name)}.log",
+        env=plan.environment(),
         on_line=on_line,
     )
 

@@ -566,7 +566,7 @@ class RobotAgent:
             paths, entry.cell_id, job_id, int(job.detail.resolution_mm), mapped
         )
         entry.metadata_cid = str(cid)
-        mapped.cid_digest = hashlib.sha256(metadata).hexdigest()
+        mapped.cid_digest = bytes(cid.raw_digest).hex()  # the ARC-19 reserve address
         mapped.content_hash = hashlib.sha256(paths["pgm"].read_bytes()).hexdigest()
         self.save()
         return self._deliver(job_id, entry, job)
@@ -730,7 +730,7 @@ class RobotAgent:
                 f"{self.market.rules.min_coverage}, not published"
             )
         metadata, cid = self._store_map(paths, cell, 0, resolution_mm, mapped)
-        mapped.cid_digest = hashlib.sha256(metadata).hexdigest()
+        mapped.cid_digest = bytes(cid.raw_digest).hex()  # the ARC-19 reserve address
         mapped.content_hash = hashlib.sha256(paths["pgm"].read_bytes()).hexdigest()
         survey = SurveyEntry(
             cell_id=cell,
