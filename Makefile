@@ -51,11 +51,11 @@ format: $(STAMP)  ## apply ruff's fixes and formatting
 system-deps:  ## the Debian packages the tests cross-check against (ipfs-cid, chromium)
 	@scripts/system-deps.sh
 
-test: $(STAMP) $(ALGOKIT_STAMP) system-deps lint  ## install, build contracts (fails if committed artifacts are stale), lint, run every test
-	$(PY) -m contracts.build --check
-	$(PY) -m pytest -n $(PYTEST_WORKERS) --ignore=tests/ui --ignore=tests/agents $(PYTEST_ARGS)
+# The committed artifacts are checked against a fresh build once, by tests/test_build.py.
+test: $(STAMP) $(ALGOKIT_STAMP) system-deps lint  ## install, lint, run every test (stale contract artifacts fail tests/test_build.py); the slowest are listed
+	$(PY) -m pytest -n $(PYTEST_WORKERS) --durations=15 --ignore=tests/ui --ignore=tests/agents $(PYTEST_ARGS)
 	@echo "the UI and agent tests, in a random order (pytest-randomly; its seed is printed):"
-	$(PY) -m pytest -n $(PYTEST_WORKERS) -p randomly tests/ui tests/agents $(PYTEST_ARGS)
+	$(PY) -m pytest -n $(PYTEST_WORKERS) --durations=10 -p randomly tests/ui tests/agents $(PYTEST_ARGS)
 
 test-fast: $(STAMP)  ## the tests that need no chain
 	$(PY) -m pytest -n $(PYTEST_WORKERS) -m "not devnet" $(PYTEST_ARGS)

@@ -36,10 +36,6 @@ class Quote:
     route: tuple[str, ...] = ()  # the queue if this job is won, in mapping order
     end_pose: Pose | None = None  # where the robot ends after that route
 
-    @property
-    def marginal_distance_m(self) -> float:
-        return self.breakdown.distance_m
-
     def as_dict(self) -> dict[str, Any]:
         b = self.breakdown
         return {

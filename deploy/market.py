@@ -30,7 +30,6 @@ from contracts.artifacts.mapping_market.mapping_market_client import (
     Bounds,
     CreateArgs,
     Grid,
-    MappingMarketClient,
     MappingMarketFactory,
     MappingMarketMethodCallCreateParams,
     Rules,
@@ -185,12 +184,6 @@ def recorded_market(
     if problem is not None:
         raise DeployError(f"the recorded {name}: {problem}; run `python -m deploy`")
     return record
-
-
-def find_market(algorand: AlgorandClient, name: str = APP_NAME) -> MappingMarketClient:
-    """The typed client of the market recorded for this network (what the agents use)."""
-    record = recorded_market(algorand, name)
-    return MappingMarketClient(algorand=algorand, app_id=record.app_id)
 
 
 def deployer_account(algorand: AlgorandClient) -> SigningAccount:

@@ -154,10 +154,6 @@ class Store:
             return list(rows)
 
     # -- writes ------------------------------------------------------------------------------
-    def set_meta(self, key: str, value: str) -> None:
-        with self._lock:
-            self._db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", [key, value])
-
     def add_wallet(self, wallet_id: str, name: str) -> None:
         with self._lock:
             self._db.execute("INSERT INTO kmd_wallets VALUES (?, ?)", [wallet_id, name])

@@ -29,13 +29,8 @@ from __future__ import annotations
 import atexit
 import dataclasses
 import json
-import logging
 import math
 import multiprocessing
-import shutil
-import signal
-import sys
-import threading
 import time
 import tomllib
 import traceback
@@ -51,8 +46,8 @@ from agents.make_or_buy import Decision, Order
 from agents.orderer.agent import OrdererAgent
 from agents.orderer.config import load_orderer_config
 from agents.robot.state import JobEntry, RobotState
-from deploy.market import MarketConfig, deploy_market
-from deploy.network import advance_rounds, algorand_client, dispenser, last_round
+from deploy.market import MarketConfig
+from deploy.network import advance_rounds, last_round
 from experiments.allocation import (
     Allocation,
     AuctionRecord,
@@ -62,9 +57,9 @@ from experiments.allocation import (
     JobOutcome,
 )
 from experiments.problem import Planning, Problem
-from fleet.chain import scratch_dir
 from fleet.folder import MarketFolder, RobotSpecEntry, SiteSpec, prepare, toml_text
-from fleet.processes import AgentProcess, BlockClock, DevnetProcess, robot_process
+from fleet.live import MarketSession, SessionError, say_stderr, wait_registered
+from fleet.processes import AgentProcess, BlockClock, robot_process
 from market.award import Award, PricingRule, SealedBid
 from market.client import Event, Market, Windows, goldberg_grid
 from market.content import LocalContentStore
@@ -103,10 +98,6 @@ class MarketOptions:
     def __post_init__(self) -> None:
         if self.mode not in ("sequential", "parallel"):
             raise ValueError(f"market mode must be 'sequential' or 'parallel': {self.mode!r}")
-
-
-def say_stderr(text: str) -> None:
-    print(text, file=sys.stderr, flush=True)
 
 
 # ---------------------------------------------------------------------- the site
@@ -249,117 +240,29 @@ def robot_entries(
 # ---------------------------------------------------------------------- one chain for all runs
 
 
-class MarketSession:
-    """One chain and one MappingMarket app for every run of an experiment.
+class ExperimentSession(MarketSession):
+    """The experiments' market: its own app name and scratch folder, errors as FullStackError."""
 
-    With `network_env` None it starts a private devnet (its own process, free ports) under a
-    scratch folder; otherwise it uses that network (as `deploy.network` reads it). Either way
-    it deploys its own market app. `close()` stops the devnet and removes the folder (kept if a
-    run failed, for its logs)."""
+    scratch_prefix = "experiments-fullstack-"
+    market_name = MARKET_NAME
+    label = "fullstack"
 
-    def __init__(self, network_env: Mapping[str, str] | None = None, root: Path | None = None):
-        self.network_env = dict(network_env) if network_env is not None else None
-        self.root = root
-        self.devnet: DevnetProcess | None = None
-        self.env: dict[str, str] = {}
-        self.market: Market | None = None
-        self.runs = 0
-        self.keep = False  # a run failed: leave its folder for the logs
-        self._own_root = root is None
-        self._old_sigterm: Any = None
-
-    @property
-    def app_id(self) -> int:
-        assert self.market is not None, "the session is not open"
-        return self.market.app_id
-
-    @property
-    def algorand(self):
-        assert self.market is not None, "the session is not open"
-        return self.market.algorand
-
-    def open(self, say: Callable[[str], None] = say_stderr) -> MarketSession:
-        if self.market is not None:
-            return self
-        t0 = time.perf_counter()
-        self.root = self.root or scratch_dir("experiments-fullstack-")
-        self.root.mkdir(parents=True, exist_ok=True)
-        self._catch_sigterm()
+    def open(self, say: Callable[[str], None] = say_stderr) -> ExperimentSession:
         try:
-            if self.network_env is None:
-                self.devnet = DevnetProcess(self.root / "devnet")
-                self.env = self.devnet.start()
-            else:
-                self.env = self.network_env
-            algorand = algorand_client(self.env)
-            funder = dispenser(algorand, self.env)
-            deployed = deploy_market(
-                algorand, funder, MarketConfig(name=MARKET_NAME), self.root / "deployments.json"
-            )
-        except Exception as exc:
-            self.close()
-            raise FullStackError(f"{NAME}: the market could not be set up: {exc}") from None
-        _quiet_algokit()
-        self.market = Market(algorand, deployed.deployment.app_id)
-        where = "a private devnet" if self.devnet else f"{self.env.get('ALGOD_SERVER', '?')}"
-        say(
-            f"[fullstack] {where} at port {self.env.get('ALGOD_PORT', '?')}, MappingMarket app "
-            f"{self.app_id} deployed ({time.perf_counter() - t0:.1f} s)"
-        )
+            super().open(say)
+        except SessionError as exc:
+            raise FullStackError(f"{NAME}: {exc}") from None
         return self
 
-    def new_run_dir(self) -> Path:
-        assert self.root is not None
-        self.runs += 1
-        return self.root / f"run-{self.runs:03d}"
 
-    def close(self) -> None:
-        if self.devnet is not None:
-            self.devnet.stop()
-            self.devnet = None
-        self.market = None
-        if self._old_sigterm is not None:
-            if threading.current_thread() is threading.main_thread():
-                signal.signal(signal.SIGTERM, self._old_sigterm)
-            self._old_sigterm = None
-        if self._own_root and self.root is not None and not self.keep:
-            shutil.rmtree(self.root, ignore_errors=True)
-
-    def _catch_sigterm(self) -> None:
-        """SIGTERM becomes KeyboardInterrupt, so the robots and the devnet are stopped."""
-        if threading.current_thread() is not threading.main_thread():
-            return
-        if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
-            self._old_sigterm = signal.SIG_DFL
-            signal.signal(signal.SIGTERM, _interrupt)
-
-    def __enter__(self) -> MarketSession:
-        return self.open()
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
+_SHARED: ExperimentSession | None = None
 
 
-def _interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
-
-
-def _quiet_algokit() -> None:
-    """algokit-utils logs a traceback for every refused transaction; the agents retry and
-    report in one line (as the orderer's CLI does)."""
-    from algokit_utils.config import config
-
-    config.logger.setLevel(logging.CRITICAL)
-
-
-_SHARED: MarketSession | None = None
-
-
-def shared_session(say: Callable[[str], None] = say_stderr) -> MarketSession:
+def shared_session(say: Callable[[str], None] = say_stderr) -> ExperimentSession:
     """The process's session (a private devnet), started on first use and closed at exit."""
     global _SHARED
     if _SHARED is None:
-        _SHARED = MarketSession()
+        _SHARED = ExperimentSession()
         atexit.register(_close_shared)
     return _SHARED.open(say)
 
@@ -436,11 +339,10 @@ def run_market(
             start = last_round(algorand) + 1
             processes.extend(robot_process(folder, r.name, session.env).start()
                              for r in folder.robots)  # fmt: skip
-            if not _wait(lambda: all(market.provider(a) for a in robot_of),
-                         options.register_timeout_s, check_alive):  # fmt: skip
-                raise FullStackError(
-                    f"the robots did not register within {options.register_timeout_s:.0f} s"
-                )
+            try:
+                wait_registered(market, robot_of, options.register_timeout_s, check_alive)
+            except SessionError as exc:
+                raise FullStackError(str(exc)) from None
             first = last_round(algorand) + 1
             deposits = -_min_balances(algorand, [*accounts, market.address])
             agent = _orderer(folder, market)

@@ -29,6 +29,7 @@ from agents.robot.state import JobEntry, SurveyEntry, SurveyPhase
 from deploy.market import MarketConfig, deploy_market
 from deploy.network import advance_rounds, algorand_client, dispenser
 from fleet.folder import DEMO_LAT_LON, DEMO_ROBOTS, MarketFolder, SiteSpec, prepare
+from fleet.live import wait_registered, wait_until
 from fleet.processes import (
     BlockClock,
     DevnetProcess,
@@ -72,15 +73,6 @@ def fees_paid(algorand, addresses: set[str], first: int, last: int) -> int:
             if sender(stxn) in addresses:
                 total += int(stxn["txn"].get("fee", 0))
     return total
-
-
-def wait_for(predicate, timeout_s: float, what: str, poll_s: float = 0.2) -> None:
-    deadline = time.time() + timeout_s
-    while time.time() < deadline:
-        if predicate():
-            return
-        time.sleep(poll_s)
-    raise UserError(f"timed out after {timeout_s:.0f} s waiting for {what}")
 
 
 def printer(prefix_width: int = 8):
@@ -295,11 +287,7 @@ def main(argv: list[str] | None = None) -> int:
         with BlockClock(lambda: advance_rounds(algorand, 1), interval_s=0.25):
             for r in folder.robots:
                 processes.append(robot_process(folder, r.name, env, on_line).start())
-            wait_for(
-                lambda: all(market.provider(p.account.address) for p in folder.robots),
-                60,
-                "the robots to register",
-            )
+            wait_registered(market, (p.account.address for p in folder.robots), 60)
             say(f"3. so-1 orders the paper's seven hexagons ({args.mode} sealed-bid auctions)")
             t_order = time.time()
             so1 = orderer_process(
@@ -319,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
                 surveys = folder.robot_state("beta-1").surveys.values()
                 return next((s for s in surveys if s.phase is SurveyPhase.LISTED), None)
 
-            wait_for(survey_listed, 60, "beta-1's survey to be listed")
+            wait_until(survey_listed, 60, "beta-1's survey to be listed")
             survey = survey_listed()
             resale = {"cell_id": survey.cell_id, "nft": survey.asset}
             say(f"5. so-2 needs cell {survey.cell_id}: make or buy?")

@@ -26,9 +26,6 @@ class Pose:
     def xy(self) -> tuple[float, float]:
         return (self.x, self.y)
 
-    def distance_to(self, other: Pose) -> float:
-        return math.hypot(other.x - self.x, other.y - self.y)
-
     def as_list(self) -> list[float]:
         return [round(self.x, 6), round(self.y, 6), round(self.theta, 6)]
 

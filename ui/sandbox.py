@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import shutil
-import time
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
@@ -30,6 +29,7 @@ from deploy.market import MarketConfig, deploy_market
 from deploy.network import advance_rounds, network_env
 from fleet.chain import chain_session
 from fleet.folder import DEMO_LAT_LON, DEMO_ROBOTS, MarketFolder, SiteSpec, prepare
+from fleet.live import wait_registered
 from fleet.processes import BlockClock, robot_process
 from market.client import MIN_LISTING_PRICE, Market, Windows
 from ui.orderer import load_orderer
@@ -69,15 +69,6 @@ class Sandbox:
     @property
     def robots_dir(self) -> Path:
         return self.root / "state"
-
-
-def _wait(predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
-    deadline = time.time() + timeout_s
-    while time.time() < deadline:
-        if predicate():
-            return
-        time.sleep(0.2)
-    raise UserError(f"sandbox: timed out after {timeout_s:.0f} s waiting for {what}")
 
 
 @contextmanager
@@ -132,11 +123,7 @@ def sandbox(
             proc = robot_process(folder, r.name, env).start()
             stack.callback(proc.stop)
         say(f"sandbox: robots {', '.join(r.name for r in folder.robots)} starting")
-        _wait(
-            lambda: all(market.provider(p.account.address) for p in folder.robots),
-            90,
-            "the robots to register as providers",
-        )
+        wait_registered(market, (p.account.address for p in folder.robots), 90)
         box = Sandbox(root, dict(env), algorand, app_id, folder, site_cells, seven)
         if seed_listing:
             _seed_listing(box, say)

@@ -22,11 +22,9 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import asdict
-from pathlib import Path
 from typing import Any
 
 from algokit_utils import AlgorandClient, SigningAccount
-from algosdk import encoding
 
 from agents.durable import load_state, write_json_atomic
 from agents.errors import UserError
@@ -41,7 +39,8 @@ from agents.market_view import fetch_map, listings_for_cell, owned_maps, verify_
 from agents.orderer.config import OrdererConfig
 from agents.orderer.funds import check_order_funds
 from agents.orderer.state import JobState, OrderedJob, OrdererState, OrderRecord
-from market.client import BID_PREFIX, Detail, Market, Status, Windows, windows_problem
+from agents.runtime import learn_award_prices, short_error
+from market.client import Detail, Market, Status, Windows, windows_problem
 from market.content import ContentStore
 from market.events import EventFollower
 
@@ -54,14 +53,6 @@ SETTLE_GRACE_ROUNDS = 8
 
 class OrderError(UserError):
     """An order the market or the orderer's balance cannot take (one line for the user)."""
-
-
-def _short(exc: BaseException) -> str:
-    lines = str(exc).strip().splitlines() or [type(exc).__name__]
-    for line in lines:
-        if "logic eval error" in line:
-            return line[:300]
-    return lines[0][:300]
 
 
 class OrdererAgent:
@@ -98,10 +89,7 @@ class OrdererAgent:
 
     def learn_prices(self) -> None:
         """Winning prices of the market's auctions, from its Awarded events (anyone's jobs)."""
-        for ev in self.events.poll():
-            if ev.name == "Awarded":
-                self.state.award_prices.append(int(ev.args["price"]))
-        self.state.award_prices = self.state.award_prices[-50:]
+        self.state.award_prices = learn_award_prices(self.state.award_prices, self.events.poll())
 
     def quote(self, order: Order) -> list[CellDecision]:
         """Steps 2-5 of make-or-buy for every cell of the order, from the chain and the store."""
@@ -162,7 +150,7 @@ class OrdererAgent:
                 "cell %d: buying NFT %d failed (%s); making it",
                 decision.cell_id,
                 listing.asset_id,
-                _short(exc),
+                short_error(exc),
             )
             record.to_make.append(decision.cell_id)
             self.save()
@@ -201,9 +189,6 @@ class OrdererAgent:
                 actions.append(f"order {record.order_id} finished")
         self.save()
         return actions
-
-    def open_jobs(self) -> list[OrderedJob]:
-        return [j for j in self.state.jobs.values() if not j.state.final]
 
     def _order_finished(self, record: OrderRecord) -> bool:
         if record.to_make or record.creating:
@@ -258,7 +243,7 @@ class OrdererAgent:
                 del record.creating[str(cell)]
                 record.to_make.insert(0, cell)
                 self.save()
-                actions.append(f"cell {cell}: create_job failed, will retry ({_short(exc)})")
+                actions.append(f"cell {cell}: create_job failed, will retry ({short_error(exc)})")
                 break
             del record.creating[str(cell)]
             self._track(record, cell, int(result.value), current)
@@ -313,7 +298,7 @@ class OrdererAgent:
                 except Exception as exc:
                     again = self.market.job(job.job_id)
                     if again is not None and again.status == Status.OPEN:
-                        return f"job {job.job_id}: close failed ({_short(exc)})"
+                        return f"job {job.job_id}: close failed ({short_error(exc)})"
                     # the winner closed it first: nothing to do
                 job.closed_round = current
                 return f"job {job.job_id}: auction closed"
@@ -351,7 +336,7 @@ class OrdererAgent:
             except Exception as exc:
                 again = self.market.job(job.job_id)
                 if again is not None and again.status in (Status.EXPIRED, Status.AWARDED):
-                    return f"job {job.job_id}: reclaim failed ({_short(exc)})"
+                    return f"job {job.job_id}: reclaim failed ({short_error(exc)})"
             job.state = JobState.RECLAIMED
             job.finished_time = time.time()
             self._settle_losing_bids(job, None, current)
@@ -376,7 +361,7 @@ class OrdererAgent:
             try:  # the winner was paid by its claim; collect the NFT so the job can close
                 self.market.accept(self.address, job.job_id)
             except Exception as exc:
-                return f"job {job.job_id}: collecting the NFT failed ({_short(exc)})"
+                return f"job {job.job_id}: collecting the NFT failed ({short_error(exc)})"
             job.state = JobState.COLLECTED
             job.finished_time = time.time()
             job.notes.append("the winner claimed payment after the acceptance deadline")
@@ -392,7 +377,7 @@ class OrdererAgent:
         try:
             self.market.accept(self.address, job.job_id)
         except Exception as exc:
-            return f"job {job.job_id}: accept failed, will retry ({_short(exc)})"
+            return f"job {job.job_id}: accept failed, will retry ({short_error(exc)})"
         job.state = JobState.ACCEPTED
         job.finished_time = time.time()
         return f"job {job.job_id}: delivery validated and accepted: NFT {job.asset} is ours"
@@ -425,19 +410,12 @@ class OrdererAgent:
         job."""
         if job.bids_settled:
             return
-        prefix = BID_PREFIX + job.job_id.to_bytes(8, "big")
         winner = str(onchain.winner) if onchain is not None else job.winner
         robots_late = current > job.closed_round + SETTLE_GRACE_ROUNDS
         remaining = 0
-        for name in self.market.box_names():
-            if len(name) != 41 or not name.startswith(prefix):
-                continue
-            bidder = encoding.encode_address(name[9:])
+        for bidder, bid in self.market.bids_of_job(job.job_id).items():
             if bidder == winner and onchain is not None:
                 continue  # the winner's bid is settled with the job
-            bid = self.market.bid(job.job_id, bidder)
-            if bid is None:
-                continue  # settled meanwhile
             if bid.revealed and not robots_late:
                 remaining += 1
                 continue
@@ -447,7 +425,10 @@ class OrdererAgent:
                 if self.market.bid(job.job_id, bidder) is not None:
                     remaining += 1
                     log.info(
-                        "job %d: settling %s's bid failed (%s)", job.job_id, bidder[:8], _short(exc)
+                        "job %d: settling %s's bid failed (%s)",
+                        job.job_id,
+                        bidder[:8],
+                        short_error(exc),
                     )
         job.bids_settled = remaining == 0 and job.state.final
 
@@ -461,7 +442,7 @@ class OrdererAgent:
                 for action in self.step():
                     log.info(action)
             except (OSError, ConnectionError, TimeoutError) as exc:
-                log.warning("chain unreachable (%s); retrying", _short(exc))
+                log.warning("chain unreachable (%s); retrying", short_error(exc))
                 time.sleep(1.0)
                 continue
             if all(o.done for o in self.state.orders):
@@ -480,10 +461,6 @@ def _decision_dict(d: CellDecision) -> dict[str, Any]:
         "listing_price": d.listing.price_microalgo if d.listing else None,
         "make_estimate": d.make_estimate.price_microalgo if d.make_estimate else None,
     }
-
-
-def state_path(config: OrdererConfig) -> Path:
-    return config.state_dir / "state.json"
 
 
 UNAVAILABLE = "not available"  # agents.market_view's word for content that could not be fetched

@@ -47,6 +47,7 @@ from agents.robot.state import (
     SurveyEntry,
     SurveyPhase,
 )
+from agents.runtime import learn_award_prices, median_price, short_error
 from agents.site import Site, robot_world
 from market.client import MIN_LISTING_PRICE, Market, Status, new_salt
 from market.content import ContentStore
@@ -59,17 +60,6 @@ log = logging.getLogger("robot")
 ZERO_ADDRESS = "AAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAY5HFKQ"
 # Rounds after the reveal window before a robot closes an auction itself (the orderer's step).
 CLOSE_GRACE_ROUNDS = 2
-
-
-def _short(exc: BaseException) -> str:
-    """One line of an exception (algod and algokit errors can span many)."""
-    text = str(exc).strip().splitlines()
-    line = text[0] if text else type(exc).__name__
-    for candidate in text:
-        if "logic eval error" in candidate or "assert failed" in candidate:
-            line = candidate
-            break
-    return line[:300]
 
 
 @dataclass
@@ -140,7 +130,7 @@ class RobotAgent:
                 kind = failure_kind(exc)
                 if kind is None:
                     raise
-                text = _short(exc) if kind == CHAIN else local_text(exc)
+                text = short_error(exc) if kind == CHAIN else local_text(exc)
                 if trouble is None or trouble[0] != kind:
                     since = time.time()
                 if trouble != (kind, text):  # say it once, not on every retry
@@ -221,12 +211,12 @@ class RobotAgent:
         """Why the chain refused a group: for a shortfall, the account's figures (the group's
         cost built again, not sent); else the chain's own words."""
         if not is_funds_error(exc):
-            return _short(exc)
+            return short_error(exc)
         try:
             need = group_cost(compose(), self.address)
             return shortfall(self.address, spendable(self.algorand, self.address), need, what)
         except Exception:  # the explanation must not hide the refusal
-            return f"the account {self.address} cannot pay for it ({_short(exc)})"
+            return f"the account {self.address} cannot pay for it ({short_error(exc)})"
 
     # ------------------------------------------------------------------ one job
 
@@ -393,7 +383,7 @@ class RobotAgent:
                 self.market.reveal_bid, job_id, price=entry.price, salt=bytes.fromhex(entry.salt)
             )
         except Exception as exc:
-            return f"job {job_id}: reveal failed, will retry ({_short(exc)})"
+            return f"job {job_id}: reveal failed, will retry ({short_error(exc)})"
         entry.phase = JobPhase.REVEALED
         self.save()
         return f"job {job_id}: revealed {entry.price} microalgo"
@@ -407,7 +397,7 @@ class RobotAgent:
             except Exception as exc:
                 job = self.market.job(job_id)
                 if job is not None and job.status == Status.OPEN:
-                    return f"job {job_id}: close failed, will retry ({_short(exc)})"
+                    return f"job {job_id}: close failed, will retry ({short_error(exc)})"
             job = self.market.job(job_id)
             if job is None or job.status == Status.OPEN:
                 return None
@@ -440,7 +430,9 @@ class RobotAgent:
             self.market.settle_bid(self.address, job_id, bidder=self.address)
         except Exception as exc:
             if self.market.bid(job_id, self.address) is not None:
-                log.info("job %d: settling our bid failed, will retry (%s)", job_id, _short(exc))
+                log.info(
+                    "job %d: settling our bid failed, will retry (%s)", job_id, short_error(exc)
+                )
                 return  # (else somebody settled it for us meanwhile)
         entry.bid_settled = True
         self.save()
@@ -452,7 +444,7 @@ class RobotAgent:
             try:
                 self.market.claim_payment(self.address, job_id)
             except Exception as exc:
-                return f"job {job_id}: claim failed, will retry ({_short(exc)})"
+                return f"job {job_id}: claim failed, will retry ({short_error(exc)})"
             entry.phase = JobPhase.DONE
             entry.reason = "claimed: the orderer did not accept in time"
             self.save()
@@ -540,7 +532,7 @@ class RobotAgent:
             paths, mapped, end_pose = future.result()
         except Exception as exc:  # a simulation failure: try again next tick
             log.exception("mapping %s %s failed", kind, key)
-            return f"mapping {kind} {key} failed, will retry ({_short(exc)})"
+            return f"mapping {kind} {key} failed, will retry ({short_error(exc)})"
         self.state.pose = end_pose.as_list()
         self.last_path = mapped.path
         self.mapping_time.add(mapped.wall_s)
@@ -584,7 +576,7 @@ class RobotAgent:
                 resolution_mm=int(job.detail.resolution_mm),
             )
         except Exception as exc:
-            return f"job {job_id}: deliver failed, will retry ({_short(exc)})"
+            return f"job {job_id}: deliver failed, will retry ({short_error(exc)})"
         entry.asset = int(result.value)
         entry.phase = JobPhase.DELIVERED
         self._unqueue(job_id)
@@ -749,15 +741,12 @@ class RobotAgent:
         """The asking price of a survey: `list_factor` x what it cost, but no more than
         `undercut` x the market's median winning price (so that buying beats making), and never
         below what it cost nor below the market's least listing price."""
-        for event in self.events.poll():
-            if event.name == "Awarded":
-                self.state.award_prices.append(int(event.args["price"]))
-        self.state.award_prices = self.state.award_prices[-50:]
+        self.state.award_prices = learn_award_prices(self.state.award_prices, self.events.poll())
         self.state.events_round = self.events.next_round
         policy = self.config.survey
         ask = round(policy.list_factor * real_cost)
-        if self.state.award_prices:
-            median = sorted(self.state.award_prices)[len(self.state.award_prices) // 2]
+        median = median_price(self.state.award_prices)
+        if median is not None:
             ask = min(ask, round(policy.undercut * median))
         return max(ask, real_cost, MIN_LISTING_PRICE)
 
@@ -789,9 +778,7 @@ class RobotAgent:
                 price=survey.price,
             )
         except Exception as exc:
-            return (
-                f"publishing the survey of cell {survey.cell_id} failed, will retry ({_short(exc)})"
-            )
+            return f"publishing the survey of cell {survey.cell_id} failed, will retry ({short_error(exc)})"
         survey.asset, survey.phase = int(result.value), SurveyPhase.LISTED
         survey.expires_round = int(result.event("Listed").args["expires_round"])
         self.save()
@@ -817,7 +804,7 @@ class RobotAgent:
             else:
                 expires = int(listed.expires_round)
         except Exception as exc:
-            return f"relisting NFT {survey.asset} failed, will retry ({_short(exc)})"
+            return f"relisting NFT {survey.asset} failed, will retry ({short_error(exc)})"
         survey.phase, survey.expires_round = SurveyPhase.LISTED, expires
         self.save()
         return (

@@ -50,10 +50,10 @@ def test_a_new_job_goes_where_it_adds_least(world):
     best = min(options, key=lambda r: options[r][0])
     quote = p.quote("h2")
     assert quote.route == best
-    assert quote.marginal_distance_m == pytest.approx(options[best][0] - base)
+    assert quote.breakdown.distance_m == pytest.approx(options[best][0] - base)
     assert (
         quote.price_microalgo
-        == CostModel.from_config({}).price(quote.marginal_distance_m).price_microalgo
+        == CostModel.from_config({}).price(quote.breakdown.distance_m).price_microalgo
     )
     assert quote.end_pose == options[best][1]
     assert quote.planned.hexagon_id == "h2" and quote.reachable
@@ -69,7 +69,7 @@ def test_appending_prices_the_job_after_the_whole_queue(world):
     quote = p.quote("h1")
     alone = plan_job(world, end, "h1", "centroids", robot="r1")
     assert quote.route == ("h4", "h0", "h1")
-    assert quote.marginal_distance_m == pytest.approx(alone.distance_m)
+    assert quote.breakdown.distance_m == pytest.approx(alone.distance_m)
     assert quote.end_pose == alone.end_pose
 
 
@@ -106,7 +106,7 @@ def test_the_job_under_way_keeps_its_place(world):
         chained(world, end_of_head.end_pose, (*rest[:i], "h3", *rest[i:]))[0]
         for i in range(len(rest) + 1)
     ]
-    assert p.quote("h3").marginal_distance_m == pytest.approx(min(options) - base)
+    assert p.quote("h3").breakdown.distance_m == pytest.approx(min(options) - base)
 
 
 def test_a_win_on_an_old_quote_keeps_the_job_under_way(world):
@@ -130,7 +130,7 @@ def test_a_restarted_robot_rebuilds_its_queue(world):
     after_pinned = chained(world, depot, ["h4", "h3"])[1]
     base = chained(world, after_pinned, ["h0"])[0]
     best = min(chained(world, after_pinned, order)[0] for order in (("h1", "h0"), ("h0", "h1")))
-    assert quote.marginal_distance_m == pytest.approx(best - base)
+    assert quote.breakdown.distance_m == pytest.approx(best - base)
     empty = planner(world)
     empty.restore([])
     assert empty.queue == [] and empty.future_pose == depot

@@ -16,9 +16,9 @@ from agents.site import load_site
 from experiments import fullstack
 from experiments.fullstack import (
     NAME,
+    ExperimentSession,
     FullStackAuction,
     MarketOptions,
-    MarketSession,
     bid_breakdown,
     cost_table,
     market_grid,
@@ -123,7 +123,7 @@ def market_run(grid_scenario):
     ids = [h.id for h in grid_scenario.hexagons]
     problem = Problem(grid_scenario, default_costs(["r1", "r2"]), (ids[4], ids[1]), seed=3)
     lines: list[str] = []
-    with MarketSession() as session:
+    with ExperimentSession() as session:
         method = FullStackAuction(session=session, say=lines.append)
         records, decisions = run_problem(problem, [method, SequentialAuction()])
         root = session.root
@@ -193,7 +193,7 @@ def held_run(grid_scenario):
         ("1149015580917", "1149015056629", "1149015056628"),
         seed=5,
     )
-    with MarketSession() as session:
+    with ExperimentSession() as session:
         held = FullStackAuction(
             MarketOptions(hold_rounds=HOLD_ROUNDS), session=session, name="held"
         )
