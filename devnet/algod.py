@@ -11,6 +11,7 @@ import msgpack
 from . import genesis, jig, views
 from .chain import Chain, NotFound, RejectedError
 from .codec import address_bytes, b64, is_address, sha512_256, split_signed_txns
+from .simulate import simulate_cached
 from .web import ApiError, Request, Response, Router
 
 MAX_AVM_VERSION = 10
@@ -185,7 +186,7 @@ def algod_router(chain: Chain) -> Router:
         if not isinstance(request, dict) or not isinstance(request.get("txn-groups"), list):
             raise ApiError(400, "simulate request has no txn-groups")
         _check_simulate_request(request)
-        return chain.simulate(request, req.body)
+        return simulate_cached(chain, request, req.body)
 
     def block(req: Request) -> Any:
         rnd = req.int_param("round")

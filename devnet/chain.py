@@ -18,8 +18,6 @@ the ledger before the next one is made.
 from __future__ import annotations
 
 import contextlib
-import copy
-import hashlib
 import json
 import logging
 import os
@@ -950,27 +948,6 @@ class Chain:
             }
             out.append(pack(self.internal.signed(txn)))
         return b"".join(out)
-
-    def simulate(self, request: dict[str, Any], body: bytes | None = None) -> dict[str, Any]:
-        """algod's ``POST /v2/transactions/simulate`` (see simulate.py). The same request
-        against the same ledger gives the same answer, so answers are kept per ledger state
-        (read-only calls that agents poll are then free)."""
-        from .simulate import simulate  # simulate.py builds on this module
-
-        key = (self._generation, hashlib.sha256(body).digest()) if body is not None else None
-        if key is not None:
-            with self._state:
-                cached = self._simulated.get(key)
-            if cached is not None:
-                self.stats["simulate_cache_hits"] += 1
-                return copy.deepcopy(cached)
-        response = simulate(self, request)
-        if key is not None and key[0] == self._generation:
-            with self._state:
-                self._simulated[key] = copy.deepcopy(response)
-                while len(self._simulated) > 256:
-                    self._simulated.popitem(last=False)
-        return response
 
 
 def spares_wanted() -> bool:

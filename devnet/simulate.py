@@ -9,6 +9,8 @@ the evaluator's error naming it, and a hint to pass it.
 
 from __future__ import annotations
 
+import copy
+import hashlib
 import re
 import shutil
 import sqlite3
@@ -162,3 +164,25 @@ def _point_auth(ledger_dir: Path, senders: set[bytes], auth: bytes) -> None:
         db.commit()
     finally:
         db.close()
+
+
+def simulate_cached(
+    chain: Chain, request: dict[str, Any], body: bytes | None = None
+) -> dict[str, Any]:
+    """algod's ``POST /v2/transactions/simulate``. The same request against the same ledger
+    gives the same answer, so answers are kept per ledger state (read-only calls that agents
+    poll are then free)."""
+    key = (chain._generation, hashlib.sha256(body).digest()) if body is not None else None
+    if key is not None:
+        with chain._state:
+            cached = chain._simulated.get(key)
+        if cached is not None:
+            chain.stats["simulate_cache_hits"] += 1
+            return copy.deepcopy(cached)
+    response = simulate(chain, request)
+    if key is not None and key[0] == chain._generation:
+        with chain._state:
+            chain._simulated[key] = copy.deepcopy(response)
+            while len(chain._simulated) > 256:
+                chain._simulated.popitem(last=False)
+    return response
