@@ -36,6 +36,7 @@ class Decision(StrEnum):
     BUY = "buy"  # buy a listed map
     MAKE = "make"  # open an auction to have it made
     NONE = "none"  # neither buying nor making fits the budget
+    IN_PROGRESS = "in_progress"  # the SO's own job (or order) for the cell is not finished yet
 
 
 @dataclass(frozen=True)
@@ -192,9 +193,12 @@ def decide_cell(
     owned: Sequence[OwnedMap],
     listings: Sequence[ListingOffer],
     evidence: MakeEvidence,
+    in_progress: str | None = None,
 ) -> CellDecision:
     """Steps 2-5 for one cell of the order (supply and cost are looked at even for an owned map,
-    so that the performance measures know what owning it saved)."""
+    so that the performance measures know what owning it saved). `in_progress` says what the SO
+    already has under way for the cell (a job still open, a cell queued in an earlier order):
+    like a held map, it is not made or bought twice."""
     reasons: list[str] = []
     # Step 2: own maps.
     mine = [m for m in owned if m.cell_id == cell_id]
@@ -259,6 +263,9 @@ def decide_cell(
 
     if best:  # the other options are still priced, for the performance measures
         return result(Decision.OWNED, "nothing to buy or make", 0)
+    if in_progress:
+        reasons.append(f"own jobs: {in_progress}")
+        return result(Decision.IN_PROGRESS, "one job per cell at a time: wait for it", 0)
     if buy_ok and (make_price is None or not make_ok or buy_price <= make_price):
         if make_price is None:
             why = "its price is known, making it has no price evidence"

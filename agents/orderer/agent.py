@@ -96,12 +96,28 @@ class OrdererAgent:
         self.learn_prices()
         owned = owned_maps(self.algorand, self.market, self.store, self.address)
         evidence = MakeEvidence(recent_prices_microalgo=tuple(self.state.award_prices))
+        under_way = self.cells_in_progress()
         decisions = []
         for cell in order.cells:
             offers = listings_for_cell(self.algorand, self.market, self.store, cell)
             offers = [o for o in offers if o.seller != self.address]
-            decisions.append(decide_cell(order, cell, owned, offers, evidence))
+            decisions.append(decide_cell(order, cell, owned, offers, evidence, under_way.get(cell)))
         return decisions
+
+    def cells_in_progress(self) -> dict[int, str]:
+        """Cells this orderer already has under way, with what: a job whose map may still come
+        (open, awarded, delivered), or a cell an unfinished order will open a job for. Ordering
+        them again would escrow a second budget for one map."""
+        out: dict[int, str] = {}
+        for job in self.state.jobs.values():
+            if job.state in (JobState.OPEN, JobState.AWARDED, JobState.DELIVERED):
+                out[job.cell_id] = f"your job {job.job_id} for this cell is {job.state}"
+        for record in self.state.orders:
+            if record.done:
+                continue
+            for cell in [*record.to_make, *(int(c) for c in record.creating)]:
+                out.setdefault(cell, f"your order {record.order_id} will open a job for it")
+        return out
 
     def check_windows(self, windows: Windows) -> None:
         """Refuse windows the market's protocol would refuse, before any money moves."""

@@ -10,7 +10,7 @@ from __future__ import annotations
 import pytest
 from market_harness import fees_since, live_market, step_until, wait_until
 
-from agents.make_or_buy import Order
+from agents.make_or_buy import Decision, Order
 from agents.orderer.state import JobState
 from agents.robot.state import JobPhase
 from market.client import Status, Windows
@@ -191,3 +191,32 @@ def test_winner_claims_payment_when_the_orderer_does_not_accept(chain, market, t
         assert so.state.jobs[str(job_id)].state in (JobState.COLLECTED, JobState.ACCEPTED)
         live.stop_all()
         _conserved(live, before, first_round)
+
+
+def test_a_cell_with_a_job_under_way_is_not_ordered_twice(chain, market, tmp_path):
+    """A second order (another tab, a reload, a retry) of a cell whose job is still open opens no
+    second job and escrows nothing; the cells not under way are made as usual."""
+    with live_market(chain, market, tmp_path) as live:
+        so = live.orderer()
+        first = _order(so, live.cells[:1])
+        step_until(so, lambda: first.jobs, 30, "the first job to open")
+        jobs_before, escrow_before = market.job_count(), live.balances()[so.address]
+        record, decisions = so.place_order(
+            Order(tuple(live.cells[:2]), resolution_m=0.05, min_coverage_permille=900,
+                  max_price_microalgo=1_000_000),
+            "sequential",
+            Windows(commit=12, reveal=12, delivery=300, accept=100),
+        )  # fmt: skip
+        assert [d.decision for d in decisions] == [Decision.IN_PROGRESS, Decision.MAKE]
+        job_id = first.jobs[str(live.cells[0])]
+        assert f"your job {job_id} for this cell is open" in decisions[0].reasons[-2]
+        assert record.to_make == [live.cells[1]]
+        assert market.job_count() == jobs_before  # nothing opened, nothing escrowed yet
+        assert live.balances()[so.address] == escrow_before
+        # and the cell queued by the first order is under way too, until that order is done
+        _, again = so.place_order(
+            Order((live.cells[1],), resolution_m=0.05, min_coverage_permille=900),
+            "sequential",
+            Windows(commit=12, reveal=12, delivery=300, accept=100),
+        )
+        assert again[0].decision is Decision.IN_PROGRESS

@@ -70,6 +70,17 @@ def test_make_when_buying_costs_more():
     assert "decision: make: it is expected to save 0.080000 ALGO (20%) against buying" in d.reasons
 
 
+def test_a_cell_already_under_way_is_neither_made_nor_bought_again():
+    under_way = "your job 8 for this cell is awarded"
+    for listings in ([], [listing(1)]):  # even a bargain: the map on its way is already paid for
+        d = decide_cell(ORDER, 42, [], listings, AUCTIONS, in_progress=under_way)
+        assert d.decision is Decision.IN_PROGRESS and d.expected_cost_microalgo == 0
+        assert f"own jobs: {under_way}" in d.reasons
+    owned = [OwnedMap(42, 777, 0.04, 990)]  # a held map still comes first
+    assert decide_cell(ORDER, 42, owned, [], AUCTIONS, under_way).decision is Decision.OWNED
+    assert decide_cell(ORDER, 42, [], [], AUCTIONS, None).decision is Decision.MAKE
+
+
 def test_listings_that_fall_short_are_named_and_not_bought():
     offered = [listing(10, resolution=0.2, coverage=500, listing_id=3), listing(10, cell=99)]
     d = decide_cell(ORDER, 42, [], offered, AUCTIONS)
