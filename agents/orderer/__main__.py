@@ -171,6 +171,21 @@ def _quiet_libraries() -> None:
     config.logger.setLevel(logging.CRITICAL)
 
 
+def _follow(agent: OrdererAgent, timeout_s: float | None) -> int:
+    """Follow the open orders; 0 when all finished, else 3 with one line saying what is left."""
+    finished = agent.follow(timeout_s=timeout_s)
+    print_status(agent)
+    if finished:
+        return 0
+    left = sum(1 for o in agent.state.orders if not o.done)
+    print(
+        f"error: stopped following after {timeout_s or 0:.0f} s with {left} order(s) unfinished "
+        f"({agent.waiting_for().split(': ', 1)[-1]}); resume with `orderer follow`",
+        file=sys.stderr,
+    )
+    return 3
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="orderer", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -238,13 +253,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.no_wait:
             agent.step()
             return 0
-        finished = agent.follow(timeout_s=args.timeout)
-        print_status(agent)
-        return 0 if finished else 3
+        return _follow(agent, args.timeout)
     if args.command == "follow":
-        finished = agent.follow(timeout_s=args.timeout)
-        print_status(agent)
-        return 0 if finished else 3
+        return _follow(agent, args.timeout)
     if args.command == "status":
         print_status(agent)
         return 0

@@ -49,6 +49,8 @@ log = logging.getLogger("orderer")
 # Rounds after the auction closes before the orderer settles a revealed losing bid itself (each
 # robot settles its own; this only frees the job box when a robot has gone quiet).
 SETTLE_GRACE_ROUNDS = 8
+# Seconds without news after which `follow` says what it is waiting for.
+HEARTBEAT_S = 10.0
 
 
 class OrderError(UserError):
@@ -450,13 +452,31 @@ class OrdererAgent:
 
     # ------------------------------------------------------------------ running
 
+    def waiting_for(self) -> str:
+        """One line: the round, and what each unfinished job waits for."""
+        open_jobs = [j for j in self.state.jobs.values() if not j.state.final]
+        queued = sum(len(o.to_make) + len(o.creating) for o in self.state.orders if not o.done)
+        parts = [f"job {j.job_id} (cell {j.cell_id}) {j.state}" for j in open_jobs[:4]]
+        if len(open_jobs) > 4:
+            parts.append(f"{len(open_jobs) - 4} more")
+        if queued:
+            parts.append(f"{queued} cell(s) queued")
+        return f"round {self.round()}: waiting: {', '.join(parts) or 'nothing open'}"
+
     def follow(self, until_done: bool = True, timeout_s: float | None = None) -> bool:
         """Step until every order is finished (or the timeout); True if all finished."""
         deadline = None if timeout_s is None else time.time() + timeout_s
+        said = time.time()
         while True:
             try:
-                for action in self.step():
+                actions = self.step()
+                for action in actions:
                     log.info(action)
+                if actions:
+                    said = time.time()
+                elif time.time() - said >= HEARTBEAT_S:  # a long wait is not a silent one
+                    log.info(self.waiting_for())
+                    said = time.time()
             except (OSError, ConnectionError, TimeoutError) as exc:
                 log.warning("chain unreachable (%s); retrying", short_error(exc))
                 time.sleep(1.0)

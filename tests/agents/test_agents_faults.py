@@ -13,6 +13,7 @@ from market_harness import fees_since, live_market, step_until, wait_until
 from agents.make_or_buy import Decision, Order
 from agents.orderer.state import JobState
 from agents.robot.state import JobPhase
+from fleet.processes import orderer_process
 from market.client import Status, Windows
 
 pytestmark = [pytest.mark.devnet, pytest.mark.slow, pytest.mark.timeout(240)]
@@ -220,3 +221,22 @@ def test_a_cell_with_a_job_under_way_is_not_ordered_twice(chain, market, tmp_pat
             Windows(commit=12, reveal=12, delivery=300, accept=100),
         )
         assert again[0].decision is Decision.IN_PROGRESS
+
+
+def test_following_an_order_that_cannot_finish_says_what_it_waits_for(chain, market, tmp_path):
+    """No robot runs: `orderer order --timeout` keeps saying what it waits for, and when the
+    time is up it ends with one error line naming what is left (exit 3), not in silence."""
+    with live_market(chain, market, tmp_path, order={"commit_rounds": 2000}) as live:
+        lines: list[str] = []
+        cell = str(live.cells[0])
+        so = orderer_process(
+            live.folder, "so-1", ["order", "--cells", cell, "--timeout", "14"], live.env,
+            lambda _, line: lines.append(line),
+        ).start()  # fmt: skip
+        assert so.proc.wait(timeout=90) == 3
+        so.stop()
+        text = "\n".join(lines)
+        assert "waiting: job" in text and " open" in text, text  # said while it waited
+        errors = [line for line in lines if line.startswith("error:")]
+        assert len(errors) == 1 and "1 order(s) unfinished" in errors[0], text
+        assert "resume with `orderer follow`" in errors[0] and "Traceback" not in text
