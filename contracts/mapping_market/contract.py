@@ -43,6 +43,10 @@ from algopy import (
 
 from .types import (
     Accepted,
+    Appealed,
+    Auditor,
+    AuditorDrawn,
+    AuditorMissed,
     Awarded,
     Bid,
     BidCommitted,
@@ -50,9 +54,12 @@ from .types import (
     BidRevealed,
     BidSettled,
     Bounds,
+    Defended,
     Delisted,
     Delivered,
     Detail,
+    Dispute,
+    DisputeRules,
     Expired,
     Grid,
     Hash32,
@@ -62,6 +69,7 @@ from .types import (
     Listing,
     ListingKey,
     MapRecord,
+    OrdererRecord,
     Paid,
     Provider,
     ProviderLeft,
@@ -69,7 +77,12 @@ from .types import (
     Published,
     Reclaimed,
     Recorded,
+    Rejected,
+    Reported,
+    Reputation,
+    Resolved,
     Rules,
+    SeedRevealed,
     Sold,
     Windows,
 )
@@ -81,6 +94,45 @@ DELIVERED = 2  # the NFT is minted and held by the app, waiting for acceptance
 PAID = 3  # the winner claimed payment after the acceptance deadline; the SO may still collect
 EXPIRED = 4  # no award (no valid bid, or an unrevealed one): the escrow goes back to the SO
 SETTLED = 5  # escrow paid out; the job box lives on only while unsettled bids remain
+DISPUTED = 6  # the orderer rejected the delivery: the dispute box ``d`` + job id decides
+
+# Dispute stage (agents.market.DisputeStage mirrors it): each names who acts before `deadline`,
+# and what happens if it stays silent (`advance`, by anyone).
+REJECTED = 0  # winner: concede or defend; silence concedes
+DEFENDED = 1  # orderer: reveal its seed; silence loses the dispute
+DRAWING = 2  # anyone: draw the auditor (no deadline: nobody's cooperation is needed)
+AUDIT = 3  # auditor: report; silence burns its stake and another is drawn
+REPORTED = 4  # either side: appeal; silence lets the report decide
+APPEALED = 5  # arbiter: rule; silence lets the report decide (no report: void)
+# Dispute outcome (`Resolved.outcome`).
+MAP_BAD = 0
+MAP_GOOD = 1
+VOID = 2  # no auditor could be drawn and the arbiter was silent: everybody's money back
+MAX_SPOTS = 32
+DISPUTE_KEY_LEN = 9  # b"d" + job id
+AUDITOR_KEY_LEN = 33  # b"a" + address
+SLOT_KEY_LEN = 9  # b"q" + index
+RECORD_KEY_LEN = 33  # b"r" or b"o" + address
+REPUTATION_PREFIX = b"r"
+ORDERER_PREFIX = b"o"
+COUNTER_BYTES = 4
+# Reputation fields, in the order of the struct (each a uint32).
+WON = 0
+DELIVERED_ON_TIME = 1
+ACCEPTED = 2
+ACCEPTED_BY_TIMEOUT = 3
+CONCEDED = 4
+DISPUTES_WON = 5
+DISPUTES_LOST = 6
+DEFAULTS = 7
+UNREVEALED = 8
+AUDITS_DONE = 9
+AUDITS_OVERTURNED = 10
+AUDITS_MISSED = 11
+# OrdererRecord fields.
+REJECTIONS = 0
+REJECTIONS_UPHELD = 1
+REJECTIONS_OVERTURNED = 2
 
 # Box minimum balance (consensus): 2,500 microalgo per box plus 400 per byte of key and value.
 BOX_FLAT_MBR = 2_500
@@ -145,6 +197,55 @@ def mint_reserve() -> UInt64:
     """What a job's escrow sets aside for minting: the NFT's minimum balance (the app stays its
     creator, for good) and the registry entry if the cell has none yet when the job is paid."""
     return ASSET_MBR + registry_box_mbr()
+
+
+@subroutine
+def dispute_box_mbr() -> UInt64:
+    return box_mbr(UInt64(DISPUTE_KEY_LEN), size_of(Dispute))
+
+
+@subroutine
+def pool_deposit() -> UInt64:
+    """The two boxes of an audit-pool member: ``a`` + address and ``q`` + index."""
+    return box_mbr(UInt64(AUDITOR_KEY_LEN), size_of(Auditor)) + box_mbr(
+        UInt64(SLOT_KEY_LEN), UInt64(32)
+    )
+
+
+@subroutine
+def bps_of(amount: UInt64, bps: UInt64) -> UInt64:
+    """bps / 10,000 of amount, rounded down, split so that no product overflows."""
+    return (amount // BPS) * bps + (amount % BPS) * bps // BPS
+
+
+@subroutine
+def reputation_key(account: Account) -> Bytes:
+    return Bytes(REPUTATION_PREFIX) + account.bytes
+
+
+@subroutine
+def orderer_key(account: Account) -> Bytes:
+    return Bytes(ORDERER_PREFIX) + account.bytes
+
+
+@subroutine
+def ensure_record(key: Bytes, size: UInt64) -> UInt64:
+    """Create a reputation box if it is missing; returns its deposit then (0 if it existed).
+    Records are kept for good: a record that could be deleted could be washed."""
+    _length, exists = op.Box.length(key)
+    if exists:
+        return UInt64(0)
+    created = op.Box.create(key, size)
+    assert created, "record box"
+    return box_mbr(UInt64(RECORD_KEY_LEN), size)
+
+
+@subroutine
+def bump(key: Bytes, field: UInt64) -> None:
+    """One more in a uint32 counter of a record box (it wraps at 2^32, never fails)."""
+    offset = field * COUNTER_BYTES
+    value = op.btoi(op.Box.extract(key, offset, COUNTER_BYTES)) + 1
+    op.Box.replace(key, offset, op.extract(op.itob(value & 0xFFFFFFFF), 4, 4))
 
 
 @subroutine
@@ -233,6 +334,33 @@ def check_bounds(bounds: Bounds) -> None:
 
 
 @subroutine
+def check_rounds(rounds: arc4.UInt64) -> None:
+    value = rounds.as_uint64()
+    assert value >= 1 and value <= MAX_WINDOW_ROUNDS, "bad dispute window"
+
+
+@subroutine
+def check_dispute_rules(rules: DisputeRules) -> None:
+    assert rules.arbiter != arc4.Address(), "disputes need an arbiter"
+    check_rounds(rules.answer_rounds)
+    check_rounds(rules.seed_rounds)
+    check_rounds(rules.audit_rounds)
+    check_rounds(rules.appeal_rounds)
+    check_rounds(rules.arbiter_rounds)
+    fee = rules.audit_fee.as_uint64()
+    assert fee >= 1, "audits need a fee"
+    assert rules.challenge_floor.as_uint64() >= fee, "the challenge floor must cover the audit"
+    assert rules.challenge_bps.as_uint64() <= BPS, "challenge_bps is at most 10,000"
+    assert rules.burn_bps.as_uint64() <= BPS, "burn_bps is at most 10,000"
+    spots = rules.spots.as_uint64()
+    assert spots >= 1 and spots <= MAX_SPOTS, "spots must be 1 to 32"
+    assert rules.spot_pass.as_uint64() <= MAX_COVERAGE, "spot_pass is per mille"
+    needed = rules.spots_needed.as_uint64()
+    assert needed >= 1 and needed <= spots, "spots_needed must be 1 to spots"
+    assert rules.max_draws.as_uint64() >= 1, "at least one draw"
+
+
+@subroutine
 def within(rounds: UInt64, bounds: Bounds) -> bool:
     low = flag(rounds >= bounds.min_rounds.as_uint64())
     return (low & flag(rounds <= bounds.max_rounds.as_uint64())) == 1
@@ -291,11 +419,18 @@ class MappingMarket(ARC4Contract):
         self.bids = BoxMap(BidKey, Bid, key_prefix=b"b")
         self.registry = BoxMap(UInt64, MapRecord, key_prefix=b"c")
         self.listings = BoxMap(ListingKey, Listing, key_prefix=b"l")
+        self.dispute_rules = GlobalState(DisputeRules, description="fixed at creation")
+        self.pool_size = GlobalState(UInt64, description="auditors in the audit pool")
+        self.disputes = BoxMap(UInt64, Dispute, key_prefix=b"d")
+        self.auditors = BoxMap(Account, Auditor, key_prefix=b"a")
+        self.slots = BoxMap(UInt64, arc4.Address, key_prefix=b"q")
+        self.reputation = BoxMap(Account, Reputation, key_prefix=b"r")
+        self.orderer_records = BoxMap(Account, OrdererRecord, key_prefix=b"o")
 
     # ----------------------------------------------------------------- market and providers
 
     @arc4.abimethod(create="require")
-    def create(self, grid: Grid, rules: Rules) -> None:
+    def create(self, grid: Grid, rules: Rules, disputes: DisputeRules) -> None:
         """Open a market over one Goldberg grid under fixed rules."""
         m = grid.m.as_uint64()
         assert m >= 1, "grid needs m >= 1"
@@ -311,6 +446,9 @@ class MappingMarket(ARC4Contract):
         assert rules.max_resolution_mm.as_uint64() >= 1, "resolution must be positive"
         listing = rules.listing_rounds.as_uint64()
         assert listing >= 1 and listing <= MAX_WINDOW_ROUNDS, "bad listing rounds"
+        check_dispute_rules(disputes.copy())
+        self.dispute_rules.value = disputes.copy()
+        self.pool_size.value = UInt64(0)
         self.rules.value = rules.copy()
         self.grid.value = grid.copy()
         self.job_count.value = UInt64(0)
@@ -327,7 +465,9 @@ class MappingMarket(ARC4Contract):
             registered_round=arc4.UInt64(Global.round), open_bids=arc4.UInt64(0), name=name
         )
         stake = self.rules.value.provider_stake.as_uint64()
-        check_payment(pay, box_mbr(UInt64(PROVIDER_KEY_LEN), record.bytes.length) + stake)
+        due = box_mbr(UInt64(PROVIDER_KEY_LEN), record.bytes.length) + stake
+        due += ensure_record(reputation_key(Txn.sender), size_of(Reputation))
+        check_payment(pay, due)
         self.providers[Txn.sender] = record.copy()
         arc4.emit(
             ProviderRegistered(
@@ -521,6 +661,7 @@ class MappingMarket(ARC4Contract):
             delivery_end = Global.round + job.windows.delivery.as_uint64()
             job.delivery_end = arc4.UInt64(delivery_end)
             job.status = arc4.UInt8(AWARDED)
+            bump(reputation_key(job.winner.native), UInt64(WON))
             arc4.emit(
                 Awarded(
                     job_id=arc4.UInt64(job_id),
@@ -563,6 +704,7 @@ class MappingMarket(ARC4Contract):
         else:
             burned = job.bond.as_uint64()
             self.burned.value += burned
+            bump(reputation_key(bidder), UInt64(UNREVEALED))
         unpaid = self._pay_or_burn(bidder, refunded + bid_box_mbr())
         refunded = op.select_uint64(refunded, 0, unpaid > 0)
         burned += unpaid
@@ -611,6 +753,7 @@ class MappingMarket(ARC4Contract):
         job.resolution_mm = arc4.UInt64(resolution)
         job.accept_end = arc4.UInt64(Global.round + job.windows.accept.as_uint64())
         self.jobs[job_id] = job.copy()
+        bump(reputation_key(Txn.sender), UInt64(DELIVERED_ON_TIME))
         arc4.emit(
             Delivered(
                 job_id=arc4.UInt64(job_id),
@@ -637,6 +780,7 @@ class MappingMarket(ARC4Contract):
         send_nft(Asset(job.asset.as_uint64()), Txn.sender)
         if status == DELIVERED:
             self._pay_winner(job_id, job)
+            bump(reputation_key(job.winner.native), UInt64(ACCEPTED))
         job.status = arc4.UInt8(SETTLED)
         arc4.emit(Accepted(job_id=arc4.UInt64(job_id), orderer=job.orderer, asset=job.asset))
         self._finish(job_id, job)
@@ -651,6 +795,7 @@ class MappingMarket(ARC4Contract):
         assert arc4.Address(Txn.sender) == job.winner, "only the winner claims"
         assert Global.round > job.accept_end.as_uint64(), "acceptance window still open"
         self._pay_winner(job_id, job)
+        bump(reputation_key(Txn.sender), UInt64(ACCEPTED_BY_TIMEOUT))
         job.status = arc4.UInt8(PAID)
         self._finish(job_id, job)
 
@@ -667,6 +812,7 @@ class MappingMarket(ARC4Contract):
             self._bid_closed(job.winner.native)
             job.open_bids = arc4.UInt64(job.open_bids.as_uint64() - 1)
             self.burned.value += job.bond.as_uint64()
+            bump(reputation_key(job.winner.native), UInt64(DEFAULTS))
             burned = job.bond.as_uint64() + self._pay_or_burn(job.winner.native, bid_box_mbr())
         else:
             assert job.status.as_uint64() == EXPIRED, "nothing to reclaim"
@@ -680,6 +826,301 @@ class MappingMarket(ARC4Contract):
             )
         )
         self._finish(job_id, job)
+
+    # ----------------------------------------------------------------- disputes
+
+    @arc4.abimethod
+    def reject(
+        self,
+        job_id: UInt64,
+        evidence: Hash32,
+        seed_commitment: Hash32,
+        pay: gtxn.PaymentTransaction,
+    ) -> None:
+        """By the orderer inside the review window (the acceptance window): refuse the delivery.
+        `evidence` is the CID digest of its reasons, `seed_commitment` the sha256 of a secret
+        seed it reveals after the defence. `pay` = the challenge bond + the dispute box (back
+        at the end) + its record box the first time (kept for good)."""
+        job = self._job(job_id)
+        assert arc4.Address(Txn.sender) == job.orderer, "only the orderer rejects"
+        assert job.status.as_uint64() == DELIVERED, "nothing to reject"
+        assert Global.round <= job.accept_end.as_uint64(), "review window closed"
+        rules = self.dispute_rules.value.copy()
+        share = bps_of(job.price.as_uint64(), rules.challenge_bps.as_uint64())
+        floor = rules.challenge_floor.as_uint64()
+        bond = op.select_uint64(floor, share, share > floor)
+        key = orderer_key(Txn.sender)
+        check_payment(pay, bond + dispute_box_mbr() + ensure_record(key, size_of(OrdererRecord)))
+        bump(key, UInt64(REJECTIONS))
+        zero = arc4.UInt64(0)
+        empty = Hash32.from_bytes(op.bzero(32))
+        deadline = Global.round + rules.answer_rounds.as_uint64()
+        self.disputes[job_id] = Dispute(
+            stage=arc4.UInt8(REJECTED),
+            deadline=arc4.UInt64(deadline),
+            bond=arc4.UInt64(bond),
+            defence=zero,
+            attempts=zero,
+            evidence=evidence.copy(),
+            seed_commitment=seed_commitment.copy(),
+            defender_seed=empty.copy(),
+            mix=empty.copy(),
+            auditor=arc4.Address(),
+            reported=arc4.Bool(False),  # noqa: FBT003
+            passed=arc4.Bool(False),  # noqa: FBT003
+            passes=zero,
+            report=empty.copy(),
+            appellant=arc4.Address(),
+            appeal_fee=zero,
+        )
+        job.status = arc4.UInt8(DISPUTED)
+        self.jobs[job_id] = job.copy()
+        arc4.emit(
+            Rejected(
+                job_id=arc4.UInt64(job_id),
+                orderer=job.orderer,
+                evidence=evidence,
+                bond=arc4.UInt64(bond),
+                deadline=arc4.UInt64(deadline),
+            )
+        )
+
+    @arc4.abimethod
+    def concede(self, job_id: UInt64) -> None:
+        """By the winner of a rejected delivery: the orderer is refunded, the NFT destroyed, the
+        winner's bond burned (its bid deposit comes back)."""
+        job = self._job(job_id)
+        dispute = self._dispute(job_id, UInt64(REJECTED))
+        assert arc4.Address(Txn.sender) == job.winner, "only the winner concedes"
+        self._resolve(job_id, job, dispute, UInt64(MAP_BAD))
+
+    @arc4.abimethod
+    def defend(self, job_id: UInt64, seed: Hash32, pay: gtxn.PaymentTransaction) -> None:
+        """By the winner inside its answer window: stand by the map. `pay` prepays the audit fee
+        (back if the map is found good); `seed` is mixed into the auditor's draw."""
+        job = self._job(job_id)
+        dispute = self._dispute(job_id, UInt64(REJECTED))
+        assert arc4.Address(Txn.sender) == job.winner, "only the winner defends"
+        assert Global.round <= dispute.deadline.as_uint64(), "answer window closed"
+        rules = self.dispute_rules.value.copy()
+        check_payment(pay, rules.audit_fee.as_uint64())
+        dispute.stage = arc4.UInt8(DEFENDED)
+        dispute.defence = rules.audit_fee
+        dispute.defender_seed = seed.copy()
+        dispute.deadline = arc4.UInt64(Global.round + rules.seed_rounds.as_uint64())
+        self.disputes[job_id] = dispute.copy()
+        arc4.emit(
+            Defended(job_id=arc4.UInt64(job_id), winner=job.winner, deadline=dispute.deadline)
+        )
+
+    @arc4.abimethod
+    def reveal_seed(self, job_id: UInt64, seed: Hash32) -> None:
+        """By the orderer inside its seed window: open the seed it committed to when it rejected.
+        The audit's randomness is sha256(orderer's seed || winner's seed || job id): the winner
+        chose its seed without knowing the orderer's, the orderer had fixed its own before
+        seeing the winner's, so neither could steer the draw (a block seed adds nothing on the
+        embedded devnet, whose evaluator serves only the last block, with a zero seed). The
+        orderer can still refuse to open its seed once it knows the draw: then it loses."""
+        job = self._job(job_id)
+        dispute = self._dispute(job_id, UInt64(DEFENDED))
+        assert arc4.Address(Txn.sender) == job.orderer, "only the orderer reveals"
+        assert Global.round <= dispute.deadline.as_uint64(), "seed window closed"
+        assert op.sha256(seed.bytes) == dispute.seed_commitment.bytes, "seed does not match"
+        mix = op.sha256(seed.bytes + dispute.defender_seed.bytes + op.itob(job_id))
+        dispute.mix = Hash32.from_bytes(mix)
+        dispute.stage = arc4.UInt8(DRAWING)
+        self.disputes[job_id] = dispute.copy()
+        arc4.emit(SeedRevealed(job_id=arc4.UInt64(job_id), mix=dispute.mix))
+
+    @arc4.abimethod
+    def draw_auditor(self, job_id: UInt64) -> None:
+        """By anyone: draw slot sha256(mix || attempt) mod pool size. A member of another
+        company than the winner's and the orderer's becomes the auditor; any other draw only
+        counts. With an empty pool or `max_draws` spent, the arbiter decides."""
+        job = self._job(job_id)
+        dispute = self._dispute(job_id, UInt64(DRAWING))
+        rules = self.dispute_rules.value.copy()
+        attempt = dispute.attempts.as_uint64()
+        size = self.pool_size.value
+        if (flag(size == 0) | flag(attempt >= rules.max_draws.as_uint64())) == 1:
+            self._escalate(job_id, dispute)
+            return
+        index = op.extract_uint64(op.sha256(dispute.mix.bytes + op.itob(attempt)), 0) % size
+        candidate = self.slots[index].native
+        member = self.auditors[candidate].copy()
+        company = member.company.bytes
+        winner = job.winner.native
+        orderer = job.orderer.native
+        eligible = (
+            flag(candidate != winner)
+            & flag(candidate != orderer)
+            & flag(company != op.sha256(self.providers[winner].name.native.bytes))
+        )
+        if orderer in self.providers:
+            eligible &= flag(company != op.sha256(self.providers[orderer].name.native.bytes))
+        dispute.attempts = arc4.UInt64(attempt + 1)
+        chosen = arc4.Address()
+        if eligible == 1:
+            chosen = arc4.Address(candidate)
+            dispute.auditor = chosen
+            dispute.stage = arc4.UInt8(AUDIT)
+            dispute.deadline = arc4.UInt64(Global.round + rules.audit_rounds.as_uint64())
+            member.busy = arc4.UInt64(member.busy.as_uint64() + 1)
+            self.auditors[candidate] = member.copy()
+        self.disputes[job_id] = dispute.copy()
+        arc4.emit(
+            AuditorDrawn(
+                job_id=arc4.UInt64(job_id),
+                auditor=chosen,
+                attempt=arc4.UInt64(attempt),
+                deadline=dispute.deadline,
+            )
+        )
+
+    @arc4.abimethod
+    def report(
+        self, job_id: UInt64, scores: arc4.DynamicArray[arc4.UInt16], evidence: Hash32
+    ) -> None:
+        """By the drawn auditor before its deadline: one agreement score per sample spot, per
+        mille (Birk and Carpin's acceptance index agr / (agr + dis) between its own grid and the
+        delivered map), and the CID digest of its evidence. The market decides: the map passes
+        when at least `spots_needed` spots score `spot_pass` or more."""
+        dispute = self._dispute(job_id, UInt64(AUDIT))
+        assert arc4.Address(Txn.sender) == dispute.auditor, "only the drawn auditor reports"
+        assert Global.round <= dispute.deadline.as_uint64(), "audit window closed"
+        rules = self.dispute_rules.value.copy()
+        assert scores.length == rules.spots.as_uint64(), "one score per sample spot"
+        passes = UInt64(0)
+        threshold = rules.spot_pass.as_uint64()
+        for score in scores:
+            assert score.as_uint64() <= MAX_COVERAGE, "scores are per mille"
+            passes += flag(score.as_uint64() >= threshold)
+        passed = passes >= rules.spots_needed.as_uint64()
+        member = self.auditors[Txn.sender].copy()
+        member.busy = arc4.UInt64(member.busy.as_uint64() - 1)
+        self.auditors[Txn.sender] = member.copy()
+        bump(reputation_key(Txn.sender), UInt64(AUDITS_DONE))
+        dispute.stage = arc4.UInt8(REPORTED)
+        dispute.reported = arc4.Bool(True)  # noqa: FBT003
+        dispute.passed = arc4.Bool(passed)
+        dispute.passes = arc4.UInt64(passes)
+        dispute.report = evidence.copy()
+        dispute.deadline = arc4.UInt64(Global.round + rules.appeal_rounds.as_uint64())
+        self.disputes[job_id] = dispute.copy()
+        arc4.emit(
+            Reported(
+                job_id=arc4.UInt64(job_id),
+                auditor=dispute.auditor,
+                passes=dispute.passes,
+                passed=dispute.passed,
+                report=evidence,
+            )
+        )
+
+    @arc4.abimethod
+    def appeal(self, job_id: UInt64, pay: gtxn.PaymentTransaction) -> None:
+        """By the orderer or the winner inside the appeal window: the arbiter fixed at creation
+        rules instead of the report. `pay` is the appeal fee (the arbiter's when it rules)."""
+        job = self._job(job_id)
+        dispute = self._dispute(job_id, UInt64(REPORTED))
+        sender = arc4.Address(Txn.sender)
+        assert (flag(sender == job.orderer) | flag(sender == job.winner)) == 1, (
+            "only the parties appeal"
+        )
+        assert Global.round <= dispute.deadline.as_uint64(), "appeal window closed"
+        rules = self.dispute_rules.value.copy()
+        check_payment(pay, rules.appeal_fee.as_uint64())
+        dispute.appellant = sender
+        dispute.appeal_fee = rules.appeal_fee
+        self._escalate(job_id, dispute)
+
+    @arc4.abimethod
+    def rule(self, job_id: UInt64, map_good: bool) -> None:  # noqa: FBT001
+        """By the arbiter inside its window: the final word. It is paid the appeal fee; an
+        auditor it overturns has that on its record."""
+        job = self._job(job_id)
+        dispute = self._dispute(job_id, UInt64(APPEALED))
+        rules = self.dispute_rules.value.copy()
+        assert arc4.Address(Txn.sender) == rules.arbiter, "only the arbiter rules"
+        assert Global.round <= dispute.deadline.as_uint64(), "arbiter window closed"
+        fee = dispute.appeal_fee.as_uint64()
+        if fee > 0:
+            send_algos(Txn.sender, fee)
+        if (flag(dispute.reported.native) & flag(dispute.passed.native != map_good)) == 1:
+            bump(reputation_key(dispute.auditor.native), UInt64(AUDITS_OVERTURNED))
+        self._resolve(job_id, job, dispute, op.select_uint64(MAP_BAD, MAP_GOOD, map_good))
+
+    @arc4.abimethod
+    def advance(self, job_id: UInt64) -> None:
+        """By anyone once the current stage's deadline passed: the silent party's default.
+        Winner silent: it concedes. Orderer's seed unrevealed: the map is good. Auditor
+        silent: its stake is burned, it leaves the pool, and the next draw is open. No appeal,
+        or the arbiter silent: the report decides (no report: void)."""
+        dispute = self._dispute(job_id, UInt64(0xFF))
+        stage = dispute.stage.as_uint64()
+        assert stage != DRAWING, "nothing to wait for: draw the auditor"
+        assert Global.round > dispute.deadline.as_uint64(), "deadline not passed"
+        if stage == AUDIT:
+            auditor = dispute.auditor.native
+            stake = self.dispute_rules.value.audit_stake.as_uint64()
+            self.burned.value += stake
+            bump(reputation_key(auditor), UInt64(AUDITS_MISSED))
+            self._leave_pool(auditor)
+            unpaid = self._pay_or_burn(auditor, pool_deposit())
+            dispute.stage = arc4.UInt8(DRAWING)
+            dispute.auditor = arc4.Address()
+            self.disputes[job_id] = dispute.copy()
+            arc4.emit(
+                AuditorMissed(
+                    job_id=arc4.UInt64(job_id),
+                    auditor=arc4.Address(auditor),
+                    burned=arc4.UInt64(stake + unpaid),
+                )
+            )
+            return
+        job = self._job(job_id)
+        outcome = UInt64(MAP_BAD)  # REJECTED: the winner's silence concedes
+        if stage == DEFENDED:
+            outcome = UInt64(MAP_GOOD)
+        elif stage >= REPORTED:
+            outcome = op.select_uint64(MAP_BAD, MAP_GOOD, dispute.passed.native)
+            if (flag(stage == APPEALED) & flag(not dispute.reported.native)) == 1:
+                outcome = UInt64(VOID)
+            fee = dispute.appeal_fee.as_uint64()
+            if fee > 0:  # the arbiter never ruled: the appellant's fee goes back
+                _unpaid = self._pay_or_burn(dispute.appellant.native, fee)
+        self._resolve(job_id, job, dispute, outcome)
+
+    # ----------------------------------------------------------------- the audit pool
+
+    @arc4.abimethod
+    def join_audit_pool(self, pay: gtxn.PaymentTransaction) -> None:
+        """By a registered provider: stand ready to audit other companies' maps. `pay` = the
+        audit stake (burned if it is drawn and stays silent) + the deposits of its two boxes."""
+        assert Txn.sender in self.providers, "not a registered provider"
+        assert Txn.sender not in self.auditors, "already in the pool"
+        check_payment(pay, self.dispute_rules.value.audit_stake.as_uint64() + pool_deposit())
+        index = self.pool_size.value
+        self.auditors[Txn.sender] = Auditor(
+            index=arc4.UInt64(index),
+            busy=arc4.UInt64(0),
+            company=Hash32.from_bytes(op.sha256(self.providers[Txn.sender].name.native.bytes)),
+        )
+        self.slots[index] = arc4.Address(Txn.sender)
+        self.pool_size.value = index + 1
+
+    @arc4.abimethod
+    def leave_audit_pool(self) -> None:
+        """By a pool member with no audit pending: its stake and deposits come back."""
+        assert Txn.sender in self.auditors, "not in the pool"
+        assert self.auditors[Txn.sender].busy.as_uint64() == 0, "an audit is pending"
+        self._leave_pool(Txn.sender)
+        send_algos(Txn.sender, self.dispute_rules.value.audit_stake.as_uint64() + pool_deposit())
+
+    @arc4.abimethod
+    def noop(self) -> None:
+        """Does nothing: grouped beside a call, it carries box and account references beyond
+        the eight one transaction may name (resources are shared across a group)."""
 
     # ----------------------------------------------------------------- listings (the "buy" side)
 
@@ -834,6 +1275,106 @@ class MappingMarket(ARC4Contract):
             resolution_mm=job.resolution_mm,
         )
         arc4.emit(Recorded(cell_id=job.cell_id, asset=job.asset, job_id=arc4.UInt64(job_id)))
+
+    @subroutine
+    def _dispute(self, job_id: UInt64, stage: UInt64) -> Dispute:
+        """The job's dispute, which must be at `stage` (0xFF: any)."""
+        assert job_id in self.disputes, "no dispute"
+        dispute = self.disputes[job_id].copy()
+        if stage != 0xFF:
+            assert dispute.stage.as_uint64() == stage, "not at this stage of the dispute"
+        return dispute
+
+    @subroutine
+    def _escalate(self, job_id: UInt64, dispute: Dispute) -> None:
+        """The arbiter decides (an appeal, or no auditor could be drawn)."""
+        deadline = Global.round + self.dispute_rules.value.arbiter_rounds.as_uint64()
+        dispute.stage = arc4.UInt8(APPEALED)
+        dispute.deadline = arc4.UInt64(deadline)
+        self.disputes[job_id] = dispute.copy()
+        arc4.emit(
+            Appealed(
+                job_id=arc4.UInt64(job_id),
+                appellant=dispute.appellant,
+                deadline=arc4.UInt64(deadline),
+            )
+        )
+
+    @subroutine
+    def _leave_pool(self, member: Account) -> None:
+        """Remove a member: the last slot moves into its place."""
+        index = self.auditors[member].index.as_uint64()
+        last = self.pool_size.value - 1
+        if index != last:
+            moved = self.slots[last].copy()
+            self.slots[index] = moved.copy()
+            record = self.auditors[moved.native].copy()
+            record.index = arc4.UInt64(index)
+            self.auditors[moved.native] = record.copy()
+        del self.slots[last]
+        del self.auditors[member]
+        self.pool_size.value = last
+
+    @subroutine
+    def _resolve(self, job_id: UInt64, job: JobRequest, dispute: Dispute, outcome: UInt64) -> None:
+        """End a dispute. The loser pays the audit (the auditor is paid only if it reported).
+        Map good: the winner is paid as on acceptance, gets its defence back and the part of the
+        orderer's challenge bond left after the audit, less `burn_bps` of it (burned); the map
+        is recorded; the orderer collects the NFT with `accept`. Map bad: the NFT is destroyed,
+        the orderer gets its escrow and bond back, the winner's bid bond is burned. Void: the
+        NFT is destroyed and everyone gets back what it paid in."""
+        rules = self.dispute_rules.value.copy()
+        winner = job.winner.native
+        fee = rules.audit_fee.as_uint64() * flag(dispute.reported.native)
+        del self.bids[BidKey(job_id=arc4.UInt64(job_id), bidder=job.winner)]
+        self._bid_closed(winner)
+        job.open_bids = arc4.UInt64(job.open_bids.as_uint64() - 1)
+        wkey = reputation_key(winner)
+        okey = orderer_key(job.orderer.native)
+        bond = dispute.bond.as_uint64()
+        defence = dispute.defence.as_uint64()
+        to_winner = bid_box_mbr()
+        burned = UInt64(0)
+        job.escrow = arc4.UInt64(job.escrow.as_uint64() + dispute_box_mbr())
+        if outcome == MAP_GOOD:
+            job.escrow = arc4.UInt64(job.escrow.as_uint64() - job.price.as_uint64())
+            self._record(job_id, job)
+            rest = bond - fee
+            burned = bps_of(rest, rules.burn_bps.as_uint64())
+            to_winner += job.price.as_uint64() + job.bond.as_uint64() + defence + rest - burned
+            bump(wkey, UInt64(DISPUTES_WON))
+            bump(okey, UInt64(REJECTIONS_OVERTURNED))
+            job.status = arc4.UInt8(PAID)
+        else:
+            itxn.AssetConfig(config_asset=job.asset.as_uint64(), fee=0).submit()  # destroy
+            job.escrow = arc4.UInt64(job.escrow.as_uint64() + ASSET_MBR + bond)
+            to_winner += defence - fee
+            if outcome == MAP_BAD:
+                burned = job.bond.as_uint64()
+                bump(wkey, op.select_uint64(DISPUTES_LOST, CONCEDED, defence == 0))
+                bump(okey, UInt64(REJECTIONS_UPHELD))
+            else:
+                to_winner += job.bond.as_uint64()
+            job.status = arc4.UInt8(SETTLED)
+        del self.disputes[job_id]
+        self.burned.value += burned
+        to_auditor = fee
+        if fee > 0:
+            unpaid = self._pay_or_burn(dispute.auditor.native, fee)
+            to_auditor -= unpaid
+            burned += unpaid
+        unpaid = self._pay_or_burn(winner, to_winner)
+        arc4.emit(
+            Resolved(
+                job_id=arc4.UInt64(job_id),
+                outcome=arc4.UInt8(outcome),
+                to_winner=arc4.UInt64(to_winner - unpaid),
+                to_orderer=job.escrow,
+                to_auditor=arc4.UInt64(to_auditor),
+                burned=arc4.UInt64(burned + unpaid),
+            )
+        )
+        self._finish(job_id, job)
 
     @subroutine
     def _job(self, job_id: UInt64) -> JobRequest:

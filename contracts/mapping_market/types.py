@@ -280,3 +280,148 @@ class Delisted(arc4.Struct):
     asset: arc4.UInt64
     cell_id: arc4.UInt64
     seller: arc4.Address
+
+
+# ---------------------------------------------------------------------- disputes and reputation
+
+
+class DisputeRules(arc4.Struct):
+    """The dispute protocol, fixed at creation beside `Rules` (every window in rounds, counted
+    from the event that opens it; every amount in microalgo).
+
+    challenge bond of a rejection = max(challenge_floor, challenge_bps / 10,000 x price), at least
+    the audit fee, which it pays if the orderer loses. A defence prepays `audit_fee`. A map passes
+    its audit when at least `spots_needed` of the `spots` sample spots agree by `spot_pass` per
+    mille or more. `burn_bps` of the part of a loser's challenge bond left after the audit is
+    burned, the rest goes to the winner; a winner that loses a dispute loses its whole bid bond to
+    the burn."""
+
+    arbiter: arc4.Address  # hears appeals; fixed for good
+    answer_rounds: arc4.UInt64  # winner: concede or defend after a rejection
+    seed_rounds: arc4.UInt64  # orderer: reveal its seed after the defence
+    audit_rounds: arc4.UInt64  # auditor: report after being drawn
+    appeal_rounds: arc4.UInt64  # either side: appeal after the report
+    arbiter_rounds: arc4.UInt64  # arbiter: rule after an appeal
+    challenge_floor: arc4.UInt64
+    challenge_bps: arc4.UInt64
+    audit_fee: arc4.UInt64
+    audit_stake: arc4.UInt64  # locked by each auditor of the pool, burned when it is silent
+    appeal_fee: arc4.UInt64  # paid by the appellant, to the arbiter when it rules
+    burn_bps: arc4.UInt64
+    spots: arc4.UInt64  # k: sample spots an auditor re-surveys (1 to 32)
+    spot_pass: arc4.UInt64  # per mille agreement a spot needs
+    spots_needed: arc4.UInt64  # spots that must pass for the map to pass
+    max_draws: arc4.UInt64  # auditor draws (ineligible or silent) before the arbiter decides
+
+
+class Dispute(arc4.Struct):
+    """A rejected delivery, kept in box ``d`` + job id until it is resolved. `stage` is one of
+    contract.py's REJECTED, DEFENDED, DRAWING, AUDIT, REPORTED, APPEALED; `deadline` is the
+    current stage's last round (DRAWING has none: anyone draws)."""
+
+    stage: arc4.UInt8
+    deadline: arc4.UInt64
+    bond: arc4.UInt64  # the orderer's challenge bond
+    defence: arc4.UInt64  # the audit fee the winner prepaid (0 until it defends)
+    attempts: arc4.UInt64  # auditors drawn so far (ineligible or silent ones included)
+    evidence: Hash32  # CID digest of the orderer's reasons
+    seed_commitment: Hash32  # sha256 of the orderer's secret seed
+    defender_seed: Hash32  # the winner's seed, given with its defence
+    mix: Hash32  # sha256(orderer's seed || winner's seed || job id), once the orderer revealed
+    auditor: arc4.Address
+    reported: arc4.Bool
+    passed: arc4.Bool
+    passes: arc4.UInt64  # spots that passed
+    report: Hash32  # CID digest of the auditor's evidence (its grids and scores)
+    appellant: arc4.Address
+    appeal_fee: arc4.UInt64  # paid by the appellant (0 without an appeal)
+
+
+class Auditor(arc4.Struct):
+    """A member of the audit pool, kept in box ``a`` + address; ``q`` + index names it."""
+
+    index: arc4.UInt64
+    busy: arc4.UInt64  # audits it was drawn for and has not reported: it cannot leave
+    company: Hash32  # sha256 of its registered company name
+
+
+class Reputation(arc4.Struct):
+    """A provider's record, kept in box ``r`` + address for good (it outlives a registration)."""
+
+    won: arc4.UInt32
+    delivered: arc4.UInt32  # on time
+    accepted: arc4.UInt32  # by the orderer
+    accepted_by_timeout: arc4.UInt32
+    conceded: arc4.UInt32
+    disputes_won: arc4.UInt32
+    disputes_lost: arc4.UInt32
+    defaults: arc4.UInt32  # awarded, never delivered
+    unrevealed: arc4.UInt32  # sealed bids left unopened
+    audits_done: arc4.UInt32
+    audits_overturned: arc4.UInt32
+    audits_missed: arc4.UInt32
+
+
+class OrdererRecord(arc4.Struct):
+    """An orderer's record, kept in box ``o`` + address for good from its first rejection."""
+
+    rejections: arc4.UInt32
+    rejections_upheld: arc4.UInt32  # the map was bad (conceded, failed its audit, or ruled so)
+    rejections_overturned: arc4.UInt32  # the map was good
+
+
+class Rejected(arc4.Struct):
+    job_id: arc4.UInt64
+    orderer: arc4.Address
+    evidence: Hash32
+    bond: arc4.UInt64
+    deadline: arc4.UInt64
+
+
+class Defended(arc4.Struct):
+    job_id: arc4.UInt64
+    winner: arc4.Address
+    deadline: arc4.UInt64
+
+
+class SeedRevealed(arc4.Struct):
+    job_id: arc4.UInt64
+    mix: Hash32  # the sample spots and the auditor draws derive from it
+
+
+class AuditorDrawn(arc4.Struct):
+    job_id: arc4.UInt64
+    auditor: arc4.Address  # the zero address when the candidate was ineligible
+    attempt: arc4.UInt64
+    deadline: arc4.UInt64
+
+
+class Reported(arc4.Struct):
+    job_id: arc4.UInt64
+    auditor: arc4.Address
+    passes: arc4.UInt64
+    passed: arc4.Bool
+    report: Hash32
+
+
+class Appealed(arc4.Struct):
+    job_id: arc4.UInt64
+    appellant: arc4.Address  # the zero address when no auditor could be drawn
+    deadline: arc4.UInt64
+
+
+class AuditorMissed(arc4.Struct):
+    job_id: arc4.UInt64
+    auditor: arc4.Address
+    burned: arc4.UInt64
+
+
+class Resolved(arc4.Struct):
+    """A dispute's end: outcome 0 the map was bad, 1 good, 2 void (no audit and no ruling)."""
+
+    job_id: arc4.UInt64
+    outcome: arc4.UInt8
+    to_winner: arc4.UInt64
+    to_orderer: arc4.UInt64
+    to_auditor: arc4.UInt64
+    burned: arc4.UInt64
