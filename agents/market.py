@@ -37,16 +37,21 @@ from algosdk.transaction import Transaction
 
 from contracts.artifacts.mapping_market.mapping_market_client import (
     APP_SPEC,
+    Auditor,
     Bid,
     Bounds,
     Detail,
+    Dispute,
+    DisputeRules,
     Grid,
     JobRequest,
     Listing,
     MappingMarketClient,
     MappingMarketComposer,
     MapRecord,
+    OrdererRecord,
     Provider,
+    Reputation,
     Rules,
     Windows,
 )
@@ -57,6 +62,9 @@ __all__ = [
     "Bounds",
     "CallResult",
     "Detail",
+    "Dispute",
+    "DisputeRules",
+    "DisputeStage",
     "Event",
     "Grid",
     "JobRequest",
@@ -64,7 +72,10 @@ __all__ = [
     "MapRecord",
     "Market",
     "MarketEvent",
+    "OrdererRecord",
+    "Outcome",
     "Provider",
+    "Reputation",
     "Rules",
     "Status",
     "Windows",
@@ -101,6 +112,26 @@ class Status(IntEnum):
     PAID = 3  # winner claimed after the acceptance deadline; the orderer may still collect
     EXPIRED = 4  # no award (no valid bid, or a bid left unrevealed); the escrow goes back
     SETTLED = 5  # escrow paid out; the box lives while unsettled bids remain
+    DISPUTED = 6  # the orderer rejected the delivery; the dispute box decides
+
+
+class DisputeStage(IntEnum):
+    """`Dispute.stage`: who acts before the deadline (`Market.advance` applies its silence)."""
+
+    REJECTED = 0  # the winner concedes or defends; silence concedes
+    DEFENDED = 1  # the orderer reveals its seed; silence loses
+    DRAWING = 2  # anyone draws the auditor
+    AUDIT = 3  # the auditor reports; silence burns its stake, another is drawn
+    REPORTED = 4  # either side may appeal; silence lets the report decide
+    APPEALED = 5  # the arbiter rules; silence lets the report decide (no report: void)
+
+
+class Outcome(IntEnum):
+    """`Resolved.outcome`."""
+
+    MAP_BAD = 0
+    MAP_GOOD = 1
+    VOID = 2
 
 
 # ------------------------------------------------------------------ ARC-56 structs and sizes
@@ -128,6 +159,11 @@ _DATACLASSES: dict[str, type] = {
     "Rules": Rules,
     "Bounds": Bounds,
     "Windows": Windows,
+    "Dispute": Dispute,
+    "DisputeRules": DisputeRules,
+    "Auditor": Auditor,
+    "Reputation": Reputation,
+    "OrdererRecord": OrdererRecord,
 }
 
 
@@ -161,6 +197,17 @@ BID_BOX_MBR = box_mbr(41, struct_size("Bid"))
 LISTING_BOX_MBR = box_mbr(17, struct_size("Listing"))
 REGISTRY_BOX_MBR = box_mbr(9, struct_size("MapRecord"))
 MINT_RESERVE = ASSET_MBR + REGISTRY_BOX_MBR
+DISPUTE_PREFIX, AUDITOR_PREFIX, SLOT_PREFIX, REPUTATION_PREFIX, ORDERER_PREFIX = (
+    b"d",
+    b"a",
+    b"q",
+    b"r",
+    b"o",
+)
+DISPUTE_BOX_MBR = box_mbr(9, struct_size("Dispute"))
+REPUTATION_BOX_MBR = box_mbr(33, struct_size("Reputation"))  # kept for good
+ORDERER_BOX_MBR = box_mbr(33, struct_size("OrdererRecord"))  # kept for good
+POOL_DEPOSIT = box_mbr(33, struct_size("Auditor")) + box_mbr(9, 32)
 
 
 def provider_deposit(name: str) -> int:
@@ -170,9 +217,46 @@ def provider_deposit(name: str) -> int:
     return box_mbr(33, 8 + 8 + 2 + 2 + len(name.encode()))
 
 
-def registration_payment(rules: Rules, name: str) -> int:
-    """What `register_provider` must pay: the box deposit and the market's provider stake."""
-    return provider_deposit(name) + int(rules.provider_stake)
+def registration_payment(rules: Rules, name: str, new_identity: bool = True) -> int:
+    """What `register_provider` must pay: the box deposit and the market's provider stake, and
+    the first time an account registers, its reputation box (kept for good)."""
+    return provider_deposit(name) + int(rules.provider_stake) + REPUTATION_BOX_MBR * new_identity
+
+
+def challenge_bond(rules: DisputeRules, price: int) -> int:
+    """The orderer's bond on a rejection: max(challenge_floor, challenge_bps of the price)."""
+    return max(int(rules.challenge_floor), price * int(rules.challenge_bps) // BPS)
+
+
+def rejection_payment(rules: DisputeRules, price: int, first_rejection: bool) -> int:
+    """What `reject` must pay: the challenge bond, the dispute box (back at the end) and, the
+    first time, the orderer's record box (kept for good)."""
+    return challenge_bond(rules, price) + DISPUTE_BOX_MBR + ORDERER_BOX_MBR * first_rejection
+
+
+def draw_index(mix: bytes, attempt: int, pool_size: int) -> int:
+    """The pool slot `draw_auditor` draws: sha256(mix || attempt) mod pool size."""
+    digest = hashlib.sha256(mix + attempt.to_bytes(8, "big")).digest()
+    return int.from_bytes(digest[:8], "big") % pool_size
+
+
+def reputation_score(record: Reputation | None) -> float:
+    """A provider's score in [0, 1]: the mean of a Beta(1, 1) prior updated by its good
+    outcomes (accepted, accepted by timeout, disputes won, audits done) and bad ones
+    (conceded, disputes lost, defaults, unrevealed bids, audits overturned or missed). A new
+    identity scores 0.5: neither trusted nor distrusted."""
+    if record is None:
+        return 0.5
+    good = record.accepted + record.accepted_by_timeout + record.disputes_won + record.audits_done
+    bad = (
+        record.conceded
+        + record.disputes_lost
+        + record.defaults
+        + record.unrevealed
+        + record.audits_overturned
+        + record.audits_missed
+    )
+    return (good + 1) / (good + bad + 2)
 
 
 def job_payment(max_price: int) -> int:
@@ -241,6 +325,26 @@ def registry_box(cell_id: int) -> bytes:
 
 def listing_box(cell_id: int, asset_id: int) -> bytes:
     return LISTING_PREFIX + cell_id.to_bytes(8, "big") + asset_id.to_bytes(8, "big")
+
+
+def dispute_box(job_id: int) -> bytes:
+    return DISPUTE_PREFIX + job_id.to_bytes(8, "big")
+
+
+def auditor_box(account: str) -> bytes:
+    return AUDITOR_PREFIX + encoding.decode_address(account)
+
+
+def slot_box(index: int) -> bytes:
+    return SLOT_PREFIX + index.to_bytes(8, "big")
+
+
+def reputation_box(account: str) -> bytes:
+    return REPUTATION_PREFIX + encoding.decode_address(account)
+
+
+def orderer_box(account: str) -> bytes:
+    return ORDERER_PREFIX + encoding.decode_address(account)
 
 
 def map_asset_name(cell_id: int) -> str:
@@ -552,10 +656,10 @@ class Market:
     def compose_register_provider(
         self, sender: str, name: str, payment: Transaction | None = None
     ) -> MappingMarketComposer:
-        pay = payment or self._payment(sender, registration_payment(self.rules, name))
-        return self._group().register_provider(
-            (pay, name), self._params(sender, boxes=[provider_box(sender)])
-        )
+        new_identity = self._box(reputation_box(sender)) is None
+        pay = payment or self._payment(sender, registration_payment(self.rules, name, new_identity))
+        boxes = [provider_box(sender), reputation_box(sender)]
+        return self._group().register_provider((pay, name), self._params(sender, boxes=boxes))
 
     def register_provider(self, sender: str, name: str, **kw: Any) -> CallResult:
         return self.send(self.compose_register_provider(sender, name, **kw))
@@ -636,7 +740,12 @@ class Market:
         return self.send(self.compose_reveal_bid(sender, job_id, price, salt))
 
     def compose_close_auction(self, sender: str, job_id: int) -> MappingMarketComposer:
-        return self._group().close_auction((job_id,), self._params(sender, boxes=[job_box(job_id)]))
+        """The lowest revealed bidder's reputation box is named: an award counts on it."""
+        job = self._require_job(job_id)
+        boxes = [job_box(job_id)]
+        if job.reveals > 0:
+            boxes.append(reputation_box(job.winner))
+        return self._group().close_auction((job_id,), self._params(sender, boxes=boxes))
 
     def close_auction(self, sender: str, job_id: int) -> CallResult:
         return self.send(self.compose_close_auction(sender, job_id))
@@ -650,7 +759,12 @@ class Market:
         params = self._params(
             sender,
             inner=inner,
-            boxes=[job_box(job_id), bid_box(job_id, bidder), provider_box(bidder)],
+            boxes=[
+                job_box(job_id),
+                bid_box(job_id, bidder),
+                provider_box(bidder),
+                reputation_box(bidder),
+            ],
             accounts=[bidder, job.orderer],
         )
         return self._group().settle_bid((job_id, bidder), params)
@@ -680,7 +794,7 @@ class Market:
         resolution_mm: int,
     ) -> MappingMarketComposer:
         args = (job_id, cid_digest, content_hash, coverage, resolution_mm)
-        boxes = [job_box(job_id)]
+        boxes = [job_box(job_id), reputation_box(sender)]
         return self._group().deliver(args, self._params(sender, inner=1, boxes=boxes))
 
     def deliver(
@@ -742,7 +856,11 @@ class Market:
         accounts = [job.orderer]
         inner = 1  # the orderer's refund
         if job.status == Status.AWARDED:
-            boxes += [bid_box(job_id, job.winner), provider_box(job.winner)]
+            boxes += [
+                bid_box(job_id, job.winner),
+                provider_box(job.winner),
+                reputation_box(job.winner),
+            ]
             accounts.append(job.winner)
             inner += 1  # the winner's bid deposit
         params = self._params(sender, inner=inner, boxes=boxes, accounts=accounts)
@@ -872,6 +990,7 @@ class Market:
             bid_box(job_id, job.winner),
             provider_box(job.winner),
             registry_box(job.cell_id),
+            reputation_box(job.winner),
         ]
 
     def _escrow_after_payment(self, job: JobRequest) -> int:
@@ -885,3 +1004,203 @@ class Market:
         if job is None:
             raise LookupError(f"job {job_id} does not exist (or is finished)")
         return job
+
+    # ---- disputes (contracts/mapping_market/README.md, "Disputes")
+
+    @property
+    def dispute_rules(self) -> DisputeRules:
+        """The dispute protocol and the arbiter, fixed when the market was created."""
+        if getattr(self, "_dispute_rules", None) is None:
+            self._dispute_rules = self.client.state.global_state.disputes_rules
+        return self._dispute_rules
+
+    @property
+    def arbiter(self) -> str:
+        """The account that hears appeals, fixed when the market was created."""
+        return self.client.state.global_state.arbiter
+
+    def pool_size(self) -> int:
+        return int(self.client.state.global_state.pool_size)
+
+    def dispute(self, job_id: int) -> Dispute | None:
+        raw = self._box(dispute_box(job_id))
+        return None if raw is None else decode_struct("Dispute", raw)
+
+    def auditor(self, account: str) -> Auditor | None:
+        raw = self._box(auditor_box(account))
+        return None if raw is None else decode_struct("Auditor", raw)
+
+    def pool_member(self, index: int) -> str:
+        raw = self._box(slot_box(index))
+        if raw is None:
+            raise LookupError(f"no audit pool slot {index}")
+        return encoding.encode_address(raw)
+
+    def reputation(self, account: str) -> Reputation | None:
+        """A provider's counters (kept for good from its first registration), or None."""
+        raw = self._box(reputation_box(account))
+        return None if raw is None else decode_struct("Reputation", raw)
+
+    def orderer_record(self, account: str) -> OrdererRecord | None:
+        """An orderer's rejection counters (from its first rejection), or None."""
+        raw = self._box(orderer_box(account))
+        return None if raw is None else decode_struct("OrdererRecord", raw)
+
+    def _carried(
+        self,
+        group: MappingMarketComposer,
+        sender: str,
+        boxes: Sequence[bytes],
+        accounts: Sequence[str],
+        assets: Sequence[int],
+    ) -> tuple[list[bytes], list[str], list[int]]:
+        """References beyond the eight one call may name go on a `noop` call grouped in front
+        (a group shares its resources); returns what is left for the main call."""
+        boxes, accounts = list(dict.fromkeys(boxes)), list(dict.fromkeys(accounts))
+        assets = list(dict.fromkeys(assets))
+        spill = len(boxes) + len(accounts) + len(assets) - 8
+        if spill > 0:
+            moved, boxes = boxes[:spill], boxes[spill:]
+            group.noop(params=self._params(sender, boxes=moved))
+        return boxes, accounts, assets
+
+    def _resolution_refs(self, job_id: int, job: JobRequest, dispute: Dispute) -> tuple:
+        boxes = [
+            job_box(job_id),
+            dispute_box(job_id),
+            bid_box(job_id, job.winner),
+            provider_box(job.winner),
+            reputation_box(job.winner),
+            orderer_box(job.orderer),
+            registry_box(job.cell_id),
+        ]
+        accounts = [job.winner, job.orderer]
+        if dispute.reported:
+            accounts.append(dispute.auditor)
+            boxes.append(reputation_box(dispute.auditor))
+        return boxes, accounts, [job.asset]
+
+    def _require_dispute(self, job_id: int) -> Dispute:
+        dispute = self.dispute(job_id)
+        if dispute is None:
+            raise LookupError(f"job {job_id} has no open dispute")
+        return dispute
+
+    def reject(self, sender: str, job_id: int, *, evidence: bytes, seed: bytes) -> CallResult:
+        """By the orderer inside the review window. `evidence` is the CID digest of its reasons;
+        `seed` is a secret 32 bytes it must keep until `reveal_seed` (only its sha256 is sent)."""
+        job = self._require_job(job_id)
+        first = self.orderer_record(sender) is None
+        pay = self._payment(sender, rejection_payment(self.dispute_rules, job.price, first))
+        boxes = [job_box(job_id), dispute_box(job_id), orderer_box(sender)]
+        args = (job_id, evidence, hashlib.sha256(seed).digest(), pay)
+        return self.send(self._group().reject(args, self._params(sender, boxes=boxes)))
+
+    def _resolving(self, sender: str, job_id: int, method: str, args: tuple, **extra) -> Any:
+        job = self._require_job(job_id)
+        dispute = self._require_dispute(job_id)
+        boxes, accounts, assets = self._resolution_refs(job_id, job, dispute)
+        boxes += extra.get("boxes", [])
+        group = self._group()
+        boxes, accounts, assets = self._carried(group, sender, boxes, accounts, assets)
+        # at most: winner, auditor, orderer, NFT destroyed, arbiter or appellant
+        params = self._params(sender, inner=5, boxes=boxes, accounts=accounts, assets=assets)
+        return self.send(getattr(group, method)(args, params))
+
+    def concede(self, sender: str, job_id: int) -> CallResult:
+        """By the winner: the orderer is refunded, the NFT destroyed, the bid bond burned."""
+        return self._resolving(sender, job_id, "concede", (job_id,))
+
+    def defend(self, sender: str, job_id: int, seed: bytes | None = None) -> CallResult:
+        """By the winner inside its answer window: prepays the audit fee; `seed` (random by
+        default) is mixed into the auditor's draw."""
+        pay = self._payment(sender, int(self.dispute_rules.audit_fee))
+        seed = seed if seed is not None else new_salt()
+        boxes = [job_box(job_id), dispute_box(job_id)]
+        params = self._params(sender, boxes=boxes)
+        return self.send(self._group().defend((job_id, seed, pay), params))
+
+    def reveal_seed(self, sender: str, job_id: int, seed: bytes) -> CallResult:
+        boxes = [job_box(job_id), dispute_box(job_id)]
+        return self.send(
+            self._group().reveal_seed((job_id, seed), self._params(sender, boxes=boxes))
+        )
+
+    def next_candidate(self, job_id: int) -> str | None:
+        """The pool member the next `draw_auditor` draws (None when the arbiter decides)."""
+        dispute = self._require_dispute(job_id)
+        size = self.pool_size()
+        if size == 0 or dispute.attempts >= self.dispute_rules.max_draws:
+            return None
+        return self.pool_member(draw_index(dispute.mix, dispute.attempts, size))
+
+    def draw_auditor(self, sender: str, job_id: int) -> CallResult:
+        """By anyone once the orderer revealed its seed; the event says who was drawn (the zero
+        address for an ineligible draw: call again)."""
+        job = self._require_job(job_id)
+        dispute = self._require_dispute(job_id)
+        boxes = [job_box(job_id), dispute_box(job_id), provider_box(job.winner)]
+        boxes.append(provider_box(job.orderer))
+        candidate = self.next_candidate(job_id)
+        if candidate is not None:
+            index = draw_index(dispute.mix, dispute.attempts, self.pool_size())
+            boxes += [slot_box(index), auditor_box(candidate)]
+        params = self._params(sender, boxes=boxes)
+        return self.send(self._group().draw_auditor((job_id,), params))
+
+    def report(
+        self, sender: str, job_id: int, scores: Sequence[int], evidence: bytes
+    ) -> CallResult:
+        """By the drawn auditor: per-spot agreement scores (per mille) and its evidence's CID
+        digest."""
+        boxes = [dispute_box(job_id), auditor_box(sender), reputation_box(sender)]
+        args = (job_id, [int(s) for s in scores], evidence)
+        return self.send(self._group().report(args, self._params(sender, boxes=boxes)))
+
+    def appeal(self, sender: str, job_id: int) -> CallResult:
+        pay = self._payment(sender, int(self.dispute_rules.appeal_fee))
+        boxes = [job_box(job_id), dispute_box(job_id)]
+        return self.send(self._group().appeal((job_id, pay), self._params(sender, boxes=boxes)))
+
+    def rule(self, sender: str, job_id: int, map_good: bool) -> CallResult:
+        """By the arbiter after an appeal (or when no auditor could be drawn)."""
+        return self._resolving(sender, job_id, "rule", (job_id, map_good))
+
+    def advance(self, sender: str, job_id: int) -> CallResult:
+        """By anyone once the dispute's deadline passed: the silent party's default applies."""
+        dispute = self._require_dispute(job_id)
+        if dispute.stage != DisputeStage.AUDIT:
+            return self._resolving(sender, job_id, "advance", (job_id,))
+        auditor = dispute.auditor
+        member = self.auditor(auditor)
+        last = self.pool_size() - 1
+        boxes = [
+            dispute_box(job_id),
+            auditor_box(auditor),
+            slot_box(member.index),
+            slot_box(last),
+            auditor_box(self.pool_member(last)),
+            reputation_box(auditor),
+        ]
+        params = self._params(sender, inner=1, boxes=boxes, accounts=[auditor])
+        return self.send(self._group().advance((job_id,), params))
+
+    def join_audit_pool(self, sender: str) -> CallResult:
+        """A registered provider stakes `audit_stake` to be drawn as an auditor."""
+        pay = self._payment(sender, int(self.dispute_rules.audit_stake) + POOL_DEPOSIT)
+        boxes = [provider_box(sender), auditor_box(sender), slot_box(self.pool_size())]
+        return self.send(self._group().join_audit_pool((pay,), self._params(sender, boxes=boxes)))
+
+    def leave_audit_pool(self, sender: str) -> CallResult:
+        member = self.auditor(sender)
+        if member is None:
+            raise LookupError(f"{sender} is not in the audit pool")
+        last = self.pool_size() - 1
+        boxes = [
+            auditor_box(sender),
+            slot_box(member.index),
+            slot_box(last),
+            auditor_box(self.pool_member(last)),
+        ]
+        params = self._params(sender, inner=1, boxes=boxes)
+        return self.send(self._group().leave_audit_pool(params))

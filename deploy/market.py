@@ -29,6 +29,7 @@ from contracts.artifacts.mapping_market.mapping_market_client import (
     APP_SPEC,
     Bounds,
     CreateArgs,
+    DisputeRules,
     Grid,
     MappingMarketClient,
     MappingMarketFactory,
@@ -58,6 +59,40 @@ DEFAULT_RULES = Rules(
     max_resolution_mm=100,  # no map in this market has coarser cells than 10 cm
     listing_rounds=200_000,  # a listing can be bought for about a week on TestNet
 )
+# The dispute protocol (contracts/mapping_market/README.md, "Disputes"), fixed at creation with
+# an arbiter account (`MarketConfig.arbiter`; the deployer when none is named). Windows suit
+# TestNet's ~2.8 s rounds: about 1.5 h to answer a rejection, to reveal a seed or to appeal,
+# about 15 h for an auditor's robot to reach and map its sample spots, a day for the arbiter.
+# A rejection bonds max(0.5 ALGO, 10 % of the price); a defence prepays the 0.3 ALGO audit; a
+# map passes when 7 of 8 spots agree at 700 per mille or more (the acceptance index of Birk and
+# Carpin); half of what a losing orderer's bond has left after the audit is burned.
+DEFAULT_DISPUTE_TERMS = dict(
+    answer_rounds=2_000,
+    seed_rounds=2_000,
+    audit_rounds=20_000,
+    appeal_rounds=2_000,
+    arbiter_rounds=30_000,
+    challenge_floor=500_000,
+    challenge_bps=1_000,
+    audit_fee=300_000,
+    audit_stake=1_000_000,
+    appeal_fee=200_000,
+    burn_bps=5_000,
+    spots=8,
+    spot_pass=700,
+    spots_needed=7,
+    max_draws=8,
+)
+
+
+def dispute_rules(**change: int) -> DisputeRules:
+    """The default dispute rules with any term changed."""
+    return DisputeRules(**{**DEFAULT_DISPUTE_TERMS, **change})
+
+
+DEFAULT_DISPUTE_RULES = dispute_rules()
+
+
 MAX_WINDOW_ROUNDS = 1 << 32  # the contract's limit on any window
 MAX_GRID_BITS = 28  # the contract's limit on bit_length(m + 2n)
 # The paper's grid: the Moon (radius 1,737.4 km) as GP(m, 0) with 4 m hexagon edges, as
@@ -74,6 +109,8 @@ class MarketConfig:
     rules: Rules = DEFAULT_RULES
     grid: Grid = MOON_GRID
     name: str = APP_NAME
+    disputes: DisputeRules = DEFAULT_DISPUTE_RULES
+    arbiter: str | None = None  # hears appeals; None: the deployer
 
     def __post_init__(self) -> None:
         if self.grid.m < 1 or self.grid.n < 0 or self.grid.radius_m < 1:
@@ -83,9 +120,32 @@ class MarketConfig:
                 f"the grid GP({self.grid.m}, {self.grid.n}) is too fine: the market checks cell "
                 f"ids of grids with m + 2n below 2^{MAX_GRID_BITS}"
             )
-        problem = rules_problem(self.rules)
+        problem = rules_problem(self.rules) or dispute_rules_problem(self.disputes)
         if problem:
             raise DeployError(problem)
+
+
+def dispute_rules_problem(rules: DisputeRules) -> str | None:
+    """Why `create` would refuse these dispute rules (one line), or None."""
+    for name in ("answer", "seed", "audit", "appeal", "arbiter"):
+        value = int(getattr(rules, f"{name}_rounds"))
+        if not 1 <= value <= MAX_WINDOW_ROUNDS:
+            return f"the {name} window of {value} rounds needs 1 to 2^32 rounds"
+    if rules.audit_fee < 1:
+        return "audits need a fee of at least 1 microalgo"
+    if rules.challenge_floor < rules.audit_fee:
+        return "the challenge floor must cover the audit fee"
+    if not (0 <= rules.challenge_bps <= 10_000 and 0 <= rules.burn_bps <= 10_000):
+        return "challenge_bps and burn_bps are between 0 and 10,000 basis points"
+    if not 1 <= rules.spots <= 32:
+        return "an audit samples 1 to 32 spots"
+    if not 0 <= rules.spot_pass <= 1_000:
+        return "spot_pass is per mille (0 to 1000)"
+    if not 1 <= rules.spots_needed <= rules.spots:
+        return "spots_needed must be 1 to spots"
+    if rules.max_draws < 1:
+        return "at least one auditor draw"
+    return None
 
 
 def rules_problem(rules: Rules) -> str | None:
@@ -261,7 +321,12 @@ def deploy_market(
         on_update=OnUpdate.AppendApp,
         on_schema_break=OnSchemaBreak.AppendApp,
         create_params=MappingMarketMethodCallCreateParams(
-            args=CreateArgs(grid=config.grid, rules=config.rules)
+            args=CreateArgs(
+                grid=config.grid,
+                rules=config.rules,
+                disputes=config.disputes,
+                arbiter=config.arbiter or deployer.address,
+            )
         ),
         existing_deployments=existing,
     )

@@ -341,7 +341,6 @@ def check_rounds(rounds: arc4.UInt64) -> None:
 
 @subroutine
 def check_dispute_rules(rules: DisputeRules) -> None:
-    assert rules.arbiter != arc4.Address(), "disputes need an arbiter"
     check_rounds(rules.answer_rounds)
     check_rounds(rules.seed_rounds)
     check_rounds(rules.audit_rounds)
@@ -419,7 +418,10 @@ class MappingMarket(ARC4Contract):
         self.bids = BoxMap(BidKey, Bid, key_prefix=b"b")
         self.registry = BoxMap(UInt64, MapRecord, key_prefix=b"c")
         self.listings = BoxMap(ListingKey, Listing, key_prefix=b"l")
-        self.dispute_rules = GlobalState(DisputeRules, description="fixed at creation")
+        self.disputes_rules = GlobalState(
+            DisputeRules, key="disputes", description="the dispute protocol, fixed at creation"
+        )
+        self.arbiter = GlobalState(Account, description="hears appeals, fixed at creation")
         self.pool_size = GlobalState(UInt64, description="auditors in the audit pool")
         self.disputes = BoxMap(UInt64, Dispute, key_prefix=b"d")
         self.auditors = BoxMap(Account, Auditor, key_prefix=b"a")
@@ -430,8 +432,8 @@ class MappingMarket(ARC4Contract):
     # ----------------------------------------------------------------- market and providers
 
     @arc4.abimethod(create="require")
-    def create(self, grid: Grid, rules: Rules, disputes: DisputeRules) -> None:
-        """Open a market over one Goldberg grid under fixed rules."""
+    def create(self, grid: Grid, rules: Rules, disputes: DisputeRules, arbiter: Account) -> None:
+        """Open a market over one Goldberg grid under fixed rules; `arbiter` hears appeals."""
         m = grid.m.as_uint64()
         assert m >= 1, "grid needs m >= 1"
         assert grid.radius_m.as_uint64() >= 1, "grid needs a radius"
@@ -447,7 +449,9 @@ class MappingMarket(ARC4Contract):
         listing = rules.listing_rounds.as_uint64()
         assert listing >= 1 and listing <= MAX_WINDOW_ROUNDS, "bad listing rounds"
         check_dispute_rules(disputes.copy())
-        self.dispute_rules.value = disputes.copy()
+        assert arbiter != Global.zero_address, "disputes need an arbiter"
+        self.disputes_rules.value = disputes.copy()
+        self.arbiter.value = arbiter
         self.pool_size.value = UInt64(0)
         self.rules.value = rules.copy()
         self.grid.value = grid.copy()
@@ -845,7 +849,7 @@ class MappingMarket(ARC4Contract):
         assert arc4.Address(Txn.sender) == job.orderer, "only the orderer rejects"
         assert job.status.as_uint64() == DELIVERED, "nothing to reject"
         assert Global.round <= job.accept_end.as_uint64(), "review window closed"
-        rules = self.dispute_rules.value.copy()
+        rules = self.disputes_rules.value.copy()
         share = bps_of(job.price.as_uint64(), rules.challenge_bps.as_uint64())
         floor = rules.challenge_floor.as_uint64()
         bond = op.select_uint64(floor, share, share > floor)
@@ -902,7 +906,7 @@ class MappingMarket(ARC4Contract):
         dispute = self._dispute(job_id, UInt64(REJECTED))
         assert arc4.Address(Txn.sender) == job.winner, "only the winner defends"
         assert Global.round <= dispute.deadline.as_uint64(), "answer window closed"
-        rules = self.dispute_rules.value.copy()
+        rules = self.disputes_rules.value.copy()
         check_payment(pay, rules.audit_fee.as_uint64())
         dispute.stage = arc4.UInt8(DEFENDED)
         dispute.defence = rules.audit_fee
@@ -939,7 +943,7 @@ class MappingMarket(ARC4Contract):
         counts. With an empty pool or `max_draws` spent, the arbiter decides."""
         job = self._job(job_id)
         dispute = self._dispute(job_id, UInt64(DRAWING))
-        rules = self.dispute_rules.value.copy()
+        rules = self.disputes_rules.value.copy()
         attempt = dispute.attempts.as_uint64()
         size = self.pool_size.value
         if (flag(size == 0) | flag(attempt >= rules.max_draws.as_uint64())) == 1:
@@ -988,7 +992,7 @@ class MappingMarket(ARC4Contract):
         dispute = self._dispute(job_id, UInt64(AUDIT))
         assert arc4.Address(Txn.sender) == dispute.auditor, "only the drawn auditor reports"
         assert Global.round <= dispute.deadline.as_uint64(), "audit window closed"
-        rules = self.dispute_rules.value.copy()
+        rules = self.disputes_rules.value.copy()
         assert scores.length == rules.spots.as_uint64(), "one score per sample spot"
         passes = UInt64(0)
         threshold = rules.spot_pass.as_uint64()
@@ -1028,7 +1032,7 @@ class MappingMarket(ARC4Contract):
             "only the parties appeal"
         )
         assert Global.round <= dispute.deadline.as_uint64(), "appeal window closed"
-        rules = self.dispute_rules.value.copy()
+        rules = self.disputes_rules.value.copy()
         check_payment(pay, rules.appeal_fee.as_uint64())
         dispute.appellant = sender
         dispute.appeal_fee = rules.appeal_fee
@@ -1040,8 +1044,7 @@ class MappingMarket(ARC4Contract):
         auditor it overturns has that on its record."""
         job = self._job(job_id)
         dispute = self._dispute(job_id, UInt64(APPEALED))
-        rules = self.dispute_rules.value.copy()
-        assert arc4.Address(Txn.sender) == rules.arbiter, "only the arbiter rules"
+        assert Txn.sender == self.arbiter.value, "only the arbiter rules"
         assert Global.round <= dispute.deadline.as_uint64(), "arbiter window closed"
         fee = dispute.appeal_fee.as_uint64()
         if fee > 0:
@@ -1062,7 +1065,7 @@ class MappingMarket(ARC4Contract):
         assert Global.round > dispute.deadline.as_uint64(), "deadline not passed"
         if stage == AUDIT:
             auditor = dispute.auditor.native
-            stake = self.dispute_rules.value.audit_stake.as_uint64()
+            stake = self.disputes_rules.value.audit_stake.as_uint64()
             self.burned.value += stake
             bump(reputation_key(auditor), UInt64(AUDITS_MISSED))
             self._leave_pool(auditor)
@@ -1099,7 +1102,7 @@ class MappingMarket(ARC4Contract):
         audit stake (burned if it is drawn and stays silent) + the deposits of its two boxes."""
         assert Txn.sender in self.providers, "not a registered provider"
         assert Txn.sender not in self.auditors, "already in the pool"
-        check_payment(pay, self.dispute_rules.value.audit_stake.as_uint64() + pool_deposit())
+        check_payment(pay, self.disputes_rules.value.audit_stake.as_uint64() + pool_deposit())
         index = self.pool_size.value
         self.auditors[Txn.sender] = Auditor(
             index=arc4.UInt64(index),
@@ -1115,7 +1118,7 @@ class MappingMarket(ARC4Contract):
         assert Txn.sender in self.auditors, "not in the pool"
         assert self.auditors[Txn.sender].busy.as_uint64() == 0, "an audit is pending"
         self._leave_pool(Txn.sender)
-        send_algos(Txn.sender, self.dispute_rules.value.audit_stake.as_uint64() + pool_deposit())
+        send_algos(Txn.sender, self.disputes_rules.value.audit_stake.as_uint64() + pool_deposit())
 
     @arc4.abimethod
     def noop(self) -> None:
@@ -1288,7 +1291,7 @@ class MappingMarket(ARC4Contract):
     @subroutine
     def _escalate(self, job_id: UInt64, dispute: Dispute) -> None:
         """The arbiter decides (an appeal, or no auditor could be drawn)."""
-        deadline = Global.round + self.dispute_rules.value.arbiter_rounds.as_uint64()
+        deadline = Global.round + self.disputes_rules.value.arbiter_rounds.as_uint64()
         dispute.stage = arc4.UInt8(APPEALED)
         dispute.deadline = arc4.UInt64(deadline)
         self.disputes[job_id] = dispute.copy()
@@ -1323,7 +1326,7 @@ class MappingMarket(ARC4Contract):
         is recorded; the orderer collects the NFT with `accept`. Map bad: the NFT is destroyed,
         the orderer gets its escrow and bond back, the winner's bid bond is burned. Void: the
         NFT is destroyed and everyone gets back what it paid in."""
-        rules = self.dispute_rules.value.copy()
+        rules = self.disputes_rules.value.copy()
         winner = job.winner.native
         fee = rules.audit_fee.as_uint64() * flag(dispute.reported.native)
         del self.bids[BidKey(job_id=arc4.UInt64(job_id), bidder=job.winner)]

@@ -286,7 +286,8 @@ class Delisted(arc4.Struct):
 
 
 class DisputeRules(arc4.Struct):
-    """The dispute protocol, fixed at creation beside `Rules` (every window in rounds, counted
+    """The dispute protocol, fixed at creation beside `Rules` and the arbiter account (which
+    is kept apart: a global value holds 128 bytes at most). Every window is in rounds, counted
     from the event that opens it; every amount in microalgo).
 
     challenge bond of a rejection = max(challenge_floor, challenge_bps / 10,000 x price), at least
@@ -296,7 +297,6 @@ class DisputeRules(arc4.Struct):
     burned, the rest goes to the winner; a winner that loses a dispute loses its whole bid bond to
     the burn."""
 
-    arbiter: arc4.Address  # hears appeals; fixed for good
     answer_rounds: arc4.UInt64  # winner: concede or defend after a rejection
     seed_rounds: arc4.UInt64  # orderer: reveal its seed after the defence
     audit_rounds: arc4.UInt64  # auditor: report after being drawn

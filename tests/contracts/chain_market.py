@@ -19,7 +19,7 @@ import pytest
 from algokit_utils.errors import LogicError
 
 from agents import market as mk
-from deploy.market import DEFAULT_RULES, MarketConfig, deploy_market
+from deploy.market import DEFAULT_DISPUTE_RULES, DEFAULT_RULES, MarketConfig, deploy_market
 
 DETAIL = mk.Detail(resolution_mm=50, min_coverage=900)
 MAX_PRICE = 3_000_000
@@ -58,9 +58,14 @@ def unique(name: str) -> str:
 
 
 def new_market(
-    chain, folder: Path, rules: mk.Rules = TEST_RULES, name: str = "Market"
+    chain,
+    folder: Path,
+    rules: mk.Rules = TEST_RULES,
+    name: str = "Market",
+    disputes: mk.DisputeRules = DEFAULT_DISPUTE_RULES,
+    arbiter: str | None = None,
 ) -> mk.Market:
-    config = MarketConfig(rules=rules, name=unique(name))
+    config = MarketConfig(rules=rules, name=unique(name), disputes=disputes, arbiter=arbiter)
     result = deploy_market(chain.algorand, chain.dispenser, config, path=folder / "d.json")
     return mk.Market(chain.algorand, result.deployment.app_id)
 
