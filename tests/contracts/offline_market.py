@@ -18,7 +18,16 @@ from algopy_testing import AlgopyTestContext
 
 from agents import market as client
 from contracts.mapping_market.contract import MappingMarket
-from contracts.mapping_market.types import Bounds, Detail, Grid, Hash32, Rules, Windows
+from contracts.mapping_market.types import (
+    Bounds,
+    Detail,
+    DisputeRules,
+    Grid,
+    Hash32,
+    Rules,
+    Windows,
+)
+from deploy.market import DEFAULT_DISPUTE_TERMS
 from sim.grid.grid import GoldbergGrid
 
 ASSET_CREATE_MBR = 100_000  # the consensus value (the emulator's default differs)
@@ -59,6 +68,18 @@ def make_rules(**changes: Any) -> Rules:
 
 
 RULES = make_rules()
+# The deployed dispute terms, as the contract's ARC-4 struct.
+DISPUTE_RULES = DisputeRules(**{k: arc4.UInt64(v) for k, v in DEFAULT_DISPUTE_TERMS.items()})
+
+
+ARBITER = client.encoding.encode_address(b"\xab" * 32)
+
+
+def create(contract: MappingMarket, grid: Grid, rules: Rules) -> None:
+    """`create` with the default dispute terms and an arbiter of its own."""
+    contract.create(grid, rules, DISPUTE_RULES.copy(), Account(ARBITER))
+
+
 # The same rules as the client's dataclass (for the client's pure functions).
 CLIENT_RULES = client.decode_struct("Rules", RULES.bytes.value)
 
@@ -115,7 +136,7 @@ class OfflineMarket:
         self.rules = (rules or RULES).copy()
         self.client_rules = client.decode_struct("Rules", self.rules.bytes.value)
         self.contract = MappingMarket()
-        self.contract.create(GRID.copy(), self.rules.copy())
+        create(self.contract, GRID.copy(), self.rules.copy())
         self.app = ctx.ledger.get_app(self.contract)
         self.address = str(self.app.address)
         self.net: dict[str, int] = defaultdict(int)  # algos received from the app minus paid in

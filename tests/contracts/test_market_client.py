@@ -11,6 +11,7 @@ from algopy_testing import algopy_testing_context
 from algosdk import abi, encoding
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from offline_market import create
 
 from agents import market as mk
 from contracts.mapping_market import contract
@@ -50,7 +51,7 @@ def arc4_grid(grid: mk.Grid) -> arc4_types.Grid:
 def create_refuses(grid: mk.Grid, value: mk.Rules) -> bool:
     with algopy_testing_context():
         try:
-            contract.MappingMarket().create(arc4_grid(grid), arc4_rules(value))
+            create(contract.MappingMarket(), arc4_grid(grid), arc4_rules(value))
         except AssertionError:
             return True
     return False
@@ -113,8 +114,12 @@ def test_registration_pays_the_box_and_the_stake() -> None:
     # Provider(registered_round, open_bids, name): 8 + 8 + offset 2 + length 2 + the name
     assert mk.provider_deposit("ab") == 2_500 + 400 * (33 + 8 + 8 + 2 + 2 + 2)
     assert mk.provider_deposit("é") == mk.provider_deposit("ab")  # bytes, not characters
-    assert mk.registration_payment(rules(provider_stake=0), "ab") == mk.provider_deposit("ab")
-    assert mk.registration_payment(DEFAULT_RULES, "ab") == mk.provider_deposit("ab") + 1_000_000
+    free = rules(provider_stake=0)
+    assert mk.registration_payment(free, "ab", new_identity=False) == mk.provider_deposit("ab")
+    assert mk.registration_payment(free, "ab") == mk.provider_deposit("ab") + 2_500 + 400 * 81
+    assert mk.registration_payment(DEFAULT_RULES, "ab") == (
+        mk.provider_deposit("ab") + 1_000_000 + mk.REPUTATION_BOX_MBR
+    )
 
 
 def test_job_and_bid_payments() -> None:
@@ -185,7 +190,7 @@ def test_an_abi_return_log_is_not_an_event() -> None:
     assert mk.decode_event(bytes.fromhex("151f7c75") + (5).to_bytes(8, "big")) is None
     assert mk.decode_events([]) == []
     assert {"Awarded", "Expired", "Recorded", "Published", "Reclaimed"} <= mk.EVENT_NAMES
-    assert len(mk.EVENT_NAMES) == 17
+    assert len(mk.EVENT_NAMES) == 25
 
 
 def test_an_events_struct_argument_decodes_as_its_dataclass() -> None:

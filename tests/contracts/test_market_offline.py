@@ -33,6 +33,7 @@ from offline_market import (
     arc4_windows,
     bond_of,
     bounds,
+    create,
     make_rules,
 )
 
@@ -94,7 +95,7 @@ def test_create_accepts_the_widest_rules(market: OfflineMarket) -> None:
     )
     fine = Grid(m=arc4.UInt64(2**28 - 3), n=arc4.UInt64(1), radius_m=arc4.UInt64(1))
     app = MappingMarket()
-    app.create(fine, rules.copy())
+    create(app, fine, rules.copy())
     assert app.rules.value.bytes == rules.bytes and app.grid.value == fine
 
 
@@ -125,7 +126,7 @@ def test_create_refuses_bad_rules(market: OfflineMarket, change: dict, message: 
     """Bounds that would let an orderer choose a zero or an overflowing window (attacks 1-4),
     a free bond, or a quality floor that means nothing, never become a market's rules."""
     with reject(message):
-        MappingMarket().create(GRID.copy(), make_rules(**change))
+        create(MappingMarket(), GRID.copy(), make_rules(**change))
 
 
 @pytest.mark.parametrize(
@@ -138,7 +139,7 @@ def test_create_refuses_bad_rules(market: OfflineMarket, change: dict, message: 
 )
 def test_create_refuses_a_degenerate_grid(market: OfflineMarket, grid: Grid, message: str) -> None:
     with reject(message):
-        MappingMarket().create(grid, RULES.copy())
+        create(MappingMarket(), grid, RULES.copy())
 
 
 def test_register_provider_takes_the_deposit_and_the_stake(market: OfflineMarket) -> None:
@@ -147,7 +148,7 @@ def test_register_provider_takes_the_deposit_and_the_stake(market: OfflineMarket
     assert market.provider(robot) == client.Provider(
         registered_round=market.round, open_bids=0, name=NAME
     )
-    assert client.provider_deposit(NAME) + STAKE == REGISTRATION
+    assert client.provider_deposit(NAME) + STAKE + client.REPUTATION_BOX_MBR == REGISTRATION
     assert market.net[str(robot)] == -REGISTRATION
     assert call.events == [
         client.Event("ProviderRegistered", {"provider": str(robot), "name": NAME, "stake": STAKE})
@@ -167,6 +168,7 @@ def test_register_provider_rejections(market: OfflineMarket) -> None:
     with reject("name must be 1 to 64 bytes"):
         pay = market.pay(robot, client.registration_payment(CLIENT_RULES, long_name))
         market.call(robot, "register_provider", pay, arc4.String(long_name))
+    robot = market.account()  # (the emulator keeps what a failed call wrote: a fresh account)
     market.register(robot, "x" * 64)
     with reject("already registered"):
         market.register(robot, "acme")
@@ -176,12 +178,13 @@ def test_unregister_provider_returns_the_stake_and_the_deposit(market: OfflineMa
     robot = market.account()
     market.register(robot, "acme")
     call = market.call(robot, "unregister_provider")
-    refund = client.registration_payment(CLIENT_RULES, "acme")
+    refund = client.registration_payment(CLIENT_RULES, "acme", new_identity=False)
     assert call.flow.payments == [(str(robot), refund)]
     assert call.events == [
         client.Event("ProviderLeft", {"provider": str(robot), "refunded": refund})
     ]
-    assert market.net[str(robot)] == 0
+    # the reputation box stays for good: leaving does not wash a record
+    assert market.net[str(robot)] == -client.REPUTATION_BOX_MBR
     assert market.provider(robot) is None
     with reject("not registered"):
         market.call(robot, "unregister_provider")
@@ -217,8 +220,8 @@ def test_a_provider_leaves_only_once_its_bid_is_settled(market: OfflineMarket, e
         expected = 600
     assert market.provider(robot).open_bids == 0
     call = market.call(robot, "unregister_provider")
-    assert call.flow.payments == [(str(robot), REGISTRATION)]
-    assert market.net[str(robot)] == expected
+    assert call.flow.payments == [(str(robot), REGISTRATION - client.REPUTATION_BOX_MBR)]
+    assert market.net[str(robot)] == expected - client.REPUTATION_BOX_MBR
 
 
 @pytest.mark.parametrize(
