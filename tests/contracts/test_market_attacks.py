@@ -469,5 +469,6 @@ def test_11_an_identity_costs_a_stake_held_while_bids_are_open(chain, market, or
     books(market.reclaim(orderer.address, job_id), orderer.address)  # it never delivered
     assert market.provider(robot.address).open_bids == 0
     books(market.unregister_provider(robot.address), robot.address)
-    assert books.delta(robot.address) == -int(job.bond)  # stake back, the late bond burned
+    # stake back, the late bond burned, the reputation box (and its default) kept for good
+    assert books.delta(robot.address) == -int(job.bond) - mk.REPUTATION_BOX_MBR
     books.check_conserved()

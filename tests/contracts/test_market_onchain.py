@@ -555,7 +555,8 @@ def test_unregister_returns_the_stake_and_deposit(chain, market) -> None:
     assert market.provider(robot.address).name == "Short Lived"
     books(market.unregister_provider(robot.address), robot.address)
     assert market.provider(robot.address) is None
-    assert books.delta(robot.address) == 0
+    # everything back but the reputation box, kept for good so that leaving washes no record
+    assert books.delta(robot.address) == -mk.REPUTATION_BOX_MBR
     books.check_conserved()
 
 
