@@ -328,7 +328,10 @@ def test_no_auditor_and_a_silent_arbiter_give_everyone_their_money_back(
     books.check_conserved()
 
 
-def test_only_the_parties_act_at_each_stage(chain, market, pool) -> None:
+def test_only_the_parties_act_at_each_stage(chain, market) -> None:
+    # its own auditors: another test empties the module's pool on purpose
+    auditor(chain, market, "Rille Checks")
+    auditor(chain, market, "Regolith Audits")
     orderer, stranger = chain.new_account(40), chain.new_account(5)
     robot = provider(chain, market, "Honest Rovers")
     books = Books(chain, market, [orderer.address, robot.address])
