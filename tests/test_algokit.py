@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from fleet.folder import DevnetProcess
+from fleet.processes import DevnetProcess
 
 ROOT = Path(__file__).resolve().parent.parent
 pytestmark = [pytest.mark.devnet, pytest.mark.slow, pytest.mark.xdist_group("algokit")]

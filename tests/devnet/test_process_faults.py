@@ -96,7 +96,9 @@ def test_two_starts_on_one_data_dir_one_runs_the_other_says_so(data_dir: Path) -
     codes = sorted(p.returncode for p in starts)
     assert codes == [0, 1], results
     loser = next(err for p, (_, err) in zip(starts, results, strict=True) if p.returncode)
-    assert "already starting or running" in loser and "Traceback" not in loser
+    # the loser meets the winner's lock or its pid file, depending on how far the winner got
+    said = ("already starting or running", "a devnet is already starting")
+    assert any(words in loser for words in said) and "Traceback" not in loser, loser
     assert time.time() - began < 90
     env = read_env_file(data_dir / "devnet.env")
     algorand = network.algorand_client(env)
