@@ -53,7 +53,7 @@ system-deps:  ## the Debian packages the tests cross-check against (ipfs-cid, ch
 
 # The committed artifacts are checked against a fresh build once, by tests/test_build.py.
 test: $(STAMP) $(ALGOKIT_STAMP) system-deps lint  ## install, lint, run every test (stale contract artifacts fail tests/test_build.py); the slowest are listed
-	$(PY) -m pytest -n $(PYTEST_WORKERS) --durations=15 --ignore=tests/ui --ignore=tests/agents $(PYTEST_ARGS)
+	$(PY) -m pytest -n $(PYTEST_WORKERS) --durations=15 --ignore=tests/ui --ignore=tests/agents --ignore=tests/contracts/test_market_tealer.py $(PYTEST_ARGS)
 	@echo "the UI and agent tests, in a random order (pytest-randomly; its seed is printed):"
 	$(PY) -m pytest -n $(PYTEST_WORKERS) --durations=10 -p randomly tests/ui tests/agents $(PYTEST_ARGS)
 
@@ -95,8 +95,9 @@ experiment-fullstack: $(STAMP)  ## the paper's protocol on the real market (devn
 ui: $(STAMP)  ## the orderer's web dashboard on a private live market (http://127.0.0.1:8000)
 	$(PY) -m ui --sandbox out/ui/sandbox $(UI_ARGS)
 
-analyze: $(STAMP)  ## Tealer static analysis of the compiled TEAL against the committed baseline
-	$(PY) -m contracts.mapping_market.analyze --check
+# Tealer walks every path of the 6.8 KB approval program: minutes, so not part of `make test`.
+analyze: $(STAMP)  ## Tealer static analysis of the compiled TEAL against the committed baseline (slow)
+	$(PY) -m pytest -p no:randomly tests/contracts/test_market_tealer.py
 
 bench: $(STAMP)  ## every benchmark script (figures printed, nothing asserted)
 	$(PY) benchmarks/devnet_bench.py

@@ -79,7 +79,7 @@ def run_tealer(teal: Path = APPROVAL) -> list[dict]:
             cwd=tmp,
             capture_output=True,
             text=True,
-            timeout=300,
+            timeout=3600,  # every path of a 6.8 KB program: minutes on two cores
         )
         report = Path(tmp) / "tealer-export" / "approval" / "out.json"
         if proc.returncode != 0 or not report.exists():
