@@ -53,7 +53,10 @@ class DataDirLock:
 
     def release(self) -> None:
         if self.fd is not None:
-            os.close(self.fd)  # closing drops the flock
+            # Unlock first: a child this process is forking at this moment shares the open
+            # file (until its exec closes it), and a close alone would leave the lock held.
+            fcntl.flock(self.fd, fcntl.LOCK_UN)
+            os.close(self.fd)
             self.fd = None
 
 
