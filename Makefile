@@ -11,6 +11,9 @@ PYTEST_ARGS ?=
 # Two pytest-xdist workers: the machine has two cores. UI tests share one sandbox market, so they
 # stay on one worker (xdist_group, with --dist loadgroup from pyproject's addopts).
 PYTEST_WORKERS ?= 2
+# The chain, contract and experiment tests wait on block clocks and subprocesses more than they
+# compute: a third worker there keeps both cores busy.
+PYTEST_WORKERS_CHAIN ?= 3
 LOCALNET_TOKEN := aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa
 
 .DEFAULT_GOAL := help
@@ -53,7 +56,7 @@ system-deps:  ## the Debian packages the tests cross-check against (ipfs-cid, ch
 
 # The committed artifacts are checked against a fresh build once, by tests/test_build.py.
 test: $(STAMP) $(ALGOKIT_STAMP) system-deps lint  ## install, lint, run every test (stale contract artifacts fail tests/test_build.py); the slowest are listed
-	$(PY) -m pytest -n $(PYTEST_WORKERS) --durations=15 --ignore=tests/ui --ignore=tests/agents --ignore=tests/contracts/test_market_tealer.py $(PYTEST_ARGS)
+	$(PY) -m pytest -n $(PYTEST_WORKERS_CHAIN) --durations=15 --ignore=tests/ui --ignore=tests/agents --ignore=tests/contracts/test_market_tealer.py $(PYTEST_ARGS)
 	@echo "the UI and agent tests, in a random order (pytest-randomly; its seed is printed):"
 	$(PY) -m pytest -n $(PYTEST_WORKERS) --durations=10 -p randomly tests/ui tests/agents $(PYTEST_ARGS)
 
@@ -71,7 +74,12 @@ mutation: $(STAMP)  ## mutation testing of the pure rules (mutmut): score per mo
 demo: $(STAMP)  ## the main job: the end-to-end demo on the embedded devnet
 	$(PY) -m fleet.demo
 
-deploy: $(STAMP) build  ## deploy the market idempotently to the network the environment names (devnet by default)
+# The artifacts are rebuilt only when a contract's source is newer (deploy twice: one build).
+ARTIFACTS := contracts/artifacts/mapping_market/MappingMarket.arc56.json
+$(ARTIFACTS): $(wildcard contracts/*/*.py) contracts/build.py | $(STAMP)
+	$(PY) -m contracts.build
+
+deploy: $(ARTIFACTS) | $(STAMP)  ## deploy the market idempotently to the network the environment names (devnet by default)
 	$(PY) -m deploy
 
 devnet-start: $(STAMP)  ## start the embedded devnet in the background (LocalNet ports 4001/4002/8980)

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from deadlines import seconds
 
+from agents.durable import read_json
 from agents.orderer.agent import OrdererAgent
 from agents.orderer.config import load_orderer_config
 from agents.robot.state import JobEntry, JobPhase
@@ -82,6 +83,11 @@ class LiveMarket:
     def robot_job(self, name: str, job_id: int) -> JobEntry | None:
         """The robot's ledger entry for a job, as it last saved it."""
         return self.folder.robot_state(name).entry(job_id)
+
+    def robot_ticked_since(self, name: str, since: float) -> bool:
+        """Whether the robot has published its status (it does every tick) after `since`."""
+        status = read_json(self.folder.root / "state" / name / "status.json") or {}
+        return float(status.get("updated", 0.0)) > since
 
     def robot_phase(self, name: str, job_id: int | None) -> JobPhase | None:
         entry = self.robot_job(name, job_id) if job_id else None

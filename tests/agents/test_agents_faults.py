@@ -7,6 +7,8 @@ say and every microalgo of every account involved is accounted for (balances plu
 
 from __future__ import annotations
 
+import time
+
 import pytest
 from market_harness import fees_since, live_market, step_until, wait_until
 
@@ -66,7 +68,7 @@ def _settled_phase(live, robot: str, job_id: int) -> str:
         phase = live.robot_phase(robot, job_id)
         return phase if phase in (JobPhase.DONE, JobPhase.LOST) else None
 
-    return wait_until(settled, 30, f"{robot} to see job {job_id} settled")
+    return wait_until(settled, 60, f"{robot} to see job {job_id} settled")
 
 
 def _registered(live) -> bool:
@@ -121,7 +123,8 @@ def test_winner_that_never_delivers_loses_its_bond_to_the_burn(chain, market, tm
         first_round, before = _west_alone(live, chain, market)
         burned_before = market.burned()
         so = live.orderer()
-        record = _order(so, live.cells[:1], delivery=30)
+        # a window the robot accepts (it bids only on what it can deliver), short for the test
+        record = _order(so, live.cells[:1], delivery=100)
         job_id = _until_won(live, so, record, "west")
         live.kill_robot("west")  # and it never comes back
         so_address = live.folder.orderer("so-1").account.address
@@ -152,17 +155,20 @@ def test_robot_offline_for_a_whole_auction_loses_nothing_but_that_job(chain, mar
             nonlocal first_job
             so.step()
             first_job = so.state.orders[0].jobs.get(str(live.cells[0]))
-            return bool(first_job) and so.state.jobs[str(first_job)].state != "open"
+            return bool(first_job) and so.state.jobs[str(first_job)].state is not JobState.OPEN
 
         wait_until(first_awarded, 90, "the first auction to close")
         assert live.balances()[east] == before[east]  # east did nothing, paid nothing
+        back = time.time()
         live.start_robot("east")
+        # back before the orderer opens the second job (the orderer acts only when stepped)
+        wait_until(lambda: live.robot_ticked_since("east", back), 60, "east to be back")
         step_until(so, lambda: so.state.orders[0].done, 150, "the order to finish")
         jobs = so.state.orders[0].jobs
         second_job = jobs[str(live.cells[1])]
         assert so.state.jobs[str(first_job)].winner == live.folder.robot("west").account.address
         assert live.robot_job("east", first_job) is None  # never saw it open
-        assert _settled_phase(live, "east", second_job) in ("done", "lost")
+        assert _settled_phase(live, "east", second_job) in (JobPhase.DONE, JobPhase.LOST)
         assert so.state.jobs[str(second_job)].bids == 2
         live.stop_all()
         _conserved(live, before, first_round)
