@@ -44,6 +44,7 @@ from fleet.chain import scratch_dir  # noqa: E402
 from fleet.folder import RobotSpecEntry, SiteSpec, prepare  # noqa: E402
 from fleet.processes import AgentProcess, DevnetProcess, orderer_process, robot_process  # noqa: E402
 from market.client import Market  # noqa: E402
+from sim.grid import seven_hexagons  # noqa: E402
 
 ROBOTS = (
     RobotSpecEntry("west", "West Robotics", (-11.0, 0.0, 0.0)),
@@ -133,12 +134,12 @@ class Soak:
         self.algorand = algorand_client(self.env)
         funder = dispenser(self.algorand, self.env)
         deployed = deploy_market(
-            self.algorand, funder, MarketConfig(bond=200_000), self.root / "deployments.json"
+            self.algorand, funder, MarketConfig(), self.root / "deployments.json"
         )
         self.market = Market(self.algorand, deployed.deployment.app_id)
 
         grid = self.market.goldberg_grid()
-        centre = int(grid.seven_hexagons(-5.0, 33.0).cells[0])
+        centre = int(seven_hexagons(grid, -5.0, 33.0).cells[0])
         self.cells = [int(c) for c in grid.disk(centre, 2)]
         self.folder = prepare(
             self.root / "market", self.algorand, self.market.app_id, SiteSpec(self.cells, seed=5),
