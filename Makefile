@@ -11,9 +11,6 @@ PYTEST_ARGS ?=
 # Two pytest-xdist workers: the machine has two cores. UI tests share one sandbox market, so they
 # stay on one worker (xdist_group, with --dist loadgroup from pyproject's addopts).
 PYTEST_WORKERS ?= 2
-# The chain, contract and experiment tests wait on block clocks and subprocesses more than they
-# compute: a third worker there keeps both cores busy.
-PYTEST_WORKERS_CHAIN ?= 3
 LOCALNET_TOKEN := aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa
 
 .DEFAULT_GOAL := help
@@ -56,7 +53,7 @@ system-deps:  ## the Debian packages the tests cross-check against (ipfs-cid, ch
 
 # The committed artifacts are checked against a fresh build once, by tests/test_build.py.
 test: $(STAMP) $(ALGOKIT_STAMP) system-deps lint  ## install, lint, run every test (stale contract artifacts fail tests/test_build.py); the slowest are listed
-	$(PY) -m pytest -n $(PYTEST_WORKERS_CHAIN) --durations=15 --ignore=tests/ui --ignore=tests/agents --ignore=tests/contracts/test_market_tealer.py $(PYTEST_ARGS)
+	$(PY) -m pytest -n $(PYTEST_WORKERS) --durations=15 --ignore=tests/ui --ignore=tests/agents --ignore=tests/contracts/test_market_tealer.py $(PYTEST_ARGS)
 	@echo "the UI and agent tests, in a random order (pytest-randomly; its seed is printed):"
 	$(PY) -m pytest -n $(PYTEST_WORKERS) --durations=10 -p randomly tests/ui tests/agents $(PYTEST_ARGS)
 
