@@ -16,33 +16,13 @@ from pathlib import Path
 
 import pytest
 from algokit_utils import AlgoAmount, PaymentParams
+from devnet_cli import PORTS, ROOT, cli, error_line
 
 from deploy import network
 from devnet import Devnet, DevnetConfig, dirlock, jig, read_env_file
 from fleet.chain import chain_session, scratch_dir
 
 pytestmark = pytest.mark.devnet
-
-ROOT = Path(__file__).resolve().parents[2]
-PORTS = ["--port", "0", "--kmd-port", "0", "--indexer-port", "0", "--accounts", "1"]
-
-
-def cli(*args: str, timeout: float = 180) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "devnet", *args],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=timeout,
-    )
-
-
-def error_line(proc: subprocess.CompletedProcess) -> str:
-    assert proc.returncode != 0, proc.stdout
-    assert "Traceback" not in proc.stderr + proc.stdout
-    lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, proc.stderr
-    return lines[0]
 
 
 def processes_using(data_dir: Path) -> list[int]:

@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 from algokit_utils import AlgoAmount, PaymentParams
 from algosdk.error import AlgodHTTPError
+from devnet_cli import PORTS, ROOT, cli
 
 from deploy import network
 from devnet import Devnet, DevnetConfig, jig
@@ -23,19 +24,6 @@ from devnet.node import LOCALNET_TOKEN
 from fleet.chain import scratch_dir
 
 pytestmark = pytest.mark.devnet
-
-ROOT = Path(__file__).resolve().parents[2]
-PORTS = ["--port", "0", "--kmd-port", "0", "--indexer-port", "0", "--accounts", "1"]
-
-
-def cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "devnet", *args],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=timeout,
-    )
 
 
 def corrupt(path: Path) -> None:
