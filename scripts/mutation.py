@@ -3,6 +3,7 @@
     .venv/bin/python scripts/mutation.py [--jobs 2] [--module NAME ...]
     .venv/bin/python scripts/mutation.py --survivors   # after adding tests: only last run's survivors
     .venv/bin/python scripts/mutation.py --report-only # the last run's scores again
+    .venv/bin/python scripts/mutation.py --contract [NAME ...]  # the contract's hand-made mutants
     make mutation
 
 Why: a green test suite is worth only the mistakes it would catch. mutmut (pinned in
@@ -12,6 +13,10 @@ the changed function. A mutant the tests do not notice "survives": either a test
 the change means the same thing (an equivalent mutant). Each survivor must be killed by a test
 that checks what a user would see, or be listed in `scripts/mutation_equivalents.py` with the
 reason it cannot be told apart; the script exits 1 while any survivor is neither.
+
+The contract runs as TEAL, not as Python: `--contract` takes the hand-made mutants of
+`scripts/contract_mutants.py` (each breaks one rule that moves money), rebuilds the TEAL with each
+in a scratch copy of the tree and runs, on the devnet, the tests that must catch it.
 
 Not part of `make test`: it takes several minutes (each mutant runs its own tests). The award rule
 (`market/award.py`) joins the list once its rewrite has landed. `sim/estimate.py` (plan_job) is
@@ -174,6 +179,88 @@ def report(modules: list[Module], status: dict[str, str]) -> int:
     return 0
 
 
+def scratch_tree(where: Path) -> Path:
+    """A copy of the tracked files (as they are in the working tree), where a mutant can be
+    built and tested without touching the checkout's committed artifacts."""
+    shutil.rmtree(where, ignore_errors=True)
+    listed = subprocess.run(
+        ["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True
+    ).stdout.split(b"\0")
+    for raw in filter(None, listed):
+        source = ROOT / raw.decode()
+        if source.is_file():
+            target = where / raw.decode()
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, target)
+    return where
+
+
+def run_step(cmd: list[str], cwd: Path, log: Path, timeout_s: float) -> int | None:
+    """Run one build or test command, its output appended to `log`; None when it timed out."""
+    with log.open("a") as out:
+        out.write(f"\n$ {' '.join(cmd)}\n")
+        out.flush()
+        try:
+            return subprocess.run(
+                cmd, cwd=cwd, stdout=out, stderr=subprocess.STDOUT, timeout=timeout_s
+            ).returncode
+        except subprocess.TimeoutExpired:
+            return None
+
+
+def contract_mutation(names: list[str], log: Path) -> int:
+    """Build each chosen contract mutant and run its tests on the devnet: 0 when every mutant is
+    killed, 1 when one survives, 2 when the list is stale or the unmutated tests fail."""
+    from contract_mutants import CONTRACT, MUTANTS
+
+    unknown = sorted(set(names) - {m.name for m in MUTANTS})
+    if unknown:
+        print(f"error: no contract mutant named {', '.join(unknown)}", file=sys.stderr)
+        return 2
+    chosen = [m for m in MUTANTS if not names or m.name in names]
+    original = (ROOT / CONTRACT).read_text()
+    stale = [m.name for m in chosen if original.count(m.old) != 1]
+    if stale:
+        print(f"error: stale contract mutants (their text is not found once in {CONTRACT}): "
+              f"{', '.join(stale)}", file=sys.stderr)  # fmt: skip
+        return 2
+    log.parent.mkdir(parents=True, exist_ok=True)
+    log.write_text("")
+    tree = scratch_tree(ROOT / "out" / "mutation" / "contract-tree")
+    pytest = [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", "-p",
+              "no:randomly", "-n", "0"]  # fmt: skip
+    print(f"contract mutants: {len(chosen)}; scratch tree {tree}; log {log}", flush=True)
+    started = time.monotonic()
+    baseline = run_step([*pytest, *{t for m in chosen for t in m.tests if t.endswith(".py")}],
+                        tree, log, 1800)  # fmt: skip
+    if baseline != 0:
+        print(f"error: the unmutated tests do not pass (exit {baseline}); see {log}")
+        return 2
+    print(f"unmutated: the tests pass ({time.monotonic() - started:.0f} s)", flush=True)
+    survived: list[str] = []
+    print(f"\n{'mutant':<32} {'verdict':<9} {'s':>5}  rule")
+    for mutant in chosen:
+        began = time.monotonic()
+        (tree / CONTRACT).write_text(original.replace(mutant.old, mutant.new))
+        built = run_step([sys.executable, "-m", "contracts.build"], tree, log, 900)
+        if built != 0:
+            verdict = "no build"  # a mutant puyapy refuses is caught before any test
+        else:
+            code = run_step([*pytest, *mutant.tests], tree, log, 900)
+            verdict = {0: "SURVIVED", 1: "killed", None: "timeout"}.get(code, f"exit {code}")
+        if verdict in ("SURVIVED",) or verdict.startswith("exit"):
+            survived.append(mutant.name)
+        print(f"{mutant.name:<32} {verdict:<9} {time.monotonic() - began:>5.0f}  {mutant.rule}",
+              flush=True)  # fmt: skip
+    (tree / CONTRACT).write_text(original)
+    killed = len(chosen) - len(survived)
+    print(f"\ncontract: {killed} of {len(chosen)} mutants killed "
+          f"({time.monotonic() - started:.0f} s)")  # fmt: skip
+    for name in survived:
+        print(f"  survived or errored: {name} (the change and the tests' output: {log})")
+    return 1 if survived else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     names = [m.name for m in MODULES]
     p = argparse.ArgumentParser(prog="scripts/mutation.py", description=__doc__.split("\n\n")[0])
@@ -187,10 +274,19 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="rerun only the last run's surviving mutants (with the tests added since)",
     )
+    p.add_argument(
+        "--contract",
+        nargs="*",
+        metavar="NAME",
+        help="the contract's hand-made mutants instead (all, or these), rebuilt and run on the "
+        "devnet",
+    )
     p.add_argument("--log", type=Path, default=ROOT / "out" / "mutation" / "mutmut.log")
     args = p.parse_args(argv)
     if args.jobs < 1:
         p.error("--jobs must be >= 1")
+    if args.contract is not None:
+        return contract_mutation(args.contract, args.log.with_name("contract.log"))
     check_config()
     modules = [m for m in MODULES if not args.module or m.name in args.module]
     if (args.report_only or args.survivors) and not (ROOT / "mutants").is_dir():
