@@ -208,6 +208,16 @@ def run_step(cmd: list[str], cwd: Path, log: Path, timeout_s: float) -> int | No
             return None
 
 
+def baseline_selection(mutants: list) -> dict[str, str]:
+    """Per test file, one `-k` expression selecting every test some mutant counts on: they must
+    pass unmutated, or a mutant's failure would prove nothing."""
+    chosen: dict[str, list[str]] = {}
+    for mutant in mutants:
+        test_file, _, selection = mutant.tests
+        chosen.setdefault(test_file, []).append(f"({selection})")
+    return {test_file: " or ".join(parts) for test_file, parts in chosen.items()}
+
+
 def contract_mutation(names: list[str], log: Path) -> int:
     """Build each chosen contract mutant and run its tests on the devnet: 0 when every mutant is
     killed, 1 when one survives, 2 when the list is stale or the unmutated tests fail."""
@@ -231,11 +241,12 @@ def contract_mutation(names: list[str], log: Path) -> int:
               "no:randomly", "-n", "0"]  # fmt: skip
     print(f"contract mutants: {len(chosen)}; scratch tree {tree}; log {log}", flush=True)
     started = time.monotonic()
-    baseline = run_step([*pytest, *{t for m in chosen for t in m.tests if t.endswith(".py")}],
-                        tree, log, 1800)  # fmt: skip
-    if baseline != 0:
-        print(f"error: the unmutated tests do not pass (exit {baseline}); see {log}")
-        return 2
+    for test_file, selection in baseline_selection(chosen).items():
+        baseline = run_step([*pytest, test_file, "-k", selection], tree, log, 1800)
+        if baseline != 0:
+            print(f"error: the unmutated tests of {test_file} do not pass (exit {baseline}); "
+                  f"see {log}")  # fmt: skip
+            return 2
     print(f"unmutated: the tests pass ({time.monotonic() - started:.0f} s)", flush=True)
     survived: list[str] = []
     print(f"\n{'mutant':<32} {'verdict':<9} {'s':>5}  rule")
