@@ -6,6 +6,7 @@
     orderer follow --config so.toml                         # resume following open orders
     orderer status --config so.toml                         # every order and job
     orderer accept --config so.toml JOB_ID                  # validate a delivery and accept it
+    orderer export-site --config so.toml --out site/        # one map_server map of held maps
 
 Cells are the market's Goldberg grid cells: by id (--cells), the cells whose centre lies within
 --radius-m of a point (--near LAT,LON), or the paper's seven adjacent hexagons (--seven LAT,LON).
@@ -186,6 +187,20 @@ def _follow(agent: OrdererAgent, timeout_s: float | None) -> int:
     return 3
 
 
+def _export_site(agent: OrdererAgent, cells: list[int] | None, out: Path) -> int:
+    from agents.orderer.site_export import export_held
+    from agents.orderer.site_map import write_site
+
+    print(f"fetching and verifying the maps of {len(cells) if cells else 'every'} held cell(s)")
+    site = export_held(agent, cells)
+    paths = write_site(site, out)
+    ny, nx = site.occupancy.shape
+    print(f"site map of {len(site.cells)} cell(s), {nx} x {ny} at {site.resolution:g} m per cell:")
+    for path in paths.values():
+        print(f"  {path}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="orderer", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -220,6 +235,11 @@ def main(argv: list[str] | None = None) -> int:
     p = add("accept", "validate a delivered job and accept it")
     p.add_argument("job_id", type=int)
     p.add_argument("--force", action="store_true", help="accept even if validation fails")
+    p = add("export-site", "stitch the maps we hold into one map_server map (PGM, YAML, PNG)")
+    p.add_argument("--cells", type=_cells, default=None, help="cell ids (default: every held map)")
+    p.add_argument(
+        "--out", type=Path, required=True, help="folder for site.pgm, site.yaml, site.png"
+    )
     args = parser.parse_args(argv)
     _quiet_libraries()
     if getattr(args, "radius_m", None) is not None and args.radius_m < 0:
@@ -259,6 +279,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "status":
         print_status(agent)
         return 0
+    if args.command == "export-site":
+        return _export_site(agent, args.cells, args.out)
     if args.command == "sell":
         if args.price <= 0:
             raise UserError("--price must be > 0 ALGO")
