@@ -9,13 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from site_map_reader import agreement, export_frame, load_files, pixel_centres
 
 from agents.errors import run_cli
 from agents.orderer.site_export import main
 from agents.orderer.site_map import SiteMapError, read_cell_map, stitch, write_site
 from sim.external_map import points_in_polygon
-from sim.grid import GoldbergGrid, body_radius_m, frame_for_cells, local_frame_at, seven_hexagons
-from sim.grid.sphere import latlon_to_xyz
+from sim.grid import GoldbergGrid, body_radius_m, frame_for_cells, seven_hexagons
 from sim.jobs import map_hexagon
 from sim.outputs import write_outputs
 from sim.scenario import scenario_from_dict
@@ -67,54 +67,6 @@ def made(grid: GoldbergGrid, tmp_path_factory: pytest.TempPathFactory) -> dict:
     }
 
 
-def load_as_map_server(yaml_path: Path) -> tuple[dict, np.ndarray]:
-    """What map_server loads: the YAML's keys, and the occupancy (-1 / 0 / 100, row 0 = lowest
-    y) from the PGM by trinary mode: p = (255 - v) / 255, occupied above occupied_thresh, free
-    below free_thresh, else unknown."""
-    meta = yaml.safe_load(yaml_path.read_text())
-    raw = (yaml_path.parent / meta["image"]).read_bytes()
-    fields, pos = [], 0
-    while len(fields) < 4:  # P5, width, height, maxval; comments run to the end of the line
-        while raw[pos : pos + 1].isspace():
-            pos += 1
-        if raw[pos : pos + 1] == b"#":
-            pos = raw.index(b"\n", pos) + 1
-            continue
-        end = pos
-        while not raw[end : end + 1].isspace():
-            end += 1
-        fields.append(raw[pos:end])
-        pos = end
-    assert fields[0] == b"P5" and fields[3] == b"255"
-    w, h = int(fields[1]), int(fields[2])
-    pixels = np.frombuffer(raw[pos + 1 : pos + 1 + w * h], dtype=np.uint8).reshape(h, w)
-    assert meta["mode"] == "trinary" and meta["negate"] == 0
-    p = (255.0 - pixels) / 255.0
-    occ = np.full(pixels.shape, -1, dtype=np.int8)
-    occ[p > meta["occupied_thresh"]] = 100
-    occ[p < meta["free_thresh"]] = 0
-    return meta, occ[::-1]
-
-
-def lookup(meta: dict, occ: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """Values at points, -2 off the map."""
-    res, (x0, y0, _) = meta["resolution"], meta["origin"]
-    col = np.floor((xy[:, 0] - x0) / res).astype(int)
-    row = np.floor((xy[:, 1] - y0) / res).astype(int)
-    ok = (row >= 0) & (row < occ.shape[0]) & (col >= 0) & (col < occ.shape[1])
-    out = np.full(len(xy), -2, dtype=np.int16)
-    out[ok] = occ[row[ok], col[ok]]
-    return out
-
-
-def export_frame(grid: GoldbergGrid, yaml_path: Path):
-    """The export's frame, rebuilt from what its YAML says (lat, lon of the tangent point)."""
-    line = next(x for x in yaml_path.read_text().splitlines() if x.startswith("# frame:"))
-    lat = float(line.split("lat ")[1].split(",")[0])
-    lon = float(line.split("lon ")[1])
-    return local_frame_at(grid, latlon_to_xyz(np.array(lat), np.array(lon)))
-
-
 def test_export_loads_as_one_map_and_agrees_with_every_source_map_inside_its_hexagon(
     grid: GoldbergGrid, made: dict, tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
@@ -122,50 +74,29 @@ def test_export_loads_as_one_map_and_agrees_with_every_source_map_inside_its_hex
     assert run_cli(main, [*argv, *map(str, made["folders"].values())]) == 0
     assert "site map of 3 cells" in capsys.readouterr().out
     assert {p.name for p in tmp_path.iterdir()} >= {"site.pgm", "site.yaml", "site.png"}
-    meta, site = load_as_map_server(tmp_path / "site.yaml")
+    meta, site = load_files(tmp_path / "site.yaml")
     assert meta["resolution"] == pytest.approx(RES)
-    frame = export_frame(grid, tmp_path / "site.yaml")
-    ys, xs = np.mgrid[0 : site.shape[0], 0 : site.shape[1]]
-    centres = np.stack(
-        [meta["origin"][0] + (xs + 0.5) * RES, meta["origin"][1] + (ys + 0.5) * RES], axis=-1
-    ).reshape(-1, 2)
-    anywhere = np.zeros(len(centres), dtype=bool)
-    occupied_seen = 0
+    frame = export_frame(grid, (tmp_path / "site.yaml").read_text())
+    centres = pixel_centres(meta, site)
+    occupied = 0
     for cell, folder in made["folders"].items():
-        src_meta, src = load_as_map_server(folder / "map.yaml")
+        src_meta, src = load_files(folder / "map.yaml")
         poly = frame.polygons([cell])[0]
-        inside = points_in_polygon(centres, poly)
-        anywhere |= inside
-        # well inside: the pixel and its four neighbours (one map cell away) in the hexagon
-        deep = inside.copy()
-        for dx, dy in ((RES, 0), (-RES, 0), (0, RES), (0, -RES)):
-            deep &= points_in_polygon(centres + [dx, dy], poly)
         # the source map is in the site's frame: a shift of the frames' origins, in the plane
         shift = made["polygons"][cell].mean(axis=0) - poly.mean(axis=0)
-        got = site.reshape(-1)[deep]
-        want = lookup(src_meta, src, centres[deep] + shift)
-        assert (want >= -1).all(), "the source map covers its whole hexagon"
-        differ = got != want
-        # a pixel may land on the other side of a source cell's edge (the frames' origins are
-        # not a whole number of cells apart); then a neighbour of that source cell agrees
-        near = np.zeros(differ.sum(), dtype=bool)
-        for dx, dy in ((RES, 0), (-RES, 0), (0, RES), (0, -RES)):
-            near |= lookup(src_meta, src, centres[deep][differ] + shift + [dx, dy]) == got[differ]
-        assert near.all(), f"cell {cell}: {(~near).sum()} pixels agree with no nearby source cell"
-        assert differ.mean() < 0.01, f"cell {cell}: {differ.mean():.2%} of pixels differ"
-        assert (got >= 0).mean() > 0.9, f"cell {cell} is mapped, so the export knows it"
-        occupied_seen += int((got == 100).sum())
-    assert occupied_seen > 20, "rocks are in the maps, so some pixels are occupied"
-    outside = ~anywhere
-    for dx, dy in ((RES, 0), (-RES, 0), (0, RES), (0, -RES)):
-        outside &= ~np.any(
-            [
-                points_in_polygon(centres + [dx, dy], frame.polygons([c])[0])
-                for c in made["folders"]
-            ],
-            axis=0,
-        )
-    assert (site.reshape(-1)[outside] == -1).all(), "ground of no exported cell is unknown"
+        a = agreement(meta, site, poly, src_meta, src, shift)
+        assert a.pixels > 3000 and a.covered, "the source map covers its whole hexagon"
+        assert a.unexplained == 0, f"cell {cell}: {a.unexplained} pixels unlike the source map"
+        assert a.differ < 0.01, f"cell {cell}: {a.differ:.2%} of pixels differ"
+        assert a.known > 0.9, f"cell {cell} is mapped, so the export knows it"
+        occupied += a.occupied
+    assert occupied > 20, "rocks are in the maps, so some pixels are occupied"
+    near_any = np.zeros(len(centres), dtype=bool)
+    for cell in made["folders"]:
+        poly = frame.polygons([cell])[0]
+        for dx, dy in ((0, 0), (RES, 0), (-RES, 0), (0, RES), (0, -RES)):
+            near_any |= points_in_polygon(centres + [dx, dy], poly)
+    assert (site.reshape(-1)[~near_any] == -1).all(), "ground of no exported cell is unknown"
 
 
 def test_a_map_in_its_cells_own_frame_lands_in_the_same_place(grid: GoldbergGrid, made: dict):
