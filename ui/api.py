@@ -16,6 +16,10 @@ saying what is wrong, which the server sends as `{"error": "..."}`.
     GET  /api/market                  providers, jobs, bids, map NFTs, listings, sales
     GET  /api/maps/ID                 a map NFT's metadata, checked by CID
     GET  /api/maps/ID/preview.png     its PNG preview, fetched by CID and verified
+    GET  /api/maps/ID/map.pgm|map.yaml  its map_server files, fetched by CID and verified
+    GET  /api/maps/ID/overlay.png[?centre=..&rings=..]  the map over its cell in that area
+    POST /api/site-map {cells?}       stitch our held maps (default: all) into one map
+    GET  /api/site-map/TOKEN/NAME     site.pgm, site.yaml, site.png of that export
     GET  /api/robots[?centre=..]      the robots' published status
 """
 
@@ -31,6 +35,7 @@ from market.client import Windows, job_payment
 from sim.grid import GridError
 from ui.area import MAX_RINGS
 from ui.dashboard import MICRO, ActionError, Dashboard, OrderRequest
+from ui.site_view import SiteViewError
 
 MAX_CELLS = 50  # per quote or order
 MAX_ID = 2**64 - 1
@@ -285,6 +290,37 @@ def get_map_png(dash: Dashboard, params: dict[str, str], **_: Any) -> Any:
     return Binary(dash.map_png(_path_id(params, "id", "map NFT")), "image/png")
 
 
+def _site_view(call, *args: Any) -> Any:
+    try:
+        return call(*args)
+    except SiteViewError as exc:
+        raise ApiError(exc.status, str(exc)) from None
+
+
+def get_map_file(dash: Dashboard, params: dict[str, str], **_: Any) -> Any:
+    asset_id = _path_id(params, "id", "map NFT")
+    f = _site_view(dash.site_view.file, asset_id, params["kind"])
+    return Binary(f.data, f.content_type)
+
+
+def get_map_overlay(dash: Dashboard, params: dict[str, str], query, **_: Any) -> Any:
+    asset_id = _path_id(params, "id", "map NFT")
+    return Binary(_site_view(dash.site_view.overlay, asset_id, _area(dash, query)), "image/png")
+
+
+def post_site_map(dash: Dashboard, body: Any, **_: Any) -> Any:
+    body = {} if body is None else body
+    if not isinstance(body, dict):
+        raise ApiError(400, "the request body must be a JSON object")
+    _only(body, {"cells"})
+    cells = list(parse_cells(body["cells"], dash)) if body.get("cells") else None
+    return _site_view(dash.site_view.export, cells)
+
+
+def get_site_map_file(dash: Dashboard, params: dict[str, str], **_: Any) -> Any:
+    return Binary(*_site_view(dash.site_view.export_file, params["token"], params["name"]))
+
+
 # (method, path pattern, handler); {name} matches one path segment.
 ROUTES: list[tuple[str, str, Any]] = [
     ("GET", "/api/network", get_network),
@@ -299,6 +335,10 @@ ROUTES: list[tuple[str, str, Any]] = [
     ("GET", "/api/market", get_market),
     ("GET", "/api/maps/{id}", get_map),
     ("GET", "/api/maps/{id}/preview.png", get_map_png),
+    ("GET", "/api/maps/{id}/overlay.png", get_map_overlay),
+    ("GET", "/api/maps/{id}/map.{kind}", get_map_file),
+    ("POST", "/api/site-map", post_site_map),
+    ("GET", "/api/site-map/{token}/{name}", get_site_map_file),
 ]
 
 __all__ = ["ROUTES", "ActionError", "ApiError", "Binary"]

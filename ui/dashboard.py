@@ -34,6 +34,7 @@ from ui.cells import STATES, cell_states
 from ui.history import MarketHistory
 from ui.orderer import DashboardOrderer
 from ui.robots import STALE_S, read_robots
+from ui.site_view import SiteView
 
 log = logging.getLogger("ui")
 
@@ -97,6 +98,7 @@ class Dashboard:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._balance: tuple[float, int] = (0.0, 0)
+        self.site_view = SiteView(self)
         with self.lock:
             self._snapshot_orders()
 
@@ -233,7 +235,10 @@ class Dashboard:
             cells = cell_states(self.history, last, self._queued)
         return {
             "round": last,
-            "cells": {str(k): v.to_json() for k, v in cells.items()},
+            "cells": {
+                str(k): {**v.to_json(), "mine": bool(v.asset and self.site_view.is_mine(v.asset))}
+                for k, v in cells.items()
+            },
             "robots": self.robots(area),
             "orders": self.orders(),
             "activity": list(self.activity)[:40],

@@ -133,7 +133,9 @@ async function loadNetwork() {
   }
   const legend = $("legend");
   legend.replaceChildren(...Object.entries(n.states).map(([key, label]) =>
-    h("li", {}, h("span", { class: `swatch s-${key}`, "aria-hidden": "true" }), label)));
+    h("li", {}, h("span", { class: `swatch s-${key}`, "aria-hidden": "true" }), label)),
+    h("li", {}, h("span", { class: "swatch mine-key", "aria-hidden": "true" }), "my map, drawn in its cell"),
+    h("li", {}, h("span", { class: "swatch theirs-key", "aria-hidden": "true" }), "another's map, drawn in its cell"));
 }
 
 // ---------------------------------------------------------------- the map
@@ -224,12 +226,39 @@ function paint(state) {
     let text = (S.selected.has(id) ? "✓ " : "") + SHORT_STATE[key];
     if (key === "listed" && cs.listing_price) text = `${text} ${(cs.listing_price / 1e6).toFixed(3)}`;
     if (entry.info.pentagon && !SHORT_STATE[key]) text = `${text}pentagon`;
+    drawOverlay(entry, cs);
+    if (cs && cs.mine && entry.overlayAsset) text = `${S.selected.has(id) ? "✓ " : ""}my map`;
     entry.state.textContent = text;
-    entry.extra = cs ? [cs.job_id ? `job ${cs.job_id}` : "", cs.asset ? `map NFT ${cs.asset}` : "",
+    entry.extra = cs ? [cs.job_id ? `job ${cs.job_id}` : "", cs.asset ? `map NFT ${cs.asset}${cs.mine ? " (yours)" : ""}` : "",
       cs.listing_price ? `listed at ${algo(cs.listing_price)}` : "", cs.note].filter(Boolean).join(", ") : "";
   }
   updateCellLabels();
   drawRobots(state.robots);
+}
+
+// An accepted (or listed) map is drawn inside its hexagon: the server resamples it into the
+// area's frame over the square around the cell (transparent outside the cell).
+function drawOverlay(entry, cs) {
+  const asset = cs && cs.asset && (cs.state === "accepted" || cs.state === "listed") ? cs.asset : null;
+  entry.g.classList.toggle("has-map", !!asset);
+  entry.g.classList.toggle("mine", !!(asset && cs.mine));
+  entry.g.classList.toggle("theirs", !!(asset && !cs.mine));
+  const key = asset ? `${asset}${S.areaQuery}` : "";
+  if (entry.overlayKey === key) return;
+  entry.overlayKey = key;
+  entry.overlayAsset = asset;
+  if (entry.overlay) { entry.overlay.remove(); entry.overlay = null; }
+  if (!asset) return;
+  const xs = entry.info.polygon.map((p) => p[0]), ys = entry.info.polygon.map((p) => p[1]);
+  const [x0, x1, y0, y1] = [Math.min(...xs), Math.max(...xs), Math.min(...ys), Math.max(...ys)];
+  const side = Math.max(x1 - x0, y1 - y0);
+  const cx = (x0 + x1) / 2, cy = (y0 + y1) / 2;
+  const img = s("image", {
+    href: `/api/maps/${asset}/overlay.png${S.areaQuery}`, class: "overlay", "data-asset": String(asset),
+    x: cx - side / 2, y: -(cy + side / 2), width: side, height: side, preserveAspectRatio: "none",
+  });
+  entry.poly.before(img); // under the outline, which stays visible
+  entry.overlay = img;
 }
 
 function robotColour(name) {
@@ -526,10 +555,11 @@ function deliveryView(j, oj) {
   const m = S.maps.get(j.asset);
   const figure = [];
   if (m && m.metadata) {
-    figure.push(h("img", {
+    figure.push(h("button", { type: "button", class: "thumb", id: "btn-open-map", "aria-label": `Open the map of cell ${m.cell_id} full size`,
+      onclick: () => openMap(m) }, h("img", {
       id: "map-image", src: m.preview, width: "220",
       alt: `Occupancy map of cell ${m.cell_id} delivered by ${m.metadata.robot_name || m.metadata.company}`,
-    }));
+    })), h("p", { class: "help" }, "Click the map to open it full size (zoom, pan, download PGM, YAML, PNG)."));
   }
   const facts = [];
   if (m && m.metadata) {
@@ -629,11 +659,136 @@ function renderMarket(m) {
       h("td", {}, n.asset_id), h("td", { class: "mono" }, n.cell_id), h("td", {}, n.job_id || "survey"), h("td", {}, who(n.maker_name, n.maker)),
       h("td", {}, n.holder ? who(n.holder_name, n.holder) : "the market"),
       h("td", {}, n.state + (n.listing_price ? ` at ${algo(n.listing_price)}` : "")),
-      h("td", {}, h("a", { href: `/api/maps/${n.asset_id}/preview.png`, target: "_blank", rel: "noopener" }, `preview of NFT ${n.asset_id}`)))), "nfts-table"),
+      h("td", {}, h("a", { href: `/api/maps/${n.asset_id}/preview.png`, target: "_blank", rel: "noopener" }, `preview of NFT ${n.asset_id}`), " ",
+        h("button", { type: "button", class: "open-map", "data-asset": String(n.asset_id), onclick: () => openMapById(n.asset_id) }, "open full size")))), "nfts-table"),
     table("Sales", ["NFT", "Cell", "Seller", "Buyer", "Price", "Round"], m.sales.map((x) => h("tr", {},
       h("td", {}, x.asset_id), h("td", { class: "mono" }, x.cell_id), h("td", {}, short(x.seller)), h("td", {}, short(x.buyer)),
       h("td", { class: "num" }, algo(x.price)), h("td", { class: "num" }, x.round))), "sales-table"),
   ]);
+}
+
+// ---------------------------------------------------------------- map viewer and site map export
+
+const V = { zoom: 1, natural: [1, 1], drag: null };
+
+function openViewer({ title, src, note, downloads, alt }) {
+  $("viewer-title").textContent = title;
+  $("viewer-note").textContent = note || "";
+  $("viewer-downloads").replaceChildren(...downloads.map(([label, href, name]) =>
+    h("a", { href, download: name, class: "download" }, `Download ${label}`)));
+  const img = $("viewer-img");
+  img.alt = alt || title;
+  img.onload = () => { V.natural = [img.naturalWidth, img.naturalHeight]; zoomFit(); };
+  img.src = src;
+  const dialog = $("map-viewer");
+  if (!dialog.open) dialog.showModal();
+  $("viewer-stage").focus();
+}
+
+function setZoom(z, about) {
+  const stage = $("viewer-stage");
+  const old = V.zoom;
+  V.zoom = Math.min(16, Math.max(0.1, z));
+  const [ax, ay] = about || [stage.clientWidth / 2, stage.clientHeight / 2];
+  const px = (stage.scrollLeft + ax) / old, py = (stage.scrollTop + ay) / old;
+  const img = $("viewer-img");
+  img.style.width = `${Math.round(V.natural[0] * V.zoom)}px`;
+  img.style.height = `${Math.round(V.natural[1] * V.zoom)}px`;
+  stage.scrollLeft = px * V.zoom - ax;
+  stage.scrollTop = py * V.zoom - ay;
+  $("zoom-level").textContent = `${Math.round(V.zoom * 100)}%`;
+}
+
+function zoomFit() {
+  const stage = $("viewer-stage");
+  const fit = Math.min(stage.clientWidth / V.natural[0], stage.clientHeight / V.natural[1]);
+  setZoom(fit > 0 && Number.isFinite(fit) ? fit : 1);
+}
+
+function mapDownloads(id, cell) {
+  return [["PGM", `/api/maps/${id}/map.pgm`, `cell-${cell}.pgm`], ["YAML", `/api/maps/${id}/map.yaml`, `cell-${cell}.yaml`],
+    ["PNG", `/api/maps/${id}/preview.png`, `cell-${cell}.png`]];
+}
+
+function openMap(m) {
+  const q = m.metadata.quality;
+  openViewer({
+    title: `Map NFT ${m.asset_id}: cell ${m.cell_id}`, src: m.preview,
+    alt: `Occupancy map of cell ${m.cell_id}`,
+    note: `${m.metadata.robot_name || m.metadata.company}; coverage ${q.coverage_permille}‰, ${q.resolution_m} m per map cell; ` +
+      "files fetched by CID and verified by the server. The YAML names map.pgm: save the PGM beside it under that name.",
+    downloads: mapDownloads(m.asset_id, m.cell_id),
+  });
+}
+
+async function openMapById(id) {
+  try {
+    const m = S.maps.get(id) || await api(`/api/maps/${id}`);
+    S.maps.set(id, m);
+    if (!m.metadata) throw new Error(m.problems.join("; ") || "no metadata");
+    openMap(m);
+  } catch (err) {
+    announce(`Map NFT ${id}: ${err.message}`);
+  }
+}
+
+async function exportSiteMap() {
+  const err = $("export-error");
+  err.hidden = true;
+  const btn = $("btn-export");
+  btn.disabled = true;
+  try {
+    const body = S.selected.size ? { cells: [...S.selected].map(String) } : {};
+    const r = await post("/api/site-map", body);
+    openViewer({
+      title: `Site map of ${r.cells.length} cell${r.cells.length > 1 ? "s" : ""}`, src: r.files["site.png"],
+      alt: `Site map of cells ${r.cells.join(", ")}`,
+      note: `${r.width} × ${r.height} map cells at ${r.resolution_m} m, one east-north frame at ` +
+        `${r.frame.origin_lat.toFixed(6)}°, ${r.frame.origin_lon.toFixed(6)}°; loads in ROS map_server (site.yaml beside site.pgm).`,
+      downloads: [["site.pgm", r.files["site.pgm"], "site.pgm"], ["site.yaml", r.files["site.yaml"], "site.yaml"],
+        ["site.png", r.files["site.png"], "site.png"]],
+    });
+    announce(`Site map of ${r.cells.length} cells ready`);
+  } catch (e) {
+    err.textContent = e.message;
+    err.hidden = false;
+  } finally {
+    btn.disabled = false;
+  }
+}
+
+function setUpViewer() {
+  const stage = $("viewer-stage");
+  $("zoom-in").addEventListener("click", () => setZoom(V.zoom * 1.5));
+  $("zoom-out").addEventListener("click", () => setZoom(V.zoom / 1.5));
+  $("zoom-fit").addEventListener("click", zoomFit);
+  $("zoom-full").addEventListener("click", () => setZoom(1));
+  $("viewer-close").addEventListener("click", () => $("map-viewer").close());
+  stage.addEventListener("wheel", (ev) => {
+    ev.preventDefault();
+    const r = stage.getBoundingClientRect();
+    setZoom(V.zoom * (ev.deltaY < 0 ? 1.25 : 0.8), [ev.clientX - r.left, ev.clientY - r.top]);
+  }, { passive: false });
+  stage.addEventListener("pointerdown", (ev) => {
+    ev.preventDefault(); // no native image drag: the picture pans
+    V.drag = [ev.clientX, ev.clientY, stage.scrollLeft, stage.scrollTop];
+    stage.setPointerCapture(ev.pointerId);
+    stage.classList.add("dragging");
+  });
+  stage.addEventListener("pointermove", (ev) => {
+    if (!V.drag) return;
+    stage.scrollLeft = V.drag[2] - (ev.clientX - V.drag[0]);
+    stage.scrollTop = V.drag[3] - (ev.clientY - V.drag[1]);
+  });
+  const end = () => { V.drag = null; stage.classList.remove("dragging"); };
+  stage.addEventListener("pointerup", end);
+  stage.addEventListener("pointercancel", end);
+  stage.addEventListener("keydown", (ev) => {
+    if (ev.key === "+" || ev.key === "=") setZoom(V.zoom * 1.5);
+    else if (ev.key === "-") setZoom(V.zoom / 1.5);
+    else if (ev.key === "0") zoomFit();
+  });
+  $("btn-export").addEventListener("click", exportSiteMap);
 }
 
 // ---------------------------------------------------------------- polling
@@ -709,6 +864,7 @@ async function main() {
   $("order-form").addEventListener("submit", placeOrder);
   $("btn-clear").addEventListener("click", () => { S.selected.clear(); renderSelection(); if (S.state) paint(S.state); });
   $("goto").addEventListener("submit", goto);
+  setUpViewer();
   $("goto-site").addEventListener("click", () => { $("goto-input").value = ""; loadArea(""); });
   for (const el of $("order-form").elements) el.addEventListener("input", () => { el.dataset.touched = "1"; });
   $("tab-order").addEventListener("click", () => selectTab("order"));
