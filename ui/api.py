@@ -20,6 +20,9 @@ saying what is wrong, which the server sends as `{"error": "..."}`.
     GET  /api/maps/ID/overlay.png[?centre=..&rings=..]  the map over its cell in that area
     POST /api/site-map {cells?}       stitch our held maps (default: all) into one map
     GET  /api/site-map/TOKEN/NAME     site.pgm, site.yaml, site.png of that export
+    GET  /api/my-maps                 the map NFTs we hold or list, with their listing terms
+    POST /api/maps/ID/list {price_algo}   list a held map; /price {price_algo} reprices it;
+    POST /api/maps/ID/delist              /delist takes it back
     GET  /api/robots[?centre=..]      the robots' published status
 """
 
@@ -33,6 +36,7 @@ from agents.make_or_buy import Order
 from agents.orderer.config import MODES
 from market.client import Windows, job_payment
 from sim.grid import GridError
+from ui import selling
 from ui.area import MAX_RINGS
 from ui.dashboard import MICRO, ActionError, Dashboard, OrderRequest
 from ui.site_view import SiteViewError
@@ -321,6 +325,42 @@ def get_site_map_file(dash: Dashboard, params: dict[str, str], **_: Any) -> Any:
     return Binary(*_site_view(dash.site_view.export_file, params["token"], params["name"]))
 
 
+def _sell(call, *args: Any) -> Any:
+    try:
+        return call(*args)
+    except selling.SellError as exc:
+        raise ApiError(exc.status, str(exc)) from None
+
+
+def _price_body(body: Any) -> float:
+    if not isinstance(body, dict):
+        raise ApiError(400, "the request body must be a JSON object")
+    _only(body, {"price_algo"})
+    if "price_algo" not in body:
+        raise ApiError(400, "give 'price_algo', the price in ALGO")
+    return _number(body, "price_algo", 0.0, 0.000001, 1e9)
+
+
+def get_my_maps(dash: Dashboard, **_: Any) -> Any:
+    return {"maps": selling.my_maps(dash)}
+
+
+def post_list(dash: Dashboard, params: dict[str, str], body: Any, **_: Any) -> Any:
+    price = _price_body(body)
+    return _sell(selling.list_map, dash, _path_id(params, "id", "map NFT"), price)
+
+
+def post_price(dash: Dashboard, params: dict[str, str], body: Any, **_: Any) -> Any:
+    price = _price_body(body)
+    return _sell(selling.change_price, dash, _path_id(params, "id", "map NFT"), price)
+
+
+def post_delist(dash: Dashboard, params: dict[str, str], body: Any, **_: Any) -> Any:
+    if body not in (None, {}):
+        raise ApiError(400, "delist takes no fields")
+    return _sell(selling.delist_map, dash, _path_id(params, "id", "map NFT"))
+
+
 # (method, path pattern, handler); {name} matches one path segment.
 ROUTES: list[tuple[str, str, Any]] = [
     ("GET", "/api/network", get_network),
@@ -338,6 +378,10 @@ ROUTES: list[tuple[str, str, Any]] = [
     ("GET", "/api/maps/{id}/overlay.png", get_map_overlay),
     ("GET", "/api/maps/{id}/map.{kind}", get_map_file),
     ("POST", "/api/site-map", post_site_map),
+    ("GET", "/api/my-maps", get_my_maps),
+    ("POST", "/api/maps/{id}/list", post_list),
+    ("POST", "/api/maps/{id}/price", post_price),
+    ("POST", "/api/maps/{id}/delist", post_delist),
     ("GET", "/api/site-map/{token}/{name}", get_site_map_file),
 ]
 

@@ -29,6 +29,7 @@ from market.client import Status, Windows
 from market.content import ContentStoreError
 from market.events import EventFollower
 from sim.grid import LocalFrame
+from ui import selling
 from ui.area import Area, area_around, site_area, site_frame
 from ui.cells import STATES, cell_states
 from ui.history import MarketHistory
@@ -535,7 +536,16 @@ class Dashboard:
     def quote(self, order: Order) -> list[dict[str, Any]]:
         with self.lock:
             decisions = self.agent.quote(order)
-        return [self._decision_json(d) for d in decisions]
+        ours = {cell: (asset, ls) for asset, (cell, ls) in selling.listings(self).items()}
+        out = [self._decision_json(d) for d in decisions]
+        for d in out:
+            if d["cell_id"] in ours:
+                asset, ls = ours[d["cell_id"]]
+                d["notes"].append(
+                    f"you have listed your map of this cell (NFT {asset} at "
+                    f"{int(ls.price) / MICRO:g} ALGO): delist it in My maps to have it back"
+                )
+        return out
 
     def _decision_json(self, d: CellDecision) -> dict[str, Any]:
         notes = []

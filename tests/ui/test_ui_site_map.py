@@ -1,10 +1,11 @@
-"""The site map in the dashboard, and `orderer export-site` on the same market: a delivered map
-opens full size with zoom, pan and its files (verified against their CIDs); the main map draws
-maps inside their hexagons with so-1's own set apart; "Export site map" returns one map_server
-map that agrees with the source map inside its hexagon.
+"""The orderer's maps in the dashboard, and `orderer export-site` on the same market: a delivered
+map opens full size with zoom, pan and its files (verified against their CIDs); the main map draws
+maps inside their hexagons with so-1's own set apart; "Export site map" returns one map_server map
+that agrees with the source map inside its hexagon; My maps lists, reprices and delists; ids link
+to an explorer when one is configured; job windows count down.
 
 so-1 holds one map of a cell no other test orders (the `held` fixture orders it once if needed,
-with auto-accept), so each test stands alone in any order."""
+with auto-accept), so each test stands alone in any order; the selling test leaves it held."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import test_ui_browser as browser_tests
+from deadlines import seconds
 from playwright.sync_api import expect
 from site_map_reader import agreement, export_frame, load_as_map_server, load_files
 
@@ -167,7 +169,7 @@ def test_the_main_map_draws_maps_in_their_cells_with_mine_set_apart(page, live, 
     n = rgba.shape[0]
     assert rgba[0, 0, 3] == 0 and rgba[n // 2, n // 2, 3] == 255, "opaque in the cell only"
     browser_tests.shot(page, "dashboard-maps-in-cells.png")
-    legend = page.locator("#legend").inner_text()
+    legend = page.locator("#map-legend").inner_text()
     assert "my map" in legend and "another's map" in legend
     listed = live.box.listed_cell
     if live.market.listings_for_cell(listed):  # so-2's map, still for sale
@@ -239,3 +241,105 @@ def test_export_site_map_button_shows_the_export_and_refuses_a_cell_without_a_ma
     expect(page.locator("#export-error")).to_contain_text(f"holds no map of cell {unheld}")
     page.errors[:] = [e for e in page.errors if "409 (Conflict)" not in e]  # the refusal itself
     page.locator("#btn-clear").click()
+
+
+def test_my_maps_lists_reprices_and_delists_a_held_map(page, live, held):
+    cell_id, asset = held
+    so1 = live.box.folder.orderer("so-1").account.address
+    try:
+        page.locator("#tab-mine").click()
+        card = page.locator(f'#mine .map-card[data-asset="{asset}"]')
+        expect(card.locator(".map-state")).to_have_text("held by you")
+        page.fill(f"#price-{asset}", "0.05")
+        page.locator(f"#list-{asset}").click()
+        expect(card.locator(".error")).to_contain_text("at least 0.1 ALGO")
+        page.errors[:] = [e for e in page.errors if "400 (Bad Request)" not in e]  # refused
+        assert not live.market.listings_for_cell(cell_id)
+
+        page.fill(f"#price-{asset}", "0.5")
+        page.locator(f"#list-{asset}").click()
+        expect(card.locator(".map-state")).to_contain_text(
+            "listed at 0.500000 ALGO", timeout=seconds(30) * 1000
+        )
+        listing = live.market.listings_for_cell(cell_id)[asset]
+        assert str(listing.seller) == so1 and int(listing.price) == 500_000
+        assert held_assets(live.box.algorand, so1).get(asset, 0) == 0  # escrowed by the market
+        status, quote = live.call("POST", "/api/quote", {"cells": [cell_id]})
+        assert status == 200
+        assert any("you have listed your map" in n for n in quote["decisions"][0]["notes"])
+
+        page.fill(f"#price-{asset}", "0.7")
+        page.locator(f"#reprice-{asset}").click()
+        expect(card.locator(".map-state")).to_contain_text(
+            "listed at 0.700000 ALGO", timeout=seconds(30) * 1000
+        )
+        assert int(live.market.listings_for_cell(cell_id)[asset].price) == 700_000
+
+        page.locator(f"#delist-{asset}").click()
+        expect(card.locator(".map-state")).to_have_text("held by you", timeout=seconds(30) * 1000)
+        assert not live.market.listings_for_cell(cell_id)
+        assert held_assets(live.box.algorand, so1)[asset] == 1
+        status, err = live.call("POST", f"/api/maps/{asset}/delist", {})
+        assert status == 409 and "is not listed by so-1" in err["error"]
+    finally:  # the other tests of this module need so-1 to hold the map
+        if asset in live.market.listings_for_cell(cell_id):
+            live.market.delist_map(so1, asset)
+        page.locator("#tab-order").click()
+
+
+def test_ids_link_to_the_explorer_when_one_is_configured(page, live, held):
+    _, asset = held
+    base = "https://lora.example/localnet"
+    assert page.locator("#net-app a").count() == 0, "no explorer configured: plain ids"
+    live.dashboard.network["explorer"] = base
+    try:
+        page.reload()
+        page.wait_for_selector("#map .cell polygon")
+        expect(page.locator("#net-app a")).to_have_attribute(
+            "href", f"{base}/application/{live.box.app_id}"
+        )
+        so1 = live.box.folder.orderer("so-1").account.address
+        expect(page.locator("#net-orderer a")).to_have_attribute("href", f"{base}/account/{so1}")
+        page.locator("#tab-market").click()
+        link = page.locator(f'#nfts-table a.ex[href="{base}/asset/{asset}"]')
+        expect(link).to_have_count(1)
+        assert link.get_attribute("rel") == "noopener noreferrer"
+        robots = {p.account.address for p in live.box.folder.robots}
+        hrefs = page.locator("#providers-table a.ex").evaluate_all("els => els.map(e => e.href)")
+        assert {f"{base}/account/{a}" for a in robots} <= set(hrefs)
+    finally:
+        live.dashboard.network["explorer"] = None
+        page.locator("#tab-order").click()
+        page.reload()
+        page.wait_for_selector("#map .cell polygon")
+
+
+def test_job_windows_count_down_and_nothing_reads_undefined(page):
+    """The job panel as the page draws it: polling paused, a job given as the API gives it."""
+    page.evaluate("() => { S.paused = true; }")  # poll() returns at once
+    page.wait_for_function("() => !polling")  # a poll under way has drawn its job
+    page.evaluate("() => { S.rendered.job = null; }")
+    try:
+        page.evaluate("() => { CLOCK.samples = [[100, 0], [110, 5]]; }")  # 0.5 s per round
+        job = {
+            "job_id": 999, "cell_id": 1, "round": 105, "phase": "commit", "created_round": 100,
+            "commit_end": 110, "reveal_end": 116, "delivery_end": 500, "delivered_round": 0,
+            "finished_round": 0, "bids": [], "max_price": 1_000_000, "bond": 250_000,
+            "winner": "", "asset": 0, "chain": {}, "orderer_job": None,
+        }  # fmt: skip
+        page.evaluate("j => renderJob(j)", job)
+        commit = page.locator('#job li[data-window="commit"]')
+        assert commit.get_attribute("class") == "now"
+        bar = commit.locator("progress.window-bar")
+        assert (bar.get_attribute("max"), bar.evaluate("b => b.value")) == ("10", 5)
+        assert commit.locator(".window-left").inner_text() == "5 rounds left, about 3 s"
+        page.evaluate("j => renderJob(j)", {**job, "round": 108})  # the next poll: in place
+        assert commit.locator(".window-left").inner_text() == "2 rounds left, about 1 s"
+        assert bar.evaluate("b => b.value") == 8
+        # right after ordering the job box may not be read yet: no "undefined" or "NaN"
+        fresh = {k: v for k, v in job.items() if k not in ("commit_end", "reveal_end")}
+        page.evaluate("j => renderJob(j)", {**fresh, "delivery_end": None, "job_id": 998})
+        text = page.locator("#job").inner_text()
+        assert "undefined" not in text and "NaN" not in text and "until round …" in text
+    finally:
+        page.evaluate("() => { S.paused = false; S.rendered.job = null; }")

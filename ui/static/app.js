@@ -82,6 +82,16 @@ function who(name, addr) {
   return name || short(addr);
 }
 
+// An id as a link to the explorer the server was told of (`market-ui --explorer URL`, lora's
+// paths), else plain text.
+function ex(kind, id, text) {
+  const base = S.network && S.network.explorer;
+  const label = text === undefined ? String(id) : text;
+  if (!base || id === null || id === undefined || id === "" || id === 0) return label;
+  return h("a", { href: `${base}/${kind}/${encodeURIComponent(id)}`, target: "_blank", rel: "noopener noreferrer",
+    class: "ex", title: `${kind} ${id} in the explorer` }, label);
+}
+
 function announce(text) {
   const el = $("announce");
   el.textContent = "";
@@ -121,8 +131,8 @@ async function loadNetwork() {
   const n = await api("/api/network");
   S.network = n;
   $("net-name").textContent = `${n.is_devnet ? "embedded devnet" : n.genesis_id} (${n.algod})`;
-  $("net-app").textContent = `app ${n.app_id}`;
-  $("net-orderer").textContent = `${n.orderer.name} ${short(n.orderer.address)}`;
+  $("net-app").replaceChildren(ex("application", n.app_id, `app ${n.app_id}`));
+  $("net-orderer").replaceChildren(ex("account", n.orderer.address, `${n.orderer.name} ${short(n.orderer.address)}`));
   $("net-orderer").title = n.orderer.address;
   $("net-balance").textContent = algo(n.orderer.balance_microalgo);
   $("net-round").textContent = n.round;
@@ -133,7 +143,8 @@ async function loadNetwork() {
   }
   const legend = $("legend");
   legend.replaceChildren(...Object.entries(n.states).map(([key, label]) =>
-    h("li", {}, h("span", { class: `swatch s-${key}`, "aria-hidden": "true" }), label)),
+    h("li", {}, h("span", { class: `swatch s-${key}`, "aria-hidden": "true" }), label)));
+  $("map-legend").replaceChildren(
     h("li", {}, h("span", { class: "swatch mine-key", "aria-hidden": "true" }), "my map, drawn in its cell"),
     h("li", {}, h("span", { class: "swatch theirs-key", "aria-hidden": "true" }), "another's map, drawn in its cell"));
 }
@@ -141,8 +152,9 @@ async function loadNetwork() {
 // ---------------------------------------------------------------- the map
 
 async function loadArea(query) {
-  S.areaQuery = query || "";
-  const area = await api(`/api/area${S.areaQuery}`);
+  const q = query || "";
+  const area = await api(`/api/area${q}`);
+  S.areaQuery = q; // set with the cells it names: a poll meanwhile draws the old area's maps
   S.area = area;
   buildMap(area);
   const pent = area.cells.filter((c) => c.pentagon).length;
@@ -445,13 +457,39 @@ function cellLine(order, c) {
   return h("li", { "data-cell": String(c.cell_id) }, items);
 }
 
+const CELL_DONE = new Set(["accepted", "reclaimed", "expired", "collected"]);
+
+function cellDone(c) {
+  if (c.kind === "queued") return false;
+  return c.kind !== "job" || (CELL_DONE.has(c.job.state) && !c.job.awaiting_acceptance);
+}
+
+function orderProgress(o) {
+  const total = o.cells.length;
+  const done = o.cells.filter(cellDone).length;
+  const active = o.cells.findIndex((c) => !cellDone(c));
+  const text = done === total ? `all ${total} cell${total === 1 ? "" : "s"} done`
+    : `${done} of ${total} cell${total === 1 ? "" : "s"} done` +
+      (o.mode === "sequential" && active >= 0 ? `; now cell ${active + 1} of ${total}` : "");
+  return h("p", { class: "order-progress" }, h("progress", { max: String(total), value: String(done),
+    "aria-label": `Order ${o.order_id} progress` }), " ", h("span", { class: "progress-text" }, text));
+}
+
+function updateTitle(orders) {
+  const waiting = orders.flatMap((o) => o.cells).filter((c) => c.kind === "job" && c.job.awaiting_acceptance).length;
+  const base = "Lunar mapping market: orderer dashboard";
+  document.title = waiting ? `(${waiting}) map${waiting === 1 ? "" : "s"} to accept · ${base}` : base;
+}
+
 function renderOrders(orders) {
+  updateTitle(orders);
   replace("orders", "orders", orders, () => {
     if (!orders.length) return h("p", { class: "help" }, "No orders yet.");
     return orders.map((o) => h("article", { class: "order", "data-order": String(o.order_id) },
       h("h3", {}, `Order ${o.order_id} `, h("small", {},
         `${o.mode}, ${o.auto_accept ? "accepted automatically" : "you accept each map"}, ` +
         `${o.done ? "finished" : "in progress"}`)),
+      orderProgress(o),
       h("ul", {}, o.cells.map((c) => cellLine(o, c)))));
   });
 }
@@ -498,10 +536,53 @@ async function refreshJob() {
   renderJob(j);
 }
 
-function windowItem(label, from, to, now, text, finished) {
-  const cls = finished || now > to ? "done" : (now >= from ? "now" : "");
-  return h("li", { class: cls }, h("strong", {}, label), h("br"), text);
+// Seconds per round, from the rounds and times this page saw (the chain's block rate).
+const CLOCK = { samples: [] };
+
+function noteRound(round) {
+  const now = Date.now() / 1000;
+  const last = CLOCK.samples[CLOCK.samples.length - 1];
+  if (!last || last[0] !== round) CLOCK.samples.push([round, now]);
+  if (CLOCK.samples.length > 30) CLOCK.samples.shift();
 }
+
+function secondsPerRound() {
+  const a = CLOCK.samples[0], b = CLOCK.samples[CLOCK.samples.length - 1];
+  if (!a || !b || b[0] <= a[0]) return null;
+  return (b[1] - a[1]) / (b[0] - a[0]);
+}
+
+function roundsLeftText(left) {
+  const spr = secondsPerRound();
+  const secs = spr === null ? "" : `, about ${Math.max(0, Math.round(left * spr))} s`;
+  return `${left} round${left === 1 ? "" : "s"} left${secs}`;
+}
+
+function known(v) { return v !== null && v !== undefined && Number.isFinite(Number(v)); }
+
+function windowItem(label, from, to, now, text, finished) {
+  const ok = known(from) && known(to) && known(now);
+  const cls = finished || (ok && now > to) ? "done" : (ok && now >= from ? "now" : "");
+  const li = h("li", { class: cls, "data-window": label.toLowerCase() }, h("strong", {}, label), h("br"), text);
+  if (cls === "now" && Number.isFinite(to)) {
+    const span = Math.max(1, to - from + 1);
+    li.append(h("br"), h("progress", { class: "window-bar", max: String(span), value: String(Math.min(span, now - from)),
+      "aria-label": `${label} window`, "data-from": String(from), "data-to": String(to) }),
+    h("span", { class: "window-left", "data-to": String(to) }, roundsLeftText(to - now + 1)));
+  }
+  return li;
+}
+
+function updateCountdowns(now) {
+  for (const bar of document.querySelectorAll("#job progress.window-bar")) {
+    bar.value = Math.min(Number(bar.max), now - Number(bar.dataset.from));
+  }
+  for (const left of document.querySelectorAll("#job .window-left")) {
+    left.textContent = roundsLeftText(Math.max(0, Number(left.dataset.to) - now + 1));
+  }
+}
+
+function roundText(r) { return known(r) ? String(r) : "…"; }
 
 function renderJob(j) {
   const now = j.round;
@@ -509,10 +590,10 @@ function renderJob(j) {
   const phase = oj && oj.awaiting_acceptance ? "delivered" : j.phase;
   const chain = j.chain || {};
   const timeline = h("ol", { class: "timeline", "aria-label": "Windows of the job, in rounds" },
-    windowItem("Commit", j.created_round, j.commit_end - 1, now, `until round ${j.commit_end}`),
-    windowItem("Reveal", j.commit_end, j.reveal_end - 1, now, `rounds ${j.commit_end + 1}–${j.reveal_end}`),
+    windowItem("Commit", j.created_round, j.commit_end - 1, now, `until round ${roundText(j.commit_end)}`),
+    windowItem("Reveal", j.commit_end, j.reveal_end - 1, now, `rounds ${known(j.commit_end) ? j.commit_end + 1 : "…"}–${roundText(j.reveal_end)}`),
     windowItem("Delivery", j.reveal_end, j.delivered_round || j.delivery_end, now,
-      j.delivered_round ? `delivered in round ${j.delivered_round}` : `by round ${j.delivery_end}`),
+      j.delivered_round ? `delivered in round ${j.delivered_round}` : `by round ${roundText(j.delivery_end)}`),
     windowItem("Acceptance", j.delivered_round || Infinity, chain.accept_end || Infinity, now,
       chain.accept_end ? `by round ${chain.accept_end}` : (j.finished_round ? `done in round ${j.finished_round}` : "after delivery"),
       FINAL_PHASES.has(j.phase)));
@@ -543,6 +624,7 @@ function renderJob(j) {
   const key = JSON.stringify([{ ...j, round: null }, phase, S.maps.get(j.asset) || null]);
   if (S.rendered.job === key) {
     if ($("job-round")) $("job-round").textContent = now;
+    updateCountdowns(now);
     return;
   }
   S.rendered.job = key;
@@ -564,7 +646,7 @@ function deliveryView(j, oj) {
   const facts = [];
   if (m && m.metadata) {
     const q = m.metadata.quality;
-    facts.push(h("li", {}, `Map NFT ${j.asset} by ${m.metadata.robot_name || m.metadata.company}`),
+    facts.push(h("li", {}, "Map NFT ", ex("asset", j.asset), ` by ${m.metadata.robot_name || m.metadata.company}`),
       h("li", {}, `coverage ${q.coverage_permille}‰, ${q.resolution_m} m per map cell, ${q.distance_m.toFixed(1)} m driven`),
       h("li", { class: "mono" }, `metadata by CID, PNG ${m.metadata.files.png.slice(0, 20)}…`),
       m.ok ? h("li", { class: "ok", id: "map-check" }, "✓ fetched by CID and verified: metadata, map and on-chain hash agree")
@@ -638,10 +720,10 @@ function renderMarket(m) {
     h("h2", {}, `Market at round ${m.round}`),
     h("div", { class: "market-grid" },
       table("Providers", ["Company", "Robot", "Address", "Registered"], m.providers.map((p) => h("tr", {},
-        h("td", {}, p.name), h("td", {}, p.display), h("td", { class: "mono", title: p.address }, short(p.address)),
+        h("td", {}, p.name), h("td", {}, p.display), h("td", { class: "mono", title: p.address }, ex("account", p.address, short(p.address))),
         h("td", { class: "num" }, `round ${p.registered_round}`))), "providers-table"),
       table("Listings", ["NFT", "Cell", "Seller", "Price", "Listed"], m.listings.map((l) => h("tr", {},
-        h("td", {}, l.asset_id), h("td", { class: "mono" }, l.cell_id), h("td", {}, who(l.seller_name, l.seller)),
+        h("td", {}, ex("asset", l.asset_id)), h("td", { class: "mono" }, l.cell_id), h("td", {}, who(l.seller_name, l.seller)),
         h("td", { class: "num" }, algo(l.price)), h("td", { class: "num" }, `round ${l.listed_round}`))), "listings-table")),
     table("Jobs", ["Job", "Cell", "Orderer", "Phase", "Bids", "Revealed", "Budget", "Winner", "Price", "NFT"],
       m.jobs.map((j) => h("tr", { "data-job": String(j.job_id) },
@@ -649,20 +731,21 @@ function renderMarket(m) {
         h("td", { class: "mono" }, j.cell_id), h("td", {}, who(j.orderer_name, j.orderer)), h("td", {}, JOB_TEXT[j.phase] || j.phase),
         h("td", { class: "num" }, j.bids), h("td", { class: "num" }, j.reveals), h("td", { class: "num" }, algo(j.max_price)),
         h("td", {}, j.winner ? who(j.winner_name, j.winner) : "–"), h("td", { class: "num" }, j.price ? algo(j.price) : "–"),
-        h("td", {}, j.asset || "–"))), "jobs-table"),
+        h("td", {}, j.asset ? ex("asset", j.asset) : "–"))), "jobs-table"),
     table("Bids", ["Job", "Bidder", "Committed", "Revealed", "Price", "Result"], m.bids.map((b) => h("tr", {},
       h("td", {}, b.job_id), h("td", {}, who(b.name, b.bidder)), h("td", { class: "num" }, `round ${b.committed_round}`),
       h("td", { class: "num" }, b.revealed_round ? `round ${b.revealed_round}` : "–"),
       h("td", { class: "num" }, b.price !== null ? algo(b.price) : "sealed"),
       h("td", {}, b.winner ? "won" : (b.settled ? "settled" : "open")))), "bids-table-all"),
     table("Map NFTs", ["NFT", "Cell", "Job", "Made by", "Held by", "State", "Map"], m.nfts.map((n) => h("tr", {},
-      h("td", {}, n.asset_id), h("td", { class: "mono" }, n.cell_id), h("td", {}, n.job_id || "survey"), h("td", {}, who(n.maker_name, n.maker)),
+      h("td", {}, ex("asset", n.asset_id)), h("td", { class: "mono" }, n.cell_id), h("td", {}, n.job_id || "survey"), h("td", {}, who(n.maker_name, n.maker)),
       h("td", {}, n.holder ? who(n.holder_name, n.holder) : "the market"),
       h("td", {}, n.state + (n.listing_price ? ` at ${algo(n.listing_price)}` : "")),
       h("td", {}, h("a", { href: `/api/maps/${n.asset_id}/preview.png`, target: "_blank", rel: "noopener" }, `preview of NFT ${n.asset_id}`), " ",
         h("button", { type: "button", class: "open-map", "data-asset": String(n.asset_id), onclick: () => openMapById(n.asset_id) }, "open full size")))), "nfts-table"),
     table("Sales", ["NFT", "Cell", "Seller", "Buyer", "Price", "Round"], m.sales.map((x) => h("tr", {},
-      h("td", {}, x.asset_id), h("td", { class: "mono" }, x.cell_id), h("td", {}, short(x.seller)), h("td", {}, short(x.buyer)),
+      h("td", {}, ex("asset", x.asset_id)), h("td", { class: "mono" }, x.cell_id), h("td", {}, ex("account", x.seller, short(x.seller))),
+      h("td", {}, ex("account", x.buyer, short(x.buyer))),
       h("td", { class: "num" }, algo(x.price)), h("td", { class: "num" }, x.round))), "sales-table"),
   ]);
 }
@@ -796,7 +879,7 @@ function setUpViewer() {
 let polling = false;
 
 async function poll() {
-  if (polling) return;
+  if (polling || S.paused) return; // S.paused: the page is drawn by hand (the browser tests)
   polling = true;
   try {
     const st = await api(`/api/state${S.areaQuery}`);
@@ -804,6 +887,7 @@ async function poll() {
     $("banner").hidden = !st.error;
     $("banner").textContent = st.error ? `Chain problem: ${st.error} (retrying)` : "";
     $("net-round").textContent = st.round;
+    noteRound(st.round);
     const hist = st.history;
     const behind = hist.chain_round - hist.read_to_round;
     $("history-note").hidden = behind < 20;
@@ -818,6 +902,7 @@ async function poll() {
     }
     await refreshJob();
     if (S.tab === "market") renderMarket(await api("/api/market"));
+    if (S.tab === "mine" && Math.random() < 0.3) await loadMyMaps();
     if (Math.random() < 0.2) {
       const n = await api("/api/network");
       $("net-balance").textContent = algo(n.orderer.balance_microalgo);
@@ -830,15 +915,69 @@ async function poll() {
   }
 }
 
+const TABS = ["order", "market", "mine"];
+
 function selectTab(name) {
   S.tab = name;
-  for (const t of ["order", "market"]) {
+  for (const t of TABS) {
     const tab = $(`tab-${t}`);
     tab.setAttribute("aria-selected", t === name ? "true" : "false");
     tab.tabIndex = t === name ? 0 : -1;
     $(`view-${t}`).hidden = t !== name;
   }
   if (name === "market") api("/api/market").then(renderMarket).catch(() => {});
+  if (name === "mine") loadMyMaps();
+}
+
+// ---------------------------------------------------------------- my maps: list, reprice, delist
+
+async function loadMyMaps() {
+  try {
+    renderMyMaps((await api("/api/my-maps")).maps);
+  } catch (err) {
+    $("mine").replaceChildren(h("p", { class: "error", role: "alert" }, err.message));
+  }
+}
+
+function renderMyMaps(maps) {
+  replace("mine", "mine", maps, () => maps.length
+    ? h("ul", { class: "my-maps" }, maps.map(mapCard))
+    : h("p", { class: "help" }, "You hold no map NFT of this market yet."));
+}
+
+function mapCard(m) {
+  const id = m.asset_id;
+  const price = h("input", { type: "number", step: "0.000001", min: "0.1", id: `price-${id}`,
+    value: m.price_microalgo ? String(m.price_microalgo / 1e6) : "0.5" });
+  const err = h("p", { class: "error", role: "alert", id: `sell-error-${id}`, hidden: true });
+  const act = (verb, withPrice) => async (ev) => {
+    ev.target.disabled = true;
+    err.hidden = true;
+    try {
+      const body = withPrice ? { price_algo: Number(price.value) } : {};
+      const r = await post(`/api/maps/${id}/${verb}`, body);
+      announce(r.state === "listed" ? `NFT ${id} listed at ${algo(r.price_microalgo)}` : `NFT ${id} is back with you`);
+      S.rendered.mine = null;
+      await loadMyMaps();
+    } catch (e) {
+      err.textContent = e.message;
+      err.hidden = false;
+      ev.target.disabled = false;
+    }
+  };
+  const buttons = m.state === "listed"
+    ? [h("button", { type: "button", id: `reprice-${id}`, onclick: act("price", true) }, "Change price"),
+      h("button", { type: "button", id: `delist-${id}`, onclick: act("delist", false) }, "Delist")]
+    : [h("button", { type: "button", class: "primary", id: `list-${id}`, onclick: act("list", true) }, "List for sale")];
+  return h("li", { class: "map-card", "data-asset": String(id) },
+    h("button", { type: "button", class: "thumb", "aria-label": `Open the map of cell ${m.cell_id} full size`, onclick: () => openMapById(id) },
+      h("img", { src: m.preview, width: "160", alt: `Map of cell ${m.cell_id}` })),
+    h("div", {},
+      h("h3", {}, `NFT ${id}, cell ${m.cell_id}`),
+      h("p", { class: "map-state", id: `state-${id}` }, m.state === "listed"
+        ? `listed at ${algo(m.price_microalgo)} until round ${m.expires_round}` : "held by you"),
+      h("p", { class: "help" }, `coverage ${m.coverage_permille}‰, ${m.resolution_m} m per map cell`),
+      h("label", { for: `price-${id}` }, "Price, ALGO "), price, " ", buttons, err));
 }
 
 async function goto(ev) {
@@ -869,10 +1008,13 @@ async function main() {
   for (const el of $("order-form").elements) el.addEventListener("input", () => { el.dataset.touched = "1"; });
   $("tab-order").addEventListener("click", () => selectTab("order"));
   $("tab-market").addEventListener("click", () => selectTab("market"));
+  $("tab-mine").addEventListener("click", () => selectTab("mine"));
   $("view-market").hidden = true;
+  $("view-mine").hidden = true;
   document.querySelector('[role="tablist"]').addEventListener("keydown", (ev) => {
     if (ev.key === "ArrowRight" || ev.key === "ArrowLeft") {
-      const next = S.tab === "order" ? "market" : "order";
+      const step = ev.key === "ArrowRight" ? 1 : TABS.length - 1;
+      const next = TABS[(TABS.indexOf(S.tab) + step) % TABS.length];
       selectTab(next);
       $(`tab-${next}`).focus();
     }
