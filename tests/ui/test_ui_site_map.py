@@ -227,7 +227,8 @@ def test_export_site_map_button_shows_the_export_and_refuses_a_cell_without_a_ma
     page.locator("#btn-clear").click()
     page.locator("#btn-export").click()
     dialog = page.locator("#map-viewer")
-    expect(dialog).to_be_visible()
+    # the server fetches, verifies and stitches every map so-1 holds (more when other tests ran)
+    expect(dialog).to_be_visible(timeout=seconds(60) * 1000)
     expect(page.locator("#viewer-title")).to_contain_text("Site map of")
     links = page.locator("#viewer-downloads a")
     expect(links).to_have_count(3)
@@ -238,7 +239,9 @@ def test_export_site_map_button_shows_the_export_and_refuses_a_cell_without_a_ma
     unheld = outside_cell(live)
     cell(page, unheld).click()
     page.locator("#btn-export").click()
-    expect(page.locator("#export-error")).to_contain_text(f"holds no map of cell {unheld}")
+    expect(page.locator("#export-error")).to_contain_text(
+        f"holds no map of cell {unheld}", timeout=seconds(60) * 1000
+    )
     page.errors[:] = [e for e in page.errors if "409 (Conflict)" not in e]  # the refusal itself
     page.locator("#btn-clear").click()
 
