@@ -76,7 +76,11 @@ def test_state_shows_the_listed_cell_and_the_robots_where_they_say_they_are(live
 
 
 def test_quote_is_make_for_an_unmapped_cell_and_follows_the_chain_for_the_listed_one(live):
-    unmapped = live.box.seven[0]
+    # a site cell no test orders (the browser test orders the seven's centre, in any order)
+    others = [
+        c for c in live.box.site_cells if c not in live.box.seven and c != live.box.listed_cell
+    ]
+    unmapped = others[0]
     orders_before = len(live.dashboard.agent.state.orders)
     status, quote = live.call("POST", "/api/quote", {"cells": [unmapped, live.box.listed_cell]})
     assert status == 200
