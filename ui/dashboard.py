@@ -29,11 +29,13 @@ from market.client import Status, Windows
 from market.content import ContentStoreError
 from market.events import EventFollower
 from sim.grid import LocalFrame
+from ui import selling
 from ui.area import Area, area_around, site_area, site_frame
 from ui.cells import STATES, cell_states
 from ui.history import MarketHistory
 from ui.orderer import DashboardOrderer
 from ui.robots import STALE_S, read_robots
+from ui.site_view import SiteView
 
 log = logging.getLogger("ui")
 
@@ -97,6 +99,7 @@ class Dashboard:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._balance: tuple[float, int] = (0.0, 0)
+        self.site_view = SiteView(self)
         with self.lock:
             self._snapshot_orders()
 
@@ -233,7 +236,10 @@ class Dashboard:
             cells = cell_states(self.history, last, self._queued)
         return {
             "round": last,
-            "cells": {str(k): v.to_json() for k, v in cells.items()},
+            "cells": {
+                str(k): {**v.to_json(), "mine": bool(v.asset and self.site_view.is_mine(v.asset))}
+                for k, v in cells.items()
+            },
             "robots": self.robots(area),
             "orders": self.orders(),
             "activity": list(self.activity)[:40],
@@ -530,7 +536,16 @@ class Dashboard:
     def quote(self, order: Order) -> list[dict[str, Any]]:
         with self.lock:
             decisions = self.agent.quote(order)
-        return [self._decision_json(d) for d in decisions]
+        ours = {cell: (asset, ls) for asset, (cell, ls) in selling.listings(self).items()}
+        out = [self._decision_json(d) for d in decisions]
+        for d in out:
+            if d["cell_id"] in ours:
+                asset, ls = ours[d["cell_id"]]
+                d["notes"].append(
+                    f"you have listed your map of this cell (NFT {asset} at "
+                    f"{int(ls.price) / MICRO:g} ALGO): delist it in My maps to have it back"
+                )
+        return out
 
     def _decision_json(self, d: CellDecision) -> dict[str, Any]:
         notes = []
