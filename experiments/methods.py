@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -87,8 +87,35 @@ def priced_routes(
     return tuple(sorted(contracts, key=lambda c: order[c.hexagon]))
 
 
-def _all_routes(problem: Problem, routes: Mapping[str, Sequence[str]]) -> dict[str, tuple]:
-    return {r: tuple(routes.get(r, ())) for r in problem.robots}
+def _paid_as_quoted(
+    name: str,
+    problem: Problem,
+    planning: Planning,
+    routes: Mapping[str, Sequence[str]],
+    t0: float,
+    notes: Mapping[str, str] | None = None,
+) -> Allocation:
+    """The allocation of a method that fixes routes without an auction: every robot listed,
+    each paid its own marginal quotes along its route (`priced_routes`)."""
+    return Allocation(
+        name,
+        {r: tuple(routes.get(r, ())) for r in problem.robots},
+        priced_routes(problem, planning, routes),
+        wall_s=time.perf_counter() - t0,
+        notes=dict(notes or {}),
+    )
+
+
+def _in_order(
+    planning: Planning, sets: Mapping[str, Sequence[str]], order: str, *, kept: str, what: str
+) -> dict[str, tuple[str, ...]]:
+    """Each robot's hexagons in its mapping order: nearest first ("nearest"), or as they came
+    (`kept`: the SO's order, or the order of the awards)."""
+    if order == "nearest":
+        return {r: planning.nearest_first(r, s) for r, s in sets.items()}
+    if order == kept:
+        return {r: tuple(s) for r, s in sets.items()}
+    raise ValueError(f"{what} order must be 'nearest' or '{kept}': {order}")
 
 
 @dataclass(frozen=True)
@@ -105,19 +132,8 @@ class RandomAllocation:
         sets: dict[str, list[str]] = {r: [] for r in problem.robots}
         for h, i in zip(problem.hexagons, picks, strict=True):
             sets[problem.robots[int(i)]].append(h)
-        if self.order == "nearest":
-            routes = {r: planning.nearest_first(r, s) for r, s in sets.items()}
-        elif self.order == "given":
-            routes = {r: tuple(s) for r, s in sets.items()}
-        else:
-            raise ValueError(f"random allocation order must be 'nearest' or 'given': {self.order}")
-        return Allocation(
-            self.name,
-            _all_routes(problem, routes),
-            priced_routes(problem, planning, routes),
-            wall_s=time.perf_counter() - t0,
-            notes={"order": self.order},
-        )
+        routes = _in_order(planning, sets, self.order, kept="given", what="random allocation")
+        return _paid_as_quoted(self.name, problem, planning, routes, t0, {"order": self.order})
 
 
 @dataclass(frozen=True)
@@ -139,12 +155,7 @@ class GreedyNearest:
             routes[robot].append(left.pop(best))
             free_at[robot] += jobs[best].time_s
             pose[robot] = jobs[best].end_pose
-        return Allocation(
-            self.name,
-            _all_routes(problem, routes),
-            priced_routes(problem, planning, routes),
-            wall_s=time.perf_counter() - t0,
-        )
+        return _paid_as_quoted(self.name, problem, planning, routes, t0)
 
 
 def _sealed_bids(quotes: Mapping[str, Quote], commit_order: Sequence[str]) -> tuple[SealedBid, ...]:
@@ -171,6 +182,53 @@ def _sealed_auction(
     return quotes, bids, award(bids, problem.max_price_microalgo, rule)
 
 
+@dataclass
+class _AuctionBook:
+    """What an auction method has decided so far, kept the same way by every auction method
+    so that their allocations compare: the contracts, each auction's record, the unsold."""
+
+    name: str
+    rule: PricingRule
+    t0: float = field(default_factory=time.perf_counter)
+    contracts: list[Contract] = field(default_factory=list)
+    auctions: list[AuctionRecord] = field(default_factory=list)
+    unallocated: list[str] = field(default_factory=list)
+
+    def record(
+        self,
+        hexagon: str,
+        quotes: Mapping[str, Quote],
+        bids: tuple[SealedBid, ...],
+        won: Award | None,
+    ) -> None:
+        self.auctions.append(AuctionRecord(hexagon, bids, won))
+        if won is None:
+            self.unallocated.append(hexagon)
+            return
+        breakdown = quotes[won.winner].breakdown
+        self.contracts.append(Contract(hexagon, won.winner, won.paid_microalgo, breakdown))
+
+    def allocation(self, routes: Mapping[str, tuple[str, ...]]) -> Allocation:
+        return Allocation(
+            self.name,
+            dict(routes),
+            tuple(self.contracts),
+            tuple(self.auctions),
+            tuple(self.unallocated),
+            wall_s=time.perf_counter() - self.t0,
+            notes={"rule": self.rule.name.lower()},
+        )
+
+
+def _auction_start(
+    method, problem: Problem, planning: Planning, insertion: bool = True
+) -> tuple[_AuctionBook, np.random.Generator, dict[str, JobPricer]]:
+    """An auction method's book (its clock started), commitment-order stream and planners."""
+    rule = problem.rule if method.rule is None else method.rule
+    book = _AuctionBook(method.name, rule)
+    return book, problem.rng(STREAM_COMMIT_ORDER), robot_planners(problem, planning, insertion)
+
+
 @dataclass(frozen=True)
 class SequentialAuction:
     """One auction per hexagon in the SO's order, priced by marginal cost (the market default:
@@ -181,31 +239,13 @@ class SequentialAuction:
     insertion: bool = True
 
     def allocate(self, problem: Problem, planning: Planning) -> Allocation:
-        t0 = time.perf_counter()
-        rule = problem.rule if self.rule is None else self.rule
-        rng = problem.rng(STREAM_COMMIT_ORDER)
-        planners = robot_planners(problem, planning, self.insertion)
-        contracts, auctions, unallocated = [], [], []
+        book, rng, planners = _auction_start(self, problem, planning, self.insertion)
         for h in problem.hexagons:
-            quotes, bids, won = _sealed_auction(problem, planners, h, rng, rule)
-            auctions.append(AuctionRecord(h, bids, won))
-            if won is None:
-                unallocated.append(h)
-                continue
-            planners[won.winner].won(quotes[won.winner])
-            contracts.append(
-                Contract(h, won.winner, won.paid_microalgo, quotes[won.winner].breakdown)
-            )
-        routes = {r: tuple(p.queue) for r, p in planners.items()}
-        return Allocation(
-            self.name,
-            routes,
-            tuple(contracts),
-            tuple(auctions),
-            tuple(unallocated),
-            wall_s=time.perf_counter() - t0,
-            notes={"rule": rule.name.lower()},
-        )
+            quotes, bids, won = _sealed_auction(problem, planners, h, rng, book.rule)
+            book.record(h, quotes, bids, won)
+            if won is not None:
+                planners[won.winner].won(quotes[won.winner])
+        return book.allocation({r: tuple(p.queue) for r, p in planners.items()})
 
 
 @dataclass(frozen=True)
@@ -221,37 +261,16 @@ class AllAtOnceAuction:
     order: str = "nearest"
 
     def allocate(self, problem: Problem, planning: Planning) -> Allocation:
-        t0 = time.perf_counter()
-        rule = problem.rule if self.rule is None else self.rule
-        rng = problem.rng(STREAM_COMMIT_ORDER)
-        planners = robot_planners(problem, planning)
+        book, rng, planners = _auction_start(self, problem, planning)
         won_sets: dict[str, list[str]] = {r: [] for r in problem.robots}
-        contracts, auctions, unallocated = [], [], []
         for h in problem.hexagons:
             # nobody has won anything yet: every robot prices from its start
-            quotes, bids, won = _sealed_auction(problem, planners, h, rng, rule)
-            auctions.append(AuctionRecord(h, bids, won))
-            if won is None:
-                unallocated.append(h)
-                continue
-            won_sets[won.winner].append(h)
-            contracts.append(
-                Contract(h, won.winner, won.paid_microalgo, quotes[won.winner].breakdown)
-            )
-        if self.order == "nearest":
-            routes = {r: planning.nearest_first(r, s) for r, s in won_sets.items()}
-        elif self.order == "award":
-            routes = {r: tuple(s) for r, s in won_sets.items()}
-        else:
-            raise ValueError(f"all-at-once order must be 'nearest' or 'award': {self.order}")
-        return Allocation(
-            self.name,
-            routes,
-            tuple(contracts),
-            tuple(auctions),
-            tuple(unallocated),
-            wall_s=time.perf_counter() - t0,
-            notes={"rule": rule.name.lower()},
+            quotes, bids, won = _sealed_auction(problem, planners, h, rng, book.rule)
+            book.record(h, quotes, bids, won)
+            if won is not None:
+                won_sets[won.winner].append(h)
+        return book.allocation(
+            _in_order(planning, won_sets, self.order, kept="award", what="all-at-once")
         )
 
 
@@ -268,38 +287,23 @@ class SsiAuction:
     name: str = "auction_ssi"
 
     def allocate(self, problem: Problem, planning: Planning) -> Allocation:
-        t0 = time.perf_counter()
-        rule = problem.rule if self.rule is None else self.rule
-        rng = problem.rng(STREAM_COMMIT_ORDER)
-        planners = robot_planners(problem, planning)
+        book, rng, planners = _auction_start(self, problem, planning)
         left = list(problem.hexagons)
-        contracts, auctions = [], []
         while left:
             best = None
             for h in left:  # in the SO's order: ties go to the job listed first
-                quotes, bids, won = _sealed_auction(problem, planners, h, rng, rule)
+                quotes, bids, won = _sealed_auction(problem, planners, h, rng, book.rule)
                 if won is not None and (best is None or won.winning_bid_microalgo < best[0]):
                     best = (won.winning_bid_microalgo, h, won, bids, quotes)
             if best is None:
                 break
             _, h, won, bids, quotes = best
-            auctions.append(AuctionRecord(h, bids, won))
+            book.record(h, quotes, bids, won)
             planners[won.winner].won(quotes[won.winner])
-            contracts.append(
-                Contract(h, won.winner, won.paid_microalgo, quotes[won.winner].breakdown)
-            )
             left.remove(h)
         for h in left:
-            auctions.append(AuctionRecord(h, (), None))
-        return Allocation(
-            self.name,
-            {r: tuple(p.queue) for r, p in planners.items()},
-            tuple(contracts),
-            tuple(auctions),
-            tuple(left),
-            wall_s=time.perf_counter() - t0,
-            notes={"rule": rule.name.lower()},
-        )
+            book.record(h, {}, (), None)
+        return book.allocation({r: tuple(p.queue) for r, p in planners.items()})
 
 
 @dataclass(frozen=True)
@@ -313,13 +317,8 @@ class Optimal:
     def allocate(self, problem: Problem, planning: Planning) -> Allocation:
         t0 = time.perf_counter()
         routes = optimal_routes(planning, problem.robots, problem.hexagons, self.objective)
-        return Allocation(
-            self.name,
-            _all_routes(problem, routes),
-            priced_routes(problem, planning, routes),
-            wall_s=time.perf_counter() - t0,
-            notes={"objective": self.objective},
-        )
+        notes = {"objective": self.objective}
+        return _paid_as_quoted(self.name, problem, planning, routes, t0, notes)
 
     def applies(self, problem: Problem) -> bool:
         return len(problem.hexagons) <= self.max_k
