@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from experiments.allocation import ExperimentError
-from experiments.analysis import jsonable, write_rows
+from experiments.analysis import jsonable, read_rows, write_rows
 from experiments.protocol import LABEL_FIELDS, TrialResults
 from experiments.runner import RECORD_FIELDS
 from sim.scenario import ScenarioError
@@ -77,6 +77,25 @@ def write_results(out: Path, results: TrialResults) -> list[dict[str, Any]]:
 
 def write_json(path: Path, data: Any) -> None:
     path.write_text(json.dumps(jsonable(data), indent=2, sort_keys=False) + "\n")
+
+
+def add_report_options(p: Parser) -> None:
+    """--quiet and --report-only, shared by the commands that keep their runs in runs.csv."""
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument(
+        "--report-only",
+        action="store_true",
+        help="rewrite summary, table and plots from <out>/runs.csv without running",
+    )
+
+
+def recorded_runs(out: Path) -> tuple[list[dict[str, Any]], list[str], dict]:
+    """What --report-only reports from: the rows of <out>/runs.csv, their methods in the order
+    first seen, and the setup the full run wrote into summary.json ({} without one)."""
+    rows = read_rows(out / "runs.csv")
+    old = out / "summary.json"
+    setup = json.loads(old.read_text()).get("setup", {}) if old.exists() else {}
+    return rows, list(dict.fromkeys(r["method"] for r in rows)), setup
 
 
 def run_cli(main: Callable[[Sequence[str] | None], int], argv: Sequence[str] | None) -> int:

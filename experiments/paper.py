@@ -12,7 +12,6 @@ the robots drive their routes in the simulation, and the records go to
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import time
@@ -31,15 +30,16 @@ from experiments.analysis import (
     method_table,
     per_k_table,
     pooled_costs,
-    read_rows,
     select,
     stats,
 )
 from experiments.cli import (
     Parser,
+    add_report_options,
     int_list,
     name_list,
     positive_int,
+    recorded_runs,
     run_cli,
     write_json,
     write_results,
@@ -73,12 +73,7 @@ def build_parser() -> Parser:
     p.add_argument(
         "--scenario", type=Path, default=None, help="another scenario file (T = its hexagons)"
     )
-    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    p.add_argument(
-        "--report-only",
-        action="store_true",
-        help="rewrite summary, table and plots from <out>/runs.csv without running",
-    )
+    add_report_options(p)
     return p
 
 
@@ -218,10 +213,7 @@ def report(rows: Sequence[dict[str, Any]], out: Path, methods: Sequence[str], se
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.report_only:
-        rows = read_rows(args.out / "runs.csv")
-        old = args.out / "summary.json"
-        setup = json.loads(old.read_text()).get("setup", {}) if old.exists() else {}
-        methods = list(dict.fromkeys(r["method"] for r in rows))
+        rows, methods, setup = recorded_runs(args.out)
         report(rows, args.out, methods, setup)
         print(f"report rewritten from {args.out / 'runs.csv'} ({len(rows)} runs)")
         return 0

@@ -40,6 +40,21 @@ def _style(m: str) -> tuple[str, str]:
     return STYLE.get(m, ("tab:green", m))
 
 
+def _save(fig, path: Path, rect: tuple[float, ...] = (0, 0, 1, 1)) -> None:
+    """Write the figure as the reports embed it, and free it (sweeps draw many)."""
+    fig.tight_layout(rect=rect)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def _save_legend_below(fig, path: Path, ax, title: str, *, max_columns: int, bottom: float) -> None:
+    """One legend for every panel (taken from `ax`) under the figure, in the bottom strip."""
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), max_columns), fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    _save(fig, path, rect=(0, bottom, 1, 1))
+
+
 def fig4(
     rows: Sequence[Row], path: Path, methods: Sequence[str] = ("random", "auction_sequential")
 ):
@@ -74,9 +89,7 @@ def fig4(
         f"(paper: 17.5 %); {len({(r['config'], r['draw']) for r in rows})} draws",
         fontsize=10,
     )
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def ratio_to_optimum(rows: Sequence[Row], path: Path, methods: Sequence[str]) -> None:
@@ -99,9 +112,7 @@ def ratio_to_optimum(rows: Sequence[Row], path: Path, methods: Sequence[str]) ->
     ax.set_xticks(ks)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    _save(fig, path)
 
 
 COST_FACTOR_LABELS = {
@@ -154,9 +165,7 @@ def cost_factors(
     bx.axvline(PAPER_COST_RATIO, color="k", lw=0.8, ls="--")
     bx.set_xlabel("contracted / real cost, pooled over all runs")
     bx.grid(alpha=0.3, axis="x")
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def sweep_panels(
@@ -197,12 +206,7 @@ def sweep_panels(
     for ax in axes:
         ax.set_xlabel(xlabel)
         ax.grid(alpha=0.3)
-    handles, labels = axes[1].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 6), fontsize=8)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout(rect=(0, 0.1, 1, 1))
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    _save_legend_below(fig, path, axes[1], title, max_columns=6, bottom=0.1)
 
 
 def grouped_bars(
@@ -237,9 +241,4 @@ def grouped_bars(
         ax.set_xticks(range(len(groups)), [g for g, _ in groups], fontsize=8)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3, axis="y")
-    handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 7), fontsize=8)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    _save_legend_below(fig, path, axes[0], title, max_columns=7, bottom=0.08)

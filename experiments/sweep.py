@@ -12,7 +12,6 @@ summary.json and one PNG per sweep to --out.
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import time
@@ -21,9 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from experiments import plots
-from experiments.analysis import group, markdown_table, method_table, read_rows, select
-from experiments.cli import Parser, name_list, positive_int, run_cli, write_json, write_results
+from experiments import cli, plots
+from experiments.analysis import group, markdown_table, method_table, select
 from experiments.layouts import grid_scenario
 from experiments.protocol import Progress, Trial, default_workers, run_trials, subset_trials
 
@@ -183,21 +181,20 @@ def plot_sweeps(rows: Sequence[dict[str, Any]], out: Path, methods: Sequence[str
     return made
 
 
-def build_parser() -> Parser:
-    p = Parser(prog="python -m experiments.sweep", description=__doc__.split("\n\n")[0])
+def build_parser() -> cli.Parser:
+    p = cli.Parser(prog="python -m experiments.sweep", description=__doc__.split("\n\n")[0])
     p.add_argument("--quick", action="store_true", help="a small version of every sweep")
-    p.add_argument("--only", type=name_list, default=list(SWEEPS), help=f"of: {', '.join(SWEEPS)}")
-    p.add_argument("--draws", type=positive_int, default=None, help="draws per configuration")
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--workers", type=positive_int, default=default_workers())
-    p.add_argument("--out", type=Path, default=Path("out/experiments/sweep"))
-    p.add_argument("--methods", type=name_list, default=None, help="override every sweep's methods")
-    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument(
-        "--report-only",
-        action="store_true",
-        help="rewrite summary, table and plots from <out>/runs.csv without running",
+        "--only", type=cli.name_list, default=list(SWEEPS), help=f"of: {', '.join(SWEEPS)}"
     )
+    p.add_argument("--draws", type=cli.positive_int, default=None, help="draws per configuration")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--workers", type=cli.positive_int, default=default_workers())
+    p.add_argument("--out", type=Path, default=Path("out/experiments/sweep"))
+    p.add_argument(
+        "--methods", type=cli.name_list, default=None, help="override every sweep's methods"
+    )
+    cli.add_report_options(p)
     return p
 
 
@@ -206,7 +203,7 @@ def report(
 ) -> list[Path]:
     """summary.json, table.md and the PNGs from the run records."""
     summary = sweep_summary(rows, methods)
-    write_json(out / "summary.json", {"setup": meta, **summary})
+    cli.write_json(out / "summary.json", {"setup": meta, **summary})
     (out / "table.md").write_text(sweep_tables(summary))
     return plot_sweeps(rows, out, methods)
 
@@ -214,10 +211,8 @@ def report(
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.report_only:
-        rows = read_rows(args.out / "runs.csv")
-        old = args.out / "summary.json"
-        meta = json.loads(old.read_text()).get("setup", {}) if old.exists() else {}
-        made = report(rows, args.out, list(dict.fromkeys(r["method"] for r in rows)), meta)
+        rows, methods, meta = cli.recorded_runs(args.out)
+        made = report(rows, args.out, methods, meta)
         print(f"report rewritten from {args.out / 'runs.csv'}: {', '.join(p.name for p in made)}")
         return 0
     unknown = [s for s in args.only if s not in SWEEPS]
@@ -235,7 +230,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     results = run_trials(
         trials, methods, workers=args.workers, optimal_max_k=OPTIMAL_MAX_K, progress=progress
     )
-    rows = write_results(args.out, results)
+    rows = cli.write_results(args.out, results)
     runtime = time.perf_counter() - t0
     meta = {"sweeps": args.only, "draws": len(trials), "sim_runs": results.sim_runs,
             "methods": methods, "workers": args.workers, "cpus": os.cpu_count(),
@@ -247,4 +242,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(run_cli(main, sys.argv[1:]))
+    sys.exit(cli.run_cli(main, sys.argv[1:]))

@@ -79,15 +79,10 @@ def main(argv: list[str] | None = None) -> int:
             else None
         )
         summary = run(scenario, out, quiet=args.quiet, bag=not args.no_bag, live=live_opts)
-    except ScenarioError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    except LiveViewError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    except (ScenarioError, LiveViewError) as e:
+        return _refused(e)
     except OSError as e:
-        print(f"error: cannot write outputs: {e}", file=sys.stderr)
-        return 2
+        return _refused(f"cannot write outputs: {e}")
     if not args.quiet:
         t = summary["totals"]
         print(
@@ -110,6 +105,12 @@ class LiveOptions:
     speed: float = 4.0
     wait: bool = False
     linger_s: float | None = None
+
+
+def _refused(reason: object) -> int:
+    """Bad input, a port in use or an unwritable folder: one `error:` line and exit code 2."""
+    print(f"error: {reason}", file=sys.stderr)
+    return 2
 
 
 def run(
