@@ -164,26 +164,19 @@ def one_job(meter: Meter, orderer, robots, cell: int) -> JobCost:
     job_id = created.value
     salts = {r.address: mk.new_salt() for r in robots}
     prices = {r.address: 1_000_000 + 10_000 * i for i, r in enumerate(robots)}
-    for r in robots:
-        results.append(
-            meter.send(
-                "commit_bid",
-                lambda r=r: market.compose_commit_bid(
-                    r.address, job_id, price=prices[r.address], salt=salts[r.address]
-                ),
+
+    def every_bid(step: str, compose) -> None:
+        """Each robot's commit (or reveal) of its own price and salt, metered as `step`."""
+        for r in robots:
+            a = r.address
+            results.append(
+                meter.send(step, lambda a=a: compose(a, job_id, price=prices[a], salt=salts[a]))
             )
-        )
+
+    every_bid("commit_bid", market.compose_commit_bid)
     job = market.job(job_id)
     land_at(chain, job.commit_end + 1)
-    for r in robots:
-        results.append(
-            meter.send(
-                "reveal_bid",
-                lambda r=r: market.compose_reveal_bid(
-                    r.address, job_id, price=prices[r.address], salt=salts[r.address]
-                ),
-            )
-        )
+    every_bid("reveal_bid", market.compose_reveal_bid)
     land_at(chain, job.reveal_end + 1)
     results.append(
         meter.send("close_auction", lambda: market.compose_close_auction(orderer.address, job_id))

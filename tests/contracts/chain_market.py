@@ -52,6 +52,24 @@ TEST_RULES = mk.Rules(
 )
 
 
+def map_fields(fill: int) -> dict:
+    """A delivered or published map's fields: CID digest of bytes `fill`, content hash of
+    `fill + 1` (so that each test's map is its own), 95 % coverage, 4 cm cells."""
+    return {
+        "cid_digest": bytes([fill]) * 32,
+        "content_hash": bytes([fill + 1]) * 32,
+        "coverage": 950,
+        "resolution_mm": 40,
+    }
+
+
+def publish_survey(
+    market: mk.Market, maker: str, *, cell: int, fill: int, price: int
+) -> mk.CallResult:
+    """`maker` publishes its own map of `cell` for sale at `price` (`map_fields(fill)`)."""
+    return market.publish_map(maker, cell, **map_fields(fill), price=price)
+
+
 def unique(name: str) -> str:
     """An app name no earlier run used (LocalNet and TestNet keep their apps)."""
     return f"{name}-{secrets.token_hex(4)}"

@@ -18,6 +18,7 @@ from chain_market import (
     land_at,
     moon_cell,
     new_market,
+    publish_survey,
     rejected,
 )
 
@@ -107,6 +108,18 @@ def to_reveals(chain, market, job_id: int) -> None:
     land_at(chain, market.job(job_id).commit_end + 1)
 
 
+def sole_bid_won(
+    chain, market, books, orderer, robot, price: int, **job
+) -> tuple[int, mk.JobRequest]:
+    """A job (`open_job`'s options) that `robot` alone bids on, reveals and is awarded: the id
+    and the job as the auction's close left it."""
+    job_id, _ = open_job(market, books, orderer, **job)
+    salts = commit_all(market, books, job_id, [(robot, price)])
+    to_reveals(chain, market, job_id)
+    reveal(market, books, job_id, robot, price, salts)
+    return job_id, close(chain, market, books, job_id, orderer)
+
+
 def settle_everything(market, books, job_id: int, payer) -> None:
     for result in market.settle_all(payer.address, job_id):
         books(result, payer.address)
@@ -148,11 +161,7 @@ def test_1_the_longest_windows_cannot_overflow_a_deadline(chain, market, orderer
     )
     robot = honest[0]
     books = Books(chain, market, [orderer.address, robot.address])
-    job_id, _ = open_job(market, books, orderer, windows=longest)
-    salts = commit_all(market, books, job_id, [(robot, ALGO)])
-    to_reveals(chain, market, job_id)
-    reveal(market, books, job_id, robot, ALGO, salts)
-    job = close(chain, market, books, job_id, orderer)
+    job_id, job = sole_bid_won(chain, market, books, orderer, robot, ALGO, windows=longest)
     assert job.delivery_end == chain.last_round() + RULES.delivery.max_rounds
     delivered = books(market.deliver(robot.address, job_id, **GOOD_MAP), robot.address)
     job = market.job(job_id)
@@ -168,11 +177,8 @@ def test_2_the_delivery_deadline_counts_from_the_award(chain, market, orderer, h
     whole delivery window from the award, delivers in its last round and is paid."""
     robot = honest[0]
     books = Books(chain, market, [orderer.address, robot.address])
-    job_id, _ = open_job(market, books, orderer)
-    salts = commit_all(market, books, job_id, [(robot, 2 * ALGO)])
-    to_reveals(chain, market, job_id)
-    reveal(market, books, job_id, robot, 2 * ALGO, salts)
-    job = close(chain, market, books, job_id, orderer)  # the first possible round
+    # closed in the first possible round
+    job_id, job = sole_bid_won(chain, market, books, orderer, robot, 2 * ALGO)
     awarded_round = chain.last_round()
     assert job.delivery_end == awarded_round + RULES.delivery.min_rounds
     land_at(chain, job.delivery_end)  # the orderer burns every round it can
@@ -219,11 +225,7 @@ def test_4_the_winner_is_never_locked_beyond_the_acceptance_bound(
     price and bond; the orderer can still collect the NFT it paid for."""
     robot = honest[1]
     books = Books(chain, market, [orderer.address, robot.address])
-    job_id, _ = open_job(market, books, orderer)
-    salts = commit_all(market, books, job_id, [(robot, 3 * ALGO)])
-    to_reveals(chain, market, job_id)
-    reveal(market, books, job_id, robot, 3 * ALGO, salts)
-    close(chain, market, books, job_id, orderer)
+    job_id, _ = sole_bid_won(chain, market, books, orderer, robot, 3 * ALGO)
     books(market.deliver(robot.address, job_id, **GOOD_MAP), robot.address)
     job = market.job(job_id)
     assert job.accept_end - chain.last_round() == RULES.accept.min_rounds
@@ -351,11 +353,8 @@ def test_8_a_survey_cannot_replace_a_cells_map(chain, market, orderer, honest) -
     robot = honest[0]
     vandal, colluder = provider(chain, market, "Vandal", algos=5), chain.new_account(10)
     books = Books(chain, market, [orderer.address, robot.address, vandal.address, colluder.address])
-    job_id, cell = open_job(market, books, orderer)
-    salts = commit_all(market, books, job_id, [(robot, ALGO)])
-    to_reveals(chain, market, job_id)
-    reveal(market, books, job_id, robot, ALGO, salts)
-    close(chain, market, books, job_id, orderer)
+    cell = next(CELLS)
+    job_id, _ = sole_bid_won(chain, market, books, orderer, robot, ALGO, cell=cell)
     asset = books(market.deliver(robot.address, job_id, **GOOD_MAP), robot.address).value
     books(market.accept(orderer.address, job_id), orderer.address)
     assert market.map_of_cell(cell).asset == asset
@@ -404,15 +403,7 @@ def test_9_cell_ids_must_name_cells_of_the_grid(chain, market, orderer, honest) 
         with rejected("not a cell of the grid"):
             market.create_job(orderer.address, bad, max_price=ALGO, detail=DETAIL, windows=SHORTEST)
         with rejected("not a cell of the grid"):
-            market.publish_map(
-                honest[0].address,
-                bad,
-                cid_digest=b"\x01" * 32,
-                content_hash=b"\x02" * 32,
-                coverage=950,
-                resolution_mm=40,
-                price=ALGO,
-            )
+            publish_survey(market, honest[0].address, cell=bad, fill=1, price=ALGO)
 
 
 # ------------------------------------------------------------------ 10-11: listings, identities
@@ -424,15 +415,7 @@ def test_10_a_closed_sellers_listing_can_still_be_bought(chain, market, honest) 
     its price and deposit. A listing below that floor is refused."""
     seller, sink, buyer = chain.new_account(5), chain.new_account(1), chain.new_account(5)
     maker = honest[0]
-    published = market.publish_map(
-        maker.address,
-        next(CELLS),
-        cid_digest=b"\x07" * 32,
-        content_hash=b"\x08" * 32,
-        coverage=950,
-        resolution_mm=40,
-        price=200_000,
-    )
+    published = publish_survey(market, maker.address, cell=next(CELLS), fill=7, price=200_000)
     asset = published.value
     market.buy_map(seller.address, asset)  # the seller owns the NFT
     with pytest.raises(ValueError, match="at least 100000"):
@@ -477,15 +460,7 @@ def test_10_an_expired_listing_cannot_be_bought_and_goes_back(chain, tmp_path) -
     maker, buyer = provider(chain, short, "Lister", algos=5), chain.new_account(5)
     books = Books(chain, short, [maker.address, buyer.address])
     published = books(
-        short.publish_map(
-            maker.address,
-            next(CELLS),
-            cid_digest=b"\x09" * 32,
-            content_hash=b"\x0a" * 32,
-            coverage=950,
-            resolution_mm=40,
-            price=ALGO,
-        ),
+        publish_survey(short, maker.address, cell=next(CELLS), fill=9, price=ALGO),
         maker.address,
     )
     expires = published.event("Listed").args["expires_round"]

@@ -40,6 +40,7 @@ from chain_market import (
     balance,
     fresh_cells,
     land_at,
+    map_fields,
     moon_cell,
     new_market,
     rejected,
@@ -56,6 +57,16 @@ from market import metadata as meta
 pytestmark = pytest.mark.devnet
 
 FRESH_CELLS = fresh_cells(1_000)
+
+
+def open_job(
+    market: mk.Market, orderer, commits: int, reveals: int, cell: int | None = None
+) -> int:
+    """A job at the test's maximum price whose windows fit `commits` and `reveals` transactions,
+    on `cell` (a fresh one by default): its id."""
+    cell = next(FRESH_CELLS) if cell is None else cell
+    w = windows(commits, reveals)
+    return market.create_job(orderer, cell, max_price=MAX_PRICE, detail=DETAIL, windows=w).value
 
 
 @pytest.fixture(scope="module")
@@ -260,10 +271,7 @@ def test_delivery_timeout_and_reclaim(chain, market, orderer, robots) -> None:
         market.deliver(
             robot.address,
             auction.job_id,
-            cid_digest=b"\x05" * 32,
-            content_hash=b"\x06" * 32,
-            coverage=950,
-            resolution_mm=40,
+            **map_fields(5),
         )
     books(market.reclaim(orderer.address, auction.job_id), orderer.address)
     assert market.job(auction.job_id) is None
@@ -283,10 +291,7 @@ def test_acceptance_timeout_and_claim(chain, market, orderer, robots) -> None:
         market.deliver(
             robot.address,
             auction.job_id,
-            cid_digest=b"\x07" * 32,
-            content_hash=b"\x08" * 32,
-            coverage=950,
-            resolution_mm=40,
+            **map_fields(7),
         ),
         robot.address,
     )
@@ -359,9 +364,7 @@ def test_a_winner_closing_its_account_cannot_block_the_reclaim(chain, market, or
 
 def test_late_commit_early_and_late_reveal(chain, market, orderer, robots) -> None:
     cell = next(FRESH_CELLS)
-    job_id = market.create_job(
-        orderer.address, cell, max_price=MAX_PRICE, detail=DETAIL, windows=windows(2, 1)
-    ).value
+    job_id = open_job(market, orderer.address, commits=2, reveals=1, cell=cell)
     salt = mk.new_salt()
     market.commit_bid(robots[0].address, job_id, price=10, salt=salt)
     job = market.job(job_id)
@@ -381,13 +384,7 @@ def test_late_commit_early_and_late_reveal(chain, market, orderer, robots) -> No
 
 def test_wrong_reveal_double_bid_and_unregistered_bidder(chain, market, orderer, robots) -> None:
     stranger = chain.new_account(2)
-    job_id = market.create_job(
-        orderer.address,
-        next(FRESH_CELLS),
-        max_price=MAX_PRICE,
-        detail=DETAIL,
-        windows=windows(3, 3),
-    ).value
+    job_id = open_job(market, orderer.address, commits=3, reveals=3)
     salt = mk.new_salt()
     with rejected("not a registered provider"):
         market.commit_bid(stranger.address, job_id, price=10, salt=salt)
@@ -406,10 +403,7 @@ def test_wrong_reveal_double_bid_and_unregistered_bidder(chain, market, orderer,
         market.deliver(
             robots[1].address,
             job_id,
-            cid_digest=b"\x09" * 32,
-            content_hash=b"\x0a" * 32,
-            coverage=950,
-            resolution_mm=40,
+            **map_fields(9),
         )
     land_at(chain, market.job(job_id).delivery_end + 1)
     market.reclaim(orderer.address, job_id)
@@ -424,9 +418,7 @@ def test_wrong_payment_amount_receiver_and_asset(chain, market, orderer, robots)
         market.create_job(
             o, cell, max_price=MAX_PRICE, detail=DETAIL, windows=windows(1, 1), payment=short
         )
-    job_id = market.create_job(
-        o, cell, max_price=MAX_PRICE, detail=DETAIL, windows=windows(1, 1)
-    ).value
+    job_id = open_job(market, o, commits=1, reveals=1, cell=cell)
     robot = robots[0].address
     bond = market.bond_for(MAX_PRICE)
     elsewhere = market._payment(robot, mk.bid_payment(bond), receiver=o)
@@ -465,13 +457,7 @@ def test_rekey_to_and_close_to_are_refused(chain, market, orderer, robots) -> No
     payment covers the app call's fee (the closed account could not pay it)."""
     robot = robots[1].address
     thief = chain.new_account(1)
-    job_id = market.create_job(
-        orderer.address,
-        next(FRESH_CELLS),
-        max_price=MAX_PRICE,
-        detail=DETAIL,
-        windows=windows(1, 1),
-    ).value
+    job_id = open_job(market, orderer.address, commits=1, reveals=1)
     amount = mk.bid_payment(market.bond_for(MAX_PRICE))
     boxes = [mk.job_box(job_id), mk.bid_box(job_id, robot), mk.provider_box(robot)]
     sealed = mk.commitment(job_id, robot, 10, mk.new_salt())
@@ -513,10 +499,7 @@ def test_listing_buying_and_delisting(chain, market, orderer, robots) -> None:
         market.deliver(
             robot.address,
             auction.job_id,
-            cid_digest=b"\x0b" * 32,
-            content_hash=b"\x0c" * 32,
-            coverage=950,
-            resolution_mm=40,
+            **map_fields(11),
         ),
         robot.address,
     ).value
@@ -559,33 +542,27 @@ def test_a_provider_publishes_its_own_survey_for_sale(chain, market, orderer, ro
     cell = next(FRESH_CELLS)
     books = Books(chain, market, [surveyor.address, buyer.address])
     digest = hashlib.sha256(b"survey metadata").digest()
-    with rejected("not a registered provider"):
-        market.publish_map(
-            buyer.address,
+
+    def survey(publisher: str, content: bytes = b"\x01" * 32, price: int = 700_000, **payment):
+        return market.publish_map(
+            publisher,
             cell,
             cid_digest=digest,
-            content_hash=b"\x01" * 32,
+            content_hash=content,
             coverage=990,
             resolution_mm=40,
-            price=700_000,
+            price=price,
+            **payment,
         )
+
+    with rejected("not a registered provider"):
+        survey(buyer.address)
     with rejected("wrong payment amount"):
-        market.publish_map(
-            surveyor.address, cell, cid_digest=digest, content_hash=b"\x01" * 32, coverage=990, resolution_mm=40, price=700_000,
-            payment=market._payment(surveyor.address, market.publish_payment() - 1),
-        )  # fmt: skip
-    published = books(
-        market.publish_map(
+        survey(
             surveyor.address,
-            cell,
-            cid_digest=digest,
-            content_hash=b"\x01" * 32,
-            coverage=990,
-            resolution_mm=40,
-            price=700_000,
-        ),
-        surveyor.address,
-    )
+            payment=market._payment(surveyor.address, market.publish_payment() - 1),
+        )
+    published = books(survey(surveyor.address), surveyor.address)
     asset_id = published.value
     assert published.event("Published").args["publisher"] == surveyor.address
     assert published.event("Listed").args == {
@@ -602,18 +579,7 @@ def test_a_provider_publishes_its_own_survey_for_sale(chain, market, orderer, ro
     assert books.delta(surveyor.address) == 700_000 - mk.ASSET_MBR
     assert books.delta(buyer.address) == -700_000
 
-    unsold = books(
-        market.publish_map(
-            surveyor.address,
-            cell,
-            cid_digest=digest,
-            content_hash=b"\x02" * 32,
-            coverage=990,
-            resolution_mm=40,
-            price=900_000,
-        ),
-        surveyor.address,
-    ).value
+    unsold = books(survey(surveyor.address, b"\x02" * 32, 900_000), surveyor.address).value
     assert market.map_of_cell(cell) is None
     books(market.delist_map(surveyor.address, unsold), surveyor.address)  # opt-in grouped in
     holding = chain.algorand.client.algod.account_asset_info(surveyor.address, unsold)

@@ -5,15 +5,13 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
-import sys
 import time
 from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 from algokit_utils import AlgoAmount, AppCallParams, AppCreateParams, PaymentParams
 from algosdk import transaction
+from devnet_cli import cli, group_alive
 
 from deploy import network
 from devnet import dirlock, jig, read_env_file
@@ -22,7 +20,6 @@ from fleet.chain import ChainSession, chain_session, scratch_dir
 
 pytestmark = pytest.mark.devnet
 
-ROOT = Path(__file__).resolve().parents[2]
 APPROVAL = "#pragma version 10\ntxn ApplicationID\nbz ok\nbyte 0x151f7c75\nlog\nok:\nint 1\n"
 CLEAR = "#pragma version 10\nint 1\n"
 NOOP = transaction.OnComplete.NoOpOC
@@ -109,16 +106,6 @@ def test_blocks_are_made_by_spares_and_stamped_when_made(own_devnet) -> None:
     assert algorand.account.get_information(bob).amount.micro_algo == 400_006
 
 
-def cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "devnet", *args],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=180,
-    )
-
-
 @pytest.mark.skipif(not spares_wanted(), reason="spare evaluators need mount namespaces")
 def test_a_spare_left_by_a_killed_devnet_does_not_hold_up_its_restart(request) -> None:
     """A spare waits holding the data dir's evaluator lock, which a restarted devnet waits
@@ -143,7 +130,7 @@ def test_a_spare_left_by_a_killed_devnet_does_not_hold_up_its_restart(request) -
     again = cli("start", "--data-dir", str(data_dir), *ports)
     assert again.returncode == 0, again.stderr
     assert time.time() - began < jig.EVAL_TIMEOUT_S / 2, "the restart waited for the spare"
-    assert not _group_alive(spare_group), "the orphaned spare is still running"
+    assert not group_alive(spare_group), "the orphaned spare is still running"
     algorand = network.algorand_client(read_env_file(data_dir / "devnet.env"))
     dispenser = network.dispenser(algorand, read_env_file(data_dir / "devnet.env"))
     bob = algorand.account.random().address
@@ -151,14 +138,3 @@ def test_a_spare_left_by_a_killed_devnet_does_not_hold_up_its_restart(request) -
         PaymentParams(sender=dispenser.address, receiver=bob, amount=AlgoAmount.from_algo(1))
     )
     assert algorand.account.get_information(bob).amount.micro_algo == 1_000_000
-
-
-def _group_alive(pgid: int) -> bool:
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rpartition(")")[2].split()
-        except OSError:
-            continue
-        if int(fields[2]) == pgid and fields[0] != "Z":
-            return True
-    return False

@@ -8,7 +8,6 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -17,6 +16,7 @@ import pytest
 from algokit_utils import AlgoAmount, CommonAppCallParams, PaymentParams
 from algosdk import encoding, transaction
 from algosdk.error import AlgodHTTPError
+from devnet_cli import cli, group_alive
 
 from deploy import network
 from devnet import Devnet, DevnetConfig, dirlock, jig, read_env_file
@@ -24,20 +24,11 @@ from fleet.chain import chain_session, scratch_dir
 
 pytestmark = pytest.mark.devnet
 
-ROOT = Path(__file__).resolve().parents[2]
-
 
 def devnet_cli(
     *args: str, check: bool = True, env: dict[str, str] | None = None
 ) -> subprocess.CompletedProcess:
-    proc = subprocess.run(
-        [sys.executable, "-m", "devnet", *args],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=180,
-        env=None if env is None else os.environ | env,
-    )
+    proc = cli(*args, env=env)
     if check and proc.returncode != 0:
         raise AssertionError(f"devnet {' '.join(args)} failed: {proc.stdout}{proc.stderr}")
     return proc
@@ -120,17 +111,6 @@ def test_stop_and_start_keep_state(cli_devnet, probe_client) -> None:
     assert reopened.send.increment(args=(1,)).abi_return == 10
 
 
-def _group_alive(pgid: int) -> bool:
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rpartition(")")[2].split()
-        except OSError:
-            continue
-        if int(fields[2]) == pgid and fields[0] != "Z":
-            return True
-    return False
-
-
 @pytest.mark.slow
 def test_kill_9_in_the_middle_of_a_block_loses_nothing_confirmed(cli_devnet, request) -> None:
     """The devnet is killed while its evaluator is inside a block (held there by the
@@ -174,15 +154,15 @@ def test_kill_9_in_the_middle_of_a_block_loses_nothing_confirmed(cli_devnet, req
     while not pgid_file.exists() and time.time() < deadline + 30:
         time.sleep(0.01)
     pgid = int(pgid_file.read_text())
-    request.addfinalizer(lambda: _group_alive(pgid) and os.killpg(pgid, signal.SIGKILL))
+    request.addfinalizer(lambda: group_alive(pgid) and os.killpg(pgid, signal.SIGKILL))
     os.kill(net.pid(), signal.SIGKILL)  # the devnet dies with a block under way
     stop.set()
     os.killpg(pgid, signal.SIGCONT)  # the orphaned evaluator carries on alone
     thread.join(timeout=30)
     assert len(confirmed) >= 5, f"payments failed before the kill: {failures}"
-    while _group_alive(pgid) and time.time() < deadline + 90:
+    while group_alive(pgid) and time.time() < deadline + 90:
         time.sleep(0.05)
-    assert not _group_alive(pgid), "the orphaned evaluator did not finish"
+    assert not group_alive(pgid), "the orphaned evaluator did not finish"
     in_flight = set(sent) - set(confirmed)
     assert len(in_flight) == 1, "exactly one payment was inside the interrupted block"
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 from algokit_utils import AlgoAmount, PaymentParams
-from devnet_cli import PORTS, ROOT, cli, error_line
+from devnet_cli import PORTS, ROOT, cli, error_line, group_alive
 
 from deploy import network
 from devnet import Devnet, DevnetConfig, dirlock, jig, read_env_file
@@ -219,7 +219,7 @@ def test_a_stuck_evaluator_is_stopped_and_no_other_devnet_waits_on_it(
             assert other_took < limit + 15
             (_, text) = answers[0]
             assert "did not finish within 4 s" in text, text
-            assert all(not _group_alive(g) for g in groups), "an evaluator was left running"
+            assert all(not group_alive(g) for g in groups), "an evaluator was left running"
             algorand.send.payment(  # the devnet carries on
                 PaymentParams(
                     sender=dispenser.address, receiver=bob, amount=AlgoAmount(micro_algo=100_000)
@@ -228,19 +228,4 @@ def test_a_stuck_evaluator_is_stopped_and_no_other_devnet_waits_on_it(
             assert algorand.account.get_information(bob).amount.micro_algo == 100_000
     finally:
         shutil.rmtree(data_dir, ignore_errors=True)
-    assert all(not _group_alive(g) for g in groups)
-
-
-def _group_alive(pgid: int) -> bool:
-    try:
-        os.killpg(pgid, 0)
-    except ProcessLookupError:
-        return False
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rpartition(")")[2].split()
-        except OSError:
-            continue
-        if int(fields[2]) == pgid and fields[0] != "Z":
-            return True
-    return False
+    assert all(not group_alive(g) for g in groups)

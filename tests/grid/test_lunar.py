@@ -12,6 +12,8 @@ import sim.grid.grid as grid_module
 from sim.grid import NO_CELL, GoldbergGrid, local_frame, sphere
 from sim.grid.icosahedron import ICOSAHEDRON
 
+from .edges import near_edges_and_corners
+
 MOON_R = 1_737_400.0
 
 
@@ -118,18 +120,9 @@ def test_points_at_face_edges_and_pentagons(moon: GoldbergGrid) -> None:
     """Float64 care at lattice coordinates ~3e5: points within micrometres of the icosahedron's
     edges and corners still find the nearest centre, and centres there round-trip."""
     rng = np.random.default_rng(4)
-    pts = []
-    for f in ICOSAHEDRON.faces:
-        for k in range(3):
-            a, b = ICOSAHEDRON.vertices[f[k]], ICOSAHEDRON.vertices[f[(k + 1) % 3]]
-            t = rng.random((500, 1))
-            p = a * (1 - t) + b * t
-            pts.append(p + rng.normal(scale=1e-12, size=p.shape))
-    pts.append(
-        np.repeat(ICOSAHEDRON.vertices, 200, axis=0) + rng.normal(scale=3e-6, size=(2400, 3))
+    q = near_edges_and_corners(
+        rng, per_edge=500, edge_noise=1e-12, per_corner=200, corner_noise=3e-6
     )
-    q = np.concatenate(pts)
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
     ids = moon.xyz_to_cell(q)
     _assert_nearest_among_neighbours(moon, q, ids)
     assert np.array_equal(moon.xyz_to_cell(moon.cell_to_xyz(ids)), ids)

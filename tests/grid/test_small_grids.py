@@ -8,6 +8,8 @@ from scipy.spatial import ConvexHull, cKDTree
 
 from sim.grid import NO_CELL, GoldbergGrid, GridError
 
+from .edges import near_edges_and_corners
+
 SMALL = [(1, 0), (2, 0), (1, 1), (2, 1), (3, 2), (8, 0), (5, 5)]
 
 
@@ -100,17 +102,8 @@ def test_random_points_map_to_the_nearest_centre(grid: GoldbergGrid) -> None:
 
 def test_points_near_face_edges_and_vertices_map_to_the_nearest_centre(grid) -> None:
     """Points within a hair of the icosahedron's edges and corners, where ids change hands."""
-    from sim.grid.icosahedron import ICOSAHEDRON as ico
-
     rng = np.random.default_rng(8)
-    pts = []
-    for f in ico.faces:
-        for k in range(3):
-            a, b = ico.vertices[f[k]], ico.vertices[f[(k + 1) % 3]]
-            t = rng.random((300, 1))
-            pts.append(_unit(a * (1 - t) + b * t + rng.normal(scale=1e-9, size=(300, 3))))
-    pts.append(_unit(np.repeat(ico.vertices, 50, axis=0) + rng.normal(scale=1e-6, size=(600, 3))))
-    q = np.concatenate(pts)
+    q = near_edges_and_corners(rng, per_edge=300, edge_noise=1e-9, per_corner=50, corner_noise=1e-6)
     ids = grid.all_cells()
     _, nearest = cKDTree(grid.cell_to_xyz(ids)).query(q)
     assert np.array_equal(grid.xyz_to_cell(q), ids[nearest])

@@ -4,33 +4,17 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
-SMALL = """
-name = "cli test"
-seed = 5
-[terrain]
-preset = "open"
-[[hexagons.cells]]
-id = "a"
-centre = [0.0, 0.0]
-edge_m = 1.5
-[[robots]]
-name = "r1"
-start = [-2.0, 0.0, 0.0]
-"""
+from small_run import sim_run, small_scenario, write_small
 
 
 def _run(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "sim.run", *args], capture_output=True, text=True, timeout=120
-    )
+    return subprocess.run(sim_run(*args), capture_output=True, text=True, timeout=120)
 
 
 def test_cli_maps_a_scenario_and_writes_everything(tmp_path: Path) -> None:
-    scenario = tmp_path / "small.toml"
-    scenario.write_text(SMALL)
+    scenario = write_small(tmp_path, "cli test")
     out = tmp_path / "out"
     done = _run("--scenario", str(scenario), "--out", str(out), "--mode", "frontier")
     assert done.returncode == 0, done.stderr
@@ -62,7 +46,7 @@ def test_cli_errors_are_one_line(tmp_path: Path) -> None:
     assert missing.returncode == 2
     assert missing.stderr.strip().count("\n") == 0 and "not found" in missing.stderr
     bad = tmp_path / "bad.toml"
-    bad.write_text(SMALL.replace("start = [-2.0, 0.0, 0.0]", 'start = "west"'))
+    bad.write_text(small_scenario("cli test").replace("start = [-2.0, 0.0, 0.0]", 'start = "west"'))
     wrong = _run("--scenario", str(bad), "--out", str(tmp_path / "o"))
     assert wrong.returncode == 2
     assert (

@@ -6,13 +6,13 @@ from __future__ import annotations
 import json
 import struct
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from small_run import sim_run, write_small
 from websockets.sync.client import ClientConnection, connect
 
 from sim import rosmsgs as rm
@@ -23,20 +23,6 @@ from sim.scenario import open_scenario
 from sim.world import build_world
 
 pytestmark = pytest.mark.timeout(180)
-
-SMALL = """
-name = "live test"
-seed = 5
-[terrain]
-preset = "open"
-[[hexagons.cells]]
-id = "a"
-centre = [0.0, 0.0]
-edge_m = 1.5
-[[robots]]
-name = "r1"
-start = [-2.0, 0.0, 0.0]
-"""
 
 
 class FoxgloveClient:
@@ -88,26 +74,9 @@ def _connect(url: str) -> ClientConnection:
 
 
 def test_sim_run_live_serves_maps_and_scans_to_a_websocket_client(tmp_path: Path) -> None:
-    scenario = tmp_path / "small.toml"
-    scenario.write_text(SMALL)
-    cmd = [
-        sys.executable,
-        "-m",
-        "sim.run",
-        "--scenario",
-        str(scenario),
-        "--out",
-        str(tmp_path / "out"),
-        "--quiet",
-        "--live",
-        "--live-port",
-        "0",
-        "--live-wait",
-        "--live-speed",
-        "10",
-        "--live-linger",
-        "60",
-    ]
+    scenario = write_small(tmp_path, "live test")
+    cmd = sim_run("--scenario", str(scenario), "--out", str(tmp_path / "out"), "--quiet", "--live")
+    cmd += ["--live-port", "0", "--live-wait", "--live-speed", "10", "--live-linger", "60"]
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
     try:
         url = None
@@ -210,28 +179,14 @@ def test_finished_hexagons_make_one_map_in_the_map_frame() -> None:
 def test_a_port_in_use_is_one_error_line(tmp_path: Path) -> None:
     import socket
 
-    scenario = tmp_path / "small.toml"
-    scenario.write_text(SMALL)
+    scenario = write_small(tmp_path, "live test")
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
+        command = sim_run("--scenario", str(scenario), "--out", str(tmp_path / "o"), "--live")
         done = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "sim.run",
-                "--scenario",
-                str(scenario),
-                "--out",
-                str(tmp_path / "o"),
-                "--live",
-                "--live-port",
-                str(port),
-            ],
-            capture_output=True,
-            text=True,
-            timeout=120,
+            [*command, "--live-port", str(port)], capture_output=True, text=True, timeout=120
         )
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
