@@ -51,13 +51,22 @@ def _until_won(live, so, record, robot: str) -> int:
     return wait_until(won, 90, f"{robot} to win the first job")
 
 
-def _west_alone(live, chain, market) -> tuple[int, dict[str, int]]:
-    """Start only the west robot and wait for its registration; the first round and the
-    balances the conservation check starts from."""
+def _west_alone(live, chain, market, **windows):
+    """Start only the west robot, wait for its registration, and have the orderer order the
+    first cell: the orderer, the order's record, and the first round and the balances the
+    conservation check starts from."""
     live.start_robot("west")
     wait_until(lambda: market.provider(live.folder.robot("west").account.address), 60,
                "west to register")  # fmt: skip
-    return chain.last_round() + 1, live.balances()
+    first_round, before = chain.last_round() + 1, live.balances()
+    so = live.orderer()
+    return so, _order(so, live.cells[:1], **windows), first_round, before
+
+
+def _both_registered(live) -> None:
+    for name in ("west", "east"):
+        live.start_robot(name)
+    wait_until(lambda: _registered(live), 60, "both robots to register")
 
 
 def _settled_phase(live, robot: str, job_id: int) -> str:
@@ -77,9 +86,7 @@ def _registered(live) -> bool:
 
 def test_robot_killed_in_the_commit_window_reveals_after_restart(chain, market, tmp_path):
     with live_market(chain, market, tmp_path) as live:
-        for name in ("west", "east"):
-            live.start_robot(name)
-        wait_until(lambda: _registered(live), 60, "both robots to register")
+        _both_registered(live)
         first_round, before = chain.last_round() + 1, live.balances()
         so = live.orderer()
         record = _order(so, live.cells[:1], commit=40, reveal=20)
@@ -104,9 +111,7 @@ def test_robot_killed_in_the_commit_window_reveals_after_restart(chain, market, 
 
 def test_robot_killed_while_mapping_delivers_after_restart(chain, market, tmp_path):
     with live_market(chain, market, tmp_path) as live:
-        first_round, before = _west_alone(live, chain, market)
-        so = live.orderer()
-        record = _order(so, live.cells[:1])
+        so, record, first_round, before = _west_alone(live, chain, market)
         job_id = _until_won(live, so, record, "west")
         live.kill_robot("west")  # mid-mapping (or just before): nothing delivered yet
         assert market.job(job_id).status == Status.AWARDED
@@ -120,11 +125,9 @@ def test_robot_killed_while_mapping_delivers_after_restart(chain, market, tmp_pa
 
 def test_winner_that_never_delivers_loses_its_bond_to_the_burn(chain, market, tmp_path):
     with live_market(chain, market, tmp_path) as live:
-        first_round, before = _west_alone(live, chain, market)
-        burned_before = market.burned()
-        so = live.orderer()
         # a window the robot accepts (it bids only on what it can deliver), short for the test
-        record = _order(so, live.cells[:1], delivery=100)
+        so, record, first_round, before = _west_alone(live, chain, market, delivery=100)
+        burned_before = market.burned()
         job_id = _until_won(live, so, record, "west")
         live.kill_robot("west")  # and it never comes back
         so_address = live.folder.orderer("so-1").account.address
@@ -141,9 +144,7 @@ def test_winner_that_never_delivers_loses_its_bond_to_the_burn(chain, market, tm
 
 def test_robot_offline_for_a_whole_auction_loses_nothing_but_that_job(chain, market, tmp_path):
     with live_market(chain, market, tmp_path) as live:
-        for name in ("west", "east"):
-            live.start_robot(name)
-        wait_until(lambda: _registered(live), 60, "both robots to register")
+        _both_registered(live)
         live.processes["east"].stop()  # away (a clean stop; its ledger is intact)
         east = live.folder.robot("east").account.address
         first_round, before = chain.last_round() + 1, live.balances()
@@ -176,9 +177,7 @@ def test_robot_offline_for_a_whole_auction_loses_nothing_but_that_job(chain, mar
 
 def test_winner_claims_payment_when_the_orderer_does_not_accept(chain, market, tmp_path):
     with live_market(chain, market, tmp_path) as live:
-        first_round, before = _west_alone(live, chain, market)
-        so = live.orderer()
-        record = _order(so, live.cells[:1], accept=20)
+        so, record, first_round, before = _west_alone(live, chain, market, accept=20)
         job_id = None
 
         def delivered() -> bool:
