@@ -110,6 +110,29 @@ class DeclaredQuality:
 
 
 @dataclass(frozen=True)
+class MapFrame:
+    """Where the map lies: the cell's own frame (`sim.grid.local_frame`, east-north at the
+    cell's centre) has its origin at `cell_centre_m` in the frame of the map's YAML origin
+    (`name`), so an auditor can put its own survey over the delivered map."""
+
+    name: str
+    cell_centre_m: tuple[float, float]
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise ValueError("frame.name must be a non-empty string")
+        centre = self.cell_centre_m
+        if not isinstance(centre, list | tuple) or len(centre) != 2:
+            raise ValueError("frame.cell_centre_m must be [x, y] in metres")
+        for value in centre:
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ValueError("frame.cell_centre_m must be [x, y] in metres")
+            if not math.isfinite(value):
+                raise ValueError("frame.cell_centre_m must be finite")
+        object.__setattr__(self, "cell_centre_m", (float(centre[0]), float(centre[1])))
+
+
+@dataclass(frozen=True)
 class HexMapMetadata:
     """Everything the NFT's metadata JSON says."""
 
@@ -121,6 +144,7 @@ class HexMapMetadata:
     job_id: int
     app_id: int
     quality: DeclaredQuality
+    frame: MapFrame | None = None  # absent in maps made before audits (read as None)
 
     def __post_init__(self) -> None:
         _check_int("cell_id", self.cell_id, 0, 2**64 - 1)
@@ -140,7 +164,7 @@ class HexMapMetadata:
     def to_json(self) -> dict[str, Any]:
         g, f, q = self.grid, self.files, self.quality
         png_digest = base64.b64encode(bytes.fromhex(f.png_sha256)).decode()
-        return {
+        doc = {
             "name": self.name,
             "description": (
                 f"Occupancy map of cell {self.cell_id} of the Goldberg grid GP({g.m},{g.n}) "
@@ -176,6 +200,12 @@ class HexMapMetadata:
                 },
             },
         }
+        if self.frame is not None:
+            doc["properties"]["frame"] = {
+                "name": self.frame.name,
+                "cell_centre_m": list(self.frame.cell_centre_m),
+            }
+        return doc
 
     def to_bytes(self) -> bytes:
         """The canonical serialisation: sorted keys, no spaces, UTF-8."""
@@ -201,10 +231,11 @@ def build_metadata(
     job_id: int,
     app_id: int,
     quality: DeclaredQuality,
+    frame: MapFrame | None = None,
 ) -> bytes:
     """The ARC-3 metadata JSON bytes of a hex-map NFT (deterministic)."""
     return HexMapMetadata(
-        grid, cell_id, files, robot_address, company, job_id, app_id, quality
+        grid, cell_id, files, robot_address, company, job_id, app_id, quality, frame
     ).to_bytes()
 
 
@@ -250,6 +281,17 @@ def parse_metadata(data: bytes) -> HexMapMetadata:
         quality=DeclaredQuality(
             **{key: _get(quality, key, (int, float), "properties.quality") for key in _QUALITY_KEYS}
         ),
+        frame=_frame(props),
+    )
+
+
+def _frame(props: dict) -> MapFrame | None:
+    if "frame" not in props:
+        return None
+    frame = _get(props, "frame", dict, "properties")
+    return MapFrame(
+        _get(frame, "name", str, "properties.frame"),
+        tuple(_get(frame, "cell_centre_m", list, "properties.frame")),
     )
 
 
