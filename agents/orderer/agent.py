@@ -8,8 +8,10 @@ then price the marginal cost of adding the cell to what they have won), or all a
 Then the agent follows its jobs to the end, from the chain: it closes auctions whose reveal window
 is over, settles the bids left sealed (their bonds are burned, and the job box's deposit comes
 back once no bid is left), validates each delivery (metadata and map fetched by CID and hashed,
-coverage and resolution as ordered) and accepts it, or records why not; it reclaims the escrow of
-expired jobs and of jobs whose winner did not deliver in time.
+coverage and resolution as ordered) and accepts it, or rejects it inside the review window with
+its reasons as evidence and follows the dispute (its seed revealed, the auditor drawn, the
+deadlines that favour it advanced); it reclaims the escrow of expired jobs and of jobs whose
+winner did not deliver in time.
 
 Who does what is fixed so that two agents never race for one step: the orderer closes its
 auctions (a winner closes only when the orderer is late) and settles sealed bids; each robot
@@ -19,6 +21,7 @@ took meanwhile is not a failure: the agent reads the chain again and moves on.
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from dataclasses import asdict
@@ -40,8 +43,17 @@ from agents.orderer.config import OrdererConfig
 from agents.orderer.funds import check_order_funds
 from agents.orderer.state import JobState, OrderedJob, OrdererState, OrderRecord
 from agents.runtime import learn_award_prices, short_error
-from market.client import Detail, Market, Status, Windows, windows_problem
+from market.client import (
+    Detail,
+    DisputeStage,
+    Market,
+    Status,
+    Windows,
+    new_salt,
+    windows_problem,
+)
 from market.content import ContentStore
+from market.content.cid import parse_cid
 from market.events import EventFollower
 
 log = logging.getLogger("orderer")
@@ -49,6 +61,7 @@ log = logging.getLogger("orderer")
 # Rounds after the auction closes before the orderer settles a revealed losing bid itself (each
 # robot settles its own; this only frees the job box when a robot has gone quiet).
 SETTLE_GRACE_ROUNDS = 8
+ZERO_ADDRESS = "AAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAY5HFKQ"
 # Seconds without news after which `follow` says what it is waiting for.
 HEARTBEAT_S = 10.0
 
@@ -112,7 +125,13 @@ class OrdererAgent:
         them again would escrow a second budget for one map."""
         out: dict[int, str] = {}
         for job in self.state.jobs.values():
-            if job.state in (JobState.OPEN, JobState.AWARDED, JobState.DELIVERED):
+            if job.state in (
+                JobState.OPEN,
+                JobState.AWARDED,
+                JobState.DELIVERED,
+                JobState.REJECTING,
+                JobState.DISPUTED,
+            ):
                 out[job.cell_id] = f"your job {job.job_id} for this cell is {job.state}"
         for record in self.state.orders:
             if record.done:
@@ -301,6 +320,8 @@ class OrdererAgent:
 
     def _step_job(self, job: OrderedJob, current: int) -> str | None:
         onchain = self.market.job(job.job_id)
+        if job.state in (JobState.REJECTING, JobState.DISPUTED):
+            return self._step_dispute(job, onchain, current)
         if onchain is None:  # box deleted: everything about the job is settled
             job.bids_settled = True
             if not job.state.final:
@@ -371,11 +392,17 @@ class OrdererAgent:
                 job.state = before  # the seller's node may be back later: fetch again next poll
                 return f"job {job.job_id}: map not fetched yet, will retry: {'; '.join(problems)}"
             if problems:
-                job.state = JobState.REJECTED
                 job.notes.extend(problems)
+                if status == Status.DELIVERED and current <= int(onchain.accept_end):
+                    return self._reject(job, problems)
+                job.state = JobState.REJECTED
                 return f"job {job.job_id}: delivery NOT accepted: {'; '.join(problems)}"
             return self.accept_delivery(job) + _fetched_from(self.store, fetched)
-        if status == Status.PAID and job.state in (JobState.REJECTED, JobState.DELIVERED):
+        if status == Status.PAID and job.state in (
+            JobState.REJECTED,
+            JobState.DELIVERED,
+            JobState.DISPUTED,
+        ):
             try:  # the winner was paid by its claim; collect the NFT so the job can close
                 self.market.accept(self.address, job.job_id)
             except Exception as exc:
@@ -389,6 +416,87 @@ class OrdererAgent:
         if status == Status.SETTLED:
             job.state = job.state if job.state.final else JobState.ACCEPTED
             self._settle_losing_bids(job, onchain, current)
+        return None
+
+    # ------------------------------------------------------------------ disputes
+
+    def _reject(self, job: OrderedJob, problems: list[str]) -> str:
+        """Refuse a delivery that failed validation: our reasons go to the content store (the
+        evidence's CID digest goes on chain), a fresh secret seed to the ledger, both before
+        the rejection is sent, so a restart re-sends the same rejection or finds it landed."""
+        evidence = json.dumps(
+            {
+                "job_id": job.job_id,
+                "cell_id": job.cell_id,
+                "asset": job.asset,
+                "orderer": self.address,
+                "problems": problems,
+            },
+            sort_keys=True,
+            separators=(",", ":"),
+        ).encode()
+        job.evidence_cid = str(self.store.put(evidence))
+        job.seed = new_salt().hex()
+        job.state = JobState.REJECTING
+        self.save()
+        return self._send_reject(job, f"delivery rejected: {'; '.join(problems)}")
+
+    def _send_reject(self, job: OrderedJob, said: str) -> str:
+        digest = bytes(parse_cid(job.evidence_cid).raw_digest)
+        try:
+            self.market.reject(
+                self.address, job.job_id, evidence=digest, seed=bytes.fromhex(job.seed)
+            )
+        except Exception as exc:
+            if self.market.dispute(job.job_id) is None:
+                return f"job {job.job_id}: reject failed, will retry ({short_error(exc)})"
+        job.state = JobState.DISPUTED
+        self.save()
+        bond = self.market.dispute(job.job_id)
+        bonded = f" (bond {int(bond.bond)} microalgo)" if bond is not None else ""
+        return f"job {job.job_id}: {said}{bonded}; evidence {job.evidence_cid}"
+
+    def _step_dispute(self, job: OrderedJob, onchain: Any, current: int) -> str | None:
+        """Follow our rejection to its end: reveal our seed once the winner defends (silence
+        would lose), draw the auditor, apply the defaults that favour us once a deadline
+        passed, and book the outcome."""
+        if onchain is None:  # map bad or void: the job is closed and our money is back
+            job.state, job.bids_settled = JobState.REFUNDED, True
+            job.finished_time = time.time()
+            job.notes.append("refunded: the disputed map was found bad (or the dispute void)")
+            return f"job {job.job_id}: {job.notes[-1]}"
+        dispute = self.market.dispute(job.job_id)
+        if job.state == JobState.REJECTING:
+            if dispute is None and Status(onchain.status) == Status.DELIVERED:
+                if current > int(onchain.accept_end):
+                    job.state = JobState.REJECTED
+                    return f"job {job.job_id}: the review window closed before our rejection"
+                return self._send_reject(job, "rejection sent again after a restart")
+            job.state = JobState.DISPUTED
+        if dispute is None:  # resolved: the map was found good (PAID) and the NFT is ours
+            job.notes.append("the disputed map was found good")
+            return None  # the next step collects it (status PAID)
+        stage, stale = DisputeStage(dispute.stage), current > int(dispute.deadline)
+        try:
+            if stage == DisputeStage.DEFENDED and not stale:
+                self.market.reveal_seed(self.address, job.job_id, bytes.fromhex(job.seed))
+                return f"job {job.job_id}: the winner defends; our seed revealed"
+            if stage == DisputeStage.DRAWING:
+                result = self.market.draw_auditor(self.address, job.job_id)
+                drawn = [e.args["auditor"] for e in result.events if e.name == "AuditorDrawn"]
+                if not drawn:
+                    return f"job {job.job_id}: no auditor to draw: the arbiter decides"
+                if drawn[0] == ZERO_ADDRESS:
+                    return f"job {job.job_id}: the auditor drawn is not independent; drawing again"
+                return f"job {job.job_id}: auditor {drawn[0]} drawn"
+            ours = stage in (DisputeStage.REJECTED, DisputeStage.AUDIT) or (
+                stage in (DisputeStage.REPORTED, DisputeStage.APPEALED) and not dispute.passed
+            )
+            if stale and ours:
+                self.market.advance(self.address, job.job_id)
+                return f"job {job.job_id}: dispute deadline passed at stage {stage.name}: advanced"
+        except Exception as exc:
+            return f"job {job.job_id}: dispute step {stage.name} failed ({short_error(exc)})"
         return None
 
     def accept_delivery(self, job: OrderedJob) -> str:

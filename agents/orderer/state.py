@@ -10,9 +10,14 @@ from typing import Any
 
 class JobState(StrEnum):
     """An orderer's job: OPEN (auction running) --> AWARDED --> DELIVERED --> ACCEPTED; or
-    EXPIRED (no valid bid) --> RECLAIMED; REJECTED (a delivery that failed validation: not
-    accepted, the winner may claim later); COLLECTED (the winner claimed after the deadline: we
-    took the NFT and closed the job)."""
+    EXPIRED (no valid bid) --> RECLAIMED; COLLECTED (the winner was paid after the deadline or
+    won the dispute: we took the NFT and closed the job).
+
+    A delivery that fails validation inside the review window: REJECTING (the secret seed and
+    the evidence are on disk; the rejection may or may not have landed) --> DISPUTED (the
+    market's dispute runs) --> REFUNDED (the map was found bad, or the dispute void: escrow and
+    bond back) or COLLECTED (found good). REJECTED: failed validation when it could no longer
+    be rejected (the winner may claim)."""
 
     OPEN = "open"
     AWARDED = "awarded"
@@ -22,10 +27,18 @@ class JobState(StrEnum):
     RECLAIMED = "reclaimed"
     EXPIRED = "expired"
     COLLECTED = "collected"
+    REJECTING = "rejecting"
+    DISPUTED = "disputed"
+    REFUNDED = "refunded"
 
     @property
     def final(self) -> bool:
-        return self in (JobState.ACCEPTED, JobState.RECLAIMED, JobState.COLLECTED)
+        return self in (
+            JobState.ACCEPTED,
+            JobState.RECLAIMED,
+            JobState.COLLECTED,
+            JobState.REFUNDED,
+        )
 
 
 @dataclass
@@ -47,6 +60,8 @@ class OrderedJob:
     reveals: int = 0
     notes: list[str] = field(default_factory=list)
     bids_settled: bool = False
+    seed: str = ""  # hex: the secret behind the rejection's seed commitment (revealed later)
+    evidence_cid: str = ""  # the JSON of our reasons, in the content store
 
     def __post_init__(self) -> None:
         self.state = JobState(self.state)  # a ledger stores the value
