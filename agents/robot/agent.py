@@ -49,7 +49,7 @@ from agents.robot.state import (
 )
 from agents.runtime import learn_award_prices, median_price, short_error
 from agents.site import Site, robot_world
-from market.client import MIN_LISTING_PRICE, Market, Status, new_salt
+from market.client import MIN_LISTING_PRICE, DisputeStage, Market, Status, new_salt
 from market.content import ContentStore
 from market.events import EventFollower
 from market.metadata import DeclaredQuality, GridParams, MapFiles, build_metadata
@@ -230,6 +230,8 @@ class RobotAgent:
             self._auction_running |= current <= int(job.reveal_end)
         if entry is None:
             return self._consider(job_id, job, current)
+        if entry.phase == JobPhase.DEFENDED:
+            return self._follow_defence(job_id, job, entry, current)
         if job is None:  # the box is gone: the job and every bid on it are settled
             return self._finished(job_id, entry)
         phase = entry.phase
@@ -239,6 +241,8 @@ class RobotAgent:
             return self._reveal(job_id, job, entry, current)
         if phase == JobPhase.REVEALED:
             return self._await_award(job_id, job, entry, current)
+        if phase == JobPhase.DELIVERED and job.status == Status.DISPUTED:
+            return self._answer_rejection(job_id, job, entry)
         if phase == JobPhase.DELIVERED:
             return self._await_payment(job_id, job, entry, current)
         if (
@@ -451,7 +455,112 @@ class RobotAgent:
             return f"job {job_id}: claimed {entry.paid} microalgo after the acceptance deadline"
         return None
 
+    # ------------------------------------------------------------------ a rejected delivery
+
+    def delivery_problems(self, job: Any, entry: JobEntry) -> list[str]:
+        """Our own check of what we delivered: the map we stored is the one on chain (files,
+        content hash, metadata CID = the NFT's reserve) and meets the order as declared."""
+        result = entry.result
+        if result is None or not entry.map_dir or not entry.metadata_cid:
+            return ["no record of the delivered map"]
+        problems = []
+        pgm = Path(entry.map_dir) / "map.pgm"
+        try:
+            digest = hashlib.sha256(pgm.read_bytes()).hexdigest()
+        except OSError as exc:
+            return [f"the delivered map's file is gone ({exc})"]
+        if digest != result.content_hash or bytes.fromhex(digest) != bytes(job.content_hash):
+            problems.append("the map file is not the content hash delivered on chain")
+        if self._reserve_digest(int(job.asset)) != result.cid_digest:
+            problems.append("the NFT's metadata CID is not the one we stored")
+        try:
+            from market.metadata import parse_metadata
+
+            meta = parse_metadata(self.store.get(entry.metadata_cid))
+            if meta.files.pgm_sha256 != digest:
+                problems.append("the metadata names another map file")
+        except Exception as exc:  # not fetchable or not hex-map metadata
+            problems.append(f"our metadata cannot be read back ({short_error(exc)})")
+        if result.coverage_permille < int(job.detail.min_coverage):
+            problems.append(f"coverage {result.coverage_permille} per mille is below the order")
+        if int(job.coverage) > result.coverage_permille:
+            problems.append("more coverage was declared on chain than the map has")
+        return problems
+
+    def _answer_rejection(self, job_id: int, job: Any, entry: JobEntry) -> str:
+        """The orderer rejected our delivery: defend (prepay the audit) if our own check of it
+        passes, else concede at once (silence would concede too, only later)."""
+        problems = self.delivery_problems(job, entry)
+        dispute = self.market.dispute(job_id)
+        try:
+            if problems:
+                self._timed(self.market.concede, job_id)
+            elif dispute is not None and dispute.stage == DisputeStage.REJECTED:
+                self._timed(self.market.defend, job_id)
+        except Exception as exc:
+            return f"job {job_id}: answering the rejection failed, will retry ({short_error(exc)})"
+        if problems:
+            entry.phase = JobPhase.CONCEDED
+            entry.reason = f"conceded: {'; '.join(problems)}"
+            self.save()
+            return f"job {job_id}: rejected by the orderer; {entry.reason}"
+        entry.phase = JobPhase.DEFENDED
+        entry.reason = "rejected; defended (our check of the map passes)"
+        self.save()
+        return f"job {job_id}: rejected by the orderer; defended, the audit fee prepaid"
+
+    def _follow_defence(self, job_id: int, job: Any, entry: JobEntry, current: int) -> str | None:
+        """Wait for the dispute's end, drawing the auditor and applying the defaults that
+        favour us (an orderer that never reveals its seed loses; a passed report stands)."""
+        if job is None or job.status in (Status.PAID, Status.SETTLED):
+            if job is None and not self._asset_exists(entry.asset):
+                entry.phase = JobPhase.CONCEDED
+                entry.reason = "the audit found the map bad (or the dispute was void)"
+                self.save()
+                return f"job {job_id}: {entry.reason}"
+            entry.phase = JobPhase.DONE
+            entry.reason = "the dispute found the map good: paid"
+            self.save()
+            return f"job {job_id}: {entry.reason} ({entry.paid} microalgo)"
+        dispute = self.market.dispute(job_id)
+        if dispute is None:
+            return None
+        stage, stale = DisputeStage(dispute.stage), current > int(dispute.deadline)
+        ours = stage == DisputeStage.DEFENDED or (
+            stage in (DisputeStage.REPORTED, DisputeStage.APPEALED) and bool(dispute.passed)
+        )
+        try:
+            if stage == DisputeStage.DRAWING:
+                self.market.draw_auditor(self.address, job_id)
+                return f"job {job_id}: drew the auditor"
+            if stale and ours:
+                self.market.advance(self.address, job_id)
+                return f"job {job_id}: dispute deadline passed: advanced"
+        except Exception as exc:
+            return f"job {job_id}: dispute step failed, will retry ({short_error(exc)})"
+        return None
+
+    def _asset_exists(self, asset_id: int) -> bool:
+        from algosdk.error import AlgodHTTPError
+
+        try:
+            self.algorand.client.algod.asset_info(asset_id)
+        except AlgodHTTPError as exc:
+            if exc.code == 404:
+                return False
+            raise
+        return True
+
     def _finished(self, job_id: int, entry: JobEntry) -> str | None:
+        if (
+            entry.phase == JobPhase.DELIVERED
+            and entry.asset
+            and not self._asset_exists(entry.asset)
+        ):
+            entry.phase = JobPhase.CONCEDED  # rejected while we were away: silence conceded
+            entry.reason = "rejected, and not answered in time: conceded"
+            self.save()
+            return f"job {job_id}: {entry.reason}"
         if entry.phase == JobPhase.DELIVERED:
             entry.phase = JobPhase.DONE
             entry.reason = entry.reason or "accepted and paid"

@@ -21,7 +21,10 @@ class JobPhase(StrEnum):
     """A job in the robot's ledger (stored as its value).
 
     (new job) --price and windows ok--> COMMITTING --lands--> COMMITTED --> REVEALED --> WON
-    --> DELIVERED --> DONE; or PASSED, LOST, FORFEITED (not revealed: bond burned), FAILED."""
+    --> DELIVERED --> DONE; or PASSED, LOST, FORFEITED (not revealed: bond burned), FAILED.
+    A rejected delivery: DELIVERED --own check passes--> DEFENDED (audit fee prepaid) --> DONE
+    (the map was found good) or CONCEDED; DELIVERED --own check fails--> CONCEDED (the orderer
+    is refunded, the bid bond burned)."""
 
     PASSED = "passed"  # looked at, not bid on (reason recorded)
     COMMITTING = "committing"  # salt and price saved; the commit may or may not have landed
@@ -33,6 +36,8 @@ class JobPhase(StrEnum):
     LOST = "lost"  # another bid won; bond settled back
     FORFEITED = "forfeited"  # not revealed in time: the bond is burned
     FAILED = "failed"  # won but could not deliver a map that meets the order
+    DEFENDED = "defended"  # rejected; we stand by the map and prepaid its audit
+    CONCEDED = "conceded"  # rejected and found bad (by us, by silence, or by the audit)
 
     @property
     def terminal(self) -> bool:
@@ -41,11 +46,18 @@ class JobPhase(StrEnum):
     @property
     def delivered(self) -> bool:
         """A map of this job went out (paid or still waiting)."""
-        return self in (JobPhase.DELIVERED, JobPhase.DONE)
+        return self in (JobPhase.DELIVERED, JobPhase.DONE, JobPhase.DEFENDED)
 
 
 TERMINAL_PHASES = frozenset(
-    {JobPhase.PASSED, JobPhase.DONE, JobPhase.LOST, JobPhase.FORFEITED, JobPhase.FAILED}
+    {
+        JobPhase.PASSED,
+        JobPhase.DONE,
+        JobPhase.LOST,
+        JobPhase.FORFEITED,
+        JobPhase.FAILED,
+        JobPhase.CONCEDED,
+    }
 )
 
 
