@@ -388,7 +388,12 @@ class OrdererAgent:
             before, job.state = job.state, JobState.DELIVERED
             fetched = getattr(self.store, "fetch_count", 0)
             problems = self.validate(job, onchain)
-            if problems and status == Status.DELIVERED and all(UNAVAILABLE in p for p in problems):
+            if (
+                problems
+                and status == Status.DELIVERED
+                and all(UNAVAILABLE in p for p in problems)
+                and current < _patience_end(onchain)
+            ):
                 job.state = before  # the seller's node may be back later: fetch again next poll
                 return f"job {job.job_id}: map not fetched yet, will retry: {'; '.join(problems)}"
             if problems:
@@ -608,6 +613,14 @@ def _decision_dict(d: CellDecision) -> dict[str, Any]:
 
 
 UNAVAILABLE = "not available"  # agents.market_view's word for content that could not be fetched
+
+
+def _patience_end(onchain: Any) -> int:
+    """The round until which content that cannot be fetched is tried again (the seller's node
+    may be down): the first half of the review window; after it, a map nobody can fetch is
+    rejected while there is still time to."""
+    window = int(onchain.windows.accept)
+    return int(onchain.accept_end) - window + window // 2
 
 
 def _fetched_from(store: ContentStore, count_before: int) -> str:

@@ -1,0 +1,125 @@
+"""The dispute path between the agents on a live chain (issue 14): a robot that delivers junk is
+rejected by the orderer agent, answers by its own check of what went on chain, concedes, and
+the orderer gets its money back; every account involved is booked to the microalgo.
+
+The robot runs in the test's process (like the orderer), so that its delivery can be tampered
+with: its operator swaps the NFT's metadata digest for 32 random bytes and declares a perfect
+map, the junk an independent audit found paid before the dispute path existed.
+"""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+from market_harness import TWO_ROBOTS, fees_since, live_market, wait_until
+
+from agents.make_or_buy import Order
+from agents.orderer.state import JobState
+from agents.robot.agent import RobotAgent
+from agents.robot.config import load_robot_config
+from agents.robot.state import JobPhase
+from agents.site import load_site
+from market import client as mk
+from market.content import content_store_from_config
+
+pytestmark = [pytest.mark.devnet, pytest.mark.timeout(240)]
+
+
+def in_process_robot(live, name: str) -> RobotAgent:
+    participant = live.folder.robot(name)
+    config = load_robot_config(participant.config_path)
+    store = content_store_from_config(config.content, base_dir=config.content_base)
+    live.chain.algorand.account.set_signer_from_account(participant.account)
+    market = mk.Market(live.chain.algorand, live.market.app_id)  # its own: tampered below
+    site = load_site(config.site_path)
+    return RobotAgent(config, live.chain.algorand, participant.account, market, store, site)
+
+
+def tamper(robot: RobotAgent) -> None:
+    """The operator's change: every delivery names random bytes as its metadata and claims a
+    full map (the robot's ledger still holds the map it really stored)."""
+    honest = robot.market.deliver
+
+    def junk(sender, job_id, *, cid_digest, content_hash, coverage, resolution_mm):
+        return honest(
+            sender,
+            job_id,
+            cid_digest=os.urandom(32),
+            content_hash=content_hash,
+            coverage=1000,
+            resolution_mm=resolution_mm,
+        )
+
+    robot.market.deliver = junk
+
+
+def test_a_junk_delivery_is_rejected_and_the_orderer_refunded(chain, market, tmp_path) -> None:
+    with live_market(chain, market, tmp_path, robots=TWO_ROBOTS[:1]) as live:
+        robot = in_process_robot(live, "west")
+        tamper(robot)
+        wait_until(lambda: robot.tick() and robot.state.registered, 60, "the robot to register")
+        so = live.orderer()
+        first_round, before = chain.last_round() + 1, live.balances()
+        burned_before = market.burned()
+        record, _ = so.place_order(
+            Order((live.cells[0],), resolution_m=0.05, min_coverage_permille=900,
+                  max_price_microalgo=1_000_000),
+            "sequential",
+            mk.Windows(commit=12, reveal=12, delivery=300, accept=100),
+        )  # fmt: skip
+        cell = str(live.cells[0])
+        bond: dict[str, int] = {}
+        said: list[str] = []
+
+        def settled() -> bool:
+            said.extend(so.step())
+            said.extend(robot.tick().actions)
+            job_id = record.jobs.get(cell)
+            if job_id is None:
+                return False
+            onchain = market.job(job_id)
+            if onchain is not None:
+                bond["bond"] = int(onchain.bond)
+            entry = robot.state.entry(job_id)
+            return (
+                so.state.jobs[str(job_id)].state is JobState.REFUNDED
+                and entry is not None
+                and entry.phase is JobPhase.CONCEDED
+            )
+
+        try:
+            wait_until(settled, 150, "the rejection and the concession")
+        except AssertionError:
+            print("\n".join(said[-40:]))  # what the agents last did
+            raise
+        job_id = record.jobs[cell]
+        ledger = so.state.jobs[str(job_id)]
+        assert any("not available" in note for note in ledger.notes), ledger.notes
+        assert ledger.evidence_cid and ledger.seed  # the reasons are stored, the seed kept
+        evidence = so.store.get(ledger.evidence_cid)
+        assert b"not available" in evidence
+        entry = robot.state.entry(job_id)
+        assert "NFT's metadata CID is not the one we stored" in entry.reason
+
+        after = live.balances()
+        orderer = live.folder.orderer("so-1").account.address
+        west = live.folder.robot("west").account.address
+        app = market.address
+
+        def fees(address: str) -> int:
+            return fees_since(chain, {address}, first_round)
+
+        # the orderer: all its money back but fees and its record box (kept for good)
+        assert after[orderer] - before[orderer] == -mk.ORDERER_BOX_MBR - fees(orderer)
+        # the junk robot: nothing paid, its bid bond burned
+        assert after[west] - before[west] == -bond["bond"] - fees(west)
+        assert after[app] - before[app] == bond["bond"] + mk.ORDERER_BOX_MBR
+        assert market.burned() - burned_before == bond["bond"]
+        assert sum(before.values()) == sum(after.values()) + fees_since(
+            chain, set(live.addresses()), first_round
+        )
+        assert market.map_of_cell(live.cells[0]) is None  # the registry never names the junk
+        assert market.reputation(west).conceded == 1
+        assert market.orderer_record(orderer).rejections_upheld == 1
+        robot._executor.shutdown(wait=True)
