@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from algokit_utils import AlgorandClient, SigningAccount
 
 from agents.funds import group_cost, is_funds_error, shortfall, spendable
@@ -39,6 +40,8 @@ from agents.robot.readiness import Capacity, ChainPace, Smoothed, bid_problem
 from agents.robot.retry import CHAIN, Backoff, failure_kind, local_text
 from agents.robot.state import (
     TERMINAL_PHASES,
+    AuditEntry,
+    AuditPhase,
     JobEntry,
     JobPhase,
     MappedJob,
@@ -52,7 +55,7 @@ from agents.site import Site, robot_world
 from market.client import MIN_LISTING_PRICE, DisputeStage, Market, Status, new_salt
 from market.content import ContentStore
 from market.events import EventFollower
-from market.metadata import DeclaredQuality, GridParams, MapFiles, build_metadata
+from market.metadata import DeclaredQuality, GridParams, MapFiles, MapFrame, build_metadata
 from sim.geometry import Pose
 
 log = logging.getLogger("robot")
@@ -109,6 +112,7 @@ class RobotAgent:
         self.events = EventFollower(algorand, market.app_id, self.state.events_round)
         self.registration = Backoff(first_s=max(1.0, config.poll_s * 4))
         self.grid = market.goldberg_grid()
+        self.audit_join = Backoff(first_s=max(1.0, config.poll_s * 4))
         self.mapping_backend = backend_for(config, self.world, site, self.grid)
 
     # ------------------------------------------------------------------ the loop
@@ -168,6 +172,9 @@ class RobotAgent:
             if action:
                 actions.append(action)
         self.quiet.observe(current, self._auction_running)
+        action = self._audit_duty(current)
+        if action:
+            actions.append(action)
         action = self._map_next(current)
         if action:
             actions.append(action)
@@ -455,6 +462,158 @@ class RobotAgent:
             return f"job {job_id}: claimed {entry.paid} microalgo after the acceptance deadline"
         return None
 
+    # ------------------------------------------------------------------ serving as an auditor
+
+    def _audit_duty(self, current: int) -> str | None:
+        """In the audit pool when the config says so; when drawn (the pool box counts our
+        pending audits), find the dispute, drive to its spots, score the delivered map and
+        report before the deadline."""
+        if not self.config.audit.enabled:
+            return None
+        member = self.market.auditor(self.address)
+        if member is None:
+            if not self.audit_join.due():
+                return None
+            try:
+                self._timed(self.market.join_audit_pool)
+            except Exception as exc:
+                wait = self.audit_join.failed()
+                return (
+                    f"joining the audit pool failed ({short_error(exc)}); retrying in {wait:.0f} s"
+                )
+            self.audit_join.reset()
+            stake = int(self.market.dispute_rules.audit_stake)
+            return f"joined the audit pool (stake {stake} microalgo)"
+        open_audits = [
+            a
+            for a in self.state.audits.values()
+            if a.phase in (AuditPhase.SURVEYING, AuditPhase.SCORED)
+        ]
+        if not open_audits and int(member.busy) > 0:
+            found = self._find_audit()
+            if found is None:
+                return None
+            open_audits = [found]
+            self.save()
+            return f"drawn to audit job {found.job_id} (cell {found.cell_id}) by round {found.deadline}"
+        for audit in open_audits:
+            dispute = self.market.dispute(audit.job_id)
+            ours = (
+                dispute is not None
+                and dispute.stage == DisputeStage.AUDIT
+                and dispute.auditor == self.address
+            )
+            if not ours or current > audit.deadline:
+                # our report landed before a restart (the dispute moved on with it), or not
+                landed = audit.phase == AuditPhase.SCORED and (
+                    dispute is None or (dispute.reported and dispute.auditor == self.address)
+                )
+                audit.phase = AuditPhase.REPORTED if landed else AuditPhase.MISSED
+                if not landed:
+                    audit.reason = audit.reason or "the audit window closed before our report"
+                self.save()
+                return f"audit of job {audit.job_id}: {audit.phase}"
+            if audit.phase == AuditPhase.SCORED:
+                return self._report(audit)
+            if self._mapping is None:
+                return self._start_audit(audit)
+        return None
+
+    def _find_audit(self) -> AuditEntry | None:
+        for job_id in range(self.market.job_count(), 0, -1):
+            if str(job_id) in self.state.audits:
+                continue
+            job = self.market.job(job_id)
+            if job is None or job.status != Status.DISPUTED:
+                continue
+            dispute = self.market.dispute(job_id)
+            if dispute.stage == DisputeStage.AUDIT and dispute.auditor == self.address:
+                audit = AuditEntry(
+                    job_id=job_id,
+                    cell_id=int(job.cell_id),
+                    phase=AuditPhase.SURVEYING,
+                    mix=bytes(dispute.mix).hex(),
+                    deadline=int(dispute.deadline),
+                )
+                self.state.audits[str(job_id)] = audit
+                return audit
+        return None
+
+    def _start_audit(self, audit: AuditEntry) -> str:
+        from agents.audit import sample_spots
+        from agents.auditor import survey_spots
+        from sim.external_map import cell_polygon
+
+        hexagon_id = self.site.hexagon_of(audit.cell_id)
+        if hexagon_id is None:
+            audit.reason = f"cell {audit.cell_id} is outside our site: we cannot survey it"
+            self.save()
+            return f"audit of job {audit.job_id}: {audit.reason}"
+        job = self.market.job(audit.job_id)
+        polygon = cell_polygon(self.grid, audit.cell_id)
+        spots = sample_spots(
+            bytes.fromhex(audit.mix), polygon, int(self.market.dispute_rules.spots)
+        )
+        offset = np.array(self._cell_offset(audit.cell_id))
+        hexagon = self.world.hexagon(hexagon_id)
+        resolution = int(job.detail.resolution_mm) / 1000.0
+        future = self._executor.submit(
+            survey_spots, self.world, self.config.name, hexagon, spots + offset, resolution
+        )
+        self._mapping = ("audit", audit.job_id, future)
+        return f"audit of job {audit.job_id}: driving to {len(spots)} sample spots of cell {audit.cell_id}"
+
+    def _audit_surveyed(self, job_id: int, future: Future) -> str:
+        from agents.audit import sample_spots
+        from agents.auditor import delivered_map, evidence_json, score_delivery
+        from agents.market_view import fetch_map
+        from sim.external_map import cell_polygon
+
+        audit = self.state.audits[str(job_id)]
+        try:
+            survey = future.result()
+        except Exception as exc:
+            log.exception("surveying the spots of job %s failed", job_id)
+            return f"audit of job {job_id}: survey failed, will retry ({short_error(exc)})"
+        self.state.pose = self.world.robot(self.config.name).pose.as_list()
+        job = self.market.job(job_id)
+        polygon = cell_polygon(self.grid, audit.cell_id)
+        spots = sample_spots(
+            bytes.fromhex(audit.mix), polygon, int(self.market.dispute_rules.spots)
+        )
+        offset = self._cell_offset(audit.cell_id)
+
+        def load():
+            info = fetch_map(self.algorand, self.market, self.store, int(job.asset))
+            if info is None or info.metadata is None:
+                why = "; ".join(info.problems) if info is not None else "not a map NFT"
+                raise ValueError(why)
+            return delivered_map(self.store, info.metadata, offset)
+
+        scores, problem = score_delivery(survey, offset, spots, load)
+        evidence = evidence_json(
+            job_id=job_id, cell_id=audit.cell_id, spots=spots, scores=scores, survey=survey,
+            problem=problem,
+        )  # fmt: skip
+        audit.evidence_cid = str(self.store.put(evidence))
+        audit.scores = [s.score for s in scores]
+        audit.reason = problem
+        audit.phase = AuditPhase.SCORED
+        self.save()
+        return self._report(audit)
+
+    def _report(self, audit: AuditEntry) -> str:
+        from market.content.cid import parse_cid
+
+        digest = bytes(parse_cid(audit.evidence_cid).raw_digest)
+        try:
+            self._timed(self.market.report, audit.job_id, audit.scores, digest)
+        except Exception as exc:
+            return f"audit of job {audit.job_id}: report failed, will retry ({short_error(exc)})"
+        audit.phase = AuditPhase.REPORTED
+        self.save()
+        return f"audit of job {audit.job_id}: reported scores {audit.scores} (evidence {audit.evidence_cid})"
+
     # ------------------------------------------------------------------ a rejected delivery
 
     def delivery_problems(self, job: Any, entry: JobEntry) -> list[str]:
@@ -637,6 +796,8 @@ class RobotAgent:
         if not future.done():
             return None
         self._mapping = None
+        if kind == "audit":
+            return self._audit_surveyed(key, future)
         try:
             paths, mapped, end_pose = future.result()
         except Exception as exc:  # a simulation failure: try again next tick
@@ -731,8 +892,18 @@ class RobotAgent:
             job_id=job_id,
             app_id=self.market.app_id,
             quality=quality,
+            frame=MapFrame("site", self._cell_offset(cell_id)),
         )
         return metadata, self.store.put(metadata)
+
+    def _cell_offset(self, cell_id: int) -> tuple[float, float]:
+        """Where the cell's own frame has its origin in the site's flat frame (the frame of the
+        map files' YAML): the difference of the cell's two polygons' centres."""
+        from sim.external_map import cell_polygon
+
+        hexagon = self.world.hexagon(self.site.hexagon_of(cell_id))
+        offset = hexagon.polygon.mean(axis=0) - cell_polygon(self.grid, cell_id).mean(axis=0)
+        return float(offset[0]), float(offset[1])
 
     # ------------------------------------------------------------------ surveys (the buy side)
 

@@ -36,6 +36,10 @@
     undercut = 0.9                   # ... but at most this x the market's median auction price
     resolution_m = 0.05
 
+    [audit]                          # serve as an auditor of other companies' disputed maps
+    enabled = false                  # join the market's audit pool (stakes its audit_stake);
+                                     # when drawn, drive to the sample spots, score, report
+
     [agent]
     state_dir = "state/alpha-1"      # crash-safe state: open bids' salts, won jobs, pose
     out_dir = "maps/alpha-1"         # the map files of each delivered job
@@ -107,6 +111,11 @@ def parse_backend(mapping: Table) -> BackendConfig:
 
 
 @dataclass(frozen=True)
+class AuditPolicy:
+    enabled: bool = False  # in the audit pool: drawn to audit other companies' maps
+
+
+@dataclass(frozen=True)
 class RobotConfig:
     path: Path
     name: str
@@ -127,6 +136,7 @@ class RobotConfig:
     max_queue: int
     survey: SurveyPolicy
     backend: BackendConfig = SIMULATION
+    audit: AuditPolicy = AuditPolicy()
 
 
 @dataclass(frozen=True)
@@ -142,8 +152,9 @@ class SurveyPolicy:
 def load_robot_config(path: str | Path) -> RobotConfig:
     root = root_table(path).only(
         "name", "company", "site", "account", "market", "cost", "mapping", "content", "agent",
-        "survey", "bidding",
+        "survey", "bidding", "audit",
     )  # fmt: skip
+    audit = root.sub("audit").only("enabled")
     survey = root.sub("survey").only(
         "enabled", "max_surveys", "idle_s", "list_factor", "undercut", "resolution_m"
     )
@@ -185,4 +196,5 @@ def load_robot_config(path: str | Path) -> RobotConfig:
             resolution_m=survey.number("resolution_m", 0.05, minimum=0.005),
         ),
         backend=parse_backend(mapping),
+        audit=AuditPolicy(enabled=audit.flag("enabled", False)),
     )

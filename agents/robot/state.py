@@ -72,6 +72,32 @@ class SurveyPhase(StrEnum):
     FAILED = "failed"
 
 
+class AuditPhase(StrEnum):
+    """An audit the robot was drawn for: SURVEYING (driving to the spots) --> SCORED (scores
+    and evidence on disk; the report may or may not have landed) --> REPORTED; MISSED: the
+    deadline passed first (the stake is burned)."""
+
+    SURVEYING = "surveying"
+    SCORED = "scored"
+    REPORTED = "reported"
+    MISSED = "missed"
+
+
+@dataclass
+class AuditEntry:
+    job_id: int
+    cell_id: int
+    phase: AuditPhase
+    mix: str  # hex: the dispute's randomness, which fixes the spots
+    deadline: int = 0
+    scores: list[int] = field(default_factory=list)
+    evidence_cid: str = ""
+    reason: str = ""
+
+    def __post_init__(self) -> None:
+        self.phase = AuditPhase(self.phase)
+
+
 @dataclass
 class MappedJob:
     """What making one cell's map gave: the figures the robot measured (and prices and declares
@@ -149,6 +175,7 @@ class RobotState:
     surveys: dict[str, SurveyEntry] = field(default_factory=dict)  # by cell id
     events_round: int = 0  # the next block to read for market events
     award_prices: list[int] = field(default_factory=list)  # recent winning prices (any job)
+    audits: dict[str, AuditEntry] = field(default_factory=dict)  # by job id
 
     def entry(self, job_id: int) -> JobEntry | None:
         return self.jobs.get(str(job_id))
@@ -170,7 +197,8 @@ class RobotState:
         surveys = {
             k: _entry(SurveyEntry, SurveyPhase, v) for k, v in data.pop("surveys", {}).items()
         }
-        return cls(jobs=jobs, surveys=surveys, **data)
+        audits = {k: AuditEntry(**v) for k, v in data.pop("audits", {}).items()}
+        return cls(jobs=jobs, surveys=surveys, audits=audits, **data)
 
 
 def _entry(cls: type, phases: type[StrEnum], values: dict[str, Any]) -> Any:

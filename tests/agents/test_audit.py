@@ -151,3 +151,27 @@ def test_a_60_percent_survey_claimed_as_full_fails_most_audits(surveys) -> None:
         verdicts(placed(auditor), placed(delivered, cells), cell_polygon(delivered))
     )
     assert failed >= 0.75, failed
+
+
+def test_the_auditor_drives_to_the_spots_and_its_survey_scores_the_maps(surveys) -> None:
+    """The auditor's own mission (agents.auditor): from its depot to the sample spots only;
+    its map of them passes the honest map and fails the cell painted free."""
+    from agents.auditor import score_delivery, survey_spots
+
+    _, delivered, _, _ = surveys
+    world = alone("r2")
+    hexagon = world.hexagon(CELL)
+    centre = hexagon.polygon.mean(axis=0)
+    spots = sample_spots(MIXES[2], cell_polygon(delivered), int(RULES.spots))
+    survey = survey_spots(world, "r2", hexagon, spots + centre, 0.05)
+    assert survey.reached == len(spots)
+    assert survey.distance_m < 2 * delivered.distance_m  # a short mission, not a cover tour
+    honest, problem = score_delivery(survey, tuple(centre), spots, lambda: placed(delivered))
+    assert not problem and passes([s.score for s in honest], RULES), honest
+    painted = placed(delivered, np.where(delivered.inside, 0, -1))
+    lazy, _ = score_delivery(survey, tuple(centre), spots, lambda: painted)
+    assert not passes([s.score for s in lazy], RULES)
+    unreadable, problem = score_delivery(
+        survey, tuple(centre), spots, lambda: read_delivered(b"junk", b"x", (0, 0))
+    )
+    assert problem and [s.score for s in unreadable] == [0] * len(spots)
