@@ -10,6 +10,7 @@ map, the junk an independent audit found paid before the dispute path existed.
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 
 import pytest
 from market_harness import TWO_ROBOTS, fees_since, live_market, wait_until
@@ -17,18 +18,19 @@ from market_harness import TWO_ROBOTS, fees_since, live_market, wait_until
 from agents.make_or_buy import Order
 from agents.orderer.state import JobState
 from agents.robot.agent import RobotAgent
-from agents.robot.config import load_robot_config
-from agents.robot.state import JobPhase
+from agents.robot.config import AuditPolicy, load_robot_config
+from agents.robot.state import AuditPhase, JobPhase
 from agents.site import load_site
 from market import client as mk
 from market.content import content_store_from_config
+from market.content.cid import parse_cid
 
 pytestmark = [pytest.mark.devnet, pytest.mark.timeout(240)]
 
 
-def in_process_robot(live, name: str) -> RobotAgent:
+def in_process_robot(live, name: str, audit: bool = False) -> RobotAgent:
     participant = live.folder.robot(name)
-    config = load_robot_config(participant.config_path)
+    config = replace(load_robot_config(participant.config_path), audit=AuditPolicy(audit))
     store = content_store_from_config(config.content, base_dir=config.content_base)
     live.chain.algorand.account.set_signer_from_account(participant.account)
     market = mk.Market(live.chain.algorand, live.market.app_id)  # its own: tampered below
@@ -123,3 +125,65 @@ def test_a_junk_delivery_is_rejected_and_the_orderer_refunded(chain, market, tmp
         assert market.reputation(west).conceded == 1
         assert market.orderer_record(orderer).rejections_upheld == 1
         robot._executor.shutdown(wait=True)
+
+
+def test_an_honest_map_rejected_anyway_is_defended_and_passes_its_audit(
+    chain, market, tmp_path
+) -> None:
+    """An orderer rejects a good map to get it free. The honest robot checks what it delivered
+    and defends; a robot of a third company, drawn from the audit pool, drives to the sample
+    spots, scores the delivered map and reports: the map passes (the rest of the path, appeal
+    window and payment, is the contract's, tested in tests/contracts/test_market_disputes.py)."""
+    with live_market(chain, market, tmp_path) as live:
+        west, east = in_process_robot(live, "west"), in_process_robot(live, "east", audit=True)
+        wait_until(
+            lambda: west.tick() and east.tick() and market.auditor(east.address),
+            60,
+            "both robots to register and east to join the audit pool",
+        )
+        so = live.orderer()
+        record, _ = so.place_order(
+            Order((live.cells[1],), resolution_m=0.05, min_coverage_permille=900,
+                  max_price_microalgo=1_000_000),
+            "sequential",
+            mk.Windows(commit=12, reveal=12, delivery=300, accept=100),
+        )  # fmt: skip
+        cell = str(live.cells[1])
+
+        def delivered() -> bool:  # the orderer runs the auction only: it will not accept
+            job_id = record.jobs.get(cell)
+            job = market.job(job_id) if job_id else None
+            if job is None or job.status == mk.Status.OPEN:
+                so.step()
+            west.tick()
+            return job is not None and job.status == mk.Status.DELIVERED
+
+        wait_until(delivered, 120, "west to deliver its map")
+        job_id = record.jobs[cell]
+        seed = mk.new_salt()
+        market.reject(so.address, job_id, evidence=b"\x0e" * 32, seed=seed)
+
+        wait_until(
+            lambda: west.tick() and west.state.entry(job_id).phase is JobPhase.DEFENDED,
+            30,
+            "west to defend",
+        )
+        market.reveal_seed(so.address, job_id, seed)
+
+        def reported() -> bool:
+            west.tick()  # draws the auditor
+            east.tick()  # drawn: surveys the spots, scores, reports
+            dispute = market.dispute(job_id)
+            return dispute is not None and dispute.stage == mk.DisputeStage.REPORTED
+
+        wait_until(reported, 120, "east to audit and report")
+        dispute = market.dispute(job_id)
+        audit = east.state.audits[str(job_id)]
+        assert dispute.auditor == east.address and audit.phase is AuditPhase.REPORTED
+        assert dispute.passed, audit.scores
+        assert int(dispute.passes) == sum(s >= 700 for s in audit.scores) >= 7
+        evidence = east.store.get(audit.evidence_cid)
+        assert bytes(dispute.report) == bytes(parse_cid(audit.evidence_cid).raw_digest)
+        assert b'"scores"' in evidence
+        for robot in (west, east):
+            robot._executor.shutdown(wait=True)
