@@ -185,5 +185,7 @@ def test_an_honest_map_rejected_anyway_is_defended_and_passes_its_audit(
         evidence = east.store.get(audit.evidence_cid)
         assert bytes(dispute.report) == bytes(parse_cid(audit.evidence_cid).raw_digest)
         assert b'"scores"' in evidence
+        assert market.auditor(east.address).busy == 0
+        market.leave_audit_pool(east.address)  # its stake back: the session's pool is empty again
         for robot in (west, east):
             robot._executor.shutdown(wait=True)
