@@ -478,9 +478,14 @@ class OrdererAgent:
                     return f"job {job.job_id}: the review window closed before our rejection"
                 return self._send_reject(job, "rejection sent again after a restart")
             job.state = JobState.DISPUTED
-        if dispute is None:  # resolved: the map was found good (PAID) and the NFT is ours
-            job.notes.append("the disputed map was found good")
-            return None  # the next step collects it (status PAID)
+        if dispute is None:  # resolved: the map was found good (PAID), the NFT is ours to take
+            try:
+                self.market.accept(self.address, job.job_id)
+            except Exception as exc:
+                return f"job {job.job_id}: collecting the NFT failed ({short_error(exc)})"
+            job.state, job.finished_time = JobState.COLLECTED, time.time()
+            job.notes.append("the dispute found the map good: the winner was paid")
+            return f"job {job.job_id}: {job.notes[-1]}; NFT {job.asset} collected"
         stage, stale = DisputeStage(dispute.stage), current > int(dispute.deadline)
         try:
             if stage == DisputeStage.DEFENDED and not stale:
