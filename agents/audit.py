@@ -99,6 +99,18 @@ class GridMap:
         out[inside] = self.cells[row[inside], col[inside]]
         return out
 
+    def around(self, point: np.ndarray, radius: float) -> GridMap:
+        """The part of the map within `radius` (a square) of a point of the cell's frame."""
+        x, y = np.asarray(point, dtype=float) + np.asarray(self.cell_offset)
+        ny, nx = self.cells.shape
+        c0 = max(0, math.floor((x - radius - self.origin[0]) / self.resolution))
+        c1 = min(nx, math.floor((x + radius - self.origin[0]) / self.resolution) + 1)
+        r0 = max(0, math.floor((y - radius - self.origin[1]) / self.resolution))
+        r1 = min(ny, math.floor((y + radius - self.origin[1]) / self.resolution) + 1)
+        origin = (self.origin[0] + c0 * self.resolution, self.origin[1] + r0 * self.resolution)
+        cells = self.cells[r0 : max(r0, r1), c0 : max(c0, c1)]
+        return GridMap(cells, origin, self.resolution, self.cell_offset)
+
     def centres(self) -> np.ndarray:
         """(ny, nx, 2) cell centres, in the cell's frame."""
         ny, nx = self.cells.shape
@@ -165,9 +177,10 @@ def spot_score(
 ) -> SpotScore:
     """The acceptance index of the delivered map against the auditor's around one spot;
     `near_occupied` is the delivered map's occupied cells grown by the position tolerance."""
-    centres = auditor.centres()
+    window = auditor.around(spot, SPOT_RADIUS_M)
+    centres = window.centres()
     near = np.hypot(*(centres - np.asarray(spot)).transpose(2, 0, 1)) <= SPOT_RADIUS_M
-    own = auditor.cells[near]
+    own = window.cells[near]
     known = own != UNKNOWN
     points = centres[near][known]
     own = own[known]
@@ -203,13 +216,15 @@ def audit_scores(
     delivered: GridMap | None,
     spots: np.ndarray,
     tolerance_m: float = TOLERANCE_M,
+    near_occupied: np.ndarray | None = None,
 ) -> list[SpotScore]:
     """Every spot's score; a delivered map that could not be read agrees nowhere.
     `tolerance_m` is how far apart two surveys may place one rock's edge (both robots'
-    odometry drifts), at least one map cell."""
+    odometry drifts), at least one map cell; `near_occupied` reuses `grown_occupied` of the
+    same map when many samples are scored."""
     if delivered is None:
         return [SpotScore(0, 0, 0, 0, 0) for _ in spots]
-    near = grown_occupied(delivered, tolerance_m)
+    near = grown_occupied(delivered, tolerance_m) if near_occupied is None else near_occupied
     return [spot_score(auditor, delivered, s, near_occupied=near) for s in spots]
 
 

@@ -25,7 +25,14 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.audit import GridMap, SpotScore, audit_scores, sample_spots
+from agents.audit import (
+    TOLERANCE_M,
+    GridMap,
+    SpotScore,
+    audit_scores,
+    grown_occupied,
+    sample_spots,
+)
 from deploy.market import DEFAULT_DISPUTE_RULES as RULES
 
 KS = (1, 2, 4, 8, 16, 32)
@@ -91,10 +98,12 @@ def spot_scores(case: Case, name: str, mixes: int, k_max: int) -> np.ndarray:
     """(mixes, k_max) scores: the first k columns are the audit with k spots (spots are drawn
     in order from the mix's stream, so the first k of k_max are the k-spot sample)."""
     out = np.zeros((mixes, k_max), dtype=int)
+    delivered = case.maps[name]
+    grown = grown_occupied(delivered, TOLERANCE_M)
     for m in range(mixes):
         mix = m.to_bytes(4, "big") * 8
         spots = sample_spots(mix, case.polygon, k_max)
-        scores: list[SpotScore] = audit_scores(case.auditor, case.maps[name], spots)
+        scores: list[SpotScore] = audit_scores(case.auditor, delivered, spots, near_occupied=grown)
         out[m] = [s.score for s in scores]
     return out
 
