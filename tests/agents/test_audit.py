@@ -13,14 +13,18 @@ import numpy as np
 import pytest
 
 from agents.audit import (
+    TOLERANCE_M,
     GridMap,
     audit_scores,
+    grown_occupied,
     passes,
     read_delivered,
     sample_spots,
 )
 from deploy.market import DEFAULT_DISPUTE_RULES as RULES
 from sim.outputs import map_yaml, pgm_bytes
+
+pytestmark = pytest.mark.slow  # three simulated surveys (about 15 s on a quiet machine)
 
 MIXES = [bytes([k]) * 32 for k in range(40)]
 CELL = "h5"
@@ -64,10 +68,13 @@ def cell_polygon(result) -> np.ndarray:
 
 
 def verdicts(auditor: GridMap, delivered: GridMap | None, polygon) -> list[bool]:
+    """The market's verdict on the delivered map for each of the 40 mixes."""
+    grown = None if delivered is None else grown_occupied(delivered, TOLERANCE_M)
     out = []
     for mix in MIXES:
         spots = sample_spots(mix, polygon, int(RULES.spots))
-        out.append(passes([s.score for s in audit_scores(auditor, delivered, spots)], RULES))
+        scores = audit_scores(auditor, delivered, spots, near_occupied=grown)
+        out.append(passes([s.score for s in scores], RULES))
     return out
 
 
