@@ -65,11 +65,15 @@ def test_a_junk_delivery_is_rejected_and_the_orderer_refunded(chain, market, tmp
         first_round, before = chain.last_round() + 1, live.balances()
         burned_before = market.burned()
         record, _ = so.place_order(
-            Order((live.cells[0],), resolution_m=0.05, min_coverage_permille=900,
-                  max_price_microalgo=1_000_000),
+            Order(
+                (live.cells[0],),
+                resolution_m=0.05,
+                min_coverage_permille=900,
+                max_price_microalgo=1_000_000,
+            ),
             "sequential",
-            mk.Windows(commit=12, reveal=12, delivery=300, accept=100),
-        )  # fmt: skip
+            mk.Windows(commit=12, reveal=12, delivery=300, accept=40),
+        )  # fmt: skip  (the orderer retries a missing map for half the review window)
         cell = str(live.cells[0])
         bond: dict[str, int] = {}
         said: list[str] = []
