@@ -73,7 +73,7 @@ def test_a_junk_delivery_is_rejected_and_the_orderer_refunded(chain, market, tmp
             ),
             "sequential",
             mk.Windows(commit=12, reveal=12, delivery=300, accept=40),
-        )  # fmt: skip  (the orderer retries a missing map for half the review window)
+        )  # the orderer retries a missing map for half the review window (20 rounds)
         cell = str(live.cells[0])
         bond: dict[str, int] = {}
         said: list[str] = []
