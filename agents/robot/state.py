@@ -21,7 +21,10 @@ class JobPhase(StrEnum):
     """A job in the robot's ledger (stored as its value).
 
     (new job) --price and windows ok--> COMMITTING --lands--> COMMITTED --> REVEALED --> WON
-    --> DELIVERED --> DONE; or PASSED, LOST, FORFEITED (not revealed: bond burned), FAILED."""
+    --> DELIVERED --> DONE; or PASSED, LOST, FORFEITED (not revealed: bond burned), FAILED.
+    A rejected delivery: DELIVERED --own check passes--> DEFENDED (audit fee prepaid) --> DONE
+    (the map was found good) or CONCEDED; DELIVERED --own check fails--> CONCEDED (the orderer
+    is refunded, the bid bond burned)."""
 
     PASSED = "passed"  # looked at, not bid on (reason recorded)
     COMMITTING = "committing"  # salt and price saved; the commit may or may not have landed
@@ -33,6 +36,8 @@ class JobPhase(StrEnum):
     LOST = "lost"  # another bid won; bond settled back
     FORFEITED = "forfeited"  # not revealed in time: the bond is burned
     FAILED = "failed"  # won but could not deliver a map that meets the order
+    DEFENDED = "defended"  # rejected; we stand by the map and prepaid its audit
+    CONCEDED = "conceded"  # rejected and found bad (by us, by silence, or by the audit)
 
     @property
     def terminal(self) -> bool:
@@ -41,11 +46,18 @@ class JobPhase(StrEnum):
     @property
     def delivered(self) -> bool:
         """A map of this job went out (paid or still waiting)."""
-        return self in (JobPhase.DELIVERED, JobPhase.DONE)
+        return self in (JobPhase.DELIVERED, JobPhase.DONE, JobPhase.DEFENDED)
 
 
 TERMINAL_PHASES = frozenset(
-    {JobPhase.PASSED, JobPhase.DONE, JobPhase.LOST, JobPhase.FORFEITED, JobPhase.FAILED}
+    {
+        JobPhase.PASSED,
+        JobPhase.DONE,
+        JobPhase.LOST,
+        JobPhase.FORFEITED,
+        JobPhase.FAILED,
+        JobPhase.CONCEDED,
+    }
 )
 
 
@@ -58,6 +70,32 @@ class SurveyPhase(StrEnum):
     LISTED = "listed"
     RELISTING = "relisting"
     FAILED = "failed"
+
+
+class AuditPhase(StrEnum):
+    """An audit the robot was drawn for: SURVEYING (driving to the spots) --> SCORED (scores
+    and evidence on disk; the report may or may not have landed) --> REPORTED; MISSED: the
+    deadline passed first (the stake is burned)."""
+
+    SURVEYING = "surveying"
+    SCORED = "scored"
+    REPORTED = "reported"
+    MISSED = "missed"
+
+
+@dataclass
+class AuditEntry:
+    job_id: int
+    cell_id: int
+    phase: AuditPhase
+    mix: str  # hex: the dispute's randomness, which fixes the spots
+    deadline: int = 0
+    scores: list[int] = field(default_factory=list)
+    evidence_cid: str = ""
+    reason: str = ""
+
+    def __post_init__(self) -> None:
+        self.phase = AuditPhase(self.phase)
 
 
 @dataclass
@@ -137,6 +175,7 @@ class RobotState:
     surveys: dict[str, SurveyEntry] = field(default_factory=dict)  # by cell id
     events_round: int = 0  # the next block to read for market events
     award_prices: list[int] = field(default_factory=list)  # recent winning prices (any job)
+    audits: dict[str, AuditEntry] = field(default_factory=dict)  # by job id
 
     def entry(self, job_id: int) -> JobEntry | None:
         return self.jobs.get(str(job_id))
@@ -158,7 +197,8 @@ class RobotState:
         surveys = {
             k: _entry(SurveyEntry, SurveyPhase, v) for k, v in data.pop("surveys", {}).items()
         }
-        return cls(jobs=jobs, surveys=surveys, **data)
+        audits = {k: AuditEntry(**v) for k, v in data.pop("audits", {}).items()}
+        return cls(jobs=jobs, surveys=surveys, audits=audits, **data)
 
 
 def _entry(cls: type, phases: type[StrEnum], values: dict[str, Any]) -> Any:
