@@ -8,6 +8,13 @@ the queue as it is (paper eq. 2's dD, made marginal). Winning re-sequences the q
 route. Appending at the end only (`insertion=False`) is the simpler rule; the experiments measure
 both (on the paper's setup insertion comes within about 2 % of the optimum, appending about 8 %).
 
+Trying every place re-plans the queue behind the new hexagon, but a hexagon's plan depends only
+on the pose it starts from, and the poses a queued hexagon can start from are few (its
+predecessor's end, which depends only on which way that one's tour went round): within one quote
+each (pose, hexagon) is planned once, and each leg between two points once (sim.estimate's
+`PathMemo`: a hexagon's tour legs do not depend on where the robot came from), so a quote costs
+O(queue) plans, not O(queue^2), and comes out exactly as planning every route afresh would.
+
 A job the robot has started mapping is pinned at the head of the queue. The robot agent and the
 experiments' off-chain mode both price through this module, so the two share one allocation rule.
 """
@@ -19,7 +26,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from agents.cost import CostBreakdown, CostModel
-from sim.estimate import PlannedJob, plan_job
+from sim.estimate import PathMemo, PlannedJob, plan_job
 from sim.geometry import Pose
 from sim.world import World
 
@@ -70,7 +77,10 @@ class JobPricer:
     future_pose: Pose | None = None
     insertion: bool = True
     pinned: int = 0
+    reuse_plans: bool = True  # False: plan every route afresh (the O(queue^2) way; benchmarks)
     _pinned_end: Pose | None = None  # where the job under way was planned to end
+    _plans: dict[tuple[Pose, str], PlannedJob] | None = field(default=None, repr=False)
+    _paths: PathMemo | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if self.future_pose is None:
@@ -82,17 +92,30 @@ class JobPricer:
 
     def plan_from(self, pose: Pose, hexagon_id: str) -> PlannedJob:
         """One planned job (a subclass may cache these)."""
-        return plan_job(self.world, pose, hexagon_id, self.mode, robot=self.robot_name)
+        return plan_job(
+            self.world, pose, hexagon_id, self.mode, robot=self.robot_name, paths=self._paths
+        )
 
     def plan(self, hexagon_id: str) -> PlannedJob:
         """The job planned from where the robot will be after its whole queue."""
         return self.plan_from(self.future_pose, hexagon_id)
 
+    def _planned(self, pose: Pose, hexagon_id: str) -> PlannedJob:
+        """`plan_from`, once per (pose, hexagon) while a quote is being made (the map the
+        plans read cannot change in between)."""
+        if self._plans is None:
+            return self.plan_from(pose, hexagon_id)
+        key = (pose, hexagon_id)
+        job = self._plans.get(key)
+        if job is None:
+            job = self._plans[key] = self.plan_from(pose, hexagon_id)
+        return job
+
     def chain(self, start: Pose, route: Sequence[str]) -> list[PlannedJob]:
         """The planned jobs of a route, each from where the previous one ends."""
         jobs, pose = [], start
         for hexagon in route:
-            job = self.plan_from(pose, hexagon)
+            job = self._planned(pose, hexagon)
             jobs.append(job)
             pose = job.end_pose
         return jobs
@@ -108,6 +131,14 @@ class JobPricer:
 
     def quote(self, hexagon_id: str) -> Quote:
         """The marginal price of adding `hexagon_id` to everything already won."""
+        if self.reuse_plans:
+            self._plans, self._paths = {}, {}
+        try:
+            return self._best_quote(hexagon_id)
+        finally:
+            self._plans = self._paths = None
+
+    def _best_quote(self, hexagon_id: str) -> Quote:
         if not self.insertion or len(self.queue) == self.pinned:
             planned = self.plan(hexagon_id)
             return self._quote(hexagon_id, planned.distance_m, planned, [*self.queue, hexagon_id],

@@ -5,6 +5,10 @@ and returns the planned distance dD (travel to the hexagon plus the exploration 
 global planner), the planned time at the robot's speed, the energy its power model predicts and
 the pose it will end in; a robot prices every open job with it (paper eq. 2 and 3), and prices a
 job queued after another from that job's end pose.
+
+A pricer that plans many jobs on one map (every place a new hexagon could take in its queue)
+passes ``paths``, a `PathMemo`: the legs between a hexagon's tour points are the same whichever
+way the robot arrives, so each (from, to) leg is planned once while the map stays as it is.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from sim.controller import FollowParams
 from sim.explore import centroid_tour
 from sim.geometry import Hexagon, Pose, wrap_angle
 from sim.occupancy import OccupancyGrid
-from sim.planner import plan
+from sim.planner import Path, plan
 from sim.robot import Robot, RobotSpec
 from sim.scenario import MODES
 from sim.world import World
@@ -27,6 +31,9 @@ from sim.world import World
 # Planned time assumes turns at this share of the top turn rate (the controller ramps the rate
 # with the heading error and is limited by its angular acceleration).
 PLANNED_TURN_SHARE = 0.6
+
+# (from xy, to xy) as bytes -> the planned leg (None: no way there). Valid for one map version.
+type PathMemo = dict[tuple[bytes, bytes], Path | None]
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,6 +101,7 @@ def plan_job(
     *,
     robot: Robot | str | None = None,
     follow: FollowParams | None = None,
+    paths: PathMemo | None = None,
 ) -> PlannedJob:
     """Plan a job without driving: the planned distance dD, time, energy and end pose.
 
@@ -119,7 +127,7 @@ def plan_job(
     reached = []
     travel = 0.0
     for goal in tour:
-        path = plan(known, spec.inflation_m, here, goal)
+        path = _leg(known, spec.inflation_m, here, goal, paths)
         if path is None:
             continue
         pieces.append(path.points[1:])
@@ -160,6 +168,21 @@ def plan_job(
         position_sigma_m=spec.odometry.predicted_position_sigma_m(total, turns),
         unreachable=len(tour) - len(reached),
     )
+
+
+def _leg(
+    known: OccupancyGrid,
+    inflation_m: float,
+    here: np.ndarray,
+    goal: np.ndarray,
+    paths: PathMemo | None,
+) -> Path | None:
+    if paths is None:
+        return plan(known, inflation_m, here, goal)
+    key = (np.asarray(here, float).tobytes(), np.asarray(goal, float).tobytes())
+    if key not in paths:
+        paths[key] = plan(known, inflation_m, here, goal)
+    return paths[key]
 
 
 def _polyline_length(p: np.ndarray) -> float:

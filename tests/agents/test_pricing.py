@@ -9,6 +9,7 @@ from `sim.estimate.plan_job` chained by hand.
 from __future__ import annotations
 
 import itertools
+import random
 
 import pytest
 
@@ -189,3 +190,42 @@ def test_every_order_of_wins_gives_a_valid_queue(world):
             p.won(h)
         assert sorted(p.queue) == ["h0", "h2", "h5"]
         assert p.future_pose == chained(world, world.robot("r1").estimate(), p.queue)[1]
+
+
+def exhaustive_quote(world, start, queue, hexagon):
+    """The quote as pricing computed it before plans were shared: every place tried, every
+    route planned afresh from `start` with `plan_job` alone. (distance added, route, end pose)."""
+    base, _ = chained(world, start, queue)
+    best = None
+    for i in range(len(queue) + 1):
+        route = (*queue[:i], hexagon, *queue[i:])
+        jobs, pose = [], start
+        for h in route:
+            job = plan_job(world, pose, h, "centroids", robot="r1")
+            jobs.append(job)
+            pose = job.end_pose
+        total = sum(j.distance_m for j in jobs)
+        if best is None or total < best[0] - 1e-9:
+            best = (total, route, pose)
+    total, route, pose = best
+    return max(0.0, total - base), route, pose
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_shared_plans_price_exactly_as_planning_every_route_afresh(world, seed):
+    """Random queues (hexagons may repeat, as re-ordered maps of one cell do): the price, the
+    route and the end pose are the very ones the exhaustive computation gives, to the bit."""
+    rng = random.Random(seed)
+    hexagons = sorted(world.hexagons)
+    queue = [rng.choice(hexagons) for _ in range(rng.randint(0, 5))]
+    target = rng.choice(hexagons)
+    p = planner(world)
+    p.restore(queue)
+    depot = world.robot("r1").estimate()
+    marginal, route, end = exhaustive_quote(world, depot, queue, target)
+    quote = p.quote(target)
+    cost = CostModel.from_config({})
+    assert quote.breakdown.distance_m == marginal
+    assert quote.price_microalgo == cost.price(marginal).price_microalgo
+    assert quote.route == route
+    assert quote.end_pose == end
