@@ -481,13 +481,14 @@ def growth(rounds: list[int], boxes: int) -> None:
 
 BOX_APPROVAL = (
     "#pragma version 10\ntxn ApplicationID\nbz ok\nint 0\nloop:\ndup\ntxn NumAppArgs\n"
-    "==\nbnz ok\ndup\ntxnas ApplicationArgs\nint 8\nbox_create\npop\nint 1\n+\nb loop\n"
-    "ok:\nint 1\n"
+    "==\nbnz done\ndup\ntxnas ApplicationArgs\nint 8\nbox_create\npop\nint 1\n+\nb loop\n"
+    "done:\npop\nok:\nint 1\n"
 )
 
 
-def make_boxes(net: ChainSession, n: int) -> None:
-    """``n`` boxes of 8 bytes in one app, 8 per call, in groups of 16 calls, one block each."""
+def make_boxes(net: ChainSession, n: int) -> int:
+    """``n`` boxes of 8 bytes in one new app, 8 per call, in groups of 16 calls, one block each;
+    returns the app's id."""
     chain = net.devnet.chain
     key = genesis.dispenser_key()
     created = net.algorand.send.app_create(
@@ -502,7 +503,7 @@ def make_boxes(net: ChainSession, n: int) -> None:
         PaymentParams(
             sender=net.dispenser.address,
             receiver=address(app_address(app_id)),
-            amount=AlgoAmount.from_micro_algo(100_000 + n * (2500 + 400 * 16)),
+            amount=AlgoAmount.from_micro_algo(100_000 + n * (2500 + 400 * (10 + 8))),
         )
     )
     made = 0
@@ -528,6 +529,7 @@ def make_boxes(net: ChainSession, n: int) -> None:
         digest = sha512_256(b"TG" + pack({"txlist": [sha512_256(b"TX" + pack(t)) for t in txns]}))
         chain.submit([SignedTxn.of(key.signed({**t, "grp": digest})) for t in txns])
         progress("boxes", made, n)
+    return app_id
 
 
 def main() -> int:

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import base64
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import msgpack
 
 from . import genesis, jig, views
+from .boxes import AppBoxes, page
 from .chain import Chain, NotFound, RejectedError
 from .codec import address_bytes, b64, is_address, sha512_256, split_signed_txns
 from .simulate import simulate_cached
@@ -45,7 +47,9 @@ def algod_router(chain: Chain) -> Router:
         }
 
     def wait_for_block(req: Request) -> dict[str, Any]:
-        chain.wait_for_block_after(req.int_param("round"), timeout=10.0)
+        """A long poll: answers as soon as a round after ``round`` exists (or any new block
+        does: blocks come only when transactions do), else after the devnet's timeout."""
+        chain.wait_for_block_after(req.int_param("round"), timeout=chain.config.wait_for_block_s)
         return status()
 
     def params(_: Request) -> dict[str, Any]:
@@ -137,25 +141,22 @@ def algod_router(chain: Chain) -> Router:
 
     def boxes(req: Request) -> dict[str, Any]:
         app_id = req.int_param("app_id")
-        found = chain.app_boxes(app_id)
-        limit = req.int_query("max", 0) or len(found)
-        names = sorted(found)[:limit]
-        with_values = req.query.get("values", "").lower() == "true"
-        out = []
-        for name in names:
-            entry = {"name": b64(name)}
-            if with_values:
-                entry["value"] = b64(found[name])
-            out.append(entry)
-        return {"boxes": out, "round": chain.last_round}
+        if any(req.query.get(k) for k in PAGINATION_PARAMS):
+            request = _page_request(req)
+            return chain.read_app_boxes(app_id, request.answer)
+        limit = req.int_query("max", 0) or 0
+        with_values = req.query.get("values", "").lower() == "true"  # older clients' flag
+        return chain.read_app_boxes(
+            app_id, lambda boxes, rnd: _all_boxes(boxes, rnd, limit, with_values)
+        )
 
     def box(req: Request) -> dict[str, Any]:
         app_id = req.int_param("app_id")
         name = _box_name(req.query.get("name", ""))
-        found = chain.app_boxes(app_id)
-        if name not in found:
+        value, rnd = chain.box(app_id, name)
+        if value is None:
             raise ApiError(404, "box not found")
-        return {"name": b64(name), "round": chain.last_round, "value": b64(found[name])}
+        return {"name": b64(name), "round": rnd, "value": b64(value)}
 
     def asset(req: Request) -> dict[str, Any]:
         asset_id = req.int_param("asset_id")
@@ -194,12 +195,13 @@ def algod_router(chain: Chain) -> Router:
             raw = chain.block(rnd)
         except NotFound as exc:
             raise _not_found(exc) from None
+        served = views.served_block(raw)
         if req.query.get("format") == "msgpack":
             body = msgpack.packb(
-                {"block": raw}, use_bin_type=True, unicode_errors="surrogateescape"
+                {"block": served}, use_bin_type=True, unicode_errors="surrogateescape"
             )
             return Response(body, content_type="application/msgpack")
-        return {"block": views.json_block(raw)}
+        return {"block": views.json_block(served)}
 
     def offset_get(_: Request) -> dict[str, Any]:
         return {"offset": 0}
@@ -283,6 +285,89 @@ def _box_name(raw: str) -> bytes:
     except Exception:
         pass
     raise ApiError(400, f"invalid box name {raw!r}: use b64:, str:, int: or addr:")
+
+
+# GET /v2/applications/{id}/boxes: algod 4.x pages when any of these is given, else lists all.
+PAGINATION_PARAMS = ("limit", "next", "prefix", "include", "round")
+MAX_API_BOX_PER_APPLICATION = 100_000  # algod's default config: an unpaged list beyond fails
+PAGE_MAX_BOXES = 1_000  # per page, whatever `limit` asks (algod may return fewer: next-token)
+PAGE_MAX_BYTES = 1 << 20  # names and values per page
+
+
+def _all_boxes(boxes: AppBoxes, rnd: int, limit: int, with_values: bool) -> dict[str, Any]:
+    """The unpaged list: every name, or algod's refusal when `max` (or the server's own limit)
+    is below the app's count: it never truncates silently."""
+    total = len(boxes.values)
+    allowed = min(limit or MAX_API_BOX_PER_APPLICATION, MAX_API_BOX_PER_APPLICATION)
+    if total > allowed:
+        raise ApiError(
+            400,
+            f"Result limit exceeded: the app has {total} boxes, more than max={limit} or the "
+            f"server's max-api-box-per-application={MAX_API_BOX_PER_APPLICATION}; page with "
+            "limit and next",
+        )
+    out = []
+    for name in boxes.names():
+        entry = {"name": b64(name)}
+        if with_values:
+            entry["value"] = b64(boxes.values[name])
+        out.append(entry)
+    return {"boxes": out, "round": rnd}
+
+
+@dataclass(frozen=True)
+class _PageRequest:
+    limit: int
+    start: bytes | None
+    prefix: bytes
+    with_values: bool
+    round: int | None
+
+    def answer(self, boxes: AppBoxes, last_round: int) -> dict[str, Any]:
+        rnd = last_round if self.round is None else self.round
+        if self.round is not None and not boxes.changed_round <= self.round <= last_round:
+            raise ApiError(
+                400,
+                f"round {self.round} is not available: the embedded devnet keeps the boxes of "
+                f"the latest round ({last_round}) only, and this app's changed in round "
+                f"{boxes.changed_round}; start the listing again without round",
+            )
+        values = boxes.values
+        found = page(
+            boxes.names(),
+            start=self.start,
+            prefix=self.prefix,
+            limit=self.limit,
+            budget=PAGE_MAX_BYTES,
+            cost=(lambda n: len(n) + len(values[n])) if self.with_values else len,
+        )
+        out = []
+        for name in found.names:
+            entry = {"name": b64(name)}
+            if self.with_values:
+                entry["value"] = b64(values[name])
+            out.append(entry)
+        answer: dict[str, Any] = {"boxes": out, "round": rnd}
+        if found.next_name is not None:
+            answer["next-token"] = "b64:" + b64(found.next_name)
+        return answer
+
+
+def _page_request(req: Request) -> _PageRequest:
+    include = [p for p in req.query.get("include", "").split(",") if p]
+    unknown = [p for p in include if p != "values"]
+    if unknown:
+        raise ApiError(400, f"invalid include {unknown[0]!r}: only 'values' can be included")
+    limit = req.int_query("limit", 0) or PAGE_MAX_BOXES
+    raw_next = req.query.get("next")
+    raw_prefix = req.query.get("prefix")
+    return _PageRequest(
+        limit=min(limit, PAGE_MAX_BOXES),
+        start=_box_name(raw_next) if raw_next else None,
+        prefix=_box_name(raw_prefix) if raw_prefix else b"",
+        with_values="values" in include,
+        round=req.int_query("round"),
+    )
 
 
 def _check_avm_version(source: bytes) -> None:

@@ -28,14 +28,15 @@ import tempfile
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import msgpack
 
 from . import faults, genesis, jig, views
+from .boxes import AppBoxes, BoxIndex
 from .codec import ZERO_ADDRESS, SignedTxn, address, app_address, pack, shape_problem, txid
 from .dirlock import DataDirLock
 from .faults import ServiceError
@@ -47,6 +48,7 @@ SPARE_IDLE_S = 60.0  # no spare evaluator is kept after this long without a bloc
 BOXES = b"boxes"  # in the dirty set: the box view needs reading again
 MIN_FEE = 1000
 TXID_RE = re.compile(r"\b[A-Z2-7]{52}\b")
+T = TypeVar("T")
 
 log = logging.getLogger("devnet")
 
@@ -85,6 +87,7 @@ class ChainConfig:
     n_accounts: int = 10
     algos_each: int = 1_000_000
     eval_timeout_s: float = jig.EVAL_TIMEOUT_S
+    wait_for_block_s: float = 10.0  # status/wait-for-block-after answers by then at the latest
 
 
 @dataclass
@@ -142,7 +145,7 @@ class Chain:
         self.internal = genesis.internal_key()
         self.accounts: dict[bytes, dict[str, Any]] = {}
         self.dirty: set[bytes] = set()
-        self.boxes: dict[tuple[int, bytes], bytes] = {}
+        self.boxes = BoxIndex()  # by app: reads do not grow with all boxes
         self.creatables: dict[int, tuple[str, bytes, int, int | None]] = {}
         self.last_round = 0
         self.last_header: dict[str, Any] = {}
@@ -207,9 +210,9 @@ class Chain:
         self.genesis_doc = json.loads(genesis_path.read_text())
         self.accounts = self.store.load_accounts()
         self.dirty = self.store.load_dirty()
-        self.boxes = self.store.load_boxes()
         self.creatables = self.store.load_creatables()
         self.last_round = int(self.store.meta("last_round", "0") or 0)
+        self.boxes = BoxIndex.from_items(self.store.load_boxes(), self.last_round)
         # The binary's own genesis accounts, which no transaction may have named yet.
         self.dirty |= {genesis.REWARDS_POOL, genesis.FEE_SINK} - set(self.accounts)
         self._recover()
@@ -394,13 +397,12 @@ class Chain:
                 if entry is not None:
                     changed_creatables[cid] = (*entry[:3], deleted_round)
             fresh = dict(reported or {})
+            boxes_set: dict[tuple[int, bytes], bytes] = {}
+            boxes_deleted: list[tuple[int, bytes]] = []
             if boxes is None:
                 effects.touched.add(BOXES)
-                new_boxes = self.boxes
-                boxes_set: dict[tuple[int, bytes], bytes] = {}
-                boxes_deleted: list[tuple[int, bytes]] = []
             else:
-                new_boxes, boxes_set, boxes_deleted = self._diff_boxes(boxes)
+                boxes_set, boxes_deleted = self.boxes.diff(boxes)
             fresh_keys = set(fresh) | (set() if boxes is None else {BOXES})
             newly_dirty = effects.touched - fresh_keys
             cleared = self.dirty & fresh_keys
@@ -423,7 +425,7 @@ class Chain:
                     raise faults.StorageFull(faults.full_message(self.data_dir)) from None
                 raise
             self.creatables.update(changed_creatables)
-            self.boxes = new_boxes
+            self.boxes.apply(boxes_set, boxes_deleted, rnd)
             self.accounts.update(fresh)
             self.dirty = (self.dirty - cleared) | newly_dirty
             self.last_round = rnd
@@ -432,18 +434,6 @@ class Chain:
             self._generation += 1
             self._new_block.notify_all()
         self._cache_block(rnd, block)
-
-    def _diff_boxes(
-        self, boxes: dict[bytes, bytes]
-    ) -> tuple[
-        dict[tuple[int, bytes], bytes], dict[tuple[int, bytes], bytes], list[tuple[int, bytes]]
-    ]:
-        """Must hold _state. The evaluator's full list of boxes as the new box view, and what
-        changed and went since the current one."""
-        new = {(int.from_bytes(k[3:11], "big"), k[11:]): v for k, v in boxes.items()}
-        changed = {k: v for k, v in new.items() if self.boxes.get(k) != v}
-        deleted = [k for k in self.boxes if k not in new]
-        return new, changed, deleted
 
     def _walk(self, stxn: dict[str, Any], rnd: int, fx: _BlockEffects) -> None:
         """Collect what a transaction (and its inner ones) touched, created and deleted."""
@@ -794,13 +784,25 @@ class Chain:
             raise NotFound("asset does not exist")
         return entry[1], params
 
-    def app_boxes(self, app_id: int) -> dict[bytes, bytes]:
+    def _fresh_boxes(self) -> None:
         with self._state:
             stale = BOXES in self.dirty
         if stale:
             self.refresh()
+
+    def read_app_boxes(self, app_id: int, read: Callable[[AppBoxes, int], T]) -> T:
+        """``read(one app's boxes, the round)``, run while no block changes them: a page of
+        names costs its own size, not the app's, let alone the ledger's."""
+        self._fresh_boxes()
         with self._state:
-            return {name: v for (app, name), v in self.boxes.items() if app == app_id}
+            return read(self.boxes.app(app_id), self.last_round)
+
+    def box(self, app_id: int, name: bytes) -> tuple[bytes | None, int]:
+        """One box's value (None: no such box) and the round, in time independent of how many
+        boxes the ledger holds."""
+        self._fresh_boxes()
+        with self._state:
+            return self.boxes.get(app_id, name), self.last_round
 
     def pending(self, tid: str) -> dict[str, Any]:
         """The PendingTransactionResponse of a queued, refused or confirmed transaction."""
@@ -921,7 +923,8 @@ class Chain:
                 changed: dict[tuple[int, bytes], bytes] = {}
                 deleted: list[tuple[int, bytes]] = []
                 if boxes is not None:
-                    self.boxes, changed, deleted = self._diff_boxes(boxes)
+                    changed, deleted = self.boxes.diff(boxes)
+                    self.boxes.apply(changed, deleted, self.last_round)
                 try:
                     self.store.write_block(
                         self.last_round, None, [], fresh, [], cleared, changed, deleted, [], []

@@ -37,6 +37,7 @@ class DevnetConfig:
     algos_each: int = 1_000_000
     eval_timeout_s: float = jig.EVAL_TIMEOUT_S  # each run of the evaluator, at most
     http_timeout_s: float = IDLE_TIMEOUT_S  # an idle or half-open connection is closed then
+    wait_for_block_s: float = 10.0  # the longest a status/wait-for-block-after long poll waits
 
 
 @dataclass
@@ -56,6 +57,7 @@ class Devnet:
                 n_accounts=cfg.accounts,
                 algos_each=cfg.algos_each,
                 eval_timeout_s=cfg.eval_timeout_s,
+                wait_for_block_s=cfg.wait_for_block_s,
             )
         )
         try:  # this devnet owns the data dir now: the settings of an earlier run are stale

@@ -285,6 +285,25 @@ def _signed_part(stxn_ad: dict[str, Any]) -> dict[str, Any]:
 
 BLOCK_ADDRESS_FIELDS = {"fees", "rwd", "prp"}
 
+# go-algorand's codec leaves a block header's zero fields out. On a public network the sortition
+# seed (a VRF output) and the rewards recalculation round are never zero, so block readers such
+# as algokit-subscriber read them as plain keys. This evaluator draws no seed and schedules no
+# recalculation: the ledger holds zeros there, and they are served as the zeros they are (the
+# AVM's `block BlkSeed` reads the same zeros). Round 0, the genesis block, has no parent: `prev`
+# stays out of it, as on algod.
+ZERO_HEADER_FIELDS: dict[str, Any] = {"seed": bytes(32), "rwcalr": 0}
+PARENT_HASH = "prev"
+
+
+def served_block(block: dict[str, Any]) -> dict[str, Any]:
+    """A block as algod serves it: the header's always-present fields filled in."""
+    missing = {k: v for k, v in ZERO_HEADER_FIELDS.items() if k not in block}
+    if block.get("rnd", 0) > 0 and PARENT_HASH not in block:
+        missing[PARENT_HASH] = bytes(32)
+    if not missing:
+        return block
+    return dict(sorted({**block, **missing}.items()))
+
 
 def json_block(block: dict[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
