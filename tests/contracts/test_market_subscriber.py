@@ -1,0 +1,98 @@
+"""AlgoKit's block follower (algokit-subscriber) reads the market's ARC-28 events from the devnet's
+blocks, and finds exactly what the project's own `market.events.EventFollower` finds: the same
+events, in the same rounds and order, with the same arguments."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import pytest
+from algokit_subscriber import AlgorandSubscriber
+from chain_market import NAMES, Books, moon_cell, new_market, run_auction, settle_losers
+
+from market import client as mk
+from market.events import EventFollower
+
+pytestmark = pytest.mark.devnet
+
+
+def market_events_group() -> dict[str, Any]:
+    """The market's events, from its ARC-56 spec, as an ARC-28 event group."""
+    events = [
+        {"name": e.name, "args": [{"type": a.type, "name": a.name} for a in e.args]}
+        for e in mk.APP_SPEC.events or []
+    ]
+    return {"group_name": "market", "events": events, "continue_on_error": False}
+
+
+def plain(value: Any) -> Any:
+    """ABI values as both decoders agree on them: structs and sequences as lists, byte strings
+    as ints."""
+    if dataclasses.is_dataclass(value):
+        return [plain(getattr(value, f.name)) for f in dataclasses.fields(value)]
+    if isinstance(value, (bytes, bytearray)):
+        return list(value)
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: plain(v) for k, v in value.items()}
+    return value
+
+
+def subscribed_events(chain, app_id: int, after_round: int) -> list[tuple[int, str, Any]]:
+    watermark = {"round": after_round}
+    subscriber = AlgorandSubscriber(
+        {
+            "filters": [{"name": "market", "filter": {"app_id": app_id}}],
+            "arc28_events": [market_events_group()],
+            "sync_behaviour": "sync-oldest",
+            "max_rounds_to_sync": 1000,
+            "watermark_persistence": {
+                "get": lambda: watermark["round"],
+                "set": lambda r: watermark.update(round=r),
+            },
+        },
+        chain.algorand.client.algod,
+    )
+    found = []
+    last = chain.last_round()
+    while watermark["round"] < last:
+        result = subscriber.poll_once()
+        for block in result.get("block_metadata") or []:
+            assert len(block["seed"]) == 44 and "rewards_calculation_round" in block["rewards"]
+        for txn in result["subscribed_transactions"]:
+            for event in txn.get("arc28_events") or []:
+                found.append(
+                    (txn["confirmed-round"], event["event_name"], plain(event["args_by_name"]))
+                )
+    return found
+
+
+def test_the_subscriber_finds_the_events_the_event_follower_finds(chain, tmp_path) -> None:
+    market = new_market(chain, tmp_path, name="SubscribedMarket")
+    start = chain.last_round()
+    orderer = chain.new_account(30)
+    robots = [chain.new_account(20) for _ in NAMES[:2]]
+    for robot, name in zip(robots, NAMES, strict=False):
+        market.register_provider(robot.address, name)
+    books = Books(chain, market, [orderer.address, *(r.address for r in robots)])
+    bids = [(robots[0], 900_000, True), (robots[1], 700_000, True)]
+    auction = run_auction(market, chain, books, orderer, bids, moon_cell(77, 7))
+    settle_losers(market, books, auction, robots)
+
+    follower = EventFollower(chain.algorand, market.app_id, next_round=start + 1)
+    followed = [(e.round, e.event.name, plain(e.event.args)) for e in follower.poll()]
+    names = [name for _, name, _ in followed]
+    assert names == [
+        "ProviderRegistered",
+        "ProviderRegistered",
+        "JobCreated",
+        "BidCommitted",
+        "BidCommitted",
+        "BidRevealed",
+        "BidRevealed",
+        "Awarded",
+        "BidSettled",
+    ]
+    assert subscribed_events(chain, market.app_id, start) == followed
