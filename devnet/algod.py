@@ -247,7 +247,9 @@ def algod_router(chain: Chain) -> Router:
     r.add("POST", "/v2/devmode/blocks/offset/{offset}", offset_set)
     r.add("POST", "/v2/devnet/advance/{rounds}", advance)
     r.add(
-        "GET", "/v2/devnet/stats", lambda _: dict(chain.stats, **{"last-round": chain.last_round})
+        "GET",
+        "/v2/devnet/stats",
+        lambda _: dict(chain.stats, **{"last-round": chain.last_round, "requests": r.counts()}),
     )
     return r
 

@@ -12,6 +12,7 @@ import json
 import logging
 import re
 import threading
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -93,20 +94,32 @@ Handler = Callable[[Request], Any]
 
 
 class Router:
+    """Routes by method and path pattern, and counts the requests each route answered (what a
+    load benchmark reads to give requests per agent per round)."""
+
     def __init__(self) -> None:
-        self._routes: list[tuple[str, re.Pattern[str], Handler]] = []
+        self._routes: list[tuple[str, re.Pattern[str], Handler, str]] = []
+        self._counts: Counter[str] = Counter()
+        self._count_lock = threading.Lock()
 
     def add(self, method: str, pattern: str, handler: Handler) -> None:
         regex = re.sub(r"\{(\w+)\}", r"(?P<\1>[^/]+)", pattern)
-        self._routes.append((method, re.compile(f"^{regex}/?$"), handler))
+        self._routes.append((method, re.compile(f"^{regex}/?$"), handler, f"{method} {pattern}"))
+
+    def counts(self) -> dict[str, int]:
+        """Requests answered so far, by route (``"GET /v2/status"``)."""
+        with self._count_lock:
+            return dict(self._counts)
 
     def find(self, method: str, path: str) -> tuple[Handler, dict[str, str]]:
         path_matched = False
-        for route_method, regex, handler in self._routes:
+        for route_method, regex, handler, name in self._routes:
             match = regex.match(path)
             if match:
                 path_matched = True
                 if route_method == method:
+                    with self._count_lock:
+                        self._counts[name] += 1
                     return handler, match.groupdict()
         if path_matched:
             raise ApiError(405, f"method {method} not allowed on {path}")

@@ -1,0 +1,21 @@
+"""The devnet's router counts the requests each route answered (what a load benchmark reads as
+requests per agent per round), and nothing it refused as unknown."""
+
+from __future__ import annotations
+
+import pytest
+
+from devnet.web import ApiError, Router
+
+
+def test_each_answered_request_counts_once_under_its_route() -> None:
+    r = Router()
+    r.add("GET", "/v2/status", lambda _: {})
+    r.add("GET", "/v2/blocks/{round}", lambda _: {})
+    for path in ("/v2/status", "/v2/blocks/5", "/v2/blocks/6", "/v2/blocks/7/"):
+        r.find("GET", path)
+    with pytest.raises(ApiError):
+        r.find("GET", "/v2/nothing")
+    with pytest.raises(ApiError):
+        r.find("POST", "/v2/status")  # a known path, a wrong method: refused, not counted
+    assert r.counts() == {"GET /v2/status": 1, "GET /v2/blocks/{round}": 3}
