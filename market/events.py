@@ -82,7 +82,18 @@ class EventFollower:
             self.next_round = max(1, last - self.lookback_rounds)
 
     def poll(self) -> list[MarketEvent]:
-        last = int(self.algorand.client.algod.status()["last-round"])
+        """The events of the rounds made since the last call (none new: an empty list)."""
+        return self._read_to(int(self.algorand.client.algod.status()["last-round"]))
+
+    def wait(self) -> list[MarketEvent]:
+        """Like `poll`, but first waits (one long poll, `status/wait-for-block-after`) until
+        the chain has a round it has not read, or the node's timeout passes: a follower at the
+        tip then costs one long poll and one block read per round, however long the market's
+        history is."""
+        status = self.algorand.client.algod.status_after_block(max(0, self.next_round - 1))
+        return self._read_to(int(status["last-round"]))
+
+    def _read_to(self, last: int) -> list[MarketEvent]:
         found: list[MarketEvent] = []
         stop = min(last, self.next_round + self.max_blocks_per_poll - 1)
         while self.next_round <= stop:

@@ -69,8 +69,10 @@ def subscribed_events(chain, app_id: int, after_round: int) -> list[tuple[int, s
     return found
 
 
-def test_the_subscriber_finds_the_events_the_event_follower_finds(chain, tmp_path) -> None:
-    market = new_market(chain, tmp_path, name="SubscribedMarket")
+@pytest.fixture(scope="module")
+def story(chain, tmp_path_factory) -> tuple[mk.Market, int]:
+    """A market and its first story: two providers, one auction, the loser's bond settled."""
+    market = new_market(chain, tmp_path_factory.mktemp("deploy"), name="SubscribedMarket")
     start = chain.last_round()
     orderer = chain.new_account(30)
     robots = [chain.new_account(20) for _ in NAMES[:2]]
@@ -80,7 +82,11 @@ def test_the_subscriber_finds_the_events_the_event_follower_finds(chain, tmp_pat
     bids = [(robots[0], 900_000, True), (robots[1], 700_000, True)]
     auction = run_auction(market, chain, books, orderer, bids, moon_cell(77, 7))
     settle_losers(market, books, auction, robots)
+    return market, start
 
+
+def test_the_subscriber_finds_the_events_the_event_follower_finds(chain, story) -> None:
+    market, start = story
     follower = EventFollower(chain.algorand, market.app_id, next_round=start + 1)
     followed = [(e.round, e.event.name, plain(e.event.args)) for e in follower.poll()]
     names = [name for _, name, _ in followed]
@@ -96,3 +102,30 @@ def test_the_subscriber_finds_the_events_the_event_follower_finds(chain, tmp_pat
         "BidSettled",
     ]
     assert subscribed_events(chain, market.app_id, start) == followed
+
+
+def request_counts(chain) -> dict[str, int]:
+    stats = chain.algorand.client.algod.algod_request("GET", "/devnet/stats")
+    return {k: v for k, v in stats["requests"].items() if k != "GET /v2/devnet/stats"}
+
+
+def test_a_follower_at_the_tip_costs_one_long_poll_and_one_block_per_round(chain, story) -> None:
+    market, _ = story
+    follower = EventFollower(chain.algorand, market.app_id, next_round=chain.last_round() + 1)
+    late = chain.new_account(20)
+    market.register_provider(late.address, "Late Robotics")
+    rounds = chain.last_round() - follower.next_round + 1
+    before = request_counts(chain) if chain.devnet is not None else {}
+    events = follower.wait()
+    after = request_counts(chain) if chain.devnet is not None else {}
+    assert [(e.name, e.event.args["provider"]) for e in events] == [
+        ("ProviderRegistered", late.address)
+    ]
+    assert follower.next_round == chain.last_round() + 1
+    if chain.devnet is None:
+        return  # only the devnet counts its requests
+    spent = {k: n - before.get(k, 0) for k, n in after.items() if n != before.get(k, 0)}
+    assert spent == {
+        "GET /v2/status/wait-for-block-after/{round}": 1,
+        "GET /v2/blocks/{round}": rounds,
+    }
