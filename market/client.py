@@ -313,6 +313,9 @@ def commitment(job_id: int, bidder: str, price: int, salt: bytes) -> bytes:
     ).digest()
 
 
+BOX_PAGE = 1000  # box names asked for per page of algod's box list (it may send fewer)
+
+
 def job_box(job_id: int) -> bytes:
     return JOB_PREFIX + job_id.to_bytes(8, "big")
 
@@ -549,36 +552,70 @@ class Market:
     def box_names(self) -> list[bytes]:
         return [b.name_raw for b in self.algorand.app.get_box_names(self.app_id)]
 
-    def listings_for_cell(self, cell_id: int) -> dict[int, Listing]:
-        """Every listing box of a cell, by asset id, found from the box names alone: expired
-        ones too (`Listing.expires_round`; only their sellers can take them back)."""
-        prefix = LISTING_PREFIX + cell_id.to_bytes(8, "big")
-        found = {}
-        for name in self.box_names():
-            if len(name) == 17 and name.startswith(prefix):
-                raw = self._box(name)
-                if raw is not None:
-                    found[int.from_bytes(name[9:], "big")] = decode_struct("Listing", raw)
+    def boxes_with_prefix(self, prefix: bytes, *, values: bool = True) -> dict[bytes, bytes]:
+        """The boxes whose names start with `prefix` (values b"" unless `values`), through
+        algod's paged box list (`prefix`, `include=values`): a request per page of matches,
+        never a list of every box of the app (which algod refuses past 100,000 names). An algod
+        that does not page answers with every name and no values: those are then filtered
+        here and read one by one. Pages follow each other by name, unpinned to a round, so a
+        box made meanwhile may or may not be seen, as with any read a moment earlier."""
+        algod = self.algorand.client.algod
+        path = f"/applications/{self.app_id}/boxes"
+        params: dict[str, Any] = {"prefix": "b64:" + base64.b64encode(prefix).decode()}
+        params["limit"] = BOX_PAGE
+        if values:
+            params["include"] = "values"
+        found: dict[bytes, bytes] = {}
+        unread: list[bytes] = []
+        while True:
+            page = algod.algod_request("GET", path, params=params)
+            for box in page.get("boxes", []) or []:
+                name = base64.b64decode(box["name"])
+                if not name.startswith(prefix):
+                    continue
+                if not values:
+                    found[name] = b""
+                elif "value" in box:
+                    found[name] = base64.b64decode(box["value"])
+                else:
+                    unread.append(name)
+            token = page.get("next-token")
+            if not token:
+                break
+            params["next"] = token
+        for name in unread:
+            raw = self._box(name)
+            if raw is not None:
+                found[name] = raw
         return found
 
+    def listings_for_cell(self, cell_id: int) -> dict[int, Listing]:
+        """Every listing box of a cell, by asset id, expired ones too (`Listing.expires_round`;
+        only their sellers can take them back): one paged read of that cell's listing boxes."""
+        prefix = LISTING_PREFIX + cell_id.to_bytes(8, "big")
+        return {
+            int.from_bytes(name[9:], "big"): decode_struct("Listing", raw)
+            for name, raw in self.boxes_with_prefix(prefix).items()
+            if len(name) == 17
+        }
+
     def listed_cells(self) -> set[int]:
-        """Every cell with a listing box (live or expired), from one read of the box names."""
+        """Every cell with a listing box (live or expired), from the listing boxes' names."""
         return {
             int.from_bytes(name[1:9], "big")
-            for name in self.box_names()
-            if len(name) == 17 and name.startswith(LISTING_PREFIX)
+            for name in self.boxes_with_prefix(LISTING_PREFIX, values=False)
+            if len(name) == 17
         }
 
     def bids_of_job(self, job_id: int) -> dict[str, Bid]:
-        """The bids of a job not yet settled, by bidder (found from the box names)."""
+        """The bids of a job not yet settled, by bidder: one paged read of that job's bid boxes
+        (their values included), whatever else the app holds."""
         prefix = BID_PREFIX + job_id.to_bytes(8, "big")
-        found = {}
-        for name in self.box_names():
-            if len(name) == 41 and name.startswith(prefix):
-                raw = self._box(name)
-                if raw is not None:
-                    found[encoding.encode_address(name[9:])] = decode_struct("Bid", raw)
-        return found
+        return {
+            encoding.encode_address(name[9:]): decode_struct("Bid", raw)
+            for name, raw in self.boxes_with_prefix(prefix).items()
+            if len(name) == 41
+        }
 
     def events(self, *, min_round: int = 0, max_round: int | None = None) -> list[MarketEvent]:
         """Every market event since `min_round`, in chain order, from the indexer: what an agent

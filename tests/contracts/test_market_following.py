@@ -1,6 +1,9 @@
-"""AlgoKit's block follower (algokit-subscriber) reads the market's ARC-28 events from the devnet's
-blocks, and finds exactly what the project's own `market.events.EventFollower` finds: the same
-events, in the same rounds and order, with the same arguments."""
+"""Following the market at a cost that does not grow with its history.
+
+AlgoKit's block follower (algokit-subscriber) reads the market's ARC-28 events from the devnet's
+blocks and finds exactly what the project's own `market.events.EventFollower` finds (the same
+events, rounds, order and arguments); a follower at the tip costs one long poll and one block
+read per round; a job's bids are one paged read of its own boxes, not a list of the app's."""
 
 from __future__ import annotations
 
@@ -129,3 +132,30 @@ def test_a_follower_at_the_tip_costs_one_long_poll_and_one_block_per_round(chain
         "GET /v2/status/wait-for-block-after/{round}": 1,
         "GET /v2/blocks/{round}": rounds,
     }
+
+
+def test_a_jobs_bids_are_one_paged_read_of_its_own_boxes(chain, story) -> None:
+    market, _ = story
+    job_id = market.job_count()
+    job = market.job(job_id)
+    assert job is not None and job.status == mk.Status.AWARDED
+    one_by_one = {
+        address: bid
+        for address in (job.winner, *(e.event.args["bidder"] for e in committed(chain, market)))
+        if (bid := market.bid(job_id, address)) is not None
+    }
+    assert one_by_one, "the winner's bid lives on with the job"
+    before = request_counts(chain) if chain.devnet is not None else {}
+    assert market.bids_of_job(job_id) == one_by_one
+    assert market.bids_of_job(job_id + 1000) == {}
+    assert market.listed_cells() == set()
+    if chain.devnet is None:
+        return
+    after = request_counts(chain)
+    spent = {k: n - before.get(k, 0) for k, n in after.items() if n != before.get(k, 0)}
+    assert spent == {"GET /v2/applications/{app_id}/boxes": 3}  # no box read one by one
+
+
+def committed(chain, market) -> list:
+    follower = EventFollower(chain.algorand, market.app_id, next_round=1)
+    return [e for e in follower.poll() if e.name == "BidCommitted"]
