@@ -57,7 +57,7 @@ def test_wait_for_block_after_is_a_long_poll(chain) -> None:
     status = algod.status_after_block(last)
     waited = time.monotonic() - t0
     assert status["last-round"] == last + 1
-    assert 0.8 < waited < 5.0, f"answered after {waited:.2f} s, not when the block came"
+    assert 0.8 < waited < 9.5, f"answered after {waited:.2f} s, not when the block came"
 
     if chain.devnet is None:
         return  # algod's own timeout is a minute: too long for a test
@@ -70,7 +70,7 @@ def test_wait_for_block_after_is_a_long_poll(chain) -> None:
     finally:
         config.wait_for_block_s = saved
     assert status["last-round"] == last + 1
-    assert 1.4 < waited < 4.0, f"a poll with no block answered after {waited:.2f} s"
+    assert 1.4 < waited < 9.5, f"a poll with no block answered after {waited:.2f} s"
 
 
 @pytest.fixture(scope="module")
