@@ -110,6 +110,9 @@ bench: $(STAMP)  ## every benchmark script (figures printed, nothing asserted)
 	$(PY) benchmarks/sim_bench.py
 	$(PY) benchmarks/market_costs.py
 	$(PY) benchmarks/ipfs_bench.py
+	$(PY) benchmarks/box_bench.py
+	$(PY) benchmarks/pricing_bench.py
+	$(PY) benchmarks/market_scale.py
 
 lock:  ## re-resolve requirements.lock from pyproject.toml (needs network to PyPI)
 	@python=$$(scripts/find-python.sh) || exit 1; scripts/lock.sh "$$python"
