@@ -122,27 +122,22 @@ class GridMap:
 
 def read_delivered(pgm: bytes, yaml_text: bytes | str, cell_offset: tuple[float, float]) -> GridMap:
     """The delivered map (map_server PGM + YAML, as fetched by CID), read with nav2's rules."""
-    from sim.external_map import occupancy_from_pixels
+    from sim.external_map import MapYaml
 
     try:
-        meta = yaml.safe_load(yaml_text)
-        resolution = float(meta["resolution"])
-        x0, y0, yaw = (float(v) for v in meta["origin"])
-        negate = bool(int(meta.get("negate", 0)))
-        occ_th = float(meta.get("occupied_thresh", 0.65))
-        free_th = float(meta.get("free_thresh", 0.25))
-        mode = str(meta.get("mode", "trinary"))
+        keys = MapYaml.parse(yaml.safe_load(yaml_text))
     except (yaml.YAMLError, KeyError, TypeError, ValueError) as exc:
         raise AuditError(f"the map's YAML is not map_server's: {exc}") from None
-    if not (resolution > 0 and math.isfinite(resolution)) or abs(yaw) > 1e-9:
-        raise AuditError("the map's YAML needs a positive resolution and an unrotated origin")
+    x0, y0, yaw = keys.origin
+    if abs(yaw) > 1e-9:
+        raise AuditError("the map's YAML needs an unrotated origin (yaw 0)")
     try:
         with Image.open(io.BytesIO(pgm)) as im:
             pixels = np.asarray(im.convert("RGB"))
     except (OSError, ValueError) as exc:
         raise AuditError(f"the map's image cannot be read: {exc}") from None
-    cells = occupancy_from_pixels(pixels, mode, negate, occ_th, free_th)[::-1].copy()
-    return GridMap(cells.astype(np.int16), (x0, y0), resolution, cell_offset)
+    cells = keys.occupancy(pixels)[::-1].copy()
+    return GridMap(cells.astype(np.int16), (x0, y0), keys.resolution, cell_offset)
 
 
 # ------------------------------------------------------------------ scores

@@ -203,30 +203,59 @@ def read_map_server(path: str | Path) -> SourceMap:
         raise ExternalMapError(f"{p}: a map YAML is a mapping of image, resolution, origin, ...")
     try:
         image = p.parent / str(meta["image"])
-        resolution = float(meta["resolution"])
-        x0, y0, yaw = (float(v) for v in meta["origin"])
-        negate = bool(int(meta.get("negate", 0)))
-        occ_th = float(meta.get("occupied_thresh", 0.65))
-        free_th = float(meta.get("free_thresh", 0.25))
-        mode = str(meta.get("mode", "trinary"))
+        keys = MapYaml.parse(meta)
     except (KeyError, TypeError, ValueError) as exc:
         raise ExternalMapError(f"{p}: missing or bad map_server key: {exc}") from None
-    if mode not in ("trinary", "scale", "raw"):
-        raise ExternalMapError(f"{p}: mode must be trinary, scale or raw, not {mode!r}")
-    if not resolution > 0:
-        raise ExternalMapError(f"{p}: resolution must be positive")
     try:
         with Image.open(image) as im:
             pixels = np.asarray(im.convert("RGBA" if im.mode in ("RGBA", "LA", "PA") else "RGB"))
     except (OSError, ValueError) as exc:
         raise ExternalMapError(f"{p}: cannot read the image {image}: {exc}") from None
     return SourceMap(
-        cells=occupancy_from_pixels(pixels, mode, negate, occ_th, free_th)[::-1].copy(),
-        resolution=resolution,
-        origin=Pose(x0, y0, yaw),
+        cells=keys.occupancy(pixels)[::-1].copy(),
+        resolution=keys.resolution,
+        origin=Pose(*keys.origin),
         frame=None,
         source=p,
     )
+
+
+@dataclass(frozen=True)
+class MapYaml:
+    """The keys of a map_server YAML that say how to read its image (nav2 map_io's defaults)."""
+
+    resolution: float  # metres per pixel
+    origin: tuple[float, float, float]  # x, y, yaw of the lower-left pixel
+    negate: bool
+    occupied_thresh: float
+    free_thresh: float
+    mode: str  # trinary, scale or raw
+
+    @classmethod
+    def parse(cls, meta: Any) -> MapYaml:
+        """From the loaded YAML; KeyError, TypeError or ValueError (with the reason) otherwise."""
+        if not isinstance(meta, dict):
+            raise TypeError("a map YAML is a mapping of image, resolution, origin, ...")
+        x0, y0, yaw = (float(v) for v in meta["origin"])
+        keys = cls(
+            resolution=float(meta["resolution"]),
+            origin=(x0, y0, yaw),
+            negate=bool(int(meta.get("negate", 0))),
+            occupied_thresh=float(meta.get("occupied_thresh", 0.65)),
+            free_thresh=float(meta.get("free_thresh", 0.25)),
+            mode=str(meta.get("mode", "trinary")),
+        )
+        if keys.mode not in ("trinary", "scale", "raw"):
+            raise ValueError(f"mode must be trinary, scale or raw, not {keys.mode!r}")
+        if not (keys.resolution > 0 and math.isfinite(keys.resolution)):
+            raise ValueError("resolution must be positive")
+        return keys
+
+    def occupancy(self, pixels: np.ndarray) -> np.ndarray:
+        """The image's pixels as OccupancyGrid values, in image order."""
+        return occupancy_from_pixels(
+            pixels, self.mode, self.negate, self.occupied_thresh, self.free_thresh
+        )
 
 
 def occupancy_from_pixels(

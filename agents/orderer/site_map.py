@@ -34,7 +34,7 @@ import numpy as np
 import yaml
 from PIL import Image, ImageDraw, ImageFont
 
-from sim.external_map import FREE_MAX, OCCUPIED_MIN, occupancy_from_pixels
+from sim.external_map import FREE_MAX, OCCUPIED_MIN, MapYaml
 from sim.grid import GoldbergGrid, GridError, LocalFrame, frame_for_cells, local_frame
 from sim.outputs import YAML_FREE_THRESH, YAML_OCCUPIED_THRESH, pgm_bytes
 
@@ -100,28 +100,19 @@ def read_cell_map(
     if not isinstance(meta, dict):
         raise SiteMapError(f"cell {cell_id}: the map YAML is not a mapping")
     try:
-        resolution = float(meta["resolution"])
-        x0, y0, yaw = (float(v) for v in meta["origin"])
-        negate = bool(int(meta.get("negate", 0)))
-        occ_th = float(meta.get("occupied_thresh", 0.65))
-        free_th = float(meta.get("free_thresh", 0.25))
-        mode = str(meta.get("mode", "trinary"))
+        keys = MapYaml.parse(meta)
     except (KeyError, TypeError, ValueError) as exc:
         raise SiteMapError(f"cell {cell_id}: missing or bad map YAML key: {exc}") from None
-    if not (resolution > 0 and math.isfinite(resolution)):
-        raise SiteMapError(f"cell {cell_id}: the map's resolution must be positive")
-    if mode not in ("trinary", "scale", "raw"):
-        raise SiteMapError(f"cell {cell_id}: map mode must be trinary, scale or raw, not {mode!r}")
     try:
         with Image.open(io.BytesIO(pgm)) as im:
             pixels = np.asarray(im.convert("RGB"))
     except (OSError, ValueError) as exc:
         raise SiteMapError(f"cell {cell_id}: the map image is not readable: {exc}") from None
-    values = occupancy_from_pixels(pixels, mode, negate, occ_th, free_th)[::-1]
+    values = keys.occupancy(pixels)[::-1]
     trinary = np.full(values.shape, -1, dtype=np.int8)
     trinary[(values >= 0) & (values <= FREE_MAX)] = 0  # scale/raw maps: map_saver's lines
     trinary[(values >= OCCUPIED_MIN) & (values <= 100)] = 100
-    return CellMap(int(cell_id), trinary, resolution, (x0, y0, yaw), mine, asset_id)
+    return CellMap(int(cell_id), trinary, keys.resolution, keys.origin, mine, asset_id)
 
 
 # ---------------------------------------------------------------------- placing
