@@ -8,6 +8,7 @@ from pathlib import Path
 from types import ModuleType
 
 import pytest
+from algokit_utils import AlgoAmount, PaymentParams
 
 from contracts import build
 
@@ -33,3 +34,21 @@ def probe_client(probe_build: build.BuiltContract) -> ModuleType:
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+@pytest.fixture(scope="session")
+def new_probe(probe_client):
+    """Deploy a Probe app for an owner account and fund it with 2 ALGO (for its boxes)."""
+
+    def deploy(chain, owner):
+        factory = probe_client.ProbeFactory(
+            chain.algorand, default_sender=owner.address, default_signer=owner.signer
+        )
+        client, _ = factory.send.create.bare()
+        pay = PaymentParams(
+            sender=owner.address, receiver=client.app_address, amount=AlgoAmount.from_algo(2)
+        )
+        chain.algorand.send.payment(pay)
+        return client
+
+    return deploy

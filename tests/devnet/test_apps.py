@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import algokit_utils
 import pytest
-from algokit_utils import AlgoAmount, CommonAppCallParams, PaymentParams
+from algokit_utils import AlgoAmount, CommonAppCallParams
 from algokit_utils.errors import LogicError
 
 pytestmark = pytest.mark.devnet
@@ -18,17 +18,8 @@ def owner(chain) -> algokit_utils.SigningAccount:
 
 
 @pytest.fixture
-def probe(chain, probe_client, owner):
-    factory = probe_client.ProbeFactory(
-        chain.algorand, default_sender=owner.address, default_signer=owner.signer
-    )
-    client, _ = factory.send.create.bare()
-    chain.algorand.send.payment(
-        PaymentParams(
-            sender=owner.address, receiver=client.app_address, amount=AlgoAmount.from_algo(2)
-        )
-    )
-    return client
+def probe(chain, new_probe, owner):
+    return new_probe(chain, owner)
 
 
 def test_create_call_and_read_global_state(probe) -> None:

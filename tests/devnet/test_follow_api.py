@@ -10,7 +10,7 @@ import time
 
 import msgpack
 import pytest
-from algokit_utils import AlgoAmount, CommonAppCallParams, PaymentParams
+from algokit_utils import CommonAppCallParams
 from algosdk.error import AlgodHTTPError
 
 pytestmark = pytest.mark.devnet
@@ -74,18 +74,9 @@ def test_wait_for_block_after_is_a_long_poll(chain) -> None:
 
 
 @pytest.fixture(scope="module")
-def noted(chain, probe_client):
+def noted(chain, new_probe):
     """A Probe app holding the 26 boxes of NOTES (two groups, two blocks)."""
-    owner = chain.new_account(20)
-    factory = probe_client.ProbeFactory(
-        chain.algorand, default_sender=owner.address, default_signer=owner.signer
-    )
-    client, _ = factory.send.create.bare()
-    chain.algorand.send.payment(
-        PaymentParams(
-            sender=owner.address, receiver=client.app_address, amount=AlgoAmount.from_algo(2)
-        )
-    )
+    client = new_probe(chain, chain.new_account(20))
     for part in (NOTES[:13], NOTES[13:]):
         group = client.new_group()
         for note in part:
