@@ -16,11 +16,8 @@ from sim.grid.sphere import latlon_to_xyz
 STEPS = ((1, 0), (-1, 0), (0, 1), (0, -1))
 
 
-def load_as_map_server(yaml_text: str, pgm: bytes) -> tuple[dict, np.ndarray]:
-    """What map_server loads: the YAML's keys, and the occupancy (-1 / 0 / 100, row 0 = lowest
-    y) from the PGM by trinary mode: p = (255 - v) / 255, occupied above occupied_thresh, free
-    below free_thresh, else unknown."""
-    meta = yaml.safe_load(yaml_text)
+def read_pgm(pgm: bytes) -> np.ndarray:
+    """A binary PGM (P5, maxval 255) as its rows of bytes, top row first."""
     fields, pos = [], 0
     while len(fields) < 4:  # P5, width, height, maxval; comments run to the end of the line
         while pgm[pos : pos + 1].isspace():
@@ -35,7 +32,17 @@ def load_as_map_server(yaml_text: str, pgm: bytes) -> tuple[dict, np.ndarray]:
         pos = end
     assert fields[0] == b"P5" and fields[3] == b"255"
     w, h = int(fields[1]), int(fields[2])
-    pixels = np.frombuffer(pgm[pos + 1 : pos + 1 + w * h], dtype=np.uint8).reshape(h, w)
+    body = pgm[pos + 1 :]
+    assert len(body) == w * h
+    return np.frombuffer(body, dtype=np.uint8).reshape(h, w)
+
+
+def load_as_map_server(yaml_text: str, pgm: bytes) -> tuple[dict, np.ndarray]:
+    """What map_server loads: the YAML's keys, and the occupancy (-1 / 0 / 100, row 0 = lowest
+    y) from the PGM by trinary mode: p = (255 - v) / 255, occupied above occupied_thresh, free
+    below free_thresh, else unknown."""
+    meta = yaml.safe_load(yaml_text)
+    pixels = read_pgm(pgm)
     assert meta["mode"] == "trinary" and meta["negate"] == 0
     p = (255.0 - pixels) / 255.0
     occ = np.full(pixels.shape, -1, dtype=np.int8)

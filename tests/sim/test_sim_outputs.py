@@ -9,32 +9,10 @@ import numpy as np
 import pytest
 import yaml
 from PIL import Image
+from site_map_reader import read_pgm
 
 from sim.jobs import MappingResult
 from sim.outputs import write_outputs
-
-
-def _read_pgm(path: Path) -> np.ndarray:
-    data = path.read_bytes()
-    tokens: list[bytes] = []
-    pos = 0
-    while len(tokens) < 4:  # magic, width, height, maxval; comments start with '#'
-        while data[pos : pos + 1].isspace():
-            pos += 1
-        if data[pos : pos + 1] == b"#":
-            pos = data.index(b"\n", pos) + 1
-            continue
-        end = pos
-        while not data[end : end + 1].isspace():
-            end += 1
-        tokens.append(data[pos:end])
-        pos = end
-    assert tokens[0] == b"P5"
-    w, h, maxval = int(tokens[1]), int(tokens[2]), int(tokens[3])
-    assert maxval == 255
-    body = data[pos + 1 :]
-    assert len(body) == w * h
-    return np.frombuffer(body, dtype=np.uint8).reshape(h, w)
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +23,7 @@ def written(rocky_h4: MappingResult, tmp_path_factory: pytest.TempPathFactory) -
 def test_pgm_is_the_trinary_map_top_row_first(
     written: dict[str, Path], rocky_h4: MappingResult
 ) -> None:
-    img = _read_pgm(written["pgm"])
+    img = read_pgm(written["pgm"].read_bytes())
     assert set(np.unique(img)) <= {0, 205, 254}
     t = rocky_h4.map_trinary()
     expected = np.select([t == 0, t == 100], [254, 0], 205)[::-1]
@@ -65,7 +43,7 @@ def test_yaml_has_the_map_server_fields(written: dict[str, Path], rocky_h4: Mapp
     assert meta["occupied_thresh"] == pytest.approx(0.65)
     assert meta["free_thresh"] == pytest.approx(0.196)  # 205 (occupancy 0.196) stays unknown
     # The map's extent covers the hexagon.
-    img = _read_pgm(written["pgm"])
+    img = read_pgm(written["pgm"].read_bytes())
     x0, y0 = meta["origin"][:2]
     xmin, ymin, xmax, ymax = rocky_h4.hexagon.bbox
     assert x0 <= xmin and y0 <= ymin
