@@ -14,6 +14,7 @@ from collections.abc import Iterator
 import msgpack
 import pytest
 from algosdk import encoding, transaction
+from http_probes import assert_silent_connections_closed
 
 from deploy import network
 from devnet import Devnet, DevnetConfig, genesis
@@ -262,18 +263,8 @@ def test_protocol_errors_are_answered_in_json(net: Devnet, raw: bytes, status: i
 
 
 def test_silent_connections_are_closed_after_the_timeout(net: Devnet) -> None:
-    socks = [socket.create_connection(("127.0.0.1", net.ports["algod"])) for _ in range(40)]
-    half = socket.create_connection(("127.0.0.1", net.ports["algod"]))
-    half.sendall(b"GET /v2/status HTTP/1.1\r\nHost: x\r\n")  # headers never finished
-    socks.append(half)
-    try:
-        deadline = time.time() + IDLE_S + 10
-        for sock in socks:
-            sock.settimeout(max(0.1, deadline - time.time()))
-            assert sock.recv(1024) == b"", "the server kept a silent connection open"
-    finally:
-        for sock in socks:
-            sock.close()
+    port = net.ports["algod"]
+    assert_silent_connections_closed(port, count=40, path="/v2/status", within_s=IDLE_S + 10)
     still_serving(net)
 
 

@@ -10,6 +10,7 @@ import threading
 import time
 
 import pytest
+from http_probes import assert_silent_connections_closed
 
 from ui.server import make_server
 
@@ -88,18 +89,7 @@ def quick_server(live):
 
 
 def test_silent_and_half_open_connections_are_closed(quick_server) -> None:
-    socks = [socket.create_connection(("127.0.0.1", quick_server.port)) for _ in range(30)]
-    half = socket.create_connection(("127.0.0.1", quick_server.port))
-    half.sendall(b"GET /api/network HTTP/1.1\r\nHost: 127.0.0.1\r\n")
-    socks.append(half)
-    try:
-        deadline = time.time() + 12
-        for sock in socks:
-            sock.settimeout(max(0.1, deadline - time.time()))
-            assert sock.recv(1024) == b"", "the dashboard kept a silent connection open"
-    finally:
-        for sock in socks:
-            sock.close()
+    assert_silent_connections_closed(quick_server.port, count=30, path="/api/network", within_s=12)
 
 
 def test_a_client_that_hangs_up_is_not_an_error(quick_server, capfd, caplog) -> None:
