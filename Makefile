@@ -68,8 +68,9 @@ test-localnet: $(STAMP)  ## the on-chain tests against AlgoKit LocalNet (run `al
 mutation: $(STAMP)  ## mutation testing of the pure rules (mutmut): score per module, every survivor killed or explained
 	$(PY) scripts/mutation.py $(MUTATION_ARGS)
 
-demo: $(STAMP)  ## the main job: the end-to-end demo on the embedded devnet
-	$(PY) -m fleet.demo
+DEMO_ARGS ?=
+demo: $(STAMP)  ## the main job: the end-to-end demo on the embedded devnet (DEMO_ARGS=--keep-running leaves the market live)
+	$(PY) -m fleet.demo $(DEMO_ARGS)
 
 # The artifacts are rebuilt only when a contract's source is newer (deploy twice: one build).
 ARTIFACTS := contracts/artifacts/mapping_market/MappingMarket.arc56.json

@@ -1,12 +1,13 @@
 """``python -m devnet`` (also the ``devnet`` console script): run the embedded devnet.
 
 devnet start   [--data-dir DIR] [--port 4001] [--kmd-port 4002] [--indexer-port 8980]
-               [--block-ms 0] [--accounts 10] [--foreground]
+               [--block-ms 0] [--round-s 0] [--accounts 10] [--foreground]
 devnet stop    [--data-dir DIR]
 devnet status  [--data-dir DIR]
 devnet reset   [--data-dir DIR]       wipe the chain (restarts it if it was running)
 devnet advance N [--data-dir DIR]     make N empty blocks
 devnet accounts [--data-dir DIR]      the funded dev accounts and their mnemonics
+devnet fund ADDRESS ALGO [--data-dir DIR]   pay ALGO to ADDRESS from the dispenser
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from pathlib import Path
 
 from . import dirlock, genesis, jig
 from .faults import ServiceError
+from .fund import FundError, fund, parse_address, parse_algo
 from .node import ENV_FILE, Devnet, DevnetConfig, DevnetError, read_env_file
 
 DEFAULT_DATA_DIR = Path(__file__).resolve().parents[1] / ".devnet"  # the project's, git-ignored
@@ -65,6 +67,13 @@ def _parser() -> argparse.ArgumentParser:
         default=0,
         help="0 (default): a block per transaction group; N: gather groups for N ms per block",
     )
+    start.add_argument(
+        "--round-s",
+        type=float,
+        default=0.0,
+        help="also make an empty block every S seconds, a clock for the market's round-based "
+        "windows (default 0: rounds move only with transactions), e.g. --round-s 0.5",
+    )
     start.add_argument("--accounts", type=int, default=10, help="funded dev accounts at genesis")
     start.add_argument(
         "--eval-timeout",
@@ -79,6 +88,16 @@ def _parser() -> argparse.ArgumentParser:
     advance = with_dir(sub.add_parser("advance", help="make N empty blocks"))
     advance.add_argument("rounds", type=int)
     with_dir(sub.add_parser("accounts", help="the genesis dev accounts and mnemonics"))
+    pay = with_dir(
+        sub.add_parser(
+            "fund",
+            help="pay ALGO to an account from the dispenser",
+            description="Pay ALGO to ADDRESS from the devnet's dispenser, e.g. "
+            "`devnet fund $(cat out/demo/keys/so-1.address) 100`.",
+        )
+    )
+    pay.add_argument("address", metavar="ADDRESS", help="the account to fund (58 characters)")
+    pay.add_argument("algo", metavar="ALGO", help="how much, in ALGO (up to 6 decimals)")
     return parser
 
 
@@ -121,6 +140,8 @@ def _config_from_args(args: argparse.Namespace) -> DevnetConfig:
         raise CliError("--accounts must be between 0 and 1000")
     if not 1 <= args.eval_timeout <= 3600:
         raise CliError("--eval-timeout must be between 1 and 3600 seconds")
+    if not (args.round_s == 0 or 0.05 <= args.round_s <= 3600):
+        raise CliError("--round-s must be 0 (off) or between 0.05 and 3600 seconds")
     return DevnetConfig(
         data_dir=args.data_dir,
         host=args.host,
@@ -177,7 +198,17 @@ def _print_accounts(n: int) -> None:
 
 
 # -- commands ------------------------------------------------------------------------------------
-def run_foreground(cfg: DevnetConfig, quiet: bool = False) -> int:
+def _clock(net: Devnet, round_s: float, stop: threading.Event) -> None:
+    """An empty block every `round_s` seconds: deadlines counted in rounds then pass with time,
+    as on a real network, though nobody sends a transaction."""
+    while not stop.wait(round_s):
+        try:
+            net.chain.advance(1)
+        except Exception as exc:  # the evaluator busy or restarting: the next tick tries again
+            logging.warning("round clock: %s", exc)
+
+
+def run_foreground(cfg: DevnetConfig, quiet: bool = False, round_s: float = 0.0) -> int:
     cfg.data_dir.mkdir(parents=True, exist_ok=True)
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(levelname)s %(message)s")
     stop = threading.Event()
@@ -206,9 +237,13 @@ def run_foreground(cfg: DevnetConfig, quiet: bool = False) -> int:
     (cfg.data_dir / PID_FILE).unlink(missing_ok=True)
     _save_config(cfg)
     serving.set()
+    if round_s > 0:
+        threading.Thread(target=_clock, args=(net, round_s, stop), daemon=True).start()
     try:
         if not quiet:
             _print_banner(net)
+            if round_s > 0:
+                print(f"  clock   an empty block every {round_s:g} s")
         print("ready", flush=True)
         stop.wait()
     finally:
@@ -219,8 +254,9 @@ def run_foreground(cfg: DevnetConfig, quiet: bool = False) -> int:
 
 def start(args: argparse.Namespace) -> int:
     cfg = _config_from_args(args)
+    round_s = getattr(args, "round_s", 0.0)
     if args.foreground:
-        return run_foreground(cfg)
+        return run_foreground(cfg, round_s=round_s)
     data_dir = cfg.data_dir
     pid = _devnet_pid(data_dir)
     if pid is not None:
@@ -239,6 +275,7 @@ def start(args: argparse.Namespace) -> int:
     command += ["--kmd-port", str(cfg.kmd_port), "--indexer-port", str(cfg.indexer_port)]
     command += ["--host", cfg.host, "--token", cfg.token, "--block-ms", str(cfg.block_ms)]
     command += ["--accounts", str(cfg.accounts), "--eval-timeout", f"{cfg.eval_timeout_s:g}"]
+    command += ["--round-s", f"{round_s:g}"]
     spawned = time.time()
     with open(log_path, "ab") as log:
         proc = subprocess.Popen(
@@ -256,6 +293,8 @@ def start(args: argparse.Namespace) -> int:
     print(f"  algod   {env['ALGOD_SERVER']}:{env['ALGOD_PORT']}  token {env['ALGOD_TOKEN'][:8]}...")
     print(f"  kmd     {env['KMD_SERVER']}:{env['KMD_PORT']}")
     print(f"  indexer {env['INDEXER_SERVER']}:{env['INDEXER_PORT']}")
+    if round_s > 0:
+        print(f"  clock   an empty block every {round_s:g} s")
     print(f"  settings for clients: {data_dir / ENV_FILE}   stop with: devnet stop")
     _print_accounts(cfg.accounts)
     return 0
@@ -377,7 +416,7 @@ def reset(args: argparse.Namespace) -> int:
             data_dir=cfg.data_dir, port=cfg.algod_port, kmd_port=cfg.kmd_port,
             indexer_port=cfg.indexer_port, host=cfg.host, token=cfg.token,
             block_ms=cfg.block_ms, accounts=cfg.accounts, foreground=False,
-            eval_timeout=cfg.eval_timeout_s,
+            eval_timeout=cfg.eval_timeout_s, round_s=0.0,
         )  # fmt: skip
         return start(ns)
     return 0
@@ -402,6 +441,26 @@ def accounts(args: argparse.Namespace) -> int:
     return 0
 
 
+def fund_account(args: argparse.Namespace) -> int:
+    try:
+        address, microalgos = parse_address(args.address), parse_algo(args.algo)
+    except FundError as exc:
+        raise CliError(str(exc)) from None
+    if _devnet_pid(args.data_dir) is None or _answers(args.data_dir) is None:
+        raise CliError(f"no devnet running from {args.data_dir}: start it with `devnet start`")
+    try:
+        txid, landed, balance = fund(args.data_dir, address, microalgos)
+    except FundError as exc:
+        raise CliError(str(exc)) from None
+    except (OSError, urllib.error.URLError) as exc:
+        raise CliError(f"the devnet of {args.data_dir} does not answer: {exc}") from None
+    print(
+        f"funded {address} with {microalgos / 1e6:,.6f} ALGO from the dispenser in round "
+        f"{landed} (txn {txid}); its balance is {balance / 1e6:,.6f} ALGO"
+    )
+    return 0
+
+
 COMMANDS = {
     "start": start,
     "stop": stop,
@@ -409,6 +468,7 @@ COMMANDS = {
     "reset": reset,
     "advance": advance,
     "accounts": accounts,
+    "fund": fund_account,
 }
 
 

@@ -9,7 +9,9 @@
 4. once idle, a robot surveys a cell nobody ordered, publishes the map as an NFT and lists it;
    a second orderer, needing that cell, buys it instead of having it made;
 5. a table per cell, totals, map PNGs and an allocation picture under out/demo/, and
-   out/demo/summary.json with the same figures and a check that every microalgo is accounted for.
+   out/demo/summary.json with the same figures and a check that every microalgo is accounted for;
+6. with --keep-running, the market stays live (devnet, block clock, IPFS nodes, robots) for a
+   person to attach to with the orderer CLI or the dashboard, until Ctrl-C.
 """
 
 from __future__ import annotations
@@ -216,6 +218,12 @@ def main(argv: list[str] | None = None) -> int:
         type=int,
         default=0,
         help="robots drive only after no auction was open for this many rounds (0: at once)",
+    )
+    parser.add_argument(
+        "--keep-running",
+        action="store_true",
+        help="leave the live market running at the end (robots bidding, a block every 0.25 s) "
+        "and print how to attach to it; Ctrl-C stops it",
     )
     args = parser.parse_args(argv)
     if args.hold_rounds < 0:
@@ -424,11 +432,50 @@ def main(argv: list[str] | None = None) -> int:
         ok = conservation["ok"] and len(made) == len(rows) and bool(bought)
         if folder.nodes:
             ok = ok and summary["ipfs"]["every_fetch_from_another_node"]
+        if args.keep_running:
+            keep_running(folder, env, algorand, processes, devnet.data_dir)
         return 0 if ok else 1
     finally:
         for p in processes:
             p.stop()
         devnet.stop()
+
+
+def keep_running(folder: MarketFolder, env: dict[str, str], algorand, processes: list,
+                 devnet_dir: Path) -> None:  # fmt: skip
+    """Start the market's processes again (the accounting above needed them stopped) and serve
+    until Ctrl-C or SIGTERM, after saying how to attach."""
+    import signal
+
+    show = printer()
+    for plan in folder.nodes:
+        processes.append(node_process(folder, plan).start())
+    for plan in folder.nodes:
+        wait_ready(plan.api_url)
+    for r in folder.robots:
+        processes.append(robot_process(folder, r.name, env, show).start())
+    root = folder.root
+    say(
+        f"\nthe market keeps running: MappingMarket app {folder.app_id} on algod "
+        f"{env['ALGOD_SERVER']}:{env['ALGOD_PORT']} (a block every 0.25 s); robots "
+        f"{', '.join(r.name for r in folder.robots)} are bidding (logs in {root / 'logs'})"
+    )
+    say("attach from another terminal:")
+    say(f"  set -a; . {devnet_dir / 'devnet.env'}; set +a")
+    for p in folder.orderers:
+        say(f"  orderer quote --config {p.config_path} --seven {LAT},{LON}")
+    say(
+        f"  market-ui --orderer-config {folder.orderers[0].config_path} --robots-dir {root / 'state'}"
+    )
+    say(f"  devnet fund ADDRESS ALGO --data-dir {devnet_dir}")
+    say("stop with Ctrl-C here (robots, IPFS nodes and the devnet stop with it)")
+    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    try:
+        with BlockClock(lambda: advance_rounds(algorand, 1), interval_s=0.25):
+            while True:
+                time.sleep(3600)
+    except KeyboardInterrupt:
+        say("stopping the market")
 
 
 def entry_point() -> None:

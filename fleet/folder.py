@@ -220,6 +220,7 @@ def prepare(
         account = new_funded_account(algorand, robot_funds_microalgo)
         key = root / "keys" / f"{r.name}.mnemonic"
         write_mnemonic_file(key, mnemonic.from_private_key(account.private_key))
+        write_address_file(key, account.address)
         config = {
             "name": r.name,
             "company": r.company,
@@ -246,9 +247,9 @@ def prepare(
         made_robots.append(Participant(r.name, account, path))
     for name in orderers:
         account = new_funded_account(algorand, orderer_funds_microalgo)
-        write_mnemonic_file(
-            root / "keys" / f"{name}.mnemonic", mnemonic.from_private_key(account.private_key)
-        )
+        key = root / "keys" / f"{name}.mnemonic"
+        write_mnemonic_file(key, mnemonic.from_private_key(account.private_key))
+        write_address_file(key, account.address)
         config = {
             "name": name,
             "site": "../site.toml",
@@ -265,6 +266,14 @@ def prepare(
         path.write_text(toml_text(config))
         made_orderers.append(Participant(name, account, path))
     return MarketFolder(root, site_path, app_id, made_robots, made_orderers, content_dir, nodes)
+
+
+def write_address_file(key_path: Path, address: str) -> Path:
+    """`<name>.address` beside the key: what `devnet fund $(cat ...) ALGO` needs on a new chain
+    (the address is public; the mnemonic file stays the only secret)."""
+    path = key_path.with_suffix(".address")
+    path.write_text(address + "\n")
+    return path
 
 
 def ipfs_nodes(root: Path, companies: Sequence[str]) -> list[NodePlan]:
