@@ -31,6 +31,7 @@ from algokit_utils import AlgorandClient, SigningAccount
 
 from agents.durable import load_state, write_json_atomic
 from agents.errors import UserError
+from agents.ledger_key import bind_ledger, ledger_key
 from agents.make_or_buy import (
     CellDecision,
     Decision,
@@ -87,11 +88,15 @@ class OrdererAgent:
         self.store = store
         self.path = config.state_dir / "state.json"
         saved = load_state(self.path, OrdererState.from_json)
-        if saved is not None and (saved.address, saved.app_id) == (self.address, market.app_id):
-            self.state = saved
-        else:
-            self.state = OrdererState(self.address, market.app_id)
+        mine = saved is not None and saved.address == self.address
+        self.state = saved if mine else OrdererState(self.address, market.app_id)
+        adopted = bind_ledger(
+            self.state, ledger_key(algorand, market.app_id), self.path, existed=mine
+        )
         self.events = EventFollower(algorand, market.app_id, self.state.events_round)
+        if adopted:
+            log.warning(adopted)
+            self.save()
 
     def save(self) -> None:
         self.state.events_round = self.events.next_round

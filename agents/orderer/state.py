@@ -93,6 +93,8 @@ class OrdererState:
     jobs: dict[str, OrderedJob] = field(default_factory=dict)
     events_round: int = 0  # the next block to read for events (0: not started)
     award_prices: list[int] = field(default_factory=list)  # the market's recent winning prices
+    genesis_hash: str = ""  # the chain the ledger belongs to (agents.ledger_key)
+    genesis_digest: str = ""
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)

@@ -32,6 +32,7 @@ import numpy as np
 from algokit_utils import AlgorandClient, SigningAccount
 
 from agents.funds import group_cost, is_funds_error, shortfall, spendable
+from agents.ledger_key import bind_ledger, ledger_key
 from agents.pricing import JobPricer
 from agents.robot.config import RobotConfig
 from agents.robot.hold import QuietClock
@@ -92,7 +93,14 @@ class RobotAgent:
         self.site = site
         config.state_dir.mkdir(parents=True, exist_ok=True)  # the status file goes there too
         self.ledger = StateStore(config.state_dir / "state.json")
+        existed = self.ledger.path.exists()
         self.state: RobotState = self.ledger.load(config.name, self.address, market.app_id)
+        existed = existed and self.ledger.path.exists()  # (another account's is moved aside)
+        key = ledger_key(algorand, market.app_id)
+        adopted = bind_ledger(self.state, key, self.ledger.path, existed=existed)
+        if adopted:
+            log.warning(adopted)
+            self.ledger.save(self.state)
         pose = Pose(*self.state.pose) if self.state.pose else None
         self.world = robot_world(site, config.name, pose)
         self.planner = JobPricer(self.world, config.name, config.cost, config.mode)

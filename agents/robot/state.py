@@ -176,6 +176,8 @@ class RobotState:
     events_round: int = 0  # the next block to read for market events
     award_prices: list[int] = field(default_factory=list)  # recent winning prices (any job)
     audits: dict[str, AuditEntry] = field(default_factory=dict)  # by job id
+    genesis_hash: str = ""  # the chain the ledger belongs to (agents.ledger_key)
+    genesis_digest: str = ""
 
     def entry(self, job_id: int) -> JobEntry | None:
         return self.jobs.get(str(job_id))
@@ -218,8 +220,9 @@ class StateStore:
         state = load_state(self.path, RobotState.from_json)
         if state is None:
             return RobotState(robot=robot, address=address, app_id=app_id)
-        if state.address != address or state.app_id != app_id:
-            # Another account or another market: this ledger is not about them. Keep it aside.
+        if state.address != address:
+            # Another account: this ledger is not about it. Keep it aside. (Another market or
+            # chain is refused by agents.ledger_key: the file may hold what the robot owes.)
             self.path.rename(self.path.with_suffix(f".{state.app_id}.{state.address[:8]}.json"))
             return RobotState(robot=robot, address=address, app_id=app_id)
         return state
