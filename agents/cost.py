@@ -208,6 +208,11 @@ def format_algo(microalgo: int | float) -> str:
     return f"{microalgo / 1e6:.6f} ALGO"
 
 
+def short_algo(microalgo: int | float) -> str:
+    """1000000 -> '1 ALGO', 250000 -> '0.25 ALGO': an amount in a sentence."""
+    return f"{microalgo / 1e6:.6f}".rstrip("0").rstrip(".") + " ALGO"
+
+
 def _check_distance(distance_m: float) -> None:
     if isinstance(distance_m, bool) or not math.isfinite(distance_m) or distance_m < 0:
         raise ValueError(f"distance must be a finite number of metres >= 0 (got {distance_m!r})")

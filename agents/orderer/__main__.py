@@ -29,8 +29,9 @@ from agents.errors import ConfigError, UserError, run_cli
 from agents.make_or_buy import Order
 from agents.market_check import open_market
 from agents.market_view import owned_maps
-from agents.orderer.agent import OrdererAgent
+from agents.orderer.agent import OrdererAgent, ended_plainly
 from agents.orderer.config import MODES, load_orderer_config
+from agents.orderer.state import JobState
 from deploy.network import algorand_client
 from market.client import Market, Status, Windows
 from market.content import content_store_from_config
@@ -152,6 +153,9 @@ def print_status(agent: OrdererAgent) -> None:
                 print(f"  cell {cell}: bought NFT {p['asset']} for {format_algo(p['price'])}")
             elif key in order.jobs:
                 j = agent.state.jobs[str(order.jobs[key])]
+                if j.state == JobState.RECLAIMED:
+                    print(f"  cell {cell}: job {j.job_id} ended: {ended_plainly(j)}")
+                    continue
                 price = f" at {format_algo(j.price)}" if j.price else ""
                 nft = f", NFT {j.asset}" if j.asset else ""
                 notes = f" ({'; '.join(j.notes)})" if j.notes else ""

@@ -29,6 +29,7 @@ from typing import Any
 
 from algokit_utils import AlgorandClient, SigningAccount
 
+from agents.cost import format_algo, short_algo
 from agents.durable import load_state, write_json_atomic
 from agents.errors import UserError
 from agents.ledger_key import bind_ledger, ledger_key
@@ -290,8 +291,9 @@ class OrdererAgent:
             del record.creating[str(cell)]
             self._track(record, cell, int(result.value), current)
             actions.append(
-                f"cell {cell}: job {result.value} open, {record.max_price_microalgo} microalgo "
-                f"escrowed (bids bonded {self.market.bond_for(record.max_price_microalgo)})"
+                f"cell {_nth(record, cell)}: job {result.value} open, "
+                f"{format_algo(record.max_price_microalgo)} escrowed (each bid bonds "
+                f"{format_algo(self.market.bond_for(record.max_price_microalgo))})"
             )
             if record.mode == "sequential":
                 break
@@ -368,7 +370,7 @@ class OrdererAgent:
                 job.awarded_round = current
                 return (
                     f"job {job.job_id}: cell {job.cell_id} awarded to {job.winner[:8]}... at "
-                    f"{job.price} microalgo ({job.reveals} of {job.bids} bids revealed)"
+                    f"{format_algo(job.price)} ({job.reveals} of {job.bids} bids revealed)"
                 )
         if status == Status.EXPIRED or (
             status == Status.AWARDED and current >= onchain.delivery_end
@@ -383,8 +385,9 @@ class OrdererAgent:
                     return f"job {job.job_id}: reclaim failed ({short_error(exc)})"
             job.state = JobState.RECLAIMED
             job.finished_time = time.time()
+            job.refund_round = self.round()
             self._settle_losing_bids(job, None, current)
-            return f"job {job.job_id}: escrow reclaimed ({job.notes[-1]})"
+            return f"job {job.job_id} (cell {job.cell_id}): {ended_plainly(job)}"
         if status in (Status.DELIVERED, Status.PAID) and job.state in (
             JobState.AWARDED,
             JobState.OPEN,
@@ -609,6 +612,21 @@ class OrdererAgent:
             if not until_done or (deadline is not None and time.time() > deadline):
                 return False
             time.sleep(self.config.poll_s)
+
+
+def _nth(record: OrderRecord, cell: int) -> str:
+    """'2 of 7 (1149015056628)': where a cell stands in its order."""
+    return f"{record.cells.index(cell) + 1} of {len(record.cells)} ({cell})"
+
+
+def ended_plainly(job: OrderedJob) -> str:
+    """How a job that ended without a map reads to a person."""
+    refunded = f"{short_algo(job.max_price)} refunded" + (
+        f" in round {job.refund_round}" if job.refund_round else ""
+    )
+    if "no bid" in job.notes:
+        return f"no robot bid: {refunded}"
+    return f"{job.notes[-1] if job.notes else 'no map'}: {refunded}"
 
 
 def _decision_dict(d: CellDecision) -> dict[str, Any]:

@@ -62,6 +62,7 @@ class OrderedJob:
     bids_settled: bool = False
     seed: str = ""  # hex: the secret behind the rejection's seed commitment (revealed later)
     evidence_cid: str = ""  # the JSON of our reasons, in the content store
+    refund_round: int = 0  # when a job without a map gave the escrow back
 
     def __post_init__(self) -> None:
         self.state = JobState(self.state)  # a ledger stores the value

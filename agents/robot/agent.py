@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from algokit_utils import AlgorandClient, SigningAccount
 
+from agents.cost import format_algo
 from agents.funds import group_cost, is_funds_error, shortfall, spendable
 from agents.ledger_key import bind_ledger, ledger_key
 from agents.pricing import JobPricer
@@ -60,6 +61,7 @@ from market.metadata import DeclaredQuality, GridParams, MapFiles, MapFrame, bui
 from sim.geometry import Pose
 
 log = logging.getLogger("robot")
+WATCHING_S = 30.0  # a line at least this often while nothing happens
 
 ZERO_ADDRESS = "AAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAY5HFKQ"
 # Rounds after the reveal window before a robot closes an auction itself (the orderer's step).
@@ -135,6 +137,7 @@ class RobotAgent:
         trouble: tuple[str, str] | None = None  # (kind, text) of the failure being waited out
         since = 0.0
         backoff = Backoff(first_s=min(2.0, self.config.poll_s * 4), max_s=5.0)
+        said = time.time()
         while until is None or time.time() < until:
             try:
                 tick = self.tick()
@@ -160,7 +163,25 @@ class RobotAgent:
                 backoff.reset()
             for action in tick.actions:
                 log.info("round %d: %s", tick.round, action)
+            if tick.actions:
+                said = time.time()
+            elif time.time() - said >= WATCHING_S:  # a quiet robot still says it is there
+                log.info("round %d: %s", tick.round, self.watching())
+                said = time.time()
             time.sleep(self.config.poll_s)
+
+    def watching(self) -> str:
+        """One line for a quiet spell: what the robot has and waits for."""
+        bids = sum(
+            1
+            for e in self.state.jobs.values()
+            if e.phase in (JobPhase.COMMITTING, JobPhase.COMMITTED, JobPhase.REVEALED)
+        )
+        mapping = f", mapping job {self.state.queue[0]}" if self.state.queue else ""
+        return (
+            f"watching the market: {self.market.job_count()} job(s) so far, "
+            f"{bids} bid(s) of ours open, {len(self.state.queue)} won job(s) to map{mapping}"
+        )
 
     def tick(self) -> Tick:
         actions: list[str] = []
@@ -214,9 +235,12 @@ class RobotAgent:
                 )
                 wait = self.registration.failed()
                 return f"registration failed: {why}; retrying in {wait:.0f} s"
-            action = f"registered as a provider of {self.config.company}"
+            action = (
+                f"registered as a provider of {self.config.company} "
+                f"(stake {format_algo(int(self.market.rules.provider_stake))})"
+            )
         else:
-            action = "already registered as a provider"
+            action = f"already registered as a provider of {self.config.company}"
         self.registration.reset()
         self.state.registered = True
         self.save()
@@ -376,7 +400,10 @@ class RobotAgent:
             return f"job {job_id}: commit failed, will retry ({why})"
         entry.phase = JobPhase.COMMITTED
         self.save()
-        return f"job {job_id}: committed a sealed bid for cell {entry.cell_id}"
+        return (
+            f"job {job_id}: committed a sealed bid for cell {entry.cell_id} "
+            f"({format_algo(entry.price)}, hidden until the reveal; bond {format_algo(job.bond)})"
+        )
 
     def _reveal(self, job_id: int, job: Any, entry: JobEntry, current: int) -> str | None:
         if job.status != Status.OPEN or current + 1 > job.reveal_end:
@@ -405,7 +432,7 @@ class RobotAgent:
             return f"job {job_id}: reveal failed, will retry ({short_error(exc)})"
         entry.phase = JobPhase.REVEALED
         self.save()
-        return f"job {job_id}: revealed {entry.price} microalgo"
+        return f"job {job_id}: revealed our bid of {format_algo(entry.price)}"
 
     def _await_award(self, job_id: int, job: Any, entry: JobEntry, current: int) -> str | None:
         if job.status == Status.OPEN:
@@ -427,10 +454,10 @@ class RobotAgent:
             self.state.queue.append(job_id)
             self._follow_planner_order()
             self.save()
-            return f"job {job_id}: WON cell {entry.cell_id} at {job.price} microalgo"
+            return f"job {job_id}: WON cell {entry.cell_id} at {format_algo(job.price)}"
         entry.phase = JobPhase.LOST
         if job.status != Status.EXPIRED:
-            entry.reason = "another bid won"
+            entry.reason = f"another bid won at {format_algo(job.price)}"
         elif job.reveals < job.bids:
             entry.reason = "auction void: a bid was left sealed"
         else:
