@@ -37,6 +37,7 @@ class Decision(StrEnum):
     MAKE = "make"  # open an auction to have it made
     NONE = "none"  # neither buying nor making fits the budget
     IN_PROGRESS = "in_progress"  # the SO's own job (or order) for the cell is not finished yet
+    UNSERVED = "unserved"  # making it is the only way, but no robot works there: nobody would bid
 
 
 @dataclass(frozen=True)
@@ -194,11 +195,14 @@ def decide_cell(
     listings: Sequence[ListingOffer],
     evidence: MakeEvidence,
     in_progress: str | None = None,
+    unserved: str | None = None,
 ) -> CellDecision:
     """Steps 2-5 for one cell of the order (supply and cost are looked at even for an owned map,
     so that the performance measures know what owning it saved). `in_progress` says what the SO
     already has under way for the cell (a job still open, a cell queued in an earlier order):
-    like a held map, it is not made or bought twice."""
+    like a held map, it is not made or bought twice. `unserved` says why no robot works in the
+    cell (outside every robot's site): a cell that would be made is then UNSERVED instead, since
+    its escrow would wait out an auction nobody enters (the SO may order it anyway)."""
     reasons: list[str] = []
     # Step 2: own maps.
     mine = [m for m in owned if m.cell_id == cell_id]
@@ -276,6 +280,13 @@ def decide_cell(
         else:
             why = f"it saves {_saving(make_price, buy_price)} against making it"
         return result(Decision.BUY, f"{_listing_name(listing)}: {why}", buy_price)
+    if make_ok and unserved:
+        reasons.append(f"service: nobody serves this cell: {unserved}")
+        return result(
+            Decision.UNSERVED,
+            "no robot is expected to bid; order it anyway to open a job all the same",
+            make_price,
+        )
     if make_ok:
         if listing is None:
             why = "no suitable map is for sale"

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+from decimal import Decimal, InvalidOperation
 from pathlib import Path
 from urllib.error import URLError
 
@@ -39,11 +40,46 @@ def parse_grid(text: str) -> Grid:
     return Grid(m=m, n=n, radius_m=radius)
 
 
+def algo_amount(text: str) -> int:
+    """An amount in ALGO (up to 6 decimals) as microalgos."""
+    try:
+        amount = Decimal(text)
+    except InvalidOperation:
+        raise argparse.ArgumentTypeError(f"expected ALGO, like 0.1, not {text!r}") from None
+    micro = amount * 1_000_000
+    if not amount.is_finite() or amount < 0 or micro != micro.to_integral_value():
+        raise argparse.ArgumentTypeError(f"ALGO is >= 0 with at most 6 decimals, not {text!r}")
+    return int(micro)
+
+
+def _amount(algo: int | None, micro: int | None, old: str, new: str, default: int) -> int:
+    """The new ALGO flag's value, else the deprecated microalgo flag's (said once), else the
+    default."""
+    if algo is not None:
+        return algo
+    if micro is not None:
+        print(f"note: {old} (microalgo) is deprecated: use {new} {micro / 1e6:g} (ALGO)")
+        return micro
+    return default
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m deploy", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m deploy",
+        description=__doc__.split("\n")[0],
+        epilog="example:\n  python -m deploy --bond 0.1 --provider-stake 1",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     rules = DEFAULT_RULES
     parser.add_argument(
-        "--bond-floor", type=int, default=rules.bond_floor, help="least bid bond, microalgo"
+        "--bond",
+        type=algo_amount,
+        default=None,
+        metavar="ALGO",
+        help=f"least bid bond, ALGO (default {rules.bond_floor / 1e6:g}), e.g. --bond 0.1",
+    )
+    parser.add_argument(
+        "--bond-floor", type=int, default=None, help="deprecated: --bond in ALGO (microalgo)"
     )
     parser.add_argument(
         "--bond-bps",
@@ -52,7 +88,14 @@ def main(argv: list[str] | None = None) -> int:
         help="bid bond as basis points of a job's max_price, when above the floor",
     )
     parser.add_argument(
-        "--stake", type=int, default=rules.provider_stake, help="provider stake, microalgo"
+        "--provider-stake",
+        type=algo_amount,
+        default=None,
+        metavar="ALGO",
+        help=f"what a robot stakes to register, ALGO (default {rules.provider_stake / 1e6:g})",
+    )
+    parser.add_argument(
+        "--stake", type=int, default=None, help="deprecated: --provider-stake in ALGO (microalgo)"
     )
     parser.add_argument(
         "--grid",
@@ -66,13 +109,17 @@ def main(argv: list[str] | None = None) -> int:
         "--deployments", type=Path, default=DEPLOYMENTS_FILE, help="where app ids are recorded"
     )
     args = parser.parse_args(argv)
+    bond_floor = _amount(args.bond, args.bond_floor, "--bond-floor", "--bond", rules.bond_floor)
+    stake = _amount(
+        args.provider_stake, args.stake, "--stake", "--provider-stake", rules.provider_stake
+    )
     settings = network_env()
     server = settings.get("ALGOD_SERVER", "?") + (
         f":{settings['ALGOD_PORT']}" if settings.get("ALGOD_PORT") else ""
     )
     try:
         chosen = dataclasses.replace(
-            rules, bond_floor=args.bond_floor, bond_bps=args.bond_bps, provider_stake=args.stake
+            rules, bond_floor=bond_floor, bond_bps=args.bond_bps, provider_stake=stake
         )
         config = MarketConfig(rules=chosen, grid=args.grid, name=args.name)
         algorand = algorand_client()

@@ -24,16 +24,16 @@ from algokit_utils import AlgorandClient
 
 from agents.accounts import load_account
 from agents.cli_types import latlon
-from agents.cost import format_algo
+from agents.cost import format_algo, short_algo
 from agents.errors import ConfigError, UserError, run_cli
-from agents.make_or_buy import Order
+from agents.make_or_buy import Decision, Order
 from agents.market_check import open_market
 from agents.market_view import owned_maps
 from agents.orderer.agent import OrdererAgent, ended_plainly
 from agents.orderer.config import MODES, load_orderer_config
 from agents.orderer.state import JobState
 from deploy.network import algorand_client
-from market.client import Market, Status, Windows
+from market.client import PROVIDER_PREFIX, Market, Status, Windows
 from market.content import content_store_from_config
 
 log = logging.getLogger("orderer")
@@ -205,45 +205,165 @@ def _export_site(agent: OrdererAgent, cells: list[int] | None, out: Path) -> int
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="orderer", description=__doc__.split("\n")[0])
+CONFIG = "out/demo/orderers/so-1.toml"
+EXAMPLES = {
+    "quote": f"orderer quote --config {CONFIG} --seven 10,20 --max-price 0.5",
+    "order": f"orderer order --config {CONFIG} --cells 1149015056628,1149015580917 --timeout 300",
+    "follow": f"orderer follow --config {CONFIG} --timeout 600",
+    "status": f"orderer status --config {CONFIG}",
+    "sell": f"orderer sell --config {CONFIG} --asset 1029 --price 0.8",
+    "delist": f"orderer delist --config {CONFIG} --asset 1029",
+    "accept": f"orderer accept --config {CONFIG} 3",
+    "export-site": f"orderer export-site --config {CONFIG} --out out/site-map",
+}
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="orderer",
+        description=__doc__.split("\n")[0],
+        epilog="amounts are in ALGO, windows in rounds, distances in metres; e.g.\n  "
+        + EXAMPLES["quote"],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sub = parser.add_subparsers(dest="command", required=True)
 
     def add(name: str, help_text: str) -> argparse.ArgumentParser:
-        p = sub.add_parser(name, help=help_text)
-        p.add_argument("--config", required=True, help="the orderer's TOML config")
+        p = sub.add_parser(
+            name,
+            help=help_text,
+            description=help_text[0].upper() + help_text[1:] + ".",
+            epilog=f"example:\n  {EXAMPLES[name]}",
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        p.add_argument("--config", required=True, metavar="PATH", help="the orderer's TOML config")
         return p
 
     for name in ("quote", "order"):
-        p = add(name, "make-or-buy per cell" if name == "quote" else "order maps of cells")
+        p = add(
+            name,
+            "make-or-buy per cell, with reasons (nothing is paid)"
+            if name == "quote"
+            else "order maps of cells: buy listed ones, open a job for each to make, follow",
+        )
         where = p.add_mutually_exclusive_group(required=True)
-        where.add_argument("--cells", type=_cells, help="cell ids, comma separated")
-        where.add_argument("--near", type=latlon, help="LAT,LON: cells around this point")
-        where.add_argument("--seven", type=latlon, help="LAT,LON: the paper's 7 hexagons there")
-        p.add_argument("--radius-m", type=float, default=None, help="with --near: radius, m")
-        p.add_argument("--resolution", type=float, default=None, help="metres per map cell")
-        p.add_argument("--min-coverage", type=int, default=None, help="per mille of the cell")
-        p.add_argument("--max-price", type=float, default=None, help="budget per cell, ALGO")
+        where.add_argument(
+            "--cells", type=_cells, metavar="ID,ID", help="cell ids, comma separated (integers)"
+        )
+        where.add_argument(
+            "--near", type=latlon, metavar="LAT,LON", help="LAT,LON in degrees: cells around it"
+        )
+        where.add_argument(
+            "--seven",
+            type=latlon,
+            metavar="LAT,LON",
+            help="LAT,LON in degrees: the 7 hexagons there",
+        )
+        p.add_argument(
+            "--radius-m", type=float, default=None, metavar="M", help="with --near: radius, metres"
+        )
+        p.add_argument(
+            "--resolution",
+            type=float,
+            default=None,
+            metavar="M",
+            help="metres per map cell, at most",
+        )
+        p.add_argument(
+            "--min-coverage",
+            type=int,
+            default=None,
+            metavar="PERMILLE",
+            help="per mille of the cell, 0-1000",
+        )
+        p.add_argument(
+            "--max-price", type=float, default=None, metavar="ALGO", help="budget per cell, ALGO"
+        )
         if name == "order":
-            p.add_argument("--mode", choices=MODES, default=None)
+            p.add_argument("--mode", choices=MODES, default=None, help="one job at a time or all")
             p.add_argument("--no-wait", action="store_true", help="return once the order is placed")
-            p.add_argument("--timeout", type=float, default=None, help="stop following after S s")
+            p.add_argument(
+                "--timeout",
+                type=float,
+                default=None,
+                metavar="S",
+                help="stop following after this, seconds",
+            )
+            p.add_argument(
+                "--anyway",
+                action="store_true",
+                help="also open jobs for cells nobody serves (outside the robots' site)",
+            )
     p = add("follow", "follow open orders until they finish")
-    p.add_argument("--timeout", type=float, default=None)
+    p.add_argument(
+        "--timeout", type=float, default=None, metavar="S", help="stop after this, seconds"
+    )
     add("status", "every order and job")
     p = add("sell", "list a map NFT we hold for sale on the market")
-    p.add_argument("--asset", type=int, required=True)
-    p.add_argument("--price", type=float, required=True, help="ALGO")
+    p.add_argument(
+        "--asset", type=int, required=True, metavar="ASSET_ID", help="the map NFT's asset id"
+    )
+    p.add_argument("--price", type=float, required=True, metavar="ALGO", help="asking price, ALGO")
     p = add("delist", "take a listed map NFT back")
-    p.add_argument("--asset", type=int, required=True)
-    p = add("accept", "validate a delivered job and accept it")
-    p.add_argument("job_id", type=int)
+    p.add_argument(
+        "--asset", type=int, required=True, metavar="ASSET_ID", help="the map NFT's asset id"
+    )
+    p = add("accept", "validate a delivered job and accept it (pays the robot)")
+    p.add_argument("job_id", type=int, help="the job's id (see `orderer status`)")
     p.add_argument("--force", action="store_true", help="accept even if validation fails")
     p = add("export-site", "stitch the maps we hold into one map_server map (PGM, YAML, PNG)")
-    p.add_argument("--cells", type=_cells, default=None, help="cell ids (default: every held map)")
     p.add_argument(
-        "--out", type=Path, required=True, help="folder for site.pgm, site.yaml, site.png"
+        "--cells", type=_cells, default=None, metavar="ID,ID", help="cell ids (default: all held)"
     )
+    p.add_argument(
+        "--out", type=Path, required=True, metavar="DIR", help="folder for site.pgm, .yaml, .png"
+    )
+    return parser
+
+
+def _our_listing(agent: OrdererAgent, asset: int):
+    """This orderer's listing of `asset`, or None (also for an asset that is no market map)."""
+    try:
+        listings = agent.market.listings_for_cell(agent.market.cell_of_asset(asset))
+    except Exception:
+        return None
+    listing = listings.get(asset)
+    return listing if listing is not None and str(listing.seller) == agent.address else None
+
+
+def _confirm_unserved(agent: OrdererAgent, order: Order) -> bool:
+    """Ask before opening jobs nobody would bid on: a yes on a terminal; else refuse (nothing
+    is placed) and name --anyway. False: there are none, go on without them."""
+    decisions = agent.quote(order)
+    unserved = [d for d in decisions if d.decision is Decision.UNSERVED]
+    if not _registered_providers(agent.market):
+        print(f"note: no robot is registered on market app {agent.market.app_id} yet")
+    if not unserved:
+        return False
+    cells = ", ".join(str(d.cell_id) for d in unserved)
+    why = unserved[0].reasons[-2].removeprefix("service: ")
+    if sys.stdin.isatty():
+        print_decisions(decisions)
+        answer = input(f"{len(unserved)} cell(s) ({cells}): {why}. Order anyway? [y/N] ")
+        if answer.strip().lower() in ("y", "yes"):
+            return True
+        raise UserError("order not placed (nothing paid)")
+    raise UserError(
+        f"{len(unserved)} cell(s) ({cells}): {why}; nothing placed: order them anyway with "
+        "--anyway (each escrows its budget until its auction ends without a bid)"
+    )
+
+
+def _registered_providers(market: Market) -> int:
+    return sum(
+        1
+        for name in market.box_names()
+        if name.startswith(PROVIDER_PREFIX) and len(name) == len(PROVIDER_PREFIX) + 32
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _parser()
     args = parser.parse_args(argv)
     _quiet_libraries()
     if getattr(args, "radius_m", None) is not None and args.radius_m < 0:
@@ -268,7 +388,8 @@ def main(argv: list[str] | None = None) -> int:
             delivery=d.delivery_rounds,
             accept=d.accept_rounds,
         )
-        record, decisions = agent.place_order(order, args.mode or d.mode, windows)
+        anyway = args.anyway or _confirm_unserved(agent, order)
+        record, decisions = agent.place_order(order, args.mode or d.mode, windows, anyway=anyway)
         print_decisions(decisions)
         print(
             f"order {record.order_id} placed: {len(record.to_make)} job(s) to open, "
@@ -293,6 +414,13 @@ def main(argv: list[str] | None = None) -> int:
             for m in owned_maps(agent.algorand, agent.market, agent.store, agent.address)
         }
         if args.asset not in held:
+            listed = _our_listing(agent, args.asset)
+            if listed is not None:
+                raise UserError(
+                    f"NFT {args.asset} is already listed by {agent.config.name} at "
+                    f"{short_algo(int(listed.price))} (until round {listed.expires_round}); "
+                    "to change the price, `orderer delist` it and sell it again"
+                )
             raise UserError(f"{agent.config.name} holds no map NFT {args.asset} of this market")
         agent.market.list_map(agent.address, args.asset, price=round(args.price * 1e6))
         print(f"listed NFT {args.asset} (cell {held[args.asset].cell_id}) for {args.price} ALGO")

@@ -88,6 +88,7 @@ class OrdererAgent:
         self.market = market
         self.store = store
         self.path = config.state_dir / "state.json"
+        self._site_cells: frozenset[int] | None = None
         saved = load_state(self.path, OrdererState.from_json)
         mine = saved is not None and saved.address == self.address
         self.state = saved if mine else OrdererState(self.address, market.app_id)
@@ -122,8 +123,29 @@ class OrdererAgent:
         for cell in order.cells:
             offers = listings_for_cell(self.algorand, self.market, self.store, cell)
             offers = [o for o in offers if o.seller != self.address]
-            decisions.append(decide_cell(order, cell, owned, offers, evidence, under_way.get(cell)))
+            decisions.append(
+                decide_cell(
+                    order, cell, owned, offers, evidence, under_way.get(cell), self.unserved(cell)
+                )
+            )
         return decisions
+
+    def unserved(self, cell: int) -> str | None:
+        """Why no robot works in `cell`, or None. The chain does not say where robots serve;
+        the site file the robots share (the orderer's `site`) does: a robot passes every job
+        outside it. Without a site the orderer cannot tell, and assumes the cell is served."""
+        if self.config.site_path is None:
+            return None
+        if self._site_cells is None:
+            from agents.site import load_site
+
+            self._site_cells = frozenset(load_site(self.config.site_path).cell_ids)
+        if cell in self._site_cells:
+            return None
+        return (
+            f"it is outside the robots' site ({self.config.site_path}, "
+            f"{len(self._site_cells)} cells)"
+        )
 
     def cells_in_progress(self) -> dict[int, str]:
         """Cells this orderer already has under way, with what: a job whose map may still come
@@ -153,18 +175,19 @@ class OrdererAgent:
             raise OrderError(f"{problem} (set them in the [order] table)")
 
     def place_order(
-        self, order: Order, mode: str, windows: Windows
+        self, order: Order, mode: str, windows: Windows, *, anyway: bool = False
     ) -> tuple[OrderRecord, list[CellDecision]]:
         """Record the order and its decisions; buy the listed maps now. Jobs open in `step`.
         Windows the market refuses, or an order the account cannot pay for, are refused
-        (UserError) before anything happens."""
+        (UserError) before anything happens. Cells nobody serves are made only `anyway`."""
         self.check_windows(windows)
         decisions = self.quote(order)
         max_price = order.max_price_microalgo or self.config.order.max_price_microalgo
         waiting = sum(len(o.to_make) + len(o.creating) for o in self.state.orders if not o.done)
         check_order_funds(
-            self.algorand, self.config.name, self.address, decisions, max_price, waiting
-        )
+            self.algorand, self.config.name, self.address, decisions, max_price, waiting,
+            _made(anyway=anyway),
+        )  # fmt: skip
         record = OrderRecord(
             order_id=len(self.state.orders) + 1,
             cells=list(order.cells),
@@ -175,7 +198,7 @@ class OrdererAgent:
             windows=asdict(windows),
             created_time=time.time(),
             decisions=[_decision_dict(d) for d in decisions],
-            to_make=[d.cell_id for d in decisions if d.decision is Decision.MAKE],
+            to_make=[d.cell_id for d in decisions if d.decision in _made(anyway=anyway)],
         )
         self.state.orders.append(record)
         self.save()
@@ -612,6 +635,10 @@ class OrdererAgent:
             if not until_done or (deadline is not None and time.time() > deadline):
                 return False
             time.sleep(self.config.poll_s)
+
+
+def _made(*, anyway: bool) -> tuple[Decision, ...]:
+    return (Decision.MAKE, Decision.UNSERVED) if anyway else (Decision.MAKE,)
 
 
 def _nth(record: OrderRecord, cell: int) -> str:

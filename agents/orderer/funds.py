@@ -39,9 +39,13 @@ class OrderCost:
 
 
 def order_cost(
-    decisions: Sequence[CellDecision], max_price: int, pending_jobs: int = 0
+    decisions: Sequence[CellDecision],
+    max_price: int,
+    pending_jobs: int = 0,
+    made: tuple[Decision, ...] = (Decision.MAKE,),
 ) -> OrderCost:
-    makes = sum(1 for d in decisions if d.decision is Decision.MAKE)
+    """`made`: the decisions that open a job (with "order anyway", UNSERVED too)."""
+    makes = sum(1 for d in decisions if d.decision in made)
     buys = sum(
         d.listing.price_microalgo + ASSET_MBR + FEES_PER_PURCHASE
         for d in decisions
@@ -58,9 +62,10 @@ def check_order_funds(
     decisions: Sequence[CellDecision],
     max_price: int,
     pending_jobs: int = 0,
+    made: tuple[Decision, ...] = (Decision.MAKE,),
 ) -> OrderCost:
     """The order's cost if the account can cover it; else UserError saying by how much not."""
-    cost = order_cost(decisions, max_price, pending_jobs)
+    cost = order_cost(decisions, max_price, pending_jobs, made)
     have = spendable(algorand, address)
     if cost.total <= have:
         return cost

@@ -14,7 +14,7 @@ import sys
 import time
 
 from agents.accounts import load_account
-from agents.cost import format_algo
+from agents.cost import format_algo, short_algo
 from agents.durable import load_state
 from agents.errors import ConfigError, UserError, run_cli
 from agents.funds import spendable
@@ -78,17 +78,36 @@ def _quiet_libraries() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="robot-agent", description=__doc__.split("\n")[0])
+    config = "out/demo/robots/alpha-1.toml"
+    parser = argparse.ArgumentParser(
+        prog="robot-agent",
+        description=__doc__.split("\n")[0],
+        epilog=f"amounts are in ALGO (the config's [bidding] max_bond_algo too); e.g.\n"
+        f"  robot-agent run --config {config}",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sub = parser.add_subparsers(dest="command", required=True)
-    for name, help_text in (
-        ("run", "run the robot until stopped"),
-        ("check", "validate the config and show the account"),
-        ("status", "show the robot's ledger"),
+    for name, help_text, example in (
+        ("run", "run the robot until stopped", "--for-seconds 600"),
+        ("check", "validate the config and show the account", ""),
+        ("status", "show the robot's ledger (prices in ALGO)", ""),
     ):
-        p = sub.add_parser(name, help=help_text)
-        p.add_argument("--config", required=True, help="the robot's TOML config")
+        p = sub.add_parser(
+            name,
+            help=help_text,
+            description=help_text[0].upper() + help_text[1:] + ".",
+            epilog=f"example:\n  robot-agent {name} --config {config} {example}".rstrip(),
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        p.add_argument("--config", required=True, metavar="PATH", help="the robot's TOML config")
         if name == "run":
-            p.add_argument("--for-seconds", type=float, default=None, help="stop after this long")
+            p.add_argument(
+                "--for-seconds",
+                type=float,
+                default=None,
+                metavar="S",
+                help="stop after this many seconds (default: until Ctrl-C or SIGTERM)",
+            )
     args = parser.parse_args(argv)
     _quiet_libraries()
 
@@ -103,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
         for job_id, entry in sorted(state.jobs.items(), key=lambda kv: int(kv[0])):
             print(
                 f"  job {job_id:>4}  cell {entry.cell_id}  {entry.phase:<10}"
-                f"  price {entry.price}  {entry.reason}"
+                f"  price {short_algo(entry.price) if entry.price else '-'}  {entry.reason}"
             )
         return 0
 

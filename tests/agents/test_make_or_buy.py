@@ -81,6 +81,26 @@ def test_a_cell_already_under_way_is_neither_made_nor_bought_again():
     assert decide_cell(ORDER, 42, [], [], AUCTIONS, None).decision is Decision.MAKE
 
 
+def test_a_cell_nobody_serves_is_not_made_but_can_be_bought():
+    outside = "it is outside the robots' site (site.toml, 19 cells)"
+    d = decide_cell(ORDER, 42, [], [], AUCTIONS, unserved=outside)
+    assert d.decision is Decision.UNSERVED
+    assert f"service: nobody serves this cell: {outside}" in d.reasons
+    assert d.reasons[-1].startswith("decision: unserved: no robot is expected to bid")
+    # a listed map needs no robot: buying it is still the answer, and so is a map held
+    assert decide_cell(ORDER, 42, [], [listing(1)], AUCTIONS, unserved=outside).decision is (
+        Decision.BUY
+    )
+    owned = [OwnedMap(42, 777, 0.04, 990)]
+    assert decide_cell(ORDER, 42, owned, [], AUCTIONS, unserved=outside).decision is (
+        Decision.OWNED
+    )
+    # over the budget it is NONE, as for a served cell: ordering anyway would not help
+    cheap = Order(cells=(42,), resolution_m=0.05, min_coverage_permille=900, max_price_microalgo=1)
+    assert decide_cell(cheap, 42, [], [], AUCTIONS, unserved=outside).decision is Decision.NONE
+    assert decide_cell(ORDER, 42, [], [], AUCTIONS, unserved=None).decision is Decision.MAKE
+
+
 def test_listings_that_fall_short_are_named_and_not_bought():
     offered = [listing(10, resolution=0.2, coverage=500, listing_id=3), listing(10, cell=99)]
     d = decide_cell(ORDER, 42, [], offered, AUCTIONS)
