@@ -342,8 +342,8 @@ def _confirm_unserved(agent: OrdererAgent, order: Order) -> bool:
         return False
     cells = ", ".join(str(d.cell_id) for d in unserved)
     why = unserved[0].reasons[-2].removeprefix("service: ")
+    print_decisions(decisions)
     if sys.stdin.isatty():
-        print_decisions(decisions)
         answer = input(f"{len(unserved)} cell(s) ({cells}): {why}. Order anyway? [y/N] ")
         if answer.strip().lower() in ("y", "yes"):
             return True
