@@ -228,10 +228,10 @@ class OrdererAgent:
         }
         self.save()
         log.info(
-            "cell %d: bought map NFT %d for %d microalgo",
+            "cell %d: bought map NFT %d for %s",
             decision.cell_id,
             listing.asset_id,
-            listing.price_microalgo,
+            format_algo(listing.price_microalgo),
         )
 
     # ------------------------------------------------------------------ following the jobs

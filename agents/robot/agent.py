@@ -494,7 +494,7 @@ class RobotAgent:
             entry.phase = JobPhase.DONE
             entry.reason = "claimed: the orderer did not accept in time"
             self.save()
-            return f"job {job_id}: claimed {entry.paid} microalgo after the acceptance deadline"
+            return f"job {job_id}: claimed {format_algo(entry.paid)} after the acceptance deadline"
         return None
 
     # ------------------------------------------------------------------ serving as an auditor
@@ -759,7 +759,7 @@ class RobotAgent:
             entry.phase = JobPhase.DONE
             entry.reason = entry.reason or "accepted and paid"
             self.save()
-            return f"job {job_id}: paid {entry.paid} microalgo ({entry.reason})"
+            return f"job {job_id}: paid {format_algo(entry.paid)} ({entry.reason})"
         if entry.phase in (JobPhase.COMMITTED, JobPhase.REVEALED, JobPhase.COMMITTING):
             entry.phase = JobPhase.LOST
             entry.reason = entry.reason or "job finished without us"
@@ -1099,7 +1099,7 @@ class RobotAgent:
         self.save()
         return (
             f"published cell {survey.cell_id} as NFT {survey.asset}, listed for "
-            f"{survey.price} microalgo (metadata {survey.metadata_cid})"
+            f"{format_algo(survey.price)} (metadata {survey.metadata_cid})"
         )
 
     def _relist(self, survey: SurveyEntry) -> str | None:
