@@ -470,6 +470,7 @@ def keep_running(folder: MarketFolder, env: dict[str, str], algorand, processes:
     say(f"  devnet fund ADDRESS ALGO --data-dir {devnet_dir}")
     say("stop with Ctrl-C here (robots, IPFS nodes and the devnet stop with it)")
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # even if started in the background
     try:
         with BlockClock(lambda: advance_rounds(algorand, 1), interval_s=0.25):
             while True:
