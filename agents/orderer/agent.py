@@ -29,8 +29,10 @@ from typing import Any
 
 from algokit_utils import AlgorandClient, SigningAccount
 
+from agents.cost import format_algo, short_algo
 from agents.durable import load_state, write_json_atomic
 from agents.errors import UserError
+from agents.ledger_key import bind_ledger, ledger_key
 from agents.make_or_buy import (
     CellDecision,
     Decision,
@@ -86,12 +88,17 @@ class OrdererAgent:
         self.market = market
         self.store = store
         self.path = config.state_dir / "state.json"
+        self._site_cells: frozenset[int] | None = None
         saved = load_state(self.path, OrdererState.from_json)
-        if saved is not None and (saved.address, saved.app_id) == (self.address, market.app_id):
-            self.state = saved
-        else:
-            self.state = OrdererState(self.address, market.app_id)
+        mine = saved is not None and saved.address == self.address
+        self.state = saved if mine else OrdererState(self.address, market.app_id)
+        adopted = bind_ledger(
+            self.state, ledger_key(algorand, market.app_id), self.path, existed=mine
+        )
         self.events = EventFollower(algorand, market.app_id, self.state.events_round)
+        if adopted:
+            log.warning(adopted)
+            self.save()
 
     def save(self) -> None:
         self.state.events_round = self.events.next_round
@@ -116,8 +123,29 @@ class OrdererAgent:
         for cell in order.cells:
             offers = listings_for_cell(self.algorand, self.market, self.store, cell)
             offers = [o for o in offers if o.seller != self.address]
-            decisions.append(decide_cell(order, cell, owned, offers, evidence, under_way.get(cell)))
+            decisions.append(
+                decide_cell(
+                    order, cell, owned, offers, evidence, under_way.get(cell), self.unserved(cell)
+                )
+            )
         return decisions
+
+    def unserved(self, cell: int) -> str | None:
+        """Why no robot works in `cell`, or None. The chain does not say where robots serve;
+        the site file the robots share (the orderer's `site`) does: a robot passes every job
+        outside it. Without a site the orderer cannot tell, and assumes the cell is served."""
+        if self.config.site_path is None:
+            return None
+        if self._site_cells is None:
+            from agents.site import load_site
+
+            self._site_cells = frozenset(load_site(self.config.site_path).cell_ids)
+        if cell in self._site_cells:
+            return None
+        return (
+            f"it is outside the robots' site ({self.config.site_path}, "
+            f"{len(self._site_cells)} cells)"
+        )
 
     def cells_in_progress(self) -> dict[int, str]:
         """Cells this orderer already has under way, with what: a job whose map may still come
@@ -147,18 +175,19 @@ class OrdererAgent:
             raise OrderError(f"{problem} (set them in the [order] table)")
 
     def place_order(
-        self, order: Order, mode: str, windows: Windows
+        self, order: Order, mode: str, windows: Windows, *, anyway: bool = False
     ) -> tuple[OrderRecord, list[CellDecision]]:
         """Record the order and its decisions; buy the listed maps now. Jobs open in `step`.
         Windows the market refuses, or an order the account cannot pay for, are refused
-        (UserError) before anything happens."""
+        (UserError) before anything happens. Cells nobody serves are made only `anyway`."""
         self.check_windows(windows)
         decisions = self.quote(order)
         max_price = order.max_price_microalgo or self.config.order.max_price_microalgo
         waiting = sum(len(o.to_make) + len(o.creating) for o in self.state.orders if not o.done)
         check_order_funds(
-            self.algorand, self.config.name, self.address, decisions, max_price, waiting
-        )
+            self.algorand, self.config.name, self.address, decisions, max_price, waiting,
+            _made(anyway=anyway),
+        )  # fmt: skip
         record = OrderRecord(
             order_id=len(self.state.orders) + 1,
             cells=list(order.cells),
@@ -169,7 +198,7 @@ class OrdererAgent:
             windows=asdict(windows),
             created_time=time.time(),
             decisions=[_decision_dict(d) for d in decisions],
-            to_make=[d.cell_id for d in decisions if d.decision is Decision.MAKE],
+            to_make=[d.cell_id for d in decisions if d.decision in _made(anyway=anyway)],
         )
         self.state.orders.append(record)
         self.save()
@@ -199,10 +228,10 @@ class OrdererAgent:
         }
         self.save()
         log.info(
-            "cell %d: bought map NFT %d for %d microalgo",
+            "cell %d: bought map NFT %d for %s",
             decision.cell_id,
             listing.asset_id,
-            listing.price_microalgo,
+            format_algo(listing.price_microalgo),
         )
 
     # ------------------------------------------------------------------ following the jobs
@@ -285,8 +314,9 @@ class OrdererAgent:
             del record.creating[str(cell)]
             self._track(record, cell, int(result.value), current)
             actions.append(
-                f"cell {cell}: job {result.value} open, {record.max_price_microalgo} microalgo "
-                f"escrowed (bids bonded {self.market.bond_for(record.max_price_microalgo)})"
+                f"cell {_nth(record, cell)}: job {result.value} open, "
+                f"{format_algo(record.max_price_microalgo)} escrowed (each bid bonds "
+                f"{format_algo(self.market.bond_for(record.max_price_microalgo))})"
             )
             if record.mode == "sequential":
                 break
@@ -363,7 +393,7 @@ class OrdererAgent:
                 job.awarded_round = current
                 return (
                     f"job {job.job_id}: cell {job.cell_id} awarded to {job.winner[:8]}... at "
-                    f"{job.price} microalgo ({job.reveals} of {job.bids} bids revealed)"
+                    f"{format_algo(job.price)} ({job.reveals} of {job.bids} bids revealed)"
                 )
         if status == Status.EXPIRED or (
             status == Status.AWARDED and current >= onchain.delivery_end
@@ -378,8 +408,9 @@ class OrdererAgent:
                     return f"job {job.job_id}: reclaim failed ({short_error(exc)})"
             job.state = JobState.RECLAIMED
             job.finished_time = time.time()
+            job.refund_round = self.round()
             self._settle_losing_bids(job, None, current)
-            return f"job {job.job_id}: escrow reclaimed ({job.notes[-1]})"
+            return f"job {job.job_id} (cell {job.cell_id}): {ended_plainly(job)}"
         if status in (Status.DELIVERED, Status.PAID) and job.state in (
             JobState.AWARDED,
             JobState.OPEN,
@@ -604,6 +635,25 @@ class OrdererAgent:
             if not until_done or (deadline is not None and time.time() > deadline):
                 return False
             time.sleep(self.config.poll_s)
+
+
+def _made(*, anyway: bool) -> tuple[Decision, ...]:
+    return (Decision.MAKE, Decision.UNSERVED) if anyway else (Decision.MAKE,)
+
+
+def _nth(record: OrderRecord, cell: int) -> str:
+    """'2 of 7 (1149015056628)': where a cell stands in its order."""
+    return f"{record.cells.index(cell) + 1} of {len(record.cells)} ({cell})"
+
+
+def ended_plainly(job: OrderedJob) -> str:
+    """How a job that ended without a map reads to a person."""
+    refunded = f"{short_algo(job.max_price)} refunded" + (
+        f" in round {job.refund_round}" if job.refund_round else ""
+    )
+    if "no bid" in job.notes:
+        return f"no robot bid: {refunded}"
+    return f"{job.notes[-1] if job.notes else 'no map'}: {refunded}"
 
 
 def _decision_dict(d: CellDecision) -> dict[str, Any]:

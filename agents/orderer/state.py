@@ -62,6 +62,7 @@ class OrderedJob:
     bids_settled: bool = False
     seed: str = ""  # hex: the secret behind the rejection's seed commitment (revealed later)
     evidence_cid: str = ""  # the JSON of our reasons, in the content store
+    refund_round: int = 0  # when a job without a map gave the escrow back
 
     def __post_init__(self) -> None:
         self.state = JobState(self.state)  # a ledger stores the value
@@ -93,6 +94,8 @@ class OrdererState:
     jobs: dict[str, OrderedJob] = field(default_factory=dict)
     events_round: int = 0  # the next block to read for events (0: not started)
     award_prices: list[int] = field(default_factory=list)  # the market's recent winning prices
+    genesis_hash: str = ""  # the chain the ledger belongs to (agents.ledger_key)
+    genesis_digest: str = ""
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
