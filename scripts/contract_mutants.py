@@ -64,7 +64,7 @@ MUTANTS: tuple[ContractMutant, ...] = (
         "a revealed price is at most max_price",
         '        assert price <= job.max_price.as_uint64(), "price above max_price"\n',
         "",
-        (ONCHAIN, "-k", "wrong_reveal_double_bid"),
+        (ONCHAIN, "-k", "above_max_price"),
     ),
     ContractMutant(
         "delivery-counts-from-creation",

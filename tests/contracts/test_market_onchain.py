@@ -410,6 +410,35 @@ def test_wrong_reveal_double_bid_and_unregistered_bidder(chain, market, orderer,
     assert market.job(job_id) is None
 
 
+def test_a_price_above_max_price_can_never_be_revealed(chain, market, orderer, robots) -> None:
+    """A bidder cannot win above the orderer's cap: its reveal is refused, its commitment stays
+    sealed, the auction is void and the orderer gets its whole escrow back."""
+    books = Books(chain, market, [orderer.address, robots[0].address])
+    created = market.create_job(
+        orderer.address,
+        next(FRESH_CELLS),
+        max_price=MAX_PRICE,
+        detail=DETAIL,
+        windows=windows(1, 1),
+    )
+    job_id = books(created, orderer.address).value
+    salt = mk.new_salt()
+    books(market.commit_bid(robots[0].address, job_id, price=MAX_PRICE + 1, salt=salt),
+          robots[0].address)  # fmt: skip
+    land_at(chain, market.job(job_id).commit_end + 1)
+    with rejected("price above max_price"):
+        market.reveal_bid(robots[0].address, job_id, price=MAX_PRICE + 1, salt=salt)
+    land_at(chain, market.job(job_id).reveal_end + 1)
+    books(market.close_auction(orderer.address, job_id), orderer.address)
+    assert market.job(job_id).status == mk.Status.EXPIRED
+    books(market.settle_bid(orderer.address, job_id, bidder=robots[0].address), orderer.address)
+    books(market.reclaim(orderer.address, job_id), orderer.address)
+    assert market.job(job_id) is None
+    assert books.delta(orderer.address) == 0  # fees aside, the orderer lost nothing
+    assert books.delta(robots[0].address) == -int(market.bond_for(MAX_PRICE))  # burned
+    books.check_conserved()
+
+
 def test_wrong_payment_amount_receiver_and_asset(chain, market, orderer, robots) -> None:
     o = orderer.address
     cell = next(FRESH_CELLS)
