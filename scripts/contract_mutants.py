@@ -85,7 +85,7 @@ MUTANTS: tuple[ContractMutant, ...] = (
         "a worse map cannot push a cell's map out of the registry",
         "flag(job.coverage.as_uint64() < current.coverage.as_uint64())",
         "flag(job.coverage.as_uint64() > current.coverage.as_uint64())",
-        (ATTACKS, "-k", "test_8_"),
+        (ATTACKS, "-k", "test_8_"),  # both test_8 tests
     ),
     ContractMutant(
         "listing-without-floor",

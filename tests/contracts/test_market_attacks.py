@@ -395,6 +395,35 @@ def test_8_a_survey_cannot_replace_a_cells_map(chain, market, orderer, honest) -
     books.check_conserved()
 
 
+def test_8_the_registry_weighs_each_figure_of_a_map(chain, market, orderer, honest) -> None:
+    """Attack 8, figure by figure: a later map with less coverage at the same resolution, or
+    coarser cells at more coverage, leaves the cell's map in place; one better on coverage and
+    as fine replaces it."""
+    robot = honest[0]
+    books = Books(chain, market, [orderer.address, robot.address])
+    cell = next(CELLS)
+
+    def paid_map(fill: int, coverage: int, resolution_mm: int) -> tuple[int, mk.CallResult]:
+        job_id, _ = sole_bid_won(chain, market, books, orderer, robot, ALGO, cell=cell)
+        fields = {"cid_digest": bytes([fill]) * 32, "content_hash": bytes([fill + 1]) * 32}
+        delivered = market.deliver(
+            robot.address, job_id, **fields, coverage=coverage, resolution_mm=resolution_mm
+        )
+        asset = books(delivered, robot.address).value
+        return asset, books(market.accept(orderer.address, job_id), orderer.address)
+
+    first, _ = paid_map(0x71, coverage=950, resolution_mm=40)
+    assert market.map_of_cell(cell).asset == first
+    for fill, coverage, resolution_mm in ((0x73, 920, 40), (0x75, 990, 50)):
+        _, accepted = paid_map(fill, coverage=coverage, resolution_mm=resolution_mm)
+        assert "Recorded" not in [e.name for e in accepted.events]
+        assert market.map_of_cell(cell).asset == first
+    better, accepted = paid_map(0x77, coverage=990, resolution_mm=40)
+    assert accepted.event("Recorded").args["asset"] == better
+    assert market.map_of_cell(cell).asset == better
+    books.check_conserved()
+
+
 def test_9_cell_ids_must_name_cells_of_the_grid(chain, market, orderer, honest) -> None:
     """Attack 9: a job for cell 2^64 - 1, a survey past the last cell."""
     last_tile = moon_cell(0) >> (2 * 19)
