@@ -438,6 +438,17 @@ def test_9_cell_ids_must_name_cells_of_the_grid(chain, market, orderer, honest) 
 # ------------------------------------------------------------------ 10-11: listings, identities
 
 
+def list_unchecked(market, sender: str, asset: int, *, price: int) -> mk.CallResult:
+    """A list_map call as a client without the price check would send it."""
+    axfer = market.algorand.create_transaction.asset_transfer(
+        AssetTransferParams(sender=sender, asset_id=asset, amount=1, receiver=market.address)
+    )
+    pay = market._payment(sender, mk.LISTING_BOX_MBR)
+    boxes = [mk.listing_box(market.cell_of_asset(asset), asset)]
+    params = market._params(sender, boxes=boxes, assets=[asset])
+    return market.send(market._group().list_map((pay, axfer, price), params))
+
+
 def test_10_a_closed_sellers_listing_can_still_be_bought(chain, market, honest) -> None:
     """Attack 10: the seller closes its account after listing. A listing asks at least the
     minimum balance, so its proceeds reopen the account: the buyer gets the NFT, the seller
@@ -449,6 +460,8 @@ def test_10_a_closed_sellers_listing_can_still_be_bought(chain, market, honest) 
     market.buy_map(seller.address, asset)  # the seller owns the NFT
     with pytest.raises(ValueError, match="at least 100000"):
         market.list_map(seller.address, asset, price=99_999)
+    with rejected("a listing asks at least 0.1 ALGO"):  # the contract's own rule, past the client
+        list_unchecked(market, seller.address, asset, price=99_999)
     books = Books(chain, market, [seller.address, sink.address, buyer.address])
     books(market.list_map(seller.address, asset, price=mk.MIN_LISTING_PRICE), seller.address)
     opt_out = chain.algorand.send.asset_transfer(
