@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_runs import one_error_line
 
 ROOT = Path(__file__).resolve().parents[2]
 GOOD_PHRASE = (
@@ -28,14 +29,6 @@ def run(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
         env=base | (env or {}),
         timeout=60,
     )
-
-
-def one_error_line(proc: subprocess.CompletedProcess) -> str:
-    assert proc.returncode != 0, proc.stdout
-    assert "Traceback" not in proc.stderr + proc.stdout
-    lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, proc.stderr
-    return lines[0]
 
 
 @pytest.fixture()

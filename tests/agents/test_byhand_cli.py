@@ -11,11 +11,11 @@ serves and makes one the robot serves, and selling twice says the map is already
 from __future__ import annotations
 
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from cli_runs import one_error_line as error_line
+from cli_runs import run_module as run
 from market_harness import wait_until
 
 from agents.orderer.config import load_orderer_config
@@ -31,25 +31,6 @@ pytestmark = [pytest.mark.devnet, pytest.mark.timeout(300)]
 
 ROOT = Path(__file__).resolve().parents[2]
 PORTS = ["--port", "0", "--kmd-port", "0", "--indexer-port", "0", "--accounts", "1"]
-
-
-def run(env: dict[str, str], *args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        env={"PATH": "/usr/bin:/bin", "HOME": str(ROOT)} | env,
-        timeout=timeout,
-    )
-
-
-def error_line(proc: subprocess.CompletedProcess) -> str:
-    assert proc.returncode != 0, proc.stdout
-    assert "Traceback" not in proc.stderr + proc.stdout
-    lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, proc.stderr
-    return lines[0]
 
 
 def start_devnet(data_dir: Path, *extra: str) -> dict[str, str]:

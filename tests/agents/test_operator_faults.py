@@ -7,13 +7,14 @@ from __future__ import annotations
 
 import re
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 from algokit_utils import AlgoAmount, AppCreateParams, PaymentParams
 from algosdk import account as sdk_account
 from algosdk import mnemonic
+from cli_runs import one_error_line
+from cli_runs import run_module as run
 from market_harness import network_env, seven_cells, wait_until
 
 from fleet.folder import RobotSpecEntry, SiteSpec, prepare
@@ -26,25 +27,11 @@ ROOT = Path(__file__).resolve().parents[2]
 EXCEPTION_NAMES = re.compile(r"\b[A-Z][a-z]+(Error|Exception)\b")
 
 
-def run(env: dict, *args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        env={"PATH": "/usr/bin:/bin", "HOME": str(ROOT)} | env,
-        timeout=120,
-    )
-
-
 def sentence(proc: subprocess.CompletedProcess) -> str:
     """The one error line of a failed command, checked to be a sentence for a person."""
-    assert proc.returncode != 0, proc.stdout
-    assert "Traceback" not in proc.stderr + proc.stdout
-    lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, proc.stderr
-    assert not EXCEPTION_NAMES.search(lines[0]), lines[0]
-    return lines[0]
+    line = one_error_line(proc)
+    assert not EXCEPTION_NAMES.search(line), line
+    return line
 
 
 def fresh_key(path: Path) -> str:

@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from cli_runs import one_error_line as error_line  # noqa: F401  (the devnet tests' name)
+
 ROOT = Path(__file__).resolve().parents[2]
 PORTS = ["--port", "0", "--kmd-port", "0", "--indexer-port", "0", "--accounts", "1"]
 
@@ -25,15 +27,6 @@ def cli(
         timeout=timeout,
         env=None if env is None else os.environ | env,
     )
-
-
-def error_line(proc: subprocess.CompletedProcess) -> str:
-    """The refusal's only stderr line (and no traceback anywhere)."""
-    assert proc.returncode != 0, proc.stdout
-    assert "Traceback" not in proc.stderr + proc.stdout
-    lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, proc.stderr
-    return lines[0]
 
 
 def group_alive(pgid: int) -> bool:
