@@ -9,13 +9,24 @@ call): between the two the map is back with the orderer, so nobody can buy it at
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from agents.market_view import fetch_map, held_assets
 from market.client import MIN_LISTING_PRICE
 
-if TYPE_CHECKING:
-    from ui.dashboard import Dashboard
+
+class Dashboard(Protocol):
+    """What selling needs of the dashboard (ui.dashboard.Dashboard), named here so that the
+    dashboard imports this module and not the other way round."""
+
+    agent: Any  # the orderer agent: its account and state
+    algorand: Any
+    lock: Any  # one thread at a time in the agent
+    market: Any
+    store: Any
+
+    def note(self, text: str) -> None: ...
+
 
 MICRO = 1_000_000
 

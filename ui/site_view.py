@@ -12,7 +12,7 @@ from __future__ import annotations
 import hashlib
 import threading
 from collections import OrderedDict
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from agents.errors import UserError
 from agents.orderer.site_export import FILE_KINDS, MapFile, cell_map_of, export_held, map_file
@@ -20,7 +20,22 @@ from agents.orderer.site_map import SiteMapError, overlay_png, site_files, stitc
 
 if TYPE_CHECKING:
     from ui.area import Area
-    from ui.dashboard import Dashboard
+
+
+class Dashboard(Protocol):
+    """What the site view needs of the dashboard (ui.dashboard.Dashboard), named here so that
+    the dashboard imports this module and not the other way round."""
+
+    agent: Any
+    grid: Any
+    history: Any
+    site_frame: Any
+    store: Any
+
+    _view: Any  # the lock of the dashboard's view of the chain
+
+    def map_info(self, asset_id: int) -> Any: ...
+
 
 CACHE_SIZE = 64
 EXPORT_FILES = ("site.pgm", "site.yaml", "site.png")
