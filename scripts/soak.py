@@ -35,7 +35,7 @@ sys.path.insert(0, str(ROOT))
 
 from algosdk import transaction  # noqa: E402
 
-from agents.durable import read_json  # noqa: E402
+from agents.orderer.state import OrdererState  # noqa: E402
 from deploy.market import MarketConfig, deploy_market  # noqa: E402
 from deploy.network import advance_rounds, algorand_client, dispenser  # noqa: E402
 from devnet import dirlock  # noqa: E402
@@ -166,7 +166,7 @@ class Soak:
 
     def start_agent(self, name: str) -> None:
         if name == "orderer":  # take up the order under way, or place it if it is not recorded
-            recorded = len(self.orderer_state().get("orders", []))
+            recorded = len(self.orderer_state().orders)
             args = (
                 ["follow"] if recorded >= self.orders else ["order", "--cells", self.current_cells]
             )
@@ -184,8 +184,8 @@ class Soak:
         self.orders += 1
         self.start_agent("orderer")
 
-    def orderer_state(self) -> dict:
-        return read_json(self.root / "market" / "state" / "so-1" / "state.json") or {}
+    def orderer_state(self) -> OrdererState:
+        return self.folder.orderer_state("so-1")
 
     def keep_orders_live(self) -> None:
         proc = self.agents.get("orderer")
@@ -289,8 +289,8 @@ class Soak:
 
     def figures(self, began: float, last_round: int) -> None:
         state = self.orderer_state()
-        jobs = Counter(j["state"] for j in state.get("jobs", {}).values())
-        finished = sum(1 for o in state.get("orders", []) if o.get("done"))
+        jobs = Counter(job.state.value for job in state.jobs.values())
+        finished = sum(1 for order in state.orders if order.done)
         kills = ", ".join(f"{k} {v}" for k, v in sorted(self.kills.items()))
         print()
         print(f"soak figures ({time.time() - began:.0f} s)")
