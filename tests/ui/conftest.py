@@ -22,12 +22,16 @@ from typing import Any
 
 import pytest
 from deadlines import seconds
+from playwright.sync_api import expect
 
 from market.client import Market
 from ui.__main__ import build_dashboard
 from ui.dashboard import Dashboard
 from ui.sandbox import Sandbox, sandbox
 from ui.server import DashboardServer, make_server
+
+# Playwright's `expect` waits 5 s by default: give it the clock of every other UI deadline.
+expect.set_options(timeout=seconds(30) * 1000)
 
 ORDER_DEFAULTS = {"commit_rounds": 10, "reveal_rounds": 6, "accept_rounds": 1200}
 

@@ -155,8 +155,11 @@ def test_select_quote_order_watch_the_auction_and_accept_the_map(page, live):
     page.fill('input[name="commit_rounds"]', "15")
     page.fill('input[name="reveal_rounds"]', "8")
     assert not page.is_checked('input[name="auto_accept"]')
+    earlier = page.locator(".order").evaluate_all("els => els.map(e => e.dataset.order)")
     page.click("#btn-order")
-    order = page.locator(".order").first
+    # other tests' orders may be listed too (the sandbox is shared): ours is the new one
+    fresh = ",".join(f'[data-order="{o}"]' for o in earlier)
+    order = page.locator(f".order:not({fresh})" if earlier else ".order").first
     order.wait_for()
     assert "you accept each map" in order.inner_text()
     bought = order.locator(f'li[data-cell="{listed}"]')
@@ -206,12 +209,12 @@ def test_select_quote_order_watch_the_auction_and_accept_the_map(page, live):
 
     # The second job opened once the first was awarded (sequential): accept it from the list.
     # (the list may still show the first job's button for a poll or two after it was accepted)
-    button = page.locator(".order").first.locator(f"button[id^=accept-]:not(#accept-{job_id})")
+    button = order.locator(f"button[id^=accept-]:not(#accept-{job_id})")
     button.wait_for(timeout=seconds(60) * 1000)
     second = int(button.get_attribute("id").split("-")[1])
     assert second != job_id
     button.click()
-    expect(page.locator(".order").first.locator("[data-phase=accepted]")).to_have_count(2)
+    expect(order.locator("[data-phase=accepted]")).to_have_count(2)
     second_job = next(j for j in live.dashboard.agent.state.jobs.values() if j.job_id == second)
     assert held_assets(live.box.algorand, so1).get(second_job.asset) == 1
     for c in (centre, east, listed):
