@@ -158,9 +158,28 @@ def test_an_order_with_auto_accept_off_waits_for_the_accept_call(live):
     )
 
 
+def _chain_listings(market) -> dict[int, tuple[int, str]]:
+    return {
+        asset: (int(ls.price), ls.seller)
+        for cell in market.listed_cells()
+        for asset, ls in market.listings_for_cell(cell).items()
+    }
+
+
+def _quiet_market_view(live) -> dict:
+    """The dashboard's market view, taken while the chain's jobs and listings stood still (the
+    sandbox's robots survey and list in the background): read the chain before and after."""
+    for _ in range(10):
+        before = (live.market.job_count(), _chain_listings(live.market))
+        status, m = live.call("GET", "/api/market")
+        assert status == 200
+        if (live.market.job_count(), _chain_listings(live.market)) == before:
+            return m
+    pytest.fail("the market kept changing under ten reads of its view")
+
+
 def test_market_view_agrees_with_the_chain(live):
-    status, m = live.call("GET", "/api/market")
-    assert status == 200
+    m = _quiet_market_view(live)
     robots = {p.account.address for p in live.box.folder.robots}
     assert {p["address"] for p in m["providers"]} == robots
     for p in m["providers"]:
