@@ -123,6 +123,7 @@ class RobotAgent:
         self.registration = Backoff(first_s=max(1.0, config.poll_s * 4))
         self.grid = market.goldberg_grid()
         self.audit_join = Backoff(first_s=max(1.0, config.poll_s * 4))
+        self._jobs_seen = 0  # the market's job count at the last tick (for the quiet-spell line)
         self.mapping_backend = backend_for(config, self.world, site, self.grid)
 
     # ------------------------------------------------------------------ the loop
@@ -171,7 +172,9 @@ class RobotAgent:
             time.sleep(self.config.poll_s)
 
     def watching(self) -> str:
-        """One line for a quiet spell: what the robot has and waits for."""
+        """One line for a quiet spell: what the robot has and waits for. It reads nothing from
+        the chain (it runs outside the outage handling of `run`): the job count is the last
+        tick's."""
         bids = sum(
             1
             for e in self.state.jobs.values()
@@ -179,7 +182,7 @@ class RobotAgent:
         )
         mapping = f", mapping job {self.state.queue[0]}" if self.state.queue else ""
         return (
-            f"watching the market: {self.market.job_count()} job(s) so far, "
+            f"watching the market: {self._jobs_seen} job(s) so far, "
             f"{bids} bid(s) of ours open, {len(self.state.queue)} won job(s) to map{mapping}"
         )
 
@@ -195,7 +198,7 @@ class RobotAgent:
             if not self.state.registered:  # nothing to bid with: wait for the next attempt
                 self._write_status(current)
                 return Tick(current, actions)
-        job_count = self.market.job_count()
+        job_count = self._jobs_seen = self.market.job_count()
         for job_id in range(self.state.scan_from, job_count + 1):
             action = self._step_job(job_id, current)
             if action:

@@ -234,3 +234,24 @@ def test_robot_state_json_is_plain(tmp_path: Path) -> None:
     state.set(1, JobEntry(cell_id=9, phase="won"))
     data = json.loads(json.dumps(state.to_json()))
     assert RobotState.from_json(data) == state
+
+
+def test_the_quiet_spell_line_reads_nothing_from_the_chain() -> None:
+    """`run` logs it outside its outage handling: a chain read there made robots exit during a
+    devnet outage (found by scripts/soak.py), instead of riding the outage out."""
+    from agents.robot.agent import RobotAgent
+    from agents.robot.state import RobotState
+
+    class NodeDown:
+        def __getattr__(self, name: str):
+            raise ConnectionRefusedError("the node is down")
+
+    robot = object.__new__(RobotAgent)
+    robot.market = robot.algorand = NodeDown()
+    robot.state = RobotState(robot="r", address="A", app_id=1, queue=[4])
+    robot._jobs_seen = 7
+    line = robot.watching()
+    assert (
+        line
+        == "watching the market: 7 job(s) so far, 0 bid(s) of ours open, 1 won job(s) to map, mapping job 4"
+    )
