@@ -10,7 +10,8 @@ out the outage), a robot (it resumes from its ledger), or the orderer (`orderer 
 its open orders). After each kill the world is paused (agents SIGSTOPped, clock and stream
 held), and every account involved is compared with the balance its blocks give it, counted from a
 snapshot taken before the first kill (devnet.audit); every payment the devnet confirmed
-must still be there. Prints its figures at the end; exit status 1 if anything was off.
+must still be there, and no robot may have given up (exited by itself). Prints its figures at
+the end; exit status 1 if anything was off.
 
 Not part of `make test`: it takes minutes. The processes it starts are its own and are ended
 however it ends.
@@ -124,7 +125,7 @@ class Soak:
     accounts_checked: int = 0
     orders: int = 0
     restarts: int = 0
-    problems: list[str] = field(default_factory=list)  # balances or payments off: a failure
+    problems: list[str] = field(default_factory=list)  # money off, or a robot gave up: a failure
     notes: list[str] = field(default_factory=list)  # what else happened (agent exit codes)
 
     # ---- the world
@@ -259,7 +260,16 @@ class Soak:
             lost = [t for t in self.stream.confirmed if not self._confirmed(t)]
             for txid in lost:
                 self.problems.append(f"{label}: confirmed payment {txid} is gone")
-            status = "ok" if not wrong and not lost else f"{len(wrong) + len(lost)} PROBLEMS"
+            # a robot rides out every outage: one that ended by itself gave up (killed ones
+            # were started again by `kill`)
+            gave_up = [n for n in ("west", "east") if n in self.agents and not self.agents[n].alive]
+            for name in gave_up:
+                code = self.agents[name].proc.returncode
+                self.problems.append(f"{label}: robot {name} exited by itself (status {code})")
+                self.agents[name].stop()
+                self.start_agent(name)
+            bad = len(wrong) + len(lost) + len(gave_up)
+            status = "ok" if not bad else f"{bad} PROBLEMS"
             say(
                 f"{label}: round {last}, {len(self.audit.balances)} accounts match their blocks, "
                 f"{len(self.stream.confirmed)} confirmed payments present: {status}"
