@@ -20,6 +20,8 @@ LOCALNET_TOKEN := aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  make %-20s %s\n", $$1, $$2}'
 
+# pip byte-compiles what it installs: with PYTHONDONTWRITEBYTECODE set (as on these machines)
+# nothing else would, and every process would compile its imports again (puyapy's start: 3 s -> 7 s).
 $(STAMP): pyproject.toml requirements.lock scripts/find-python.sh
 	@python=$$(scripts/find-python.sh) || exit 1; \
 	if [ ! -x $(PY) ]; then echo "creating $(VENV) with $$python"; "$$python" -m venv $(VENV) || exit 1; fi
@@ -52,10 +54,15 @@ system-deps:  ## the Debian packages the tests cross-check against (ipfs-cid, ch
 	@scripts/system-deps.sh
 
 # The committed artifacts are checked against a fresh build once, by tests/test_build.py.
-test: $(STAMP) $(ALGOKIT_STAMP) system-deps lint  ## install, lint, run every test (stale contract artifacts fail tests/test_build.py); the slowest are listed
+# The two venvs and the Debian packages are independent: they install side by side (-j3).
+# Two runs: the dashboard sandbox (its devnet, block clock and robots) is a session fixture, up only
+# while the second runs; one run of everything kept it busy through the whole suite.
+test:  ## install, lint, run every test (stale contract artifacts fail tests/test_build.py); the slowest are listed
+	@$(MAKE) --no-print-directory -j3 $(STAMP) $(ALGOKIT_STAMP) system-deps
+	@$(MAKE) --no-print-directory lint
 	$(PY) -m pytest -n $(PYTEST_WORKERS) --durations=15 --ignore=tests/ui --ignore=tests/agents --ignore=tests/contracts/test_market_tealer.py $(PYTEST_ARGS)
-	@echo "the UI and agent tests, in a random order (pytest-randomly; its seed is printed):"
-	$(PY) -m pytest -n $(PYTEST_WORKERS) --durations=10 -p randomly tests/ui tests/agents $(PYTEST_ARGS)
+	@echo "the UI and agent tests, in a random order (pytest-randomly prints its seed; replay an order with PYTEST_ARGS=--randomly-seed=N):"
+	$(PY) -m pytest -n $(PYTEST_WORKERS) --durations=15 -p randomly tests/ui tests/agents $(PYTEST_ARGS)
 
 test-fast: $(STAMP)  ## the tests that need no chain
 	$(PY) -m pytest -n $(PYTEST_WORKERS) -m "not devnet" $(PYTEST_ARGS)

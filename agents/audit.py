@@ -39,6 +39,10 @@ MIN_SUPPORT = 0.5  # share of the auditor's known cells the delivered map must k
 MAX_DRAWS = 1 << 16  # sha256 blocks tried before giving up (a sane polygon needs ~2 per spot)
 FREE, OCCUPIED, UNKNOWN = 0, 100, -1
 PER_MILLE = 1000
+# Declared coverage against coverage measured from the file: honest maps of the demo's cells
+# measure 3-5 per mille below what the robot declares (edge cells), so 30 per mille is slack
+# for them and still catches a 60 % survey claimed full.
+COVERAGE_SLACK = 30
 
 
 class AuditError(ValueError):
@@ -138,6 +142,31 @@ def read_delivered(pgm: bytes, yaml_text: bytes | str, cell_offset: tuple[float,
         raise AuditError(f"the map's image cannot be read: {exc}") from None
     cells = keys.occupancy(pixels)[::-1].copy()
     return GridMap(cells.astype(np.int16), (x0, y0), keys.resolution, cell_offset)
+
+
+def measured_coverage(delivered: GridMap, polygon: np.ndarray) -> int:
+    """Per mille of the cell's area (`polygon`, in the cell's frame) that the map classifies
+    (free or occupied): the coverage a robot declares, measured from the map file itself.
+    The cell is sampled on the map's own lattice, so each map cell inside counts once."""
+    poly = np.asarray(polygon, dtype=float)
+    low, high = poly.min(axis=0), poly.max(axis=0)
+    step = delivered.resolution
+    xs = np.arange(low[0] + step / 2, high[0], step)
+    ys = np.arange(low[1] + step / 2, high[1], step)
+    points = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
+    points = points[points_in_polygon(points, poly)]
+    if not len(points):
+        return 0
+    known = delivered.values_at(points) != UNKNOWN
+    return int(PER_MILLE * known.sum() // len(points))
+
+
+def coverage_problem(*, declared: int, measured: int) -> str | None:
+    """Why a map's declared coverage is not believed (None: it is, within `COVERAGE_SLACK`:
+    a map cell on the cell's edge counts in one tally and not in the other)."""
+    if measured + COVERAGE_SLACK >= declared:
+        return None
+    return f"the map file covers {measured} per mille of the cell, not the {declared} it declares"
 
 
 # ------------------------------------------------------------------ scores

@@ -1,6 +1,10 @@
 """A robot's work as a drawn auditor: drive to the sample spots, map them, score the delivered
 map there (agents.audit), and keep the evidence.
 
+Before joining the audit pool the robot prices an audit like a job (`audit_estimate`): the audit
+fee, fixed at market creation, must cover the cost function's cost of the drive, or serving as
+an auditor would lose money on every draw.
+
 The spots come from the dispute's mix in the cell's own frame; the robot's site draws the cell
 in its flat frame, offset by the difference of the two polygons' centres (as for external
 maps), so the spots are driven to in the site and the auditor's grid is placed back over the
@@ -10,13 +14,23 @@ its PGM and YAML) and placed by the frame its metadata declares.
 
 from __future__ import annotations
 
+import hashlib
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from agents.audit import AuditError, GridMap, SpotScore, audit_scores, read_delivered
+from agents.audit import (
+    AuditError,
+    GridMap,
+    SpotScore,
+    audit_scores,
+    read_delivered,
+    sample_spots,
+)
+from agents.cost import CostModel, format_algo
 from sim.geometry import Hexagon
 from sim.jobs import JobParams, JobRunner
 from sim.world import World
@@ -42,6 +56,57 @@ def spot_tour(start: np.ndarray, spots: np.ndarray) -> list[np.ndarray]:
         here = left.pop(nearest)
         tour.append(here)
     return tour
+
+
+def tour_length(start: np.ndarray, spots: np.ndarray) -> float:
+    """The straight-line length of `spot_tour` from `start` (rocks make the driven one a
+    little longer; the survey records what was driven)."""
+    points = [np.asarray(start, float), *spot_tour(start, spots)]
+    return float(sum(np.hypot(*(b - a)) for a, b in zip(points, points[1:], strict=False)))
+
+
+ESTIMATE_MIXES = 4  # sample draws per cell when estimating what an audit costs
+
+
+@dataclass(frozen=True)
+class AuditEstimate:
+    """What auditing the site's cells would cost the robot (the cost function before its
+    margin: the fee is a fixed pay, not a bid)."""
+
+    mean_microalgo: int  # over the cells and draws: a draw picks a disputed cell at random
+    max_microalgo: int
+    mean_distance_m: float
+
+
+def audit_estimate(
+    cost: CostModel,
+    start: np.ndarray,
+    cells: Sequence[tuple[np.ndarray, np.ndarray]],
+    spots: int,
+) -> AuditEstimate:
+    """The drive to `spots` sample spots of each cell, from `start` (site frame); `cells` are
+    (polygon in the cell's own frame, the cell frame's origin in the site frame) pairs."""
+    costs, distances = [], []
+    for index, (polygon, offset) in enumerate(cells):
+        for draw in range(ESTIMATE_MIXES):
+            mix = hashlib.sha256(f"estimate {index} {draw}".encode()).digest()
+            points = sample_spots(mix, polygon, spots) + np.asarray(offset)
+            distance = tour_length(start, points)
+            distances.append(distance)
+            costs.append(cost.price(distance).cost_microalgo)
+    if not costs:
+        return AuditEstimate(0, 0, 0.0)
+    return AuditEstimate(round(float(np.mean(costs))), round(max(costs)), float(np.mean(distances)))
+
+
+def audit_fee_problem(*, fee: int, estimate: AuditEstimate) -> str | None:
+    """Why the robot stays out of the audit pool (None: the fee covers an average audit)."""
+    if fee >= estimate.mean_microalgo:
+        return None
+    return (
+        f"the audit fee {format_algo(fee)} does not cover our average audit "
+        f"({format_algo(estimate.mean_microalgo)} for {estimate.mean_distance_m:.0f} m)"
+    )
 
 
 def survey_spots(

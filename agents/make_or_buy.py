@@ -7,7 +7,10 @@ or a function, and each decision carries its reasons, prefixed by the step that 
    optional budget per cell);
 2. own maps: does the SO already hold a map NFT of the cell that meets the order (`OwnedMap`)?
 3. supply: which maps of the cell are listed for sale on the market, and which meet the order
-   (`ListingOffer`)?
+   (`ListingOffer`)? A sale is final (no review window, no audit), so the seller's record is
+   the buyer's only protection: a listing whose seller's provider score
+   (`agents.reputation`) is below the order's `min_seller_score` falls short, and between
+   listings at one price the better record is bought;
 4. cost estimates: the cheapest suitable listing (buy) against the expected price of having the map
    made (`estimate_make_price`, from recent auction prices or robots' published cost parameters);
 5. decision: owned / buy / make / none affordable (`decide`);
@@ -48,6 +51,7 @@ class Order:
     resolution_m: float  # detail required: map cells no coarser than this (metres per cell)
     min_coverage_permille: int  # share of the hexagon's area the map must cover, 0..1000
     max_price_microalgo: int | None = None  # budget per cell; None = no cap
+    min_seller_score: float = 0.0  # listings of sellers scoring below this fall short (0..1)
 
     def __post_init__(self) -> None:
         cells = tuple(self.cells)
@@ -67,6 +71,8 @@ class Order:
             )
         if self.max_price_microalgo is not None and self.max_price_microalgo < 0:
             raise ValueError(f"the budget must be >= 0 (got {self.max_price_microalgo!r})")
+        if not (math.isfinite(self.min_seller_score) and 0 <= self.min_seller_score <= 1):
+            raise ValueError(f"the minimum seller score is 0..1 (got {self.min_seller_score!r})")
 
 
 @dataclass(frozen=True)
@@ -90,6 +96,7 @@ class ListingOffer:
     price_microalgo: int
     resolution_m: float
     coverage_permille: int
+    seller_score: float | None = None  # the seller's provider score; None = not looked up
 
 
 @dataclass(frozen=True)
@@ -161,6 +168,24 @@ def quality_shortfalls(order: Order, resolution_m: float, coverage_permille: int
     return problems
 
 
+def seller_shortfalls(order: Order, listing: ListingOffer) -> list[str]:
+    """Why the seller's record does not meet the order (empty when it does, or is unknown
+    and the order asks for none)."""
+    minimum = order.min_seller_score
+    if minimum <= 0:
+        return []
+    score = _score(listing)
+    if score >= minimum:
+        return []
+    known = "" if listing.seller_score is not None else " (not looked up: counted as new)"
+    return [f"its seller's record scores {score:.2f}{known}, below the {minimum:.2f} ordered"]
+
+
+def _score(listing: ListingOffer) -> float:
+    """The seller's score, a new identity's 0.5 when it was not looked up."""
+    return 0.5 if listing.seller_score is None else listing.seller_score
+
+
 @dataclass(frozen=True)
 class CellDecision:
     """Step 5: what to do for one cell, and why."""
@@ -225,19 +250,29 @@ def decide_cell(
     suitable = []
     for ls in offered:
         short = quality_shortfalls(order, ls.resolution_m, ls.coverage_permille)
+        short += seller_shortfalls(order, ls)
         if short:
             reasons.append(f"supply: {_listing_name(ls)} falls short: {'; '.join(short)}")
         else:
             suitable.append(ls)
     listing = min(
         suitable,
-        key=lambda ls: (ls.price_microalgo, ls.resolution_m, -ls.coverage_permille, ls.listing_id),
+        key=lambda ls: (
+            ls.price_microalgo,
+            -_score(ls),
+            ls.resolution_m,
+            -ls.coverage_permille,
+            ls.listing_id,
+        ),
         default=None,
     )
     if listing:
+        record = (
+            "" if listing.seller_score is None else f" (seller scores {listing.seller_score:.2f})"
+        )
         reasons.append(
             f"supply: cheapest suitable is {_listing_name(listing)} at "
-            f"{format_algo(listing.price_microalgo)}"
+            f"{format_algo(listing.price_microalgo)}{record}"
         )
     elif not offered:
         reasons.append("supply: no map of this cell is listed for sale")

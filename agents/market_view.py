@@ -14,6 +14,7 @@ from algokit_utils import AlgorandClient
 from algosdk.error import AlgodHTTPError
 
 from agents.make_or_buy import ListingOffer, OwnedMap
+from agents.reputation import from_reputation_box
 from market.client import Market, cell_of_asset_name
 from market.content import ContentStore, ContentStoreError
 from market.metadata import (
@@ -128,6 +129,12 @@ def listings_for_cell(
                 price_microalgo=int(listing.price),
                 resolution_m=q.resolution_m,
                 coverage_permille=q.coverage_permille,
+                seller_score=seller_score(market, str(listing.seller)),
             )
         )
     return offers
+
+
+def seller_score(market: Market, seller: str) -> float:
+    """The seller's provider score from its reputation box (agents.reputation)."""
+    return from_reputation_box(market.reputation(seller)).score

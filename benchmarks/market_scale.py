@@ -205,6 +205,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     top = ", ".join(f"{route} {n}" for route, n in requests.most_common(4))
     print(f"  busiest routes                     {top}")
+    print("  agents' requests by route          (count, per agent per round)")
+    for route, n in requests.most_common():
+        if route not in OWN_ROUTES:
+            print(f"    {route:<44} {n:7d} {n / max(agents * rounds, 1):7.2f}")
     if figures:
         cpu = sum(c for c, _ in figures) / len(figures)
         rss = sum(r for _, r in figures) / len(figures)

@@ -12,6 +12,7 @@ false rejection rate at the threshold.
 
     .venv/bin/python -m experiments.disputes            # 3 seeds x 2 cells, 200 mixes (~3 min)
     .venv/bin/python -m experiments.disputes --quick    # 1 seed, 1 cell, 50 mixes
+    .venv/bin/python -m experiments.disputes --parties  # who gains and loses (dispute_market)
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from agents.audit import (
     sample_spots,
 )
 from deploy.market import DEFAULT_DISPUTE_RULES as RULES
+from experiments.analysis import markdown_table
 
 KS = (1, 2, 4, 8, 16, 32)
 CHEATS = ("honest", "random grid", "painted free", "60 % survey", "60 % + painted", "neighbour")
@@ -140,21 +142,19 @@ def table(cases: list[Case], mixes: int) -> list[dict]:
 
 
 def markdown(rows: list[dict], cases: list[Case], mixes: int) -> str:
-    lines = [
+    intro = (
         f"Seeds and cells: {', '.join(f'{c.seed}/{c.cell}' for c in cases)}; {mixes} mixes "
         f"each; spot_pass {RULES.spot_pass} per mille. *Fails*: share of audits that find the "
-        "map bad. For honest maps that share is the false rejection rate.",
-        "",
-        "| map | f (spot fails) | k | fails, every spot must pass | 1-(1-f)^k | needed | "
-        "fails, market rule |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['map']} | {r['f']:.3f} | {r['k']} | {r['strict']:.3f} | {r['expected']:.3f} "
-            f"| {r['needed']} of {r['k']} | {r['market']:.3f} |"
-        )
-    return "\n".join(lines) + "\n"
+        "map bad. For honest maps that share is the false rejection rate.\n\n"
+    )
+    header = ("map", "f (spot fails)", "k", "fails, every spot must pass", "1-(1-f)^k", "needed",
+              "fails, market rule")  # fmt: skip
+    lines = [
+        (r["map"], f"{r['f']:.3f}", r["k"], f"{r['strict']:.3f}", f"{r['expected']:.3f}",
+         f"{r['needed']} of {r['k']}", f"{r['market']:.3f}")
+        for r in rows
+    ]  # fmt: skip
+    return intro + markdown_table(header, lines)
 
 
 def plot(rows: list[dict], path: Path) -> None:
@@ -188,10 +188,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="out/experiments/disputes")
     parser.add_argument("--quick", action="store_true", help="1 seed, 1 cell, 50 mixes")
     parser.add_argument("--mixes", type=int, default=200)
+    parser.add_argument(
+        "--parties",
+        action="store_true",
+        help="a greedy orderer, a lazy and a colluding auditor: each party's ALGO and record",
+    )
+    parser.add_argument("--jobs", type=int, default=400, help="with --parties")
+    parser.add_argument("--reject-rate", type=float, default=0.5, help="with --parties")
+    parser.add_argument("--seed", type=int, default=14, help="with --parties")
     args = parser.parse_args(argv)
     if args.mixes < 1:
         print("error: --mixes must be at least 1", file=sys.stderr)
         return 2
+    if args.parties:
+        return parties(args)
     plan = [(7, "h5", "h4")] if args.quick else [
         (seed, cell, near) for seed in (7, 5, 1) for cell, near in (("h5", "h4"), ("h3", "h2"))
     ]  # fmt: skip
@@ -210,6 +220,30 @@ def main(argv: list[str] | None = None) -> int:
     plot(rows, out / "detection.png")
     print(text)
     print(f"wrote {out / 'table.md'} and {out / 'detection.png'}", file=sys.stderr)
+    return 0
+
+
+def parties(args: argparse.Namespace) -> int:
+    """The population run of experiments.dispute_market, its table printed and written."""
+    from experiments.dispute_market import (
+        Population,
+        markdown,
+        reject_rate_markdown,
+        reject_rate_rows,
+        scenario_runs,
+    )
+
+    try:
+        base = Population(jobs=args.jobs, seed=args.seed, reject_rate=args.reject_rate)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    text = markdown(scenario_runs(base)) + "\n" + reject_rate_markdown(reject_rate_rows(base))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "parties.md").write_text(text)
+    print(text)
+    print(f"wrote {out / 'parties.md'}", file=sys.stderr)
     return 0
 
 

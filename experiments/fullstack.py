@@ -47,7 +47,7 @@ from agents.orderer.agent import OrdererAgent
 from agents.orderer.config import load_orderer_config
 from agents.robot.state import JobEntry, RobotState
 from deploy.market import MarketConfig
-from deploy.network import advance_rounds, last_round
+from deploy.network import last_round
 from experiments.allocation import (
     Allocation,
     AuctionRecord,
@@ -58,8 +58,8 @@ from experiments.allocation import (
 )
 from experiments.problem import Planning, Problem
 from fleet.folder import MarketFolder, RobotSpecEntry, SiteSpec, prepare, toml_text
-from fleet.live import MarketSession, SessionError, say_stderr, wait_registered
-from fleet.processes import AgentProcess, BlockClock, robot_process
+from fleet.live import MarketSession, SessionError, ensure_alive, say_stderr
+from fleet.processes import AgentProcess
 from market.award import Award, PricingRule, SealedBid
 from market.client import Event, Market, Windows, goldberg_grid
 from market.content import LocalContentStore
@@ -325,22 +325,17 @@ def run_market(
     processes: list[AgentProcess] = []
 
     def check_alive() -> None:
-        for p in processes:
-            if not p.alive:
-                lines = p.log_path.read_text().strip().splitlines() if p.log_path.exists() else []
-                raise FullStackError(
-                    f"robot {p.name} exited (code {p.proc.returncode}): "
-                    f"{lines[-1] if lines else 'no output'} (log: {p.log_path})"
-                )
+        try:
+            ensure_alive(processes)
+        except SessionError as exc:
+            raise FullStackError(str(exc)) from None
 
     t0 = time.time()
     try:
-        with BlockClock(lambda: advance_rounds(algorand, 1), interval_s=options.clock_s):
+        with session.clock(options.clock_s):
             start = last_round(algorand) + 1
-            processes.extend(robot_process(folder, r.name, session.env).start()
-                             for r in folder.robots)  # fmt: skip
             try:
-                wait_registered(market, robot_of, options.register_timeout_s, check_alive)
+                processes.extend(session.start_robots(folder, options.register_timeout_s))
             except SessionError as exc:
                 raise FullStackError(str(exc)) from None
             first = last_round(algorand) + 1

@@ -28,25 +28,16 @@ from typing import Any
 from agents.errors import UserError, run_cli
 from agents.orderer.state import JobState
 from agents.robot.state import JobEntry, SurveyEntry, SurveyPhase
-from deploy.market import MarketConfig, deploy_market
-from deploy.network import advance_rounds, algorand_client, dispenser
-from fleet.folder import DEMO_LAT_LON, DEMO_ROBOTS, MarketFolder, SiteSpec, prepare
-from fleet.live import wait_registered, wait_until
-from fleet.processes import (
-    BlockClock,
-    DevnetProcess,
-    node_process,
-    orderer_process,
-    robot_process,
-)
+from fleet.folder import DEMO_LAT_LON, DEMO_ROBOTS, MarketFolder, SiteSpec, demo_cells, prepare
+from fleet.live import MarketSession, wait_until
+from fleet.processes import AgentProcess, orderer_process, robot_process, start_nodes
 from market.client import Market
-from market.content.node import wait_ready
-from market.content.store import ContentStoreError
 from market.events import fetch_block, sender
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 LAT, LON = DEMO_LAT_LON
 ROBOTS = DEMO_ROBOTS
+CLOCK_S = 0.25  # a block every quarter second, as a person watching expects things to move
 ORDER_DEFAULTS = {
     "resolution_m": 0.05,
     "min_coverage_permille": 900,
@@ -235,41 +226,22 @@ def main(argv: list[str] | None = None) -> int:
         shutil.rmtree(out)
     out.mkdir(parents=True)
 
-    devnet = DevnetProcess(out / "devnet")
+    session = MarketSession(root=out, label="demo")
     say("1. starting the embedded devnet (go-algorand's ledger and AVM, no Docker)")
+    session.open(lambda line: say(f"   {line}"))
+    processes: list[AgentProcess] = []
     try:
-        env = devnet.start()
-    except RuntimeError as exc:
-        raise UserError(str(exc)) from None
-    processes = []
-    try:
-        algorand = algorand_client(env)
-        funder = dispenser(algorand, env)
-        deployed = deploy_market(algorand, funder, MarketConfig(), path=out / "deployments.json")
-        app_id = deployed.deployment.app_id
-        market = Market(algorand, app_id)
-        say(
-            f"   algod {env['ALGOD_SERVER']}:{env['ALGOD_PORT']}; MappingMarket app {app_id} deployed"
-        )
-
-        from sim.grid import seven_hexagons
-
+        algorand, market, env = session.algorand, session.market, session.env
+        app_id = session.app_id
         grid = market.goldberg_grid()
-        seven = [int(c) for c in seven_hexagons(grid, LAT, LON).cells]
-        site_cells = [int(c) for c in grid.disk(seven[0], 2)]
+        seven, site_cells = demo_cells(grid)
         folder = prepare(
             out, algorand, app_id, SiteSpec(cells=site_cells), robots, ("so-1", "so-2"),
             order_defaults=ORDER_DEFAULTS, ipfs=args.content == "ipfs",
         )  # fmt: skip
         if folder.nodes:
             t_nodes = time.time()
-            for plan in folder.nodes:
-                processes.append(node_process(folder, plan).start())
-            try:
-                for plan in folder.nodes:
-                    wait_ready(plan.api_url)
-            except ContentStoreError as exc:
-                raise UserError(str(exc)) from None
+            processes.extend(start_nodes(folder))
             say(
                 f"   {len(folder.nodes)} IPFS nodes, one per company, no shared folder "
                 f"(started in {time.time() - t_nodes:.1f} s):"
@@ -292,10 +264,8 @@ def main(argv: list[str] | None = None) -> int:
                 fetch_lines.append((name, line))
             show(name, line)
 
-        with BlockClock(lambda: advance_rounds(algorand, 1), interval_s=0.25):
-            for r in folder.robots:
-                processes.append(robot_process(folder, r.name, env, on_line).start())
-            wait_registered(market, (p.account.address for p in folder.robots), 60)
+        with session.clock(CLOCK_S):
+            processes.extend(session.start_robots(folder, 60, on_line))
             say(f"3. so-1 orders the paper's seven hexagons ({args.mode} sealed-bid auctions)")
             t_order = time.time()
             so1 = orderer_process(
@@ -433,31 +403,28 @@ def main(argv: list[str] | None = None) -> int:
         if folder.nodes:
             ok = ok and summary["ipfs"]["every_fetch_from_another_node"]
         if args.keep_running:
-            keep_running(folder, env, algorand, processes, devnet.data_dir)
+            keep_running(session, folder, processes)
         return 0 if ok else 1
     finally:
         for p in processes:
             p.stop()
-        devnet.stop()
+        session.close()
 
 
-def keep_running(folder: MarketFolder, env: dict[str, str], algorand, processes: list,
-                 devnet_dir: Path) -> None:  # fmt: skip
+def keep_running(
+    session: MarketSession, folder: MarketFolder, processes: list[AgentProcess]
+) -> None:
     """Start the market's processes again (the accounting above needed them stopped) and serve
     until Ctrl-C or SIGTERM, after saying how to attach."""
-    import signal
-
-    show = printer()
-    for plan in folder.nodes:
-        processes.append(node_process(folder, plan).start())
-    for plan in folder.nodes:
-        wait_ready(plan.api_url)
-    for r in folder.robots:
-        processes.append(robot_process(folder, r.name, env, show).start())
-    root = folder.root
+    processes.extend(start_nodes(folder))
+    for r in folder.robots:  # registered already: nothing to wait for
+        processes.append(robot_process(folder, r.name, session.env, printer()).start())
+    root, env = folder.root, session.env
+    assert session.devnet is not None  # the demo's own devnet
+    devnet_dir = session.devnet.data_dir
     say(
         f"\nthe market keeps running: MappingMarket app {folder.app_id} on algod "
-        f"{env['ALGOD_SERVER']}:{env['ALGOD_PORT']} (a block every 0.25 s); robots "
+        f"{env['ALGOD_SERVER']}:{env['ALGOD_PORT']} (a block every {CLOCK_S} s); robots "
         f"{', '.join(r.name for r in folder.robots)} are bidding (logs in {root / 'logs'})"
     )
     say("attach from another terminal:")
@@ -469,14 +436,8 @@ def keep_running(folder: MarketFolder, env: dict[str, str], algorand, processes:
     )
     say(f"  devnet fund ADDRESS ALGO --data-dir {devnet_dir}")
     say("stop with Ctrl-C here (robots, IPFS nodes and the devnet stop with it)")
-    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
-    signal.signal(signal.SIGINT, signal.default_int_handler)  # even if started in the background
-    try:
-        with BlockClock(lambda: advance_rounds(algorand, 1), interval_s=0.25):
-            while True:
-                time.sleep(3600)
-    except KeyboardInterrupt:
-        say("stopping the market")
+    session.serve_until_stopped(CLOCK_S)
+    say("stopping the market")
 
 
 def entry_point() -> None:

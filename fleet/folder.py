@@ -26,6 +26,7 @@ from agents.robot.state import RobotState
 from deploy.network import new_funded_account
 from market.content.ipfs_repo import NodeIdentity
 from market.content.node import NodePlan, mesh
+from sim.grid import GoldbergGrid, seven_hexagons
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 
@@ -63,6 +64,13 @@ DEMO_ROBOTS = (
         survey={"enabled": True, "max_surveys": 1, "idle_s": 10.0},
     ),
 )
+
+
+def demo_cells(grid: GoldbergGrid) -> tuple[list[int], list[int]]:
+    """The demo's cells on the market's grid: the paper's seven hexagons around DEMO_LAT_LON,
+    and the site of two rings around the first of them (which holds the seven)."""
+    seven = [int(c) for c in seven_hexagons(grid, *DEMO_LAT_LON).cells]
+    return seven, [int(c) for c in grid.disk(seven[0], 2)]
 
 
 @dataclass(frozen=True)
@@ -217,10 +225,6 @@ def prepare(
 
     made_robots, made_orderers = [], []
     for r in robots:
-        account = new_funded_account(algorand, robot_funds_microalgo)
-        key = root / "keys" / f"{r.name}.mnemonic"
-        write_mnemonic_file(key, mnemonic.from_private_key(account.private_key))
-        write_address_file(key, account.address)
         config = {
             "name": r.name,
             "company": r.company,
@@ -241,15 +245,8 @@ def prepare(
             config["survey"] = dict(r.survey)
         if r.bidding:
             config["bidding"] = dict(r.bidding)
-        path = root / "robots" / f"{r.name}.toml"
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(toml_text(config))
-        made_robots.append(Participant(r.name, account, path))
+        made_robots.append(_participant(algorand, root / "robots", config, robot_funds_microalgo))
     for name in orderers:
-        account = new_funded_account(algorand, orderer_funds_microalgo)
-        key = root / "keys" / f"{name}.mnemonic"
-        write_mnemonic_file(key, mnemonic.from_private_key(account.private_key))
-        write_address_file(key, account.address)
         config = {
             "name": name,
             "site": "../site.toml",
@@ -261,11 +258,26 @@ def prepare(
         }
         if not config["order"]:
             del config["order"]
-        path = root / "orderers" / f"{name}.toml"
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(toml_text(config))
-        made_orderers.append(Participant(name, account, path))
+        made_orderers.append(
+            _participant(algorand, root / "orderers", config, orderer_funds_microalgo)
+        )
     return MarketFolder(root, site_path, app_id, made_robots, made_orderers, content_dir, nodes)
+
+
+def _participant(
+    algorand: AlgorandClient, config_dir: Path, config: dict[str, Any], microalgos: int
+) -> Participant:
+    """A fresh funded account for the agent `config` names: its key in keys/ (the config's
+    mnemonic file), its address beside it, its config in `config_dir`."""
+    name = config["name"]
+    account = new_funded_account(algorand, microalgos)
+    key = config_dir.parent / "keys" / f"{name}.mnemonic"
+    write_mnemonic_file(key, mnemonic.from_private_key(account.private_key))
+    write_address_file(key, account.address)
+    path = config_dir / f"{name}.toml"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(toml_text(config))
+    return Participant(name, account, path)
 
 
 def write_address_file(key_path: Path, address: str) -> Path:

@@ -19,9 +19,10 @@ from typing import Any
 
 from agents.errors import UserError
 from deploy.market import MarketConfig, deploy_market
-from deploy.network import algorand_client, dispenser
+from deploy.network import advance_rounds, algorand_client, dispenser
 from fleet.chain import scratch_dir
-from fleet.processes import DevnetProcess
+from fleet.folder import MarketFolder
+from fleet.processes import AgentProcess, BlockClock, DevnetProcess, robot_process
 from market.client import Market
 
 
@@ -53,6 +54,18 @@ def wait_until(
     raise SessionError(f"timed out after {timeout_s:.0f} s waiting for {what}")
 
 
+def ensure_alive(processes: Iterable[AgentProcess]) -> None:
+    """SessionError naming the first agent that exited, with the last line of its log."""
+    for p in processes:
+        if not p.alive:
+            lines = p.log_path.read_text().strip().splitlines() if p.log_path.exists() else []
+            code = p.proc.returncode if p.proc is not None else None
+            raise SessionError(
+                f"robot {p.name} exited (code {code}): "
+                f"{lines[-1] if lines else 'no output'} (log: {p.log_path})"
+            )
+
+
 def wait_registered(
     market: Market,
     addresses: Iterable[str],
@@ -78,20 +91,37 @@ def quiet_algokit() -> None:
 
 
 class MarketSession:
-    """One chain and one MappingMarket app for every run of an experiment.
+    """One chain and one MappingMarket app: for every run of an experiment, a test session,
+    the demo or the dashboard's sandbox.
 
-    With `network_env` None it starts a private devnet (its own process, free ports) under a
-    scratch folder; otherwise it uses that network (as `deploy.network` reads it). Either way
-    it deploys its own market app. `close()` stops the devnet and removes the folder (kept if a
-    run failed, for its logs)."""
+    With `network_env` None it starts a private devnet (its own process, free ports) under
+    `root` (a scratch folder when None); otherwise it uses that network (as `deploy.network`
+    reads it). Either way it deploys its own market app (`market_name`; on a network that
+    outlives the session a deployment of that name is reused). `close()` stops the devnet and
+    removes a scratch folder (kept if a run failed, for its logs); a given `root` stays. The
+    devnet's ledger is kept in `root`/devnet, or with `scratch_devnet` in a scratch folder of its
+    own (in memory where there is room: no fsync costs), removed at close."""
 
     scratch_prefix = "market-session-"
     market_name = "MappingMarket"
     label = "market"
 
-    def __init__(self, network_env: Mapping[str, str] | None = None, root: Path | None = None):
+    def __init__(
+        self,
+        network_env: Mapping[str, str] | None = None,
+        root: Path | None = None,
+        *,
+        market_name: str | None = None,
+        label: str | None = None,
+        scratch_devnet: bool = False,
+    ):
         self.network_env = dict(network_env) if network_env is not None else None
         self.root = root
+        self.scratch_devnet = scratch_devnet
+        if market_name is not None:
+            self.market_name = market_name
+        if label is not None:
+            self.label = label
         self.devnet: DevnetProcess | None = None
         self.env: dict[str, str] = {}
         self.market: Market | None = None
@@ -119,7 +149,10 @@ class MarketSession:
         self._catch_sigterm()
         try:
             if self.network_env is None:
-                self.devnet = DevnetProcess(self.root / "devnet")
+                data_dir = self.root / "devnet"
+                if self.scratch_devnet:
+                    data_dir = scratch_dir(f"{self.scratch_prefix}devnet-")
+                self.devnet = DevnetProcess(data_dir)
                 self.env = self.devnet.start()
             else:
                 self.env = self.network_env
@@ -136,12 +169,64 @@ class MarketSession:
             raise SessionError(f"the market could not be set up: {exc}") from None
         quiet_algokit()
         self.market = Market(algorand, deployed.deployment.app_id)
-        where = "a private devnet" if self.devnet else f"{self.env.get('ALGOD_SERVER', '?')}"
+        where = "a private devnet" if self.devnet else "the network ALGOD_SERVER names"
         say(
-            f"[{self.label}] {where} at port {self.env.get('ALGOD_PORT', '?')}, MappingMarket app "
-            f"{self.app_id} deployed ({time.perf_counter() - t0:.1f} s)"
+            f"[{self.label}] {where}, algod {self.env.get('ALGOD_SERVER', '?')}:"
+            f"{self.env.get('ALGOD_PORT', '?')}; {self.market_name} app {self.app_id} deployed "
+            f"({time.perf_counter() - t0:.1f} s)"
         )
         return self
+
+    def clock(self, interval_s: float) -> BlockClock:
+        """A block every `interval_s` while in use: the market's windows count rounds, and on a
+        dev-mode chain rounds move only with transactions."""
+        algorand = self.algorand
+        return BlockClock(lambda: advance_rounds(algorand, 1), interval_s=interval_s)
+
+    def start_robots(
+        self,
+        folder: MarketFolder,
+        timeout_s: float,
+        on_line: Callable[[str, str], None] | None = None,
+    ) -> list[AgentProcess]:
+        """Every robot of `folder` as its own process on this chain, returned once all are
+        registered providers; a robot that exits first ends the wait (SessionError), and then
+        none of them is left running. The chain must be making blocks (`clock`)."""
+        assert self.market is not None, "the session is not open"
+        processes: list[AgentProcess] = []
+        try:
+            for r in folder.robots:
+                processes.append(robot_process(folder, r.name, self.env, on_line).start())
+            wait_registered(
+                self.market,
+                (r.account.address for r in folder.robots),
+                timeout_s,
+                lambda: ensure_alive(processes),
+            )
+        except BaseException:
+            for p in processes:
+                p.stop()
+            raise
+        return processes
+
+    def serve_until_stopped(self, clock_s: float) -> None:
+        """Keep the market live (a block every `clock_s`) until Ctrl-C or SIGTERM, which end
+        here quietly; SIGINT counts even where the shell started the program in the background
+        (and so ignoring it)."""
+        previous = {}
+        if threading.current_thread() is threading.main_thread():
+            previous = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)}
+            signal.signal(signal.SIGTERM, _interrupt)
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+        try:
+            with self.clock(clock_s):
+                while True:
+                    time.sleep(3600)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
 
     def new_run_dir(self) -> Path:
         assert self.root is not None
@@ -151,6 +236,8 @@ class MarketSession:
     def close(self) -> None:
         if self.devnet is not None:
             self.devnet.stop()
+            if self.scratch_devnet:
+                shutil.rmtree(self.devnet.data_dir, ignore_errors=True)
             self.devnet = None
         self.market = None
         if self._old_sigterm is not None:

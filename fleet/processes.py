@@ -17,9 +17,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
+from agents.errors import UserError
 from devnet.node import read_env_file
-from fleet.folder import MarketFolder, free_port, slug
-from market.content.node import NodePlan
+from fleet.folder import MarketFolder, Participant, free_port, slug
+from market.content.node import NodePlan, wait_ready
+from market.content.store import ContentStoreError
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 
@@ -188,10 +190,33 @@ def robot_process(
     network_env: Mapping[str, str],
     on_line: Callable[[str, str], None] | None = None,
 ) -> AgentProcess:
-    p = folder.robot(name)
+    return _agent_process(folder, folder.robot(name), ["agents.robot", "run"], network_env, on_line)
+
+
+def orderer_process(
+    folder: MarketFolder,
+    name: str,
+    args: Sequence[str],
+    network_env: Mapping[str, str],
+    on_line: Callable[[str, str], None] | None = None,
+) -> AgentProcess:
+    return _agent_process(
+        folder, folder.orderer(name), ["agents.orderer", *args], network_env, on_line
+    )
+
+
+def _agent_process(
+    folder: MarketFolder,
+    participant: Participant,
+    module_args: Sequence[str],
+    network_env: Mapping[str, str],
+    on_line: Callable[[str, str], None] | None,
+) -> AgentProcess:
+    """`python -m <module_args> --config <the agent's config>`, logged to logs/<name>.log."""
+    name = participant.name
     return AgentProcess(
         name=name,
-        command=[sys.executable, "-m", "agents.robot", "run", "--config", str(p.config_path)],
+        command=[sys.executable, "-m", *module_args, "--config", str(participant.config_path)],
         log_path=folder.root / "logs" / f"{name}.log",
         env=child_env(network_env),
         on_line=on_line,
@@ -211,21 +236,21 @@ def node_process(
     )
 
 
-def orderer_process(
-    folder: MarketFolder,
-    name: str,
-    args: Sequence[str],
-    network_env: Mapping[str, str],
-    on_line: Callable[[str, str], None] | None = None,
-) -> AgentProcess:
-    p = folder.orderer(name)
-    return AgentProcess(
-        name=name,
-        command=[sys.executable, "-m", "agents.orderer", *args, "--config", str(p.config_path)],
-        log_path=folder.root / "logs" / f"{name}.log",
-        env=child_env(network_env),
-        on_line=on_line,
-    )
+def start_nodes(folder: MarketFolder) -> list[AgentProcess]:
+    """The folder's IPFS nodes (one per company, if any), returned once each answers; one
+    that does not is a UserError, and then none of them is left running."""
+    processes: list[AgentProcess] = []
+    try:
+        processes.extend(node_process(folder, plan).start() for plan in folder.nodes)
+        for plan in folder.nodes:
+            wait_ready(plan.api_url)
+    except BaseException as exc:
+        for p in processes:
+            p.stop()
+        if isinstance(exc, ContentStoreError):
+            raise UserError(str(exc)) from None
+        raise
+    return processes
 
 
 class BlockClock:

@@ -15,10 +15,14 @@ Struct layouts and event signatures are read from the compiled ARC-56 spec, neve
 from __future__ import annotations
 
 import base64
+import copy
 import hashlib
 import secrets
-from collections.abc import Iterable, Sequence
+import threading
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
+from dataclasses import field as dataclass_field
 from enum import IntEnum
 from typing import Any
 
@@ -33,7 +37,7 @@ from algokit_utils import (
 )
 from algosdk import abi, encoding, logic
 from algosdk.error import AlgodHTTPError
-from algosdk.transaction import Transaction
+from algosdk.transaction import SuggestedParams, Transaction
 
 from contracts.artifacts.mapping_market.mapping_market_client import (
     APP_SPEC,
@@ -474,6 +478,30 @@ class CallResult:
         return found[0]
 
 
+@dataclass
+class TickView:
+    """What one agent tick has read from algod, each thing at most once, so that the tick's
+    decisions rest on one picture of the chain and an agent at the tip sends a few requests a
+    round, not one per question. It lives for one tick (`Market.tick`) and is emptied by each
+    send of ours (a send changes the chain and the round), so it never outlives what it saw."""
+
+    status: dict | None = None
+    global_state: dict[str, Any] | None = None
+    boxes: dict[bytes, bytes | None] = dataclass_field(default_factory=dict)
+    params: SuggestedParams | None = None  # kept through sends: valid for the validity window
+    # Whether the next tick may start from these reads if the chain is still at this round:
+    # only if the round was read before anything else and no send of ours came after it.
+    carries: bool = False
+
+    def forget(self) -> None:
+        self.status, self.global_state = None, None
+        self.boxes.clear()
+        self.carries = False
+
+    def round(self) -> int | None:
+        return None if self.status is None else int(self.status["last-round"])
+
+
 class Market:
     """One deployed MappingMarket, seen through the generated typed client.
 
@@ -491,6 +519,94 @@ class Market:
         self._rules: Rules | None = None
         self._grid: Grid | None = None
         self._devnet: bool | None = None
+        self._local = threading.local()  # .view: the running tick's TickView (its thread only)
+        self._params_of_round: tuple[int, SuggestedParams] | None = None  # (round read at, params)
+        self._plain_params = None  # algokit's own getter, kept while ours stands in
+        self._last_view: TickView | None = None  # the last tick's reads (main thread's)
+
+    # ---- one tick's reads
+
+    @contextmanager
+    def tick(self) -> Iterator[TickView]:
+        """Scope one agent tick: inside it the round, the global state and each box are read at
+        most once (again after a send of ours), and the suggested params at most once a round.
+        Other threads (a mapping worker) read the chain as before."""
+        outer = getattr(self._local, "view", None)
+        if outer is not None:  # a tick inside a tick shares the outer one's reads
+            yield outer
+            return
+        self._use_round_params()
+        view = self._local.view = TickView()
+        try:
+            yield view
+        except BaseException:
+            self._last_view = None  # an outage or a fault: the next tick reads everything again
+            raise
+        else:
+            self._last_view = view if view.carries else None
+        finally:
+            self._local.view = None
+
+    def _view(self) -> TickView | None:
+        return getattr(self._local, "view", None)
+
+    def status(self) -> dict:
+        """algod's status (in a tick: the one read of it)."""
+        view = self._view()
+        if view is None:
+            return self.algorand.client.algod.status()
+        if view.status is None:
+            fresh = view.status is None and view.global_state is None and not view.boxes
+            view.status = self.algorand.client.algod.status()
+            if fresh:
+                self._carry_over(view)
+        return view.status
+
+    def _carry_over(self, view: TickView) -> None:
+        """Start a tick from the last one's reads when the chain is still at the same round.
+        algod's state changes only with a new block, and the last tick read its round first:
+        what it read after that, while the round stays the same, is what the chain still holds
+        (a new round, a send of ours or a failed tick drops them all)."""
+        view.carries = True
+        last = getattr(self, "_last_view", None)
+        if last is None or last.round() != view.round():
+            return
+        view.global_state = last.global_state
+        view.boxes.update(last.boxes)
+
+    def last_round(self) -> int:
+        return int(self.status()["last-round"])
+
+    def _global_state(self) -> dict[str, Any]:
+        """The app's global state, all keys in one read (the typed client's per-key properties
+        read the whole state again for each key)."""
+        view = self._view()
+        if view is None:
+            return dict(self.client.state.global_state.get_all())
+        if view.global_state is None:
+            view.global_state = dict(self.client.state.global_state.get_all())
+        return view.global_state
+
+    def _use_round_params(self) -> None:
+        """Sends inside a tick take suggested params read once a round: algokit-utils asks for
+        them two or three times a transaction, and its own cache is time-based (and turned off
+        in deploy.network). Fees are static here, so params of the round are as good as new
+        for the validity window; a send outside a tick goes through algokit's getter as before."""
+        if self._plain_params is not None:
+            return
+        self._plain_params = self.algorand.get_suggested_params
+        self.algorand.get_suggested_params = self._round_params  # read by every new_group()
+
+    def _round_params(self) -> SuggestedParams:
+        view = self._view()
+        if view is None:
+            return self._plain_params()
+        if view.params is None:
+            now = self.last_round()
+            if self._params_of_round is None or self._params_of_round[0] != now:
+                self._params_of_round = (now, self._plain_params())
+            view.params = self._params_of_round[1]
+        return copy.deepcopy(view.params)
 
     # ---- market parameters (fixed at creation)
 
@@ -512,11 +628,11 @@ class Market:
         return goldberg_grid(self.grid)
 
     def job_count(self) -> int:
-        return int(self.client.state.global_state.job_count)
+        return int(self._global_state()["job_count"])
 
     def burned(self) -> int:
         """Microalgos of lost bonds the app keeps for good."""
-        return int(self.client.state.global_state.burned)
+        return int(self._global_state()["burned"])
 
     def bond_for(self, max_price: int) -> int:
         return job_bond(self.rules, max_price)
@@ -524,12 +640,18 @@ class Market:
     # ---- reading boxes
 
     def _box(self, name: bytes) -> bytes | None:
+        view = self._view()
+        if view is not None and name in view.boxes:
+            return view.boxes[name]
         try:
-            return self.algorand.app.get_box_value(self.app_id, name)
+            value = self.algorand.app.get_box_value(self.app_id, name)
         except AlgodHTTPError as exc:
-            if exc.code == 404:
-                return None
-            raise
+            if exc.code != 404:
+                raise
+            value = None
+        if view is not None:
+            view.boxes[name] = value
+        return value
 
     def job(self, job_id: int) -> JobRequest | None:
         raw = self._box(job_box(job_id))
@@ -698,7 +820,14 @@ class Market:
         """Send a composed group. References are explicit, so no resource population unless
         asked for (a reference that cannot be known in advance, on a network whose simulate
         reports unnamed resources)."""
-        result = group.send(SendParams(populate_app_call_resources=populate))
+        view = self._view()
+        if view is not None:
+            view.forget()  # what the tick read before may be what this group changes
+        try:
+            result = group.send(SendParams(populate_app_call_resources=populate))
+        finally:
+            if view is not None:
+                view.forget()  # (a failed group may have raced another party's)
         events = [e for c in result.confirmations for e in events_of_confirmation(c)]
         value = result.returns[-1].value if result.returns else None
         return CallResult(
@@ -1039,7 +1168,7 @@ class Market:
         return self.send(group, populate=not self._on_devnet())
 
     def _round(self) -> int:
-        return int(self.algorand.client.algod.status()["last-round"])
+        return self.last_round()
 
     def _on_devnet(self) -> bool:
         if self._devnet is None:
@@ -1093,10 +1222,10 @@ class Market:
     @property
     def arbiter(self) -> str:
         """The account that hears appeals, fixed when the market was created."""
-        return self.client.state.global_state.arbiter
+        return self._global_state()["arbiter"]
 
     def pool_size(self) -> int:
-        return int(self.client.state.global_state.pool_size)
+        return int(self._global_state()["pool_size"])
 
     def dispute(self, job_id: int) -> Dispute | None:
         raw = self._box(dispute_box(job_id))

@@ -81,9 +81,12 @@ class EventFollower:
             last = int(self.algorand.client.algod.status()["last-round"])
             self.next_round = max(1, last - self.lookback_rounds)
 
-    def poll(self) -> list[MarketEvent]:
-        """The events of the rounds made since the last call (none new: an empty list)."""
-        return self._read_to(int(self.algorand.client.algod.status()["last-round"]))
+    def poll(self, *, last_round: int | None = None) -> list[MarketEvent]:
+        """The events of the rounds made since the last call (none new: an empty list), up to
+        `last_round` when the caller has read the round already (saves a status request)."""
+        if last_round is None:
+            last_round = int(self.algorand.client.algod.status()["last-round"])
+        return self._read_to(last_round)
 
     def wait(self) -> list[MarketEvent]:
         """Like `poll`, but first waits (one long poll, `status/wait-for-block-after`) until

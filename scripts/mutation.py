@@ -1,7 +1,7 @@
 """Mutation testing of the market's pure rules, with the score per module.
 
-    .venv/bin/python scripts/mutation.py [--jobs 2] [--module NAME ...]
-    .venv/bin/python scripts/mutation.py --survivors   # after adding tests: only last run's survivors
+    .venv/bin/python scripts/mutation.py [--jobs 2] [--module NAME ...]  # --module: keep the rest
+    .venv/bin/python scripts/mutation.py --survivors   # only last run's survivors (and unreached)
     .venv/bin/python scripts/mutation.py --report-only # the last run's scores again
     .venv/bin/python scripts/mutation.py --contract [NAME ...]  # the contract's hand-made mutants
     make mutation
@@ -283,7 +283,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--survivors",
         action="store_true",
-        help="rerun only the last run's surviving mutants (with the tests added since)",
+        help="rerun only the last run's surviving mutants (with the tests added since) and the "
+        "ones it did not reach (an interrupted run goes on)",
     )
     p.add_argument(
         "--contract",
@@ -308,7 +309,7 @@ def main(argv: list[str] | None = None) -> int:
         alive = [
             name
             for name, status in earlier.items()
-            if status in (SURVIVED, NO_TESTS) and any(belongs(name, m) for m in modules)
+            if status in (SURVIVED, NO_TESTS, "not run") and any(belongs(name, m) for m in modules)
         ]
         if alive:
             run_mutmut(sorted(alive), args.jobs, args.log, fresh=False)
@@ -317,7 +318,10 @@ def main(argv: list[str] | None = None) -> int:
         now = {n: s for n, s in results().items() if s != "not run"}
         return report(modules, {**earlier, **now})
     elif not args.report_only:
-        run_mutmut([p for m in modules for p in m.mutants], args.jobs, args.log)
+        # one module at a time keeps the others' verdicts (mutmut resets those of changed
+        # functions itself), so --report-only scores every module after module-by-module runs
+        patterns = [p for m in modules for p in m.mutants]
+        run_mutmut(patterns, args.jobs, args.log, fresh=not args.module)
     return report(modules, results())
 
 

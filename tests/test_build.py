@@ -5,6 +5,7 @@ from __future__ import annotations
 import filecmp
 import importlib.util
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -59,7 +60,7 @@ def test_build_is_deterministic(counter_build, tmp_path: Path) -> None:
     assert not comparison.diff_files
 
 
-def test_broken_contract_gives_one_clear_error(tmp_path: Path) -> None:
+def test_broken_contract_gives_one_clear_error(tmp_path: Path, capsys) -> None:
     broken = make_project(tmp_path) / "contracts" / "broken"
     broken.mkdir()
     (broken / "__init__.py").write_text("")
@@ -70,9 +71,9 @@ def test_broken_contract_gives_one_clear_error(tmp_path: Path) -> None:
         "    def oops(self) -> arc4.UInt64:\n"
         "        return undefined_name\n"
     )
-    with pytest.raises(build.BuildError, match="puyapy"):
-        build.build_all(root=tmp_path)
-    assert build.main(["--root", str(tmp_path)]) == 1
+    assert build.main(["--root", str(tmp_path)]) == 1  # one puyapy run: it takes seconds
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:") and "puyapy" in err[0], err
 
 
 def test_unknown_contract_name_is_refused(tmp_path: Path) -> None:
@@ -87,11 +88,17 @@ def test_committed_artifacts_match_a_fresh_build() -> None:
     assert not stale, f"stale artifacts, run `make build` and commit: {stale}"
 
 
-def test_staleness_check_notices_an_edited_artifact(tmp_path: Path) -> None:
-    root = make_project(tmp_path, FIXTURE)
-    build.build_all(root=root)
-    assert build.stale_artifacts(root) == []
+def test_staleness_check_notices_an_edited_artifact(counter_build, tmp_path: Path, capsys) -> None:
+    """An artifact edited by hand after a build is named by `--check`. (That a fresh build is
+    not flagged is shown on the real tree by the test above.) The fixture's build is copied, so
+    this costs one puyapy run, not three."""
+    built_root = counter_build.out_dir.parents[2]
+    root = tmp_path / "project"
+    shutil.copytree(built_root, root)
     teal = root / "contracts" / "artifacts" / "counter" / "Counter.approval.teal"
     teal.write_text(teal.read_text() + "// edited by hand\n")
-    assert build.stale_artifacts(root) == ["counter/Counter.approval.teal"]
     assert build.main(["--root", str(root), "--check"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        "error: stale artifacts, run `make build` and commit: counter/Counter.approval.teal"
+    ]

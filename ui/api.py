@@ -7,9 +7,10 @@ saying what is wrong, which the server sends as `{"error": "..."}`.
     GET  /api/network                 network, market, orderer, order defaults, state legend
     GET  /api/area[?centre=ID|near=LAT,LON][&rings=K]   cells and polygons of an area (metres)
     GET  /api/state[?centre=..&rings=..]  round, cell states, robots (in that area), our orders
-    POST /api/quote   {cells, resolution_m?, min_coverage_permille?, max_price_algo?}
-    POST /api/orders  {cells, ..., mode?, auto_accept?, commit_rounds?, reveal_rounds?,
-                       delivery_rounds?, accept_rounds?}
+    POST /api/quote   {cells, resolution_m?, min_coverage_permille?, max_price_algo?, anyway?}
+                      each cell's decision and money, the order's totals (ALGO in microalgo)
+    POST /api/orders  {cells, ..., mode?, auto_accept?, anyway?, commit_rounds?, reveal_rounds?,
+                       delivery_rounds?, accept_rounds?}; 409 with `unserved` unless anyway
     GET  /api/orders                  our orders with their cells and jobs
     GET  /api/jobs/ID                 a job of the market: windows, bids (sealed, then revealed)
     POST /api/jobs/ID/accept {force?} validate the delivery and accept it
@@ -46,10 +47,15 @@ MAX_ID = 2**64 - 1
 
 
 class ApiError(Exception):
-    def __init__(self, status: int, message: str, details: list[str] | None = None) -> None:
+    """`field`: the request field at fault, so that the page can show the error on its input."""
+
+    def __init__(
+        self, status: int, message: str, details: list[str] | None = None, field: str = ""
+    ) -> None:
         super().__init__(message)
         self.status = status
         self.details = details or []
+        self.extra = {"field": field} if field else {}
 
 
 @dataclass(frozen=True)
@@ -70,25 +76,27 @@ def _only(body: dict[str, Any], allowed: set[str]) -> None:
 def _integer(body: dict[str, Any], key: str, default: int, low: int, high: int) -> int:
     value = body.get(key, default)
     if isinstance(value, bool) or not isinstance(value, int):
-        raise ApiError(400, f"'{key}' must be an integer, got {value!r}")
+        raise ApiError(400, f"'{key}' must be an integer, got {value!r}", field=key)
     if not low <= value <= high:
-        raise ApiError(400, f"'{key}' must be from {low} to {high}, got {value}")
+        raise ApiError(400, f"'{key}' must be from {low} to {high}, got {value}", field=key)
     return value
 
 
 def _number(body: dict[str, Any], key: str, default: float, low: float, high: float) -> float:
     value = body.get(key, default)
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ApiError(400, f"'{key}' must be a number, got {value!r}")
+        raise ApiError(400, f"'{key}' must be a number, got {value!r}", field=key)
     if not low <= value <= high:
-        raise ApiError(400, f"'{key}' must be from {low:g} to {high:g}, got {value:g}")
+        raise ApiError(400, f"'{key}' must be from {low:g} to {high:g}, got {value:g}", field=key)
     return float(value)
 
 
 def _choice(body: dict[str, Any], key: str, default: str, options: tuple[str, ...]) -> str:
     value = body.get(key, default)
     if value not in options:
-        raise ApiError(400, f"'{key}' must be one of {', '.join(options)}, got {value!r}")
+        raise ApiError(
+            400, f"'{key}' must be one of {', '.join(options)}, got {value!r}", field=key
+        )
     return value
 
 
@@ -113,7 +121,7 @@ def parse_cells(value: Any, dash: Dashboard) -> tuple[int, ...]:
     return tuple(cells)
 
 
-QUOTE_FIELDS = {"cells", "resolution_m", "min_coverage_permille", "max_price_algo"}
+QUOTE_FIELDS = {"cells", "resolution_m", "min_coverage_permille", "max_price_algo", "anyway"}
 ORDER_FIELDS = QUOTE_FIELDS | {
     "mode",
     "auto_accept",
@@ -139,12 +147,17 @@ def parse_order(body: Any, dash: Dashboard, allowed: set[str] = QUOTE_FIELDS) ->
         raise ApiError(400, str(exc)) from None
 
 
+def _flag(body: dict[str, Any], key: str) -> bool:
+    value = body.get(key, False)
+    if not isinstance(value, bool):
+        raise ApiError(400, f"'{key}' must be true or false, got {value!r}", field=key)
+    return value
+
+
 def parse_order_request(body: Any, dash: Dashboard) -> OrderRequest:
     order = parse_order(body, dash, ORDER_FIELDS)
     d = dash.agent.config.order
-    auto = body.get("auto_accept", False)
-    if not isinstance(auto, bool):
-        raise ApiError(400, f"'auto_accept' must be true or false, got {auto!r}")
+    auto = _flag(body, "auto_accept")
     rules = dash.market.rules  # the protocol's bounds, fixed when the market was created
     windows = Windows(
         **{
@@ -163,6 +176,7 @@ def parse_order_request(body: Any, dash: Dashboard) -> OrderRequest:
         mode=_choice(body, "mode", d.mode, MODES),
         windows=windows,
         auto_accept=auto,
+        anyway=_flag(body, "anyway"),
     )
 
 
@@ -231,7 +245,7 @@ def get_robots(dash: Dashboard, query: dict[str, list[str]], **_: Any) -> Any:
 
 def post_quote(dash: Dashboard, body: Any, **_: Any) -> Any:
     order = parse_order(body, dash)
-    return {"decisions": dash.quote(order)}
+    return dash.quote(order, anyway=_flag(body, "anyway"))
 
 
 def _check_funds(dash: Dashboard, req: OrderRequest) -> None:

@@ -50,6 +50,8 @@ class CellState:
     asset: int | None = None  # the cell's newest map NFT
     listing_price: int | None = None  # the cheapest listing
     note: str = ""
+    job_price: int | None = None  # the winning bid once awarded, else the job's budget
+    job_price_of: str = ""  # "winning bid" or "budget"
 
     def to_json(self) -> dict:
         return {
@@ -59,6 +61,8 @@ class CellState:
             "asset": self.asset,
             "listing_price": self.listing_price,
             "note": self.note,
+            "job_price": self.job_price,
+            "job_price_of": self.job_price_of,
         }
 
 
@@ -82,14 +86,20 @@ def cell_state(
         }[phase]
         paid = phase == Outcome.PAID
         note = "the winner claimed payment; the NFT waits for the orderer" if paid else ""
-        return CellState(cell_id, state, job.job_id, newest_map, cheapest, note)
+        price, of = (job.price, "winning bid") if job.price else (job.max_price, "budget")
+        return CellState(cell_id, state, job.job_id, newest_map, cheapest, note, price, of)
     note = ""
     if job is not None and job.outcome in (Outcome.EXPIRED, Outcome.RECLAIMED):
         note = f"job {job.job_id} ended without a map ({job.outcome})"
     if listings:
         return CellState(cell_id, MapState.LISTED, None, newest_map, cheapest, note)
     if newest_map is not None:
-        return CellState(cell_id, MapState.ACCEPTED, maps[-1].job_id, newest_map, None, note)
+        made = history.jobs.get(maps[-1].job_id) if maps[-1].job_id else None
+        price = made.price if made is not None and made.price else None
+        return CellState(
+            cell_id, MapState.ACCEPTED, maps[-1].job_id, newest_map, None, note,
+            price, "winning bid" if price else "",
+        )  # fmt: skip
     if queued:
         return CellState(cell_id, MapState.QUEUED, None, None, None, note)
     return CellState(cell_id, MapState.UNMAPPED, None, None, None, note)

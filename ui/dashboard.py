@@ -12,6 +12,7 @@ Everything shown comes from the chain (boxes, blocks, asset parameters), the con
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import logging
 import threading
@@ -21,15 +22,17 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from agents.make_or_buy import CellDecision, Order
+import numpy as np
+
+from agents.make_or_buy import CellDecision, Decision, Order
 from agents.market_view import MapInfo, fetch_map, verify_map_content
 from agents.orderer.state import JobState, OrderRecord
 from agents.site import Site
 from market.client import Status, Windows
 from market.content import ContentStoreError
 from market.events import EventFollower
-from sim.grid import LocalFrame
-from ui import selling
+from sim.grid import GridError, LocalFrame
+from ui import money, selling
 from ui.area import Area, area_around, site_area, site_frame
 from ui.cells import STATES, cell_states
 from ui.history import MarketHistory
@@ -45,10 +48,17 @@ MICRO = 1_000_000
 class ActionError(Exception):
     """An action the market or the orderer refused; `status` is the HTTP status to answer."""
 
-    def __init__(self, status: int, message: str, details: list[str] | None = None) -> None:
+    def __init__(
+        self,
+        status: int,
+        message: str,
+        details: list[str] | None = None,
+        extra: dict[str, Any] | None = None,
+    ) -> None:
         super().__init__(message)
         self.status = status
         self.details = details or []
+        self.extra = extra or {}  # more fields of the error's JSON (the cells nobody serves)
 
 
 @dataclass(frozen=True)
@@ -57,6 +67,7 @@ class OrderRequest:
     mode: str
     windows: Windows
     auto_accept: bool
+    anyway: bool = False  # also open jobs for cells nobody serves (the person confirmed it)
 
 
 class Dashboard:
@@ -98,7 +109,8 @@ class Dashboard:
         self._queued: set[int] = set()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._balance: tuple[float, int] = (0.0, 0)
+        self._balance: tuple[float, dict[str, int]] = (0.0, {})
+        self._distances: dict[int, float | None] = {}  # map NFT -> metres its robot drove
         self.site_view = SiteView(self)
         with self.lock:
             self._snapshot_orders()
@@ -181,6 +193,7 @@ class Dashboard:
             if key in record.purchases:
                 p = record.purchases[key]
                 entry.update(kind="bought", asset=p["asset"], price=p["price"])
+                entry["tx"] = self.agent.txbook.of_asset(int(p["asset"]))
             elif key in record.jobs:
                 job = self.agent.state.jobs[str(record.jobs[key])]
                 entry.update(kind="job", job=self._job_json(job))
@@ -205,6 +218,7 @@ class Dashboard:
     def _job_json(self, job: Any) -> dict[str, Any]:
         data = asdict(job)
         data["awaiting_acceptance"] = self.agent.awaiting_acceptance(job)
+        data["tx"] = self.agent.txbook.of_job(job.job_id)
         return data
 
     # ------------------------------------------------------------------ reading
@@ -293,11 +307,9 @@ class Dashboard:
     def network_info(self) -> dict[str, Any]:
         now = time.time()
         if now - self._balance[0] > 1.0:
-            try:
-                info = self.algorand.client.algod.account_info(self.agent.address)
-                self._balance = (now, int(info["amount"]))
-            except Exception:
-                pass
+            with contextlib.suppress(Exception):  # the chain unreachable: the last figures
+                self._balance = (now, self.holdings().to_json())
+        held = self._balance[1]
         cfg = self.agent.config.order
         return {
             **self.network,
@@ -308,7 +320,8 @@ class Dashboard:
             "orderer": {
                 "name": self.agent.config.name,
                 "address": self.agent.address,
-                "balance_microalgo": self._balance[1],
+                "balance_microalgo": held.get("amount", 0),
+                "holdings": held,
             },
             "defaults": {
                 "resolution_m": cfg.resolution_m,
@@ -380,6 +393,7 @@ class Dashboard:
             "round": last,
             "ours": ours is not None,
             "bids": sorted(bids, key=lambda b: b["seq"]),
+            "tx": self.agent.txbook.of_job(job_id),
         }
         if record is not None:
             out.update({k: v for k, v in asdict(record).items() if k not in ("bids",)})
@@ -533,18 +547,110 @@ class Dashboard:
 
     # ------------------------------------------------------------------ acting
 
-    def quote(self, order: Order) -> list[dict[str, Any]]:
+    def holdings(self) -> money.Holdings:
+        """The orderer's available and locked ALGO: algod's account record, and the escrow
+        of its live jobs read from their boxes."""
+        info = self.algorand.client.algod.account_info(self.agent.address)
+        with self._view:  # the orders' snapshot: no wait for the agent's lock
+            live = [
+                c["job"]["job_id"]
+                for o in self._orders
+                for c in o["cells"]
+                if c.get("job") and not JobState(c["job"]["state"]).final
+            ]
+        escrows = []
+        for job_id in live:
+            box = self.market.job(job_id)
+            if box is not None and Status(box.status) != Status.SETTLED:
+                escrows.append(int(box.escrow))
+        return money.holdings(info, escrows)
+
+    def quote(self, order: Order, anyway: bool = False) -> dict[str, Any]:
+        """Make-or-buy per cell with its money, and the order's totals."""
         with self.lock:
             decisions = self.agent.quote(order)
         ours = {cell: (asset, ls) for asset, (cell, ls) in selling.listings(self).items()}
-        out = [self._decision_json(d) for d in decisions]
-        for d in out:
+        out = self._decisions_json(decisions, order, anyway)
+        for d in out["decisions"]:
             if d["cell_id"] in ours:
                 asset, ls = ours[d["cell_id"]]
                 d["notes"].append(
                     f"you have listed your map of this cell (NFT {asset} at "
                     f"{int(ls.price) / MICRO:g} ALGO): delist it in My maps to have it back"
                 )
+        return out
+
+    def _decisions_json(
+        self, decisions: list[CellDecision], order: Order, anyway: bool
+    ) -> dict[str, Any]:
+        budget = order.max_price_microalgo or self.agent.config.order.max_price_microalgo
+        robots, deliveries = self._robots_at(), self._deliveries()
+        out, costs = [], []
+        for d in decisions:
+            cost = money.cell_cost(
+                d.cell_id, str(d.decision), budget=budget,
+                buy_price=d.listing.price_microalgo if d.listing else None, anyway=anyway,
+            )  # fmt: skip
+            costs.append(cost)
+            entry = self._decision_json(d)
+            entry["cost"] = cost.to_json()
+            guess = money.robot_guess(self._cell_polygon(d.cell_id), robots, deliveries)
+            if guess is not None:
+                entry["make_estimate"] = {
+                    "price_microalgo": guess.price_microalgo,
+                    "method": guess.method,
+                    "source": guess.source,
+                }
+            elif entry["make_estimate"] is not None:
+                entry["make_estimate"]["source"] = "market"
+            out.append(entry)
+        unserved = [d.cell_id for d in decisions if d.decision is Decision.UNSERVED]
+        return {
+            "decisions": out,
+            "budget_microalgo": budget,
+            "totals": money.totals(costs),
+            "unserved": unserved,
+            "anyway": anyway,
+        }
+
+    def _cell_polygon(self, cell: int) -> np.ndarray | None:
+        if self.site_frame is None:
+            return None
+        try:
+            return self.site_frame.polygons(np.asarray([cell], dtype=np.uint64))[0]
+        except GridError:
+            return None
+
+    def _robots_at(self) -> list[money.RobotAt]:
+        """Live robots where they say they are (site frame)."""
+        now = time.time()
+        return [
+            money.RobotAt(r.name, r.address, r.x, r.y)
+            for r in read_robots(self.robots_dir, self.market.app_id).robots
+            if r.age_s(now) <= STALE_S
+        ]
+
+    def _deliveries(self) -> list[money.Delivery]:
+        """The market's delivered maps with their prices and the metres their robots drove
+        (from each NFT's metadata, fetched by CID once)."""
+        with self._view:
+            jobs = [
+                (j.asset, j.winner, j.price)
+                for j in self.history.jobs.values()
+                if j.asset and j.winner and j.price
+            ]
+        out = []
+        for asset, winner, price in jobs:
+            if asset not in self._distances:
+                try:
+                    info, _ = self.map_info(asset)
+                    meta = info.metadata
+                    self._distances[asset] = float(meta.quality.distance_m) if meta else None
+                except Exception:  # the content unreachable now: try again next quote
+                    continue
+            dist = self._distances[asset]
+            if dist:
+                out.append(money.Delivery(winner, int(price), dist))
         return out
 
     def _decision_json(self, d: CellDecision) -> dict[str, Any]:
@@ -576,8 +682,28 @@ class Dashboard:
         }
 
     def place_order(self, req: OrderRequest) -> dict[str, Any]:
+        """Place the order; cells nobody serves are refused (409 naming them, nothing placed)
+        unless the person confirmed them (`anyway`)."""
         with self.lock:
-            record, decisions = self.agent.place_order(req.order, req.mode, req.windows)
+            # the site file says which cells no robot serves (cheap); only then is the order
+            # quoted first, to find those of them that would be made
+            if not req.anyway and any(self.agent.unserved(c) for c in req.order.cells):
+                unserved = [
+                    d.cell_id
+                    for d in self.agent.quote(req.order)
+                    if d.decision is Decision.UNSERVED
+                ]
+                if unserved:
+                    raise ActionError(
+                        409,
+                        f"no robot serves cell{'s' if len(unserved) > 1 else ''} "
+                        f"{', '.join(map(str, unserved))}: confirm to order anyway (the escrow "
+                        "is refunded if no robot bids)",
+                        extra={"unserved": unserved},
+                    )
+            record, decisions = self.agent.place_order(
+                req.order, req.mode, req.windows, anyway=req.anyway
+            )
             if not req.auto_accept:
                 self.agent.policy.hold(record.order_id)
             self.note(
@@ -592,7 +718,7 @@ class Dashboard:
                 self.note(f"order {record.order_id}: opening its jobs will be retried ({exc})")
             self._snapshot_orders()
             order = self._order_json(record)
-        return {"order": order, "decisions": [self._decision_json(d) for d in decisions]}
+        return {"order": order, **self._decisions_json(decisions, req.order, req.anyway)}
 
     def accept(self, job_id: int, force: bool = False) -> dict[str, Any]:
         with self.lock:
@@ -622,4 +748,10 @@ class Dashboard:
             self._snapshot_orders()
             if job.state is not JobState.ACCEPTED:
                 raise ActionError(502, message)
-            return {"job_id": job_id, "state": job.state, "asset": job.asset, "message": message}
+            return {
+                "job_id": job_id,
+                "state": job.state,
+                "asset": job.asset,
+                "message": message,
+                "tx_id": self.agent.txbook.of_job(job_id).get("accept", ""),
+            }

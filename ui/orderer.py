@@ -22,6 +22,7 @@ from agents.durable import read_json, write_json_atomic
 from agents.orderer.__main__ import build_agent
 from agents.orderer.agent import OrdererAgent
 from agents.orderer.state import JobState, OrderedJob
+from ui.txbook import TxBook, recording
 
 POLICY_FILE = "dashboard.json"
 
@@ -63,6 +64,8 @@ class DashboardOrderer(OrdererAgent):
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self.policy = AcceptancePolicy(self.config.state_dir / POLICY_FILE)
+        self.txbook = TxBook()  # the ids of what this dashboard sends, for explorer links
+        recording(self.market, self.txbook)
 
     def accept_delivery(self, job: OrderedJob) -> str:
         """Called by the agent's step once a delivery has passed validation."""

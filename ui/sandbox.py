@@ -12,6 +12,7 @@ content store, the robots' state and status files, logs).
 from __future__ import annotations
 
 import dataclasses
+import os
 import shutil
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
@@ -25,13 +26,10 @@ from agents.errors import UserError
 from agents.make_or_buy import Order
 from agents.orderer.agent import OrdererAgent
 from agents.orderer.state import JobState
-from deploy.market import MarketConfig, deploy_market
-from deploy.network import advance_rounds, network_env
-from fleet.chain import chain_session
-from fleet.folder import DEMO_LAT_LON, DEMO_ROBOTS, MarketFolder, SiteSpec, prepare
-from fleet.live import wait_registered
-from fleet.processes import BlockClock, robot_process
-from market.client import MIN_LISTING_PRICE, Market, Windows
+from deploy.network import network_env
+from fleet.folder import DEMO_LAT_LON, DEMO_ROBOTS, MarketFolder, SiteSpec, demo_cells, prepare
+from fleet.live import MarketSession
+from market.client import MIN_LISTING_PRICE, Windows
 from ui.orderer import load_orderer
 
 LAT, LON = DEMO_LAT_LON
@@ -87,44 +85,31 @@ def sandbox(
     if root.exists():
         shutil.rmtree(root)
     root.mkdir(parents=True)
+    network = network_env() if os.environ.get("ALGOD_SERVER") else None
+    session = MarketSession(
+        network, root, market_name=market_name, label="sandbox", scratch_devnet=True
+    )
     with ExitStack() as stack:
         say("sandbox: starting the chain (a private embedded devnet unless ALGOD_SERVER is set)")
-        session = stack.enter_context(chain_session())
-        env = session.devnet.env() if session.devnet is not None else network_env()
-        algorand = session.algorand
-        deployed = deploy_market(
-            algorand,
-            session.dispenser,
-            MarketConfig(name=market_name),
-            path=root / "deployments.json",
-        )
-        app_id = deployed.deployment.app_id
-        market = Market(algorand, app_id)
-        from sim.grid import seven_hexagons
-
-        grid = market.goldberg_grid()
-        seven = [int(c) for c in seven_hexagons(grid, LAT, LON).cells]
-        site_cells = [int(c) for c in grid.disk(seven[0], 2)]
+        session.open(say)
+        stack.callback(session.close)
+        algorand, market, env = session.algorand, session.market, session.env
+        seven, site_cells = demo_cells(market.goldberg_grid())
         folder = prepare(
             root,
             algorand,
-            app_id,
+            session.app_id,
             SiteSpec(cells=site_cells),
             ROBOTS,
             ("so-1", "so-2"),
             order_defaults={**ORDER_DEFAULTS, **(order_defaults or {})},
         )
-        say(
-            f"sandbox: MappingMarket app {app_id} at {env.get('ALGOD_SERVER')}:"
-            f"{env.get('ALGOD_PORT')}; site of {len(site_cells)} cells near {LAT} N {LON} E"
-        )
-        stack.enter_context(BlockClock(lambda: advance_rounds(algorand, 1), interval_s=block_s))
-        for r in folder.robots:
-            proc = robot_process(folder, r.name, env).start()
-            stack.callback(proc.stop)
+        say(f"sandbox: site of {len(site_cells)} cells near {LAT} N {LON} E")
+        stack.enter_context(session.clock(block_s))
         say(f"sandbox: robots {', '.join(r.name for r in folder.robots)} starting")
-        wait_registered(market, (p.account.address for p in folder.robots), 90)
-        box = Sandbox(root, dict(env), algorand, app_id, folder, site_cells, seven)
+        for proc in session.start_robots(folder, 90):
+            stack.callback(proc.stop)
+        box = Sandbox(root, dict(env), algorand, session.app_id, folder, site_cells, seven)
         if seed_listing:
             _seed_listing(box, say)
         say("sandbox: ready")

@@ -93,7 +93,8 @@ def list_map(dash: Dashboard, asset_id: int, price_algo: float) -> dict[str, Any
             raise SellError(404, f"asset {asset_id} is not a map NFT of this market")
         dash.market.list_map(dash.agent.address, asset_id, price=price)
         dash.note(f"NFT {asset_id} listed for {price / MICRO:g} ALGO")
-    return {"asset_id": asset_id, "state": "listed", "price_microalgo": price}
+    return {"asset_id": asset_id, "state": "listed", "price_microalgo": price,
+            "tx_id": _tx(dash, asset_id, "list")}  # fmt: skip
 
 
 def delist_map(dash: Dashboard, asset_id: int) -> dict[str, Any]:
@@ -102,7 +103,8 @@ def delist_map(dash: Dashboard, asset_id: int) -> dict[str, Any]:
             raise SellError(409, f"NFT {asset_id} is not listed by {dash.agent.config.name}")
         dash.market.delist_map(dash.agent.address, asset_id)
         dash.note(f"NFT {asset_id} delisted: back with {dash.agent.config.name}")
-    return {"asset_id": asset_id, "state": "held", "price_microalgo": None}
+    return {"asset_id": asset_id, "state": "held", "price_microalgo": None,
+            "tx_id": _tx(dash, asset_id, "delist")}  # fmt: skip
 
 
 def change_price(dash: Dashboard, asset_id: int, price_algo: float) -> dict[str, Any]:
@@ -116,4 +118,11 @@ def change_price(dash: Dashboard, asset_id: int, price_algo: float) -> dict[str,
         dash.market.delist_map(dash.agent.address, asset_id)
         dash.market.list_map(dash.agent.address, asset_id, price=price)
         dash.note(f"NFT {asset_id}: price changed to {price / MICRO:g} ALGO")
-    return {"asset_id": asset_id, "state": "listed", "price_microalgo": price}
+    return {"asset_id": asset_id, "state": "listed", "price_microalgo": price,
+            "tx_id": _tx(dash, asset_id, "list")}  # fmt: skip
+
+
+def _tx(dash: Dashboard, asset_id: int, action: str) -> str:
+    """The id of the call just sent for the NFT ("" when the agent keeps no book)."""
+    book = getattr(dash.agent, "txbook", None)
+    return book.of_asset(asset_id).get(action, "") if book is not None else ""

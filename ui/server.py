@@ -125,10 +125,16 @@ class Handler(GuardedHandler):
     def _json(self, status: int, data: Any) -> None:
         self._send(status, json.dumps(data, separators=(",", ":")).encode(), "application/json")
 
-    def _error(self, status: int, message: str, details: list[str] | None = None) -> None:
+    def _error(
+        self,
+        status: int,
+        message: str,
+        details: list[str] | None = None,
+        extra: dict[str, Any] | None = None,
+    ) -> None:
         if self.command == "POST":
             self.close_connection = True  # its body may be unread
-        data: dict[str, Any] = {"error": message}
+        data: dict[str, Any] = {**(extra or {}), "error": message}
         if details:
             data["details"] = details
         self._json(status, data)
@@ -185,7 +191,7 @@ class Handler(GuardedHandler):
                 return self._error(405, f"{method} is not allowed on {url.path}")
             return self._error(404, f"no API endpoint {url.path}")
         except (ApiError, ActionError) as exc:
-            return self._error(exc.status, str(exc), exc.details)
+            return self._error(exc.status, str(exc), exc.details, exc.extra)
         except ClientGone:
             self.close_connection = True
             return None

@@ -124,6 +124,7 @@ def _order_from_args(agent: OrdererAgent, args: argparse.Namespace) -> Order:
                 args.min_coverage if args.min_coverage is not None else d.min_coverage_permille
             ),
             max_price_microalgo=max_price,
+            min_seller_score=d.min_seller_score,
         )
     except ValueError as exc:
         raise UserError(str(exc)) from None

@@ -54,7 +54,7 @@ from market.client import (
     new_salt,
     windows_problem,
 )
-from market.content import ContentStore
+from market.content import ContentStore, ContentStoreError
 from market.content.cid import parse_cid
 from market.events import EventFollower
 
@@ -96,6 +96,7 @@ class OrdererAgent:
             self.state, ledger_key(algorand, market.app_id), self.path, existed=mine
         )
         self.events = EventFollower(algorand, market.app_id, self.state.events_round)
+        self._auctions: dict[int, Any] = {}  # job id -> its box, read while it was open
         if adopted:
             log.warning(adopted)
             self.save()
@@ -105,13 +106,15 @@ class OrdererAgent:
         write_json_atomic(self.path, self.state.to_json())
 
     def round(self) -> int:
-        return int(self.algorand.client.algod.status()["last-round"])
+        return self.market.last_round()
 
     # ------------------------------------------------------------------ make or buy
 
     def learn_prices(self) -> None:
         """Winning prices of the market's auctions, from its Awarded events (anyone's jobs)."""
-        self.state.award_prices = learn_award_prices(self.state.award_prices, self.events.poll())
+        self.state.award_prices = learn_award_prices(
+            self.state.award_prices, self.events.poll(last_round=self.round())
+        )
 
     def quote(self, order: Order) -> list[CellDecision]:
         """Steps 2-5 of make-or-buy for every cell of the order, from the chain and the store."""
@@ -237,7 +240,12 @@ class OrdererAgent:
     # ------------------------------------------------------------------ following the jobs
 
     def step(self) -> list[str]:
-        """One pass over every open order and job; returns what it did."""
+        """One pass over every open order and job, on one read of the round and the app's
+        global state (Market.tick); returns what it did."""
+        with self.market.tick():
+            return self._step()
+
+    def _step(self) -> list[str]:
         actions: list[str] = []
         current = self.round()
         self.learn_prices()
@@ -348,8 +356,27 @@ class OrdererAgent:
                 return job_id
         return None
 
+    def _job_in_auction(self, job_id: int, current: int) -> Any:
+        """The job's box, or the copy read in an earlier round while it provably holds: an open
+        job stays open with the same windows until its reveal window has ended (close_auction
+        needs a later round), and before that the orderer only waits. Only the bid counters
+        move meanwhile; they are taken from the read after the window (the award's line)."""
+        known = self._auctions.get(job_id)
+        if known is not None and current < int(known.reveal_end):
+            return known
+        onchain = self.market.job(job_id)
+        if (
+            onchain is not None
+            and onchain.status == Status.OPEN
+            and current < int(onchain.reveal_end)
+        ):
+            self._auctions[job_id] = onchain
+        else:
+            self._auctions.pop(job_id, None)
+        return onchain
+
     def _step_job(self, job: OrderedJob, current: int) -> str | None:
-        onchain = self.market.job(job.job_id)
+        onchain = self._job_in_auction(job.job_id, current)
         if job.state in (JobState.REJECTING, JobState.DISPUTED):
             return self._step_dispute(job, onchain, current)
         if onchain is None:  # box deleted: everything about the job is settled
@@ -530,6 +557,8 @@ class OrdererAgent:
                 if drawn[0] == ZERO_ADDRESS:
                     return f"job {job.job_id}: the auditor drawn is not independent; drawing again"
                 return f"job {job.job_id}: auditor {drawn[0]} drawn"
+            if stage == DisputeStage.REPORTED and dispute.passed and not stale:
+                return self._appeal(job)
             ours = stage in (DisputeStage.REJECTED, DisputeStage.AUDIT) or (
                 stage in (DisputeStage.REPORTED, DisputeStage.APPEALED) and not dispute.passed
             )
@@ -539,6 +568,17 @@ class OrdererAgent:
         except Exception as exc:
             return f"job {job.job_id}: dispute step {stage.name} failed ({short_error(exc)})"
         return None
+
+    def _appeal(self, job: OrderedJob) -> str:
+        """The auditor passed a map our own checks refused: the arbiter hears it. Our reasons
+        are checks anyone can repeat from the chain and the content store, so a pass against
+        them is a report to contest (a lazy auditor's, the experiments show: its record only
+        shows it when it is overturned); the fee is the arbiter's if it rules, ours again if it
+        stays silent, and winning gets back the escrow and the bond."""
+        self.market.appeal(self.address, job.job_id)
+        fee = int(self.market.dispute_rules.appeal_fee)
+        job.notes.append(f"the auditor passed a map our checks refuse: appealed ({fee} microalgo)")
+        return f"job {job.job_id}: {job.notes[-1]}"
 
     def accept_delivery(self, job: OrderedJob) -> str:
         try:
@@ -568,7 +608,28 @@ class OrdererAgent:
                 problems.append(f"resolution {meta.quality.resolution_m} m is coarser than ordered")
             if meta.quality.coverage_permille < int(onchain.detail.min_coverage):
                 problems.append(f"coverage {meta.quality.coverage_permille} per mille is too low")
+            if not problems:
+                problems += self.coverage_problems(meta, job.cell_id)
         return problems
+
+    def coverage_problems(self, meta: Any, cell_id: int) -> list[str]:
+        """The coverage measured from the delivered map file itself, against the coverage the
+        robot declares (a map placed by its frame; one made before maps declared a frame
+        cannot be placed, and is taken at its word)."""
+        from agents.audit import AuditError, coverage_problem, measured_coverage
+        from agents.auditor import delivered_map
+        from sim.external_map import cell_polygon
+
+        if meta.frame is None:
+            return []
+        try:
+            delivered = delivered_map(self.store, meta, meta.frame.cell_centre_m)
+        except (AuditError, ContentStoreError) as exc:
+            return [f"the map file cannot be read: {exc}"]
+        polygon = cell_polygon(self.market.goldberg_grid(), cell_id)
+        measured = measured_coverage(delivered, polygon)
+        problem = coverage_problem(declared=meta.quality.coverage_permille, measured=measured)
+        return [problem] if problem else []
 
     def _settle_losing_bids(self, job: OrderedJob, onchain: Any, current: int) -> None:
         """Settle the bids left sealed once the auction is closed (their bonds are burned; the
@@ -627,6 +688,7 @@ class OrdererAgent:
                     log.info(self.waiting_for())
                     said = time.time()
             except (OSError, ConnectionError, TimeoutError) as exc:
+                self._auctions.clear()  # after an outage, read every job again
                 log.warning("chain unreachable (%s); retrying", short_error(exc))
                 time.sleep(1.0)
                 continue

@@ -21,6 +21,8 @@ commit_rounds = 8                # each window within the market's bounds (its r
 reveal_rounds = 8
 delivery_rounds = 600            # counted from the award
 accept_rounds = 200
+min_seller_score = 0.0           # buy no listing whose seller's record scores below this
+                                 # (agents.reputation; a new seller scores 0.5)
 
 [agent]
 state_dir = "state/so-1"
@@ -34,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.config import MAX_UINT64, REQUIRED, Table, root_table
+from agents.errors import ConfigError
 
 MODES = ("sequential", "parallel")
 
@@ -48,6 +51,7 @@ class OrderDefaults:
     reveal_rounds: int
     delivery_rounds: int
     accept_rounds: int
+    min_seller_score: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -77,6 +81,7 @@ def load_orderer_config(path: str | Path) -> OrdererConfig:
         "reveal_rounds",
         "delivery_rounds",
         "accept_rounds",
+        "min_seller_score",
     )
     name = root.text("name", REQUIRED)
     defaults = OrderDefaults(
@@ -88,7 +93,13 @@ def load_orderer_config(path: str | Path) -> OrdererConfig:
         reveal_rounds=order.integer("reveal_rounds", 8, minimum=1),
         delivery_rounds=order.integer("delivery_rounds", 600, minimum=1),
         accept_rounds=order.integer("accept_rounds", 200, minimum=1),
+        min_seller_score=order.number("min_seller_score", 0.0, minimum=0.0),
     )
+    if defaults.min_seller_score > 1:
+        raise ConfigError(
+            f"{order.where}: 'min_seller_score' is a score from 0 to 1, "
+            f"got {defaults.min_seller_score:g}"
+        )
     return OrdererConfig(
         path=Path(path),
         name=name,

@@ -9,8 +9,10 @@ one step each job needs next; nothing is kept only in memory. A job's phases:
 
 A job is bid on only if the robot expects to honour it (agents.robot.readiness): the bond is one
 it accepts to risk, and the reveal and delivery windows are long enough for what it has measured
-of the chain's pace and of its own mapping. The orderer closes its auctions; the robot closes one
-only when the orderer is late, and settles its own revealed bid.
+of the chain's pace and of its own mapping, and (with `[bidding] min_orderer_score`) the
+orderer's record does not show too many overturned rejections (agents.reputation). The orderer
+closes its auctions; the robot closes one only when the orderer is late, and settles its own
+revealed bid.
 
 The salt and price are saved before the commit is sent, the delivery's files before the deliver
 call, so a robot killed at any point and restarted carries on: it reveals what it committed,
@@ -35,6 +37,7 @@ from agents.cost import format_algo
 from agents.funds import group_cost, is_funds_error, shortfall, spendable
 from agents.ledger_key import bind_ledger, ledger_key
 from agents.pricing import JobPricer
+from agents.reputation import from_orderer_box, orderer_problem
 from agents.robot.config import RobotConfig
 from agents.robot.hold import QuietClock
 from agents.robot.mapping_backend import backend_for
@@ -123,7 +126,9 @@ class RobotAgent:
         self.registration = Backoff(first_s=max(1.0, config.poll_s * 4))
         self.grid = market.goldberg_grid()
         self.audit_join = Backoff(first_s=max(1.0, config.poll_s * 4))
+        self._audit_declined: str | None = None  # why the audit fee does not pay us
         self._jobs_seen = 0  # the market's job count at the last tick (for the quiet-spell line)
+        self._auctions: dict[int, Any] = {}  # job id -> its box, read while it was open
         self.mapping_backend = backend_for(config, self.world, site, self.grid)
 
     # ------------------------------------------------------------------ the loop
@@ -143,6 +148,7 @@ class RobotAgent:
             try:
                 tick = self.tick()
             except Exception as exc:
+                self._auctions.clear()  # after an outage or a fault, read every job again
                 kind = failure_kind(exc)
                 if kind is None:
                     raise
@@ -187,6 +193,12 @@ class RobotAgent:
         )
 
     def tick(self) -> Tick:
+        """One pass over the robot's jobs on one read of the chain's round and the app's global
+        state (Market.tick): a box read twice in a tick is read once, until a send of ours."""
+        with self.market.tick():
+            return self._tick()
+
+    def _tick(self) -> Tick:
         actions: list[str] = []
         self._open_cells: set[int] = set()
         self._auction_running = False  # a job in its commit or reveal window
@@ -218,7 +230,7 @@ class RobotAgent:
         return Tick(current, [a for a in actions if a])
 
     def _round(self) -> int:
-        return int(self.algorand.client.algod.status()["last-round"])
+        return self.market.last_round()
 
     # ------------------------------------------------------------------ registration
 
@@ -266,7 +278,7 @@ class RobotAgent:
         entry = self.state.entry(job_id)
         if entry is not None and entry.phase in TERMINAL_PHASES:
             return None
-        job = self.market.job(job_id)
+        job = self._job_in_auction(job_id, current)
         if job is not None and job.status == Status.OPEN:
             self._open_cells.add(int(job.cell_id))
             self._auction_running |= current <= int(job.reveal_end)
@@ -310,6 +322,21 @@ class RobotAgent:
             return f"job {job_id}: {entry.reason}"
         return None
 
+    def _job_in_auction(self, job_id: int, current: int) -> Any:
+        """The job's box, or the copy read in an earlier round while it provably holds: an open
+        job stays open, with the fields the robot decides on, until its reveal window has ended
+        (close_auction needs a later round; only the bid counters move, and those are read
+        after). So a job waiting for its windows is read once, not every round."""
+        known = self._auctions.get(job_id)
+        if known is not None and current <= int(known.reveal_end):
+            return known
+        job = self.market.job(job_id)
+        if job is not None and job.status == Status.OPEN and current <= int(job.reveal_end):
+            self._auctions[job_id] = job
+        else:
+            self._auctions.pop(job_id, None)
+        return job
+
     def _consider(self, job_id: int, job: Any, current: int) -> str | None:
         if job is None:
             return None
@@ -323,6 +350,8 @@ class RobotAgent:
             reason = f"cell {job.cell_id} is outside the site"
         elif len(self.state.queue) >= self.config.max_queue:
             return None  # busy: look again next tick while the window is open
+        else:
+            reason = self._orderer_problem(job.orderer) or ""
         if reason:
             self.state.set(
                 job_id, JobEntry(cell_id=int(job.cell_id), phase=JobPhase.PASSED, reason=reason)
@@ -358,6 +387,14 @@ class RobotAgent:
         self.state.set(job_id, entry)
         self.save()  # the salt is on disk before the commitment is on chain
         return self._commit(job_id, job, entry, current)
+
+    def _orderer_problem(self, orderer: str) -> str | None:
+        """Why the orderer's record keeps us from bidding (one box read, only with a minimum)."""
+        minimum = self.config.min_orderer_score
+        if minimum <= 0:
+            return None
+        standing = from_orderer_box(self.market.orderer_record(orderer))
+        return orderer_problem(standing, min_score=minimum)
 
     def _capacity(self) -> Capacity:
         return Capacity(
@@ -510,8 +547,12 @@ class RobotAgent:
             return None
         member = self.market.auditor(self.address)
         if member is None:
-            if not self.audit_join.due():
+            if not self.audit_join.due() or self._audit_declined:
                 return None
+            problem = self._audit_fee_problem()
+            if problem:
+                self._audit_declined = problem
+                return f"not joining the audit pool: {problem}"
             try:
                 self._timed(self.market.join_audit_pool)
             except Exception as exc:
@@ -556,6 +597,20 @@ class RobotAgent:
             if self._mapping is None:
                 return self._start_audit(audit)
         return None
+
+    def _audit_fee_problem(self) -> str | None:
+        """Whether the market's audit fee pays for our drive to the spots (agents.auditor)."""
+        from agents.auditor import audit_estimate, audit_fee_problem
+        from sim.external_map import cell_polygon
+
+        cells = [
+            (cell_polygon(self.grid, cell), np.array(self._cell_offset(cell)))
+            for cell in self.site.cell_ids
+        ]
+        rules = self.market.dispute_rules
+        start = np.array(self.world.robot(self.config.name).estimate().xy)
+        estimate = audit_estimate(self.config.cost, start, cells, int(rules.spots))
+        return audit_fee_problem(fee=int(rules.audit_fee), estimate=estimate)
 
     def _find_audit(self) -> AuditEntry | None:
         for job_id in range(self.market.job_count(), 0, -1):
@@ -707,7 +762,8 @@ class RobotAgent:
         return f"job {job_id}: rejected by the orderer; defended, the audit fee prepaid"
 
     def _follow_defence(self, job_id: int, job: Any, entry: JobEntry, current: int) -> str | None:
-        """Wait for the dispute's end, drawing the auditor and applying the defaults that
+        """Wait for the dispute's end, drawing the auditor, appealing a failing report (the
+        map passed our own check, or we would have conceded) and applying the defaults that
         favour us (an orderer that never reveals its seed loses; a passed report stands)."""
         if job is None or job.status in (Status.PAID, Status.SETTLED):
             if job is None and not self._asset_exists(entry.asset):
@@ -730,6 +786,10 @@ class RobotAgent:
             if stage == DisputeStage.DRAWING:
                 self.market.draw_auditor(self.address, job_id)
                 return f"job {job_id}: drew the auditor"
+            if stage == DisputeStage.REPORTED and not dispute.passed and not stale:
+                # our own check passed (we defended): a failing report goes to the arbiter
+                self._timed(self.market.appeal, job_id)
+                return f"job {job_id}: the audit failed a map our check passes: appealed"
             if stale and ours:
                 self.market.advance(self.address, job_id)
                 return f"job {job_id}: dispute deadline passed: advanced"
@@ -1059,7 +1119,9 @@ class RobotAgent:
         """The asking price of a survey: `list_factor` x what it cost, but no more than
         `undercut` x the market's median winning price (so that buying beats making), and never
         below what it cost nor below the market's least listing price."""
-        self.state.award_prices = learn_award_prices(self.state.award_prices, self.events.poll())
+        self.state.award_prices = learn_award_prices(
+            self.state.award_prices, self.events.poll(last_round=self._round())
+        )
         self.state.events_round = self.events.next_round
         policy = self.config.survey
         ask = round(policy.list_factor * real_cost)
@@ -1145,7 +1207,7 @@ class RobotAgent:
             if entry is not None and entry.phase not in TERMINAL_PHASES:
                 break
             if entry is None:
-                job = self.market.job(self.state.scan_from)
+                job = self._job_in_auction(self.state.scan_from, self._round())
                 if job is not None and job.status == Status.OPEN:
                     break
             self.state.scan_from += 1

@@ -24,6 +24,9 @@
 
     [bidding]                        # jobs the robot accepts to bid on
     max_bond_algo = 2.0              # never risk a bid bond above this
+    min_orderer_score = 0.0          # skip orderers whose rejections were overturned too often:
+                                     # agents.reputation's orderer score, 0..1 (a new orderer
+                                     # scores 0.5; 0 bids for everyone)
 
     [content]                        # market.content: store = "local" (dir) or "kubo" (api_url)
     dir = "content"
@@ -37,7 +40,8 @@
     resolution_m = 0.05
 
     [audit]                          # serve as an auditor of other companies' disputed maps
-    enabled = false                  # join the market's audit pool (stakes its audit_stake);
+    enabled = false                  # join the market's audit pool (stakes its audit_stake)
+                                     # if its audit fee covers our average drive to the spots;
                                      # when drawn, drive to the sample spots, score, report
 
     [agent]
@@ -137,6 +141,7 @@ class RobotConfig:
     survey: SurveyPolicy
     backend: BackendConfig = SIMULATION
     audit: AuditPolicy = AuditPolicy()
+    min_orderer_score: float = 0.0  # agents.reputation.orderer_problem
 
 
 @dataclass(frozen=True)
@@ -162,9 +167,14 @@ def load_robot_config(path: str | Path) -> RobotConfig:
     mapping = root.sub("mapping").only(
         "mode", "hold_rounds", "expected_s", "backend", "live", "live_speed", "external"
     )
-    bidding = root.sub("bidding").only("max_bond_algo")
+    bidding = root.sub("bidding").only("max_bond_algo", "min_orderer_score")
     agent = root.sub("agent").only("state_dir", "out_dir", "poll_s", "max_queue")
     name = root.text("name", REQUIRED)
+    min_orderer_score = bidding.number("min_orderer_score", 0.0, minimum=0.0)
+    if min_orderer_score > 1.0:
+        raise ConfigError(
+            f"{bidding.where}: 'min_orderer_score' is a score from 0 to 1, got {min_orderer_score:g}"
+        )
     try:
         cost = CostModel.from_config(dict(root.data.get("cost", {})))
     except ValueError as exc:
@@ -197,4 +207,5 @@ def load_robot_config(path: str | Path) -> RobotConfig:
         ),
         backend=parse_backend(mapping),
         audit=AuditPolicy(enabled=audit.flag("enabled", False)),
+        min_orderer_score=min_orderer_score,
     )

@@ -896,7 +896,7 @@ class MappingMarket(ARC4Contract):
         job = self._job(job_id)
         dispute = self._dispute(job_id, UInt64(REJECTED))
         assert arc4.Address(Txn.sender) == job.winner, "only the winner concedes"
-        self._resolve(job_id, job, dispute, UInt64(MAP_BAD))
+        self._resolve(job_id, job, dispute, UInt64(MAP_BAD), overturned=False)
 
     @arc4.abimethod
     def defend(self, job_id: UInt64, seed: Hash32, pay: gtxn.PaymentTransaction) -> None:
@@ -1040,8 +1040,9 @@ class MappingMarket(ARC4Contract):
 
     @arc4.abimethod
     def rule(self, job_id: UInt64, map_good: bool) -> None:  # noqa: FBT001
-        """By the arbiter inside its window: the final word. It is paid the appeal fee; an
-        auditor it overturns has that on its record."""
+        """By the arbiter inside its window: the final word. It is paid the appeal fee. An
+        auditor it overturns has that on its record and is not paid: its audit fee goes to the
+        appellant, who was right (else a lazy auditor's guess would earn the fee)."""
         job = self._job(job_id)
         dispute = self._dispute(job_id, UInt64(APPEALED))
         assert Txn.sender == self.arbiter.value, "only the arbiter rules"
@@ -1049,9 +1050,11 @@ class MappingMarket(ARC4Contract):
         fee = dispute.appeal_fee.as_uint64()
         if fee > 0:
             send_algos(Txn.sender, fee)
-        if (flag(dispute.reported.native) & flag(dispute.passed.native != map_good)) == 1:
+        overturned = (flag(dispute.reported.native) & flag(dispute.passed.native != map_good)) == 1
+        if overturned:
             bump(reputation_key(dispute.auditor.native), UInt64(AUDITS_OVERTURNED))
-        self._resolve(job_id, job, dispute, op.select_uint64(MAP_BAD, MAP_GOOD, map_good))
+        outcome = op.select_uint64(MAP_BAD, MAP_GOOD, map_good)
+        self._resolve(job_id, job, dispute, outcome, overturned=overturned)
 
     @arc4.abimethod
     def advance(self, job_id: UInt64) -> None:
@@ -1092,7 +1095,7 @@ class MappingMarket(ARC4Contract):
             fee = dispute.appeal_fee.as_uint64()
             if fee > 0:  # the arbiter never ruled: the appellant's fee goes back
                 _unpaid = self._pay_or_burn(dispute.appellant.native, fee)
-        self._resolve(job_id, job, dispute, outcome)
+        self._resolve(job_id, job, dispute, outcome, overturned=False)
 
     # ----------------------------------------------------------------- the audit pool
 
@@ -1319,8 +1322,17 @@ class MappingMarket(ARC4Contract):
         self.pool_size.value = last
 
     @subroutine
-    def _resolve(self, job_id: UInt64, job: JobRequest, dispute: Dispute, outcome: UInt64) -> None:
-        """End a dispute. The loser pays the audit (the auditor is paid only if it reported).
+    def _resolve(
+        self,
+        job_id: UInt64,
+        job: JobRequest,
+        dispute: Dispute,
+        outcome: UInt64,
+        *,
+        overturned: bool,
+    ) -> None:
+        """End a dispute. The loser pays the audit: the auditor is paid if it reported and the
+        arbiter did not overturn its report; an overturned report's fee goes to the appellant.
         Map good: the winner is paid as on acceptance, gets its defence back and the part of the
         orderer's challenge bond left after the audit, less `burn_bps` of it (burned); the map
         is recorded; the orderer collects the NFT with `accept`. Map bad: the NFT is destroyed,
@@ -1362,7 +1374,13 @@ class MappingMarket(ARC4Contract):
         del self.disputes[job_id]
         self.burned.value += burned
         to_auditor = fee
-        if fee > 0:
+        if overturned:
+            to_auditor = UInt64(0)
+            if dispute.appellant == job.winner:
+                to_winner += fee
+            else:
+                job.escrow = arc4.UInt64(job.escrow.as_uint64() + fee)
+        if to_auditor > 0:
             unpaid = self._pay_or_burn(dispute.auditor.native, fee)
             to_auditor -= unpaid
             burned += unpaid

@@ -134,3 +134,18 @@ def test_orderer_config_errors_are_named(tmp_path: Path) -> None:
     cfg.write_text('name = "so"\n[order]\nmode = "dutch"\n[account]\nmnemonic_env = "X"\n')
     line = one_error_line(run("agents.orderer", "status", "--config", str(cfg)))
     assert "'mode' must be one of sequential, parallel" in line
+
+
+def test_bad_minimum_scores_are_one_named_config_error(tmp_path: Path, site: Path) -> None:
+    """In process: a ConfigError is what the CLIs print as their one line (tests above)."""
+    from agents.errors import ConfigError
+    from agents.orderer.config import load_orderer_config
+    from agents.robot.config import load_robot_config
+
+    cfg = robot_config(tmp_path, site, extra="[bidding]\nmin_orderer_score = 1.5")
+    with pytest.raises(ConfigError, match=r"\[bidding\]: 'min_orderer_score' is a score from 0"):
+        load_robot_config(cfg)
+    cfg = tmp_path / "so.toml"
+    cfg.write_text('name = "so"\n[order]\nmin_seller_score = 2\n[account]\nmnemonic_env = "X"\n')
+    with pytest.raises(ConfigError, match="'min_seller_score' is a score from 0 to 1, got 2"):
+        load_orderer_config(cfg)

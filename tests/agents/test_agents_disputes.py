@@ -17,6 +17,7 @@ from market_harness import TWO_ROBOTS, fees_since, live_market, wait_until
 
 from agents.make_or_buy import Order
 from agents.orderer.state import JobState
+from agents.reputation import from_orderer_box, from_reputation_box, standings
 from agents.robot.agent import RobotAgent
 from agents.robot.config import AuditPolicy, load_robot_config
 from agents.robot.state import AuditPhase, JobPhase
@@ -128,6 +129,17 @@ def test_a_junk_delivery_is_rejected_and_the_orderer_refunded(chain, market, tmp
         assert market.map_of_cell(live.cells[0]) is None  # the registry never names the junk
         assert market.reputation(west).conceded == 1
         assert market.orderer_record(orderer).rejections_upheld == 1
+        # the same record from the market's events alone, with what no counter box holds
+        record = standings(market.events(min_round=first_round))
+        so_record, west_record = record.orderers[orderer], record.providers[west]
+        assert (so_record.rejections, so_record.rejections_upheld, so_record.refunds) == (1, 1, 1)
+        # the whole budget and the challenge bond came back
+        floor = int(market.dispute_rules.challenge_floor)
+        assert so_record.refunded_microalgo >= 1_000_000 + floor
+        assert (west_record.won, west_record.rejected, west_record.conceded) == (1, 1, 1)
+        box = from_reputation_box(market.reputation(west))
+        assert box.conceded >= west_record.conceded and box.score < 0.5
+        assert from_orderer_box(market.orderer_record(orderer)).rejections_upheld >= 1
         robot._executor.shutdown(wait=True)
 
 
@@ -146,6 +158,7 @@ def test_an_honest_map_rejected_anyway_is_defended_and_passes_its_audit(
             "both robots to register and east to join the audit pool",
         )
         so = live.orderer()
+        start = chain.last_round() + 1
         record, _ = so.place_order(
             Order((live.cells[1],), resolution_m=0.05, min_coverage_permille=900,
                   max_price_microalgo=1_000_000),
@@ -190,6 +203,11 @@ def test_an_honest_map_rejected_anyway_is_defended_and_passes_its_audit(
         assert bytes(dispute.report) == bytes(parse_cid(audit.evidence_cid).raw_digest)
         assert b'"scores"' in evidence
         assert market.auditor(east.address).busy == 0
+        history = standings(market.events(min_round=start))
+        assert history.providers[west.address].audits_passed == 1
+        assert history.providers[east.address].audits_done == 1
+        assert history.orderers[so.address].rejections == 1  # not settled yet: not overturned
+        assert history.orderers[so.address].rejections_overturned == 0
         market.leave_audit_pool(east.address)  # its stake back: the session's pool is empty again
         for robot in (west, east):
             robot._executor.shutdown(wait=True)

@@ -255,3 +255,29 @@ def test_the_quiet_spell_line_reads_nothing_from_the_chain() -> None:
         line
         == "watching the market: 7 job(s) so far, 0 bid(s) of ours open, 1 won job(s) to map, mapping job 4"
     )
+
+
+def test_a_defending_robot_appeals_a_failing_report_inside_the_window() -> None:
+    """It defended because its own check passed: a report that fails the map goes to the
+    arbiter (the orderer's side of the same rule: tests/agents/test_orderer_disputes.py)."""
+    from types import SimpleNamespace
+
+    from agents.robot.agent import RobotAgent
+    from agents.robot.readiness import Smoothed
+    from market.client import DisputeStage, Status
+
+    appeals: list[int] = []
+    report = SimpleNamespace(stage=DisputeStage.REPORTED, deadline=100, passed=False)
+    robot = object.__new__(RobotAgent)
+    robot.address, robot.send_time = "WEST", Smoothed(0.5)
+    robot.market = SimpleNamespace(
+        dispute=lambda job_id: report, appeal=lambda sender, job_id: appeals.append(job_id)
+    )
+    entry = JobEntry(cell_id=3, phase=JobPhase.DEFENDED)
+    job = SimpleNamespace(status=Status.DISPUTED)
+    said = robot._follow_defence(7, job, entry, current=50)
+    assert said == "job 7: the audit failed a map our check passes: appealed" and appeals == [7]
+    report.passed = True  # a passing report is ours: nothing to appeal
+    assert robot._follow_defence(7, job, entry, current=50) is None and appeals == [7]
+    report.passed = False  # the window closed: the report decides
+    assert robot._follow_defence(7, job, entry, current=150) is None and appeals == [7]

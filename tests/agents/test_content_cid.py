@@ -11,6 +11,7 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
+import math
 import random
 import shutil
 import subprocess
@@ -139,6 +140,58 @@ def test_raw_leaves_dag_of_a_large_file():
     assert [v for k, v in unixfs if k == 4] == [len(c) for c in chunks]  # blocksizes
 
 
+def test_the_default_cid_is_ipfs_add_cid_version_1():
+    # `ipfs add --cid-version 1` (raw leaves are its default): a CIDv1 dag-pb root over raw leaves
+    data = _data(CHUNK_SIZE + 7)
+    root = unixfs_cid(data)
+    assert root == unixfs_cid(data, cid_version=1, raw_leaves=True) == unixfs_dag(data).root
+    assert root.version == 1 and root.codec.name == "dag-pb"
+    assert root != unixfs_cid(data, cid_version=1, raw_leaves=False)
+
+
+def _file_of(dag, cid=None, depth=0) -> tuple[bytes, set[int]]:
+    """The file bytes a DAG holds, read back block by block, and the depths of its leaves."""
+    cid = dag.root if cid is None else cid
+    block = dag.blocks[cid]
+    if cid.codec.name == "raw":
+        return block, {depth}
+    node = _read_pb(block)
+    links = [dict(_read_pb(v)) for k, v in node if k == 2]
+    unixfs = dict(_read_pb(dict(node)[1]))
+    if not links:
+        return unixfs.get(2, b""), {depth}
+    parts = [_file_of(dag, CID.decode(link[1]), depth + 1) for link in links]
+    data = b"".join(p[0] for p in parts)
+    assert unixfs[3] == len(data)  # filesize
+    return data, set().union(*(p[1] for p in parts))
+
+
+@pytest.mark.parametrize("raw_leaves", [True, False])
+@pytest.mark.parametrize("size", [1, 2, 3, 5, 9, 10])
+def test_a_dag_of_tiny_chunks_holds_the_file_balanced(size, raw_leaves):
+    # chunks of 1 byte, 3 links a node: several levels from a few bytes
+    data = bytes(range(size))
+    dag = unixfs_dag(data, cid_version=0, raw_leaves=raw_leaves, chunk_size=1, max_links=3)
+    back, depths = _file_of(dag)
+    assert back == data
+    assert len(depths) == 1  # every leaf at the same depth
+    assert depths.pop() == math.ceil(round(math.log(size, 3), 9))  # as shallow as 3 links allow
+    for cid, block in dag.blocks.items():
+        if cid.codec.name == "dag-pb":
+            assert len([k for k, _ in _read_pb(block) if k == 2]) <= 3
+
+
+def test_dag_parameters_are_checked():
+    assert _file_of(unixfs_dag(b"abc", chunk_size=1, max_links=2))[0] == b"abc"
+    with pytest.raises(ValueError) as err:
+        unixfs_dag(b"abc", cid_version=2)
+    assert str(err.value) == "CID version must be 0 or 1 (got 2)"
+    for bad in (dict(chunk_size=0), dict(max_links=1)):
+        with pytest.raises(ValueError) as err:
+            unixfs_dag(b"abc", **bad)
+        assert str(err.value) == "chunk size must be >= 1 and max links >= 2"
+
+
 def test_two_level_dag_shape():
     data = _data(MAX_LINKS * CHUNK_SIZE + 1)
     dag = unixfs_dag(data, cid_version=0, raw_leaves=False)
@@ -153,6 +206,7 @@ def test_verify_accepts_every_form_and_rejects_changed_bytes():
         content_cid(data),
         unixfs_cid(data, cid_version=0, raw_leaves=False),
         unixfs_cid(data, cid_version=1, raw_leaves=False),
+        unixfs_cid(data, cid_version=1, raw_leaves=True),  # `ipfs add --cid-version 1`
         str(content_cid(data)),
     ):
         verify_cid(cid, data)
@@ -179,6 +233,9 @@ def test_unsupported_cids_are_clear_errors():
     sha512 = CID("base32", 1, "raw", ("sha2-512", hashlib.sha512(b"x").digest()))
     with pytest.raises(ContentIntegrityError, match="only sha2-256"):
         verify_cid(sha512, b"x")
+    cbor = CID("base32", 1, "dag-cbor", ("sha2-256", hashlib.sha256(b"x").digest()))
+    with pytest.raises(ContentIntegrityError, match="has codec dag-cbor; expected raw or dag-pb"):
+        verify_cid(cbor, b"x")
     with pytest.raises(ValueError, match="not a CID: 'bafy-nonsense'"):
         parse_cid("bafy-nonsense")
     assert parse_cid("ipfs://" + str(raw_cid(b"x"))) == raw_cid(b"x")

@@ -21,6 +21,7 @@ from agents.cost import (
     paper_cost,
     price_to_real_cost_ratio,
     real_cost,
+    short_algo,
     to_microalgo,
     uncertainty_factor,
     z_score,
@@ -241,6 +242,14 @@ def test_prices_round_up_to_whole_microalgos_but_not_float_noise():
 def test_algo_amounts_are_shown_to_the_microalgo():
     assert format_algo(1_234_567) == "1.234567 ALGO"
     assert format_algo(50_000) == "0.050000 ALGO"
+
+
+def test_algo_amounts_in_a_sentence_drop_trailing_zeros_only():
+    assert short_algo(1_000_000) == "1 ALGO"
+    assert short_algo(10_000_000) == "10 ALGO"  # the zero before the point stays
+    assert short_algo(250_000) == "0.25 ALGO"
+    assert short_algo(1) == "0.000001 ALGO"
+    assert short_algo(0) == "0 ALGO"
 
 
 def test_unknown_parameter_lists_the_known_ones():

@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 
 from agents.cost import CostParams, paper_cost
 from agents.make_or_buy import (
+    RESOLUTION_TOLERANCE,
     CellOutcome,
     Decision,
     ListingOffer,
@@ -18,6 +19,7 @@ from agents.make_or_buy import (
     decide_cell,
     estimate_make_price,
     measure_performance,
+    quality_shortfalls,
     robot_quotes,
     summarize,
 )
@@ -85,6 +87,7 @@ def test_a_cell_nobody_serves_is_not_made_but_can_be_bought():
     outside = "it is outside the robots' site (site.toml, 19 cells)"
     d = decide_cell(ORDER, 42, [], [], AUCTIONS, unserved=outside)
     assert d.decision is Decision.UNSERVED
+    assert d.expected_cost_microalgo == 320_000  # what ordering it anyway would cost
     assert f"service: nobody serves this cell: {outside}" in d.reasons
     assert d.reasons[-1].startswith("decision: unserved: no robot is expected to bid")
     # a listed map needs no robot: buying it is still the answer, and so is a map held
@@ -98,6 +101,9 @@ def test_a_cell_nobody_serves_is_not_made_but_can_be_bought():
     # over the budget it is NONE, as for a served cell: ordering anyway would not help
     cheap = Order(cells=(42,), resolution_m=0.05, min_coverage_permille=900, max_price_microalgo=1)
     assert decide_cell(cheap, 42, [], [], AUCTIONS, unserved=outside).decision is Decision.NONE
+    assert decide_cell(cheap, 42, [], [], AUCTIONS).reasons[-1] == (
+        "decision: none: making it (0.320000 ALGO) exceeds the budget 0.000001 ALGO"
+    )
     assert decide_cell(ORDER, 42, [], [], AUCTIONS, unserved=None).decision is Decision.MAKE
 
 
@@ -117,12 +123,17 @@ def test_cheapest_suitable_listing_wins_ties_broken_by_quality():
     offered = [listing(300, 0.05, 950, 1), listing(200, 0.05, 950, 2), listing(200, 0.04, 950, 3)]
     d = decide_cell(ORDER, 42, [], offered, AUCTIONS)
     assert d.decision is Decision.BUY and d.listing.listing_id == 3
+    as_fine = [listing(200, 0.05, 950, 2), listing(200, 0.05, 990, 4)]
+    assert decide_cell(ORDER, 42, [], as_fine, AUCTIONS).listing.listing_id == 4  # the fuller
 
 
 def test_equal_prices_favour_the_map_that_exists():
     d = decide_cell(ORDER, 42, [], [listing(320_000)], AUCTIONS)
     assert d.decision is Decision.BUY
-    assert "it costs the same as making it, and the map exists now" in reasons_text(d)
+    assert d.reasons[-1] == (
+        "decision: buy: listing 1 (NFT 5001 by SELLER…AAAA): it costs the same as making it, "
+        "and the map exists now"
+    )
 
 
 def test_budget_rules():
@@ -147,11 +158,53 @@ def test_without_price_evidence():
     d = decide_cell(ORDER, 42, [], [listing(500_000)], MakeEvidence())
     assert d.decision is Decision.BUY
     assert "no evidence of what making it costs" in reasons_text(d)
-    assert "its price is known, making it has no price evidence" in reasons_text(d)
+    assert d.reasons[-1] == (
+        "decision: buy: listing 1 (NFT 5001 by SELLER…AAAA): its price is known, making it has "
+        "no price evidence"
+    )
     capped = Order((42,), 0.05, 900, max_price_microalgo=1_000_000)
     d = decide_cell(capped, 42, [], [], MakeEvidence())
     assert d.decision is Decision.MAKE and d.expected_cost_microalgo is None
     assert "the auction cannot pay more than the budget 1.000000 ALGO" in reasons_text(d)
+
+
+def test_the_reasons_of_a_cell_with_nothing_known_read_in_full():
+    nothing_known = (
+        "own maps: you hold no map of this cell",
+        "supply: no map of this cell is listed for sale",
+        "cost: no evidence of what making it costs (no auctions, no robot prices)",
+    )
+    capped = Order((42,), 0.05, 900, max_price_microalgo=1_000_000)
+    assert decide_cell(capped, 42, [], [], MakeEvidence()).reasons == (
+        *nothing_known,
+        "decision: make: no suitable map is for sale; the auction cannot pay more than the "
+        "budget 1.000000 ALGO",
+    )
+    assert decide_cell(Order((42,), 0.05, 900), 42, [], [], MakeEvidence()).reasons == (
+        *nothing_known,
+        "decision: make: no suitable map is for sale; its price is open (no budget cap)",
+    )
+    # listed maps that all fall short are named instead of "no map ... is listed"
+    short = decide_cell(ORDER, 42, [], [listing(1, coverage=10)], MakeEvidence())
+    assert nothing_known[1] not in short.reasons
+    assert short.reasons[1].startswith("supply: listing 1 (NFT 5001 by SELLER…AAAA) falls short")
+
+
+def test_a_price_exactly_at_the_budget_fits_it():
+    at = Order((42,), 0.05, 900, max_price_microalgo=320_000)  # AUCTIONS: median 320 000
+    assert decide_cell(at, 42, [], [], AUCTIONS).decision is Decision.MAKE
+    d = decide_cell(at, 42, [], [listing(320_000)], MakeEvidence((900_000,) * 3))
+    assert d.decision is Decision.BUY and d.expected_cost_microalgo == 320_000
+
+
+def test_the_decision_line_of_a_held_map_and_of_a_cell_under_way():
+    held = decide_cell(ORDER, 42, [OwnedMap(42, 777, 0.04, 990)], [], AUCTIONS)
+    assert held.reasons[-1] == "decision: owned: nothing to buy or make"
+    busy = decide_cell(ORDER, 42, [], [], AUCTIONS, in_progress="your job 8 is open")
+    assert busy.reasons[-2:] == (
+        "own jobs: your job 8 is open",
+        "decision: in_progress: one job per cell at a time: wait for it",
+    )
 
 
 def test_make_estimate_methods():
@@ -164,6 +217,7 @@ def test_make_estimate_methods():
     assert e.price_microalgo == 310_000 and "lowest of 2 robots' prices" in e.method
     e = estimate_make_price(MakeEvidence((500_000, 600_001)))
     assert e.price_microalgo == 550_001 and e.method == "median of only 2 auction prices"
+    assert estimate_make_price(MakeEvidence((500_000,))).method == "median of only 1 auction price"
     assert estimate_make_price(MakeEvidence()) is None
 
 
@@ -227,6 +281,61 @@ def test_bad_orders_are_clear_errors(kwargs, message):
     base = {"cells": (1,), "resolution_m": 0.05, "min_coverage_permille": 900}
     with pytest.raises(ValueError, match=message):
         Order(**{**base, **kwargs})
+
+
+@pytest.mark.parametrize(
+    ("cells", "message"),
+    [
+        ((), "an order needs at least one cell"),
+        ((1, 1), "an order names each cell once"),
+        ((True,), "cell ids are integers >= 0 (got True)"),
+        (("7",), "cell ids are integers >= 0 (got '7')"),
+        ((2.0,), "cell ids are integers >= 0 (got 2.0)"),
+    ],
+)
+def test_an_order_of_bad_cells_says_exactly_what_is_wrong(cells, message):
+    with pytest.raises(ValueError) as err:
+        Order(cells, 0.05, 900)
+    assert str(err.value) == message
+
+
+def test_the_edges_of_an_order_are_valid():
+    assert Order([0, 5], 0.05, 900).cells == (0, 5)  # cell 0 is a cell; a list becomes a tuple
+    for coverage in (0, 1000):
+        assert Order((1,), 0.05, coverage).min_coverage_permille == coverage
+    assert Order((1,), 0.05, 900, max_price_microalgo=0).max_price_microalgo == 0
+    for coverage in (-1, 1001):
+        with pytest.raises(ValueError, match="per mille, 0..1000"):
+            Order((1,), 0.05, coverage)
+
+
+def test_a_map_exactly_at_the_ordered_figures_meets_the_order():
+    assert quality_shortfalls(ORDER, 0.05, 900) == []
+    assert quality_shortfalls(ORDER, 0.05 + RESOLUTION_TOLERANCE, 900) == []  # float noise
+    assert quality_shortfalls(ORDER, 0.051, 899) == [
+        "resolution 0.051 m/cell is coarser than the 0.05 m ordered",
+        "coverage 899‰ is below the 900‰ ordered",
+    ]
+
+
+def test_an_owned_map_short_on_both_counts_names_both():
+    d = decide_cell(ORDER, 42, [OwnedMap(42, 777, 0.1, 850)], [], AUCTIONS)
+    assert (
+        "own maps: your NFT 777 of this cell falls short: resolution 0.1 m/cell is coarser than "
+        "the 0.05 m ordered; coverage 850‰ is below the 900‰ ordered"
+    ) in d.reasons
+
+
+def test_of_two_owned_maps_as_fine_the_fuller_is_used():
+    owned = [OwnedMap(42, 777, 0.05, 920), OwnedMap(42, 778, 0.05, 990)]
+    assert decide_cell(ORDER, 42, owned, [], AUCTIONS).owned.asset_id == 778
+
+
+def test_a_short_seller_name_is_shown_whole_a_long_one_shortened():
+    for seller, shown in (("ABCDEFGHIJKL", "ABCDEFGHIJKL"), ("ABCDEFGHIJKLM", "ABCDEF…JKLM")):
+        offer = ListingOffer(42, 1, 5001, seller, 250_000, 0.05, 950)
+        d = decide_cell(ORDER, 42, [], [offer], AUCTIONS)
+        assert f"supply: cheapest suitable is listing 1 (NFT 5001 by {shown}) at" in d.reasons[1]
 
 
 listing_strategy = st.builds(
@@ -294,3 +403,45 @@ def test_the_order_summary_counts_every_cell_and_decision():
     assert (nothing.cells, nothing.paid_microalgo, nothing.elapsed_s, nothing.by_decision) == (
         0, 0, 0.0, {},
     )  # fmt: skip
+
+
+# --- the seller's record (a sale is final: no review window, no audit) ---------------------
+
+
+def scored(price, score, listing_id):
+    return ListingOffer(42, listing_id, 5000 + listing_id, SELLER, price, 0.05, 950, score)
+
+
+def test_a_seller_below_the_minimum_score_is_not_bought_from():
+    picky = Order(cells=(42,), resolution_m=0.05, min_coverage_permille=900, min_seller_score=0.6)
+    junk_seller, good_seller = scored(100_000, 0.25, 1), scored(280_000, 0.9, 2)
+    d = decide_cell(picky, 42, [], [junk_seller, good_seller], AUCTIONS)
+    assert d.decision is Decision.BUY and d.listing.listing_id == 2
+    text = reasons_text(d)
+    assert (
+        "listing 1 (NFT 5001 by SELLER…AAAA) falls short: its seller's record scores 0.25, "
+        "below the 0.60 ordered" in text
+    )
+    assert "at 0.280000 ALGO (seller scores 0.90)" in text
+    # without a minimum the cheap listing wins, whoever sells it
+    d = decide_cell(ORDER, 42, [], [junk_seller, good_seller], AUCTIONS)
+    assert d.listing.listing_id == 1
+
+
+def test_only_bad_sellers_means_making_it():
+    picky = Order(cells=(42,), resolution_m=0.05, min_coverage_permille=900, min_seller_score=0.6)
+    d = decide_cell(picky, 42, [], [scored(100_000, 0.4, 1), listing(120_000, listing_id=3)],
+                    AUCTIONS)  # fmt: skip
+    assert d.decision is Decision.MAKE  # 0.4 recorded, 0.5 for one not looked up: both short
+    assert "scores 0.50 (not looked up: counted as new)" in reasons_text(d)
+
+
+def test_at_one_price_the_better_record_is_bought():
+    d = decide_cell(ORDER, 42, [], [scored(200_000, 0.55, 1), scored(200_000, 0.8, 2)], AUCTIONS)
+    assert d.listing.listing_id == 2
+
+
+@pytest.mark.parametrize("score", [-0.1, 1.5, float("nan")])
+def test_a_minimum_seller_score_outside_0_to_1_is_refused(score):
+    with pytest.raises(ValueError, match="minimum seller score is 0..1"):
+        Order(cells=(42,), resolution_m=0.05, min_coverage_permille=900, min_seller_score=score)

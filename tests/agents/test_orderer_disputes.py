@@ -45,6 +45,11 @@ class StandIn:
     def accept(self, sender, job_id):
         self.calls.append(("accept", job_id))
 
+    def appeal(self, sender, job_id):
+        self.calls.append(("appeal", job_id))
+
+    dispute_rules = SimpleNamespace(appeal_fee=200_000)
+
 
 def orderer(tmp_path, market) -> OrdererAgent:
     agent = object.__new__(OrdererAgent)  # no chain: only the dispute steps run
@@ -92,6 +97,22 @@ def test_it_reveals_the_committed_seed_and_advances_only_what_favours_it(tmp_pat
     market.dispute_box.passed = False
     agent._step_dispute(job, onchain(), current=200)
     assert market.calls[-1] == ("advance", 7)
+
+
+def test_a_pass_of_a_map_its_checks_refused_is_appealed_inside_the_window(tmp_path) -> None:
+    market = StandIn()
+    agent = orderer(tmp_path, market)
+    job = OrderedJob(job_id=7, cell_id=3, order_id=1, asset=9)
+    agent._reject(job, ["the map file covers 600 per mille of the cell, not the 1000 it declares"])
+    market.dispute_box.stage, market.dispute_box.passed = DisputeStage.REPORTED, True
+    said = agent._step_dispute(job, onchain(), current=50)  # the appeal window is open
+    assert market.calls[-1] == ("appeal", 7)
+    assert said == (
+        "job 7: the auditor passed a map our checks refuse: appealed (200000 microalgo)"
+    )
+    market.dispute_box.passed = False  # a failed report is ours: nothing to appeal
+    calls = len(market.calls)
+    assert agent._step_dispute(job, onchain(), current=50) is None and len(market.calls) == calls
 
 
 @pytest.mark.parametrize("found_good", [True, False])

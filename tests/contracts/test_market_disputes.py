@@ -10,6 +10,8 @@ keeps for good (a first rejection's record box, like a first map's registry entr
 
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import pytest
 from algosdk.error import AlgodHTTPError
 from chain_market import DETAIL, Books, fresh_cells, land_at, new_market, rejected
@@ -129,6 +131,30 @@ def to_audit(market, books, orderer, robot, job_id: int) -> str:
     return draw(market, books, job_id, orderer)
 
 
+class Audited(NamedTuple):
+    """A job delivered, rejected, defended and drawn for audit, with books on every party."""
+
+    orderer: Any
+    robot: Any
+    arbiter: str
+    books: Books
+    job_id: int
+    job: mk.JobRequest
+    auditor: str
+
+
+def audited_job(chain, market, pool, company: str, delivery) -> Audited:
+    """A new orderer and a new provider of `company`; the provider's delivery is rejected,
+    defended, and an auditor of the pool is drawn."""
+    orderer = chain.new_account(40)
+    robot = provider(chain, market, company)
+    people = [orderer.address, robot.address, market.arbiter, *(a.address for a in pool)]
+    books = Books(chain, market, people)
+    job_id, job = delivered_job(chain, market, books, orderer, robot, delivery)
+    drawn = to_audit(market, books, orderer, robot, job_id)
+    return Audited(orderer, robot, market.arbiter, books, job_id, job, drawn)
+
+
 def by_address(accounts, address: str):
     return next(a for a in accounts if a.address == address)
 
@@ -147,12 +173,9 @@ def test_a_random_bytes_delivery_is_refunded_to_the_orderer(chain, market, terms
     """The audit's finding: 32 random bytes declared as a perfect map. The orderer rejects, the
     junk robot defends anyway, a third company's robot finds no spot agreeing: the orderer gets
     its whole payment back, the junk robot loses its bid bond (burned) and pays the audit."""
-    orderer = chain.new_account(40)
-    junk = provider(chain, market, "Junk Maps")
-    people = [orderer.address, junk.address, *(a.address for a in pool)]
-    books = Books(chain, market, people)
-    job_id, job = delivered_job(chain, market, books, orderer, junk, JUNK)
-    drawn = to_audit(market, books, orderer, junk, job_id)
+    orderer, junk, _, books, job_id, job, drawn = audited_job(
+        chain, market, pool, "Junk Maps", JUNK
+    )
     assert drawn in {a.address for a in pool}
     books(market.report(drawn, job_id, [0] * SPOTS, REPORT), drawn)
     dispute = market.dispute(job_id)
@@ -183,13 +206,9 @@ def test_an_honest_map_survives_a_dishonest_rejection(chain, market, terms, pool
     the arbiter upholds the report. The honest robot is paid its price and its bond, gets its
     prepaid audit fee back and half of what the orderer's bond has left after the audit; the
     orderer pays the price as on acceptance, the audit, the appeal and the burned half."""
-    orderer = chain.new_account(40)
-    honest = provider(chain, market, "Honest Rovers")
-    arbiter_account = market.arbiter
-    people = [orderer.address, honest.address, arbiter_account, *(a.address for a in pool)]
-    books = Books(chain, market, people)
-    job_id, job = delivered_job(chain, market, books, orderer, honest, GOOD_MAP)
-    drawn = to_audit(market, books, orderer, honest, job_id)
+    orderer, honest, arbiter_account, books, job_id, job, drawn = audited_job(
+        chain, market, pool, "Honest Rovers", GOOD_MAP
+    )
     books(market.report(drawn, job_id, [950, 900, 1000, 880, 920, 990, 940, 600], REPORT), drawn)
     assert market.dispute(job_id).passed  # 7 of 8 spots at 700 per mille or more
     books(market.appeal(orderer.address, job_id), orderer.address)
@@ -214,6 +233,68 @@ def test_an_honest_map_survives_a_dishonest_rejection(chain, market, terms, pool
     assert market.reputation(honest.address).disputes_won == 1
     assert market.orderer_record(orderer.address).rejections_overturned == 1
     assert bond > 0
+
+
+def test_a_lazy_auditors_pass_of_junk_is_overturned_and_earns_it_nothing(
+    chain, market, terms, pool
+) -> None:
+    """The lazy auditor: it passes a junk map without driving to a spot. The orderer appeals,
+    the arbiter finds the map bad: the auditor is not paid (its fee, paid from the junk robot's
+    defence, goes to the orderer who appealed), and the overturn is on its record."""
+    orderer, junk, arbiter_account, books, job_id, job, drawn = audited_job(
+        chain, market, pool, "Junk Maps Two", JUNK
+    )
+    books(market.report(drawn, job_id, [1000] * SPOTS, REPORT), drawn)  # never looked
+    assert market.dispute(job_id).passed
+    books(market.appeal(orderer.address, job_id), orderer.address)
+    ruled = books(market.rule(arbiter_account, job_id, False), arbiter_account)
+    resolved = ruled.event("Resolved").args
+    assert (resolved["outcome"], resolved["to_auditor"]) == (mk.Outcome.MAP_BAD, 0)
+
+    fee, bond = int(terms.audit_fee), int(job.bond)
+    assert books.delta(drawn) == 0  # nothing for a report the arbiter overturned
+    assert books.delta(orderer.address) == -mk.ORDERER_BOX_MBR - terms.appeal_fee + fee
+    assert books.delta(junk.address) == -bond - fee
+    assert books.delta(arbiter_account) == terms.appeal_fee
+    for other in pool:
+        if other.address != drawn:
+            assert books.delta(other.address) == 0
+    assert books.burned() == bond
+    books.check_conserved()
+    assert market.map_of_cell(job.cell_id) is None
+    assert market.reputation(drawn).audits_overturned == 1
+
+
+def test_an_auditor_overturned_on_the_winners_appeal_pays_the_winner_its_fee(
+    chain, market, terms, pool
+) -> None:
+    """The mirror case: an auditor fails an honest map (lazy, or paid off by the orderer). The
+    robot appeals and the arbiter finds the map good: the robot is paid as if the report had
+    passed, and the audit fee the orderer's bond paid goes to the robot, not to the auditor."""
+    orderer, honest, arbiter_account, books, job_id, job, drawn = audited_job(
+        chain, market, pool, "Honest Rovers Two", GOOD_MAP
+    )
+    books(market.report(drawn, job_id, [0] * SPOTS, REPORT), drawn)
+    assert not market.dispute(job_id).passed
+    books(market.appeal(honest.address, job_id), honest.address)
+    ruled = books(market.rule(arbiter_account, job_id, True), arbiter_account)
+    assert ruled.event("Resolved").args["to_auditor"] == 0
+    books(market.accept(orderer.address, job_id), orderer.address)  # collects the NFT
+
+    fee = int(terms.audit_fee)
+    challenge = mk.challenge_bond(terms, PRICE)
+    rest = challenge - fee
+    burned = rest * int(terms.burn_bps) // mk.BPS
+    assert books.delta(drawn) == 0
+    assert books.delta(honest.address) == PRICE + rest - burned + fee - terms.appeal_fee
+    assert (
+        books.delta(orderer.address)
+        == -(PRICE + mk.ASSET_MBR + mk.REGISTRY_BOX_MBR + challenge) - mk.ORDERER_BOX_MBR
+    )
+    assert books.delta(arbiter_account) == terms.appeal_fee
+    assert books.burned() == burned
+    books.check_conserved()
+    assert market.reputation(drawn).audits_overturned == 1
 
 
 def test_the_winner_conceding_refunds_the_orderer(chain, market, terms) -> None:

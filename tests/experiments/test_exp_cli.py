@@ -21,6 +21,9 @@ ROOT = Path(__file__).resolve().parents[2]
 # and say in the commit which figures moved and why.
 PINNED_QUICK_RUNS = Path(__file__).parent / "pinned" / "paper_quick_runs.csv"
 WALL_CLOCK = {"decide_wall_s", "sim_wall_s"}  # the only columns that differ between runs
+# The two tests that read the quick run share one xdist worker, so the run (35 s on both cores)
+# is made once per `make test`, not once per worker.
+ON_THE_QUICK_RUNS_WORKER = pytest.mark.xdist_group("paper_quick_run")
 
 
 @pytest.fixture(scope="module")
@@ -34,6 +37,7 @@ def quick_run(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
 
 
 @pytest.mark.slow
+@ON_THE_QUICK_RUNS_WORKER
 def test_paper_quick_runs_end_to_end(quick_run):
     out, done = quick_run
     assert done.returncode == 0, done.stderr[-2000:]
@@ -61,6 +65,7 @@ def test_paper_quick_runs_end_to_end(quick_run):
 
 
 @pytest.mark.slow
+@ON_THE_QUICK_RUNS_WORKER
 def test_paper_quick_run_gives_the_pinned_records(quick_run):
     """Seeded: every allocation, distance, time, price and ratio of the short run is the pinned
     one (a change to pricing, planning, the award rule or the simulation shows up here)."""

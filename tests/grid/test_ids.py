@@ -120,3 +120,28 @@ def test_grids_with_more_than_24_bit_fields_encode_exactly(m, n):
     assert np.linalg.norm(centres - q, axis=1).max() < step
     tile = ids >> np.uint64(2 * grid.id_bits)
     assert set(tile.tolist()) <= set(range(1, 11))  # no random point is exactly a pole
+
+
+def test_ids_past_2_to_the_53_stay_exact_and_integer():
+    # k = 25: ids of the southern tiles pass 2^53, where a float64 cannot hold an odd j; each
+    # cell's centre must still come back to its own id, as an unsigned integer
+    grid = GoldbergGrid(2**24, 0, 1.0)
+    assert grid.id_bits == 25
+    tile, i, j = (
+        np.array([8, 9, 10, 3]),
+        np.array([2**23 + 5, 2**22 + 7, 2**23 + 1, 2**22 + 3]),
+        (np.array([2**22 + 1, 2**21 + 3, 2**20 + 5, 2**21 + 1])),
+    )
+    ids = IdLayout(2**24, 0).encode(tile, i, j)
+    assert (ids >= 2**53).sum() == 3
+    back = grid.xyz_to_cell(grid.cell_to_xyz(ids))
+    assert back.dtype == np.uint64 and back.tolist() == ids.tolist()
+    small = GoldbergGrid(3, 2, 1.0)  # k = 3: the float64 shortcut, integers all the same
+    assert small.xyz_to_cell(_unit(np.array([[0.3, 0.2, 0.9]]))).dtype == np.uint64
+
+
+def test_a_list_with_bad_ids_names_the_first_of_them():
+    grid = GoldbergGrid(2, 0, 1.0)
+    with pytest.raises(GridError) as err:
+        grid.cell_to_xyz(np.array([0, 2**40 + 3, 2**41 + 5], dtype=np.uint64))
+    assert str(err.value) == f"{2**40 + 3} is not a cell id of GP(2, 0)"

@@ -97,10 +97,19 @@ class Live:
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The sandbox's tests share one worker, and come first in the run (a stable sort: their
+    order among themselves stays pytest-randomly's). Their worker runs them one after the
+    other, so the sandbox market (its devnet, block clock and robots) is up only while they
+    run, not through the rest of the suite."""
     here = Path(__file__).parent
-    for item in items:
-        if here in item.path.parents and "live" in getattr(item, "fixturenames", ()):
+    ours = [
+        here in item.path.parents and "live" in getattr(item, "fixturenames", ()) for item in items
+    ]
+    for item, on_sandbox in zip(items, ours, strict=True):
+        if on_sandbox:
             item.add_marker(pytest.mark.xdist_group("ui-sandbox-market"))
+    order = {id(item): not on_sandbox for item, on_sandbox in zip(items, ours, strict=True)}
+    items.sort(key=lambda item: order[id(item)])
 
 
 @pytest.fixture(scope="package")

@@ -294,8 +294,10 @@ def test_bad_input_gets_one_clear_json_error(live, method, path, body, headers, 
     raw = body if isinstance(body, bytes) else None
     got, data = live.call(method, path, None if raw else body, headers, raw)
     assert got == status, data
-    assert isinstance(data, dict) and set(data) <= {"error", "details"}
+    assert isinstance(data, dict) and set(data) <= {"error", "details", "field"}
     assert words in data["error"], data["error"]
+    if "field" in data:  # the page shows the error on that field of its form
+        assert f"'{data['field']}'" in data["error"]
     assert "\n" not in data["error"] and "Traceback" not in data["error"]
 
 

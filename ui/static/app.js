@@ -19,6 +19,12 @@ const JOB_TEXT = {
   reclaimed: "escrow reclaimed",
   open: "auction open",
 };
+// Another orderer's job: the same phases, in words that do not claim its NFT for the reader.
+const THEIR_TEXT = { ...JOB_TEXT, accepted: "accepted: the orderer holds the map NFT" };
+
+function jobText(phase, ours) {
+  return (ours ? JOB_TEXT : THEIR_TEXT)[phase] || phase;
+}
 
 const S = {
   network: null,
@@ -35,6 +41,7 @@ const S = {
   market: null,
   rendered: {},
   robotColour: new Map(),
+  sellTx: new Map(), // asset -> the tx id of its last list or delist from this page
 };
 
 // ---------------------------------------------------------------- helpers
@@ -92,6 +99,20 @@ function ex(kind, id, text) {
     class: "ex", title: `${kind} ${id} in the explorer` }, label);
 }
 
+// The transaction ids the API knows for a job or an NFT ({order, accept, buy, list, delist}):
+// links to the explorer when one is configured, else the ids as text.
+const TX_WORDS = { order: "order", accept: "accept", buy: "purchase", list: "listing", delist: "delisting" };
+
+function txLinks(tx) {
+  const out = [];
+  for (const [what, id] of Object.entries(tx || {})) {
+    if (!id) continue;
+    out.push(h("span", { class: "tx", "data-tx": what }, `${TX_WORDS[what] || what} tx `,
+      ex("transaction", id, `${id.slice(0, 8)}…`)));
+  }
+  return out.length ? h("span", { class: "txs" }, " ", out) : null;
+}
+
 function announce(text) {
   const el = $("announce");
   el.textContent = "";
@@ -99,14 +120,16 @@ function announce(text) {
 }
 
 class ApiError extends Error {
-  constructor(message, details, status) { super(message); this.details = details || []; this.status = status; }
+  constructor(message, details, status, extra) {
+    super(message); this.details = details || []; this.status = status; this.extra = extra || {};
+  }
 }
 
 async function api(path, options) {
   const response = await fetch(path, options);
   let data = null;
   try { data = await response.json(); } catch (_) { data = { error: response.statusText }; }
-  if (!response.ok) throw new ApiError(data.error || response.statusText, data.details, response.status);
+  if (!response.ok) throw new ApiError(data.error || response.statusText, data.details, response.status, data);
   return data;
 }
 
@@ -134,7 +157,7 @@ async function loadNetwork() {
   $("net-app").replaceChildren(ex("application", n.app_id, `app ${n.app_id}`));
   $("net-orderer").replaceChildren(ex("account", n.orderer.address, `${n.orderer.name} ${short(n.orderer.address)}`));
   $("net-orderer").title = n.orderer.address;
-  $("net-balance").textContent = algo(n.orderer.balance_microalgo);
+  showHoldings(n.orderer);
   $("net-round").textContent = n.round;
   const form = $("order-form");
   for (const [k, v] of Object.entries(n.defaults)) {
@@ -147,6 +170,16 @@ async function loadNetwork() {
   $("map-legend").replaceChildren(
     h("li", {}, h("span", { class: "swatch mine-key", "aria-hidden": "true" }), "my map, drawn in its cell"),
     h("li", {}, h("span", { class: "swatch theirs-key", "aria-hidden": "true" }), "another's map, drawn in its cell"));
+}
+
+// The header's money: the balance algod reports, what of it can be spent, and what is locked
+// (the minimum balance, plus the escrow and deposits of open jobs, which sit in the market).
+function showHoldings(o) {
+  const m = o.holdings || {};
+  $("net-balance").textContent = algo(o.balance_microalgo);
+  $("net-available").textContent = m.available === undefined ? "–" : algo(m.available);
+  $("net-locked").textContent = m.locked === undefined ? "–"
+    : `${algo(m.locked)} (min. balance ${algo(m.min_balance)}, ${m.open_jobs} open job${m.open_jobs === 1 ? "" : "s"} ${algo(m.escrow + m.deposits)})`;
 }
 
 // ---------------------------------------------------------------- the map
@@ -173,11 +206,20 @@ function centroid(poly) {
   return [x / poly.length, y / poly.length];
 }
 
+// The legend is laid on the map, beside the cells: on a wide screen the view leaves room on
+// its right for it (so that it covers no cell); on a phone it sits under the map.
+const LEGEND_ROOM = 0.42;
+
+function setViewBox([x0, y0, x1, y1]) {
+  const pad = 1.5;
+  const wide = window.innerWidth > 700;
+  const w = (x1 - x0 + 2 * pad) * (wide ? 1 + LEGEND_ROOM : 1);
+  $("map").setAttribute("viewBox", `${x0 - pad} ${-y1 - pad} ${w} ${y1 - y0 + 2 * pad}`);
+}
+
 function buildMap(area) {
   const svg = $("map");
-  const [x0, y0, x1, y1] = area.bbox;
-  const pad = 1.5;
-  svg.setAttribute("viewBox", `${x0 - pad} ${-y1 - pad} ${x1 - x0 + 2 * pad} ${y1 - y0 + 2 * pad}`);
+  setViewBox(area.bbox);
   svg.replaceChildren();
   const cellLayer = s("g", { class: "cells" });
   const robotLayer = s("g", { class: "robots", "aria-hidden": "true", id: "robot-layer" });
@@ -200,11 +242,56 @@ function buildMap(area) {
     g.append(poly, label, state);
     g.addEventListener("click", () => { focusCell(c.id); toggleCell(c.id); });
     g.addEventListener("keydown", (ev) => onCellKey(ev, c.id));
+    g.addEventListener("pointermove", (ev) => showTip(c.id, ev));
+    g.addEventListener("pointerleave", () => { $("map-tip").hidden = true; });
     cellLayer.append(g);
     S.cells.set(c.id, { g, poly, state, info: c, centre: [cx, cy], stateKey: "unmapped" });
   }
-  svg.append(cellLayer, robotLayer);
+  svg.append(cellLayer, robotLayer, scaleBar(area.bbox));
   updateCellLabels();
+}
+
+// A scale bar in the map's corner: a round length (1, 2 or 5 x 10^k m) near a fifth of the
+// area's width, in the map's own metres.
+function niceLength(width) {
+  const target = width / 5;
+  const k = 10 ** Math.floor(Math.log10(target));
+  return [1, 2, 5, 10].map((f) => f * k).filter((v) => v <= target).pop() || k;
+}
+
+function scaleBar([x0, y0, x1]) {
+  const len = niceLength(x1 - x0);
+  const g = s("g", { class: "scale-bar", id: "scale-bar", "data-metres": String(len), "aria-hidden": "true" });
+  const y = -y0 + 0.9, tick = 0.45;
+  g.append(s("path", { d: `M${x0} ${y - tick} V${y} H${x0 + len} V${y - tick}` }));
+  const label = s("text", { x: x0 + len + 0.4, y: y + 0.1 });
+  label.textContent = len >= 1000 ? `${len / 1000} km` : `${len} m`;
+  g.append(label);
+  return g;
+}
+
+function tipText(id) {
+  const entry = S.cells.get(id);
+  const c = entry.info;
+  const cs = S.state && S.state.cells[String(id)];
+  const lines = [`Cell ${id}${c.pentagon ? " (pentagon)" : ""}`, `${c.lat.toFixed(5)}°, ${c.lon.toFixed(5)}°`,
+    S.network ? S.network.states[entry.stateKey] : entry.stateKey];
+  if (!c.in_site) lines.push("outside the robots' site");
+  if (cs && cs.listing_price) lines.push(`for sale at ${algo(cs.listing_price)}`);
+  else if (cs && cs.job_price) lines.push(`${cs.job_price_of} ${algo(cs.job_price)}`);
+  else lines.push("no price yet: select it and get a quote");
+  return lines;
+}
+
+function showTip(id, ev) {
+  const tip = $("map-tip");
+  tip.replaceChildren(...tipText(id).map((line, i) => h(i ? "span" : "strong", {}, line)));
+  tip.dataset.cell = String(id);
+  tip.hidden = false;
+  const wrap = $("map-wrap").getBoundingClientRect();
+  const x = Math.min(ev.clientX - wrap.left + 14, wrap.width - tip.offsetWidth - 4);
+  tip.style.left = `${Math.max(0, x)}px`;
+  tip.style.top = `${ev.clientY - wrap.top + 14}px`;
 }
 
 function cellAria(id) {
@@ -353,6 +440,9 @@ function renderSelection() {
       h("button", { type: "button", "aria-label": `Remove cell ${id}`, onclick: () => toggleCell(id) }, "×"))));
   $("btn-quote").disabled = ids.length === 0;
   $("btn-order").disabled = ids.length === 0;
+  $("sel-count").textContent = `${ids.length} selected`;
+  $("bar-quote").disabled = ids.length === 0;
+  $("bar-order").disabled = ids.length === 0;
 }
 
 function formBody(withOrder) {
@@ -374,24 +464,126 @@ function formBody(withOrder) {
   return body;
 }
 
+// The form's own words for a field: its label's text ("Minimum coverage, ‰").
+function fieldLabel(input) {
+  const label = input.labels && input.labels[0];
+  if (!label) return input.name;
+  const words = [...label.childNodes].filter((n) => n.nodeType === Node.TEXT_NODE).map((n) => n.textContent).join(" ");
+  return words.replace(/\s+/g, " ").trim() || input.name;
+}
+
+function clearFieldError(input) {
+  const el = $(`err-${input.name}`);
+  if (el) { el.hidden = true; el.textContent = ""; }
+  input.removeAttribute("aria-invalid");
+}
+
+// An API error about one field is shown on that field, in the form's words (the API names
+// fields by their JSON keys); any other error above the buttons. Fixing the field, or sending
+// the form again, takes a stale error away.
 function showFormError(err) {
+  const form = $("order-form");
+  for (const input of form.elements) if (input.name) clearFieldError(input);
   const el = $("form-error");
   if (!err) { el.hidden = true; el.textContent = ""; return; }
+  const field = err.extra && err.extra.field;
+  const input = field && form.elements.namedItem(field);
+  const words = (input ? err.message.replaceAll(`'${field}'`, fieldLabel(input)) : err.message) +
+    (err.details && err.details.length ? `: ${err.details.join("; ")}` : "");
+  if (input && $(`err-${field}`)) {
+    const box = $(`err-${field}`);
+    box.textContent = words;
+    box.hidden = false;
+    input.setAttribute("aria-invalid", "true");
+    input.focus();
+    el.hidden = true;
+    return;
+  }
   el.hidden = false;
-  el.textContent = err.message + (err.details && err.details.length ? `: ${err.details.join("; ")}` : "");
+  el.textContent = words;
+}
+
+function setUpFieldErrors() {
+  for (const input of $("order-form").elements) {
+    if (!input.name || !input.labels || !input.labels.length) continue;
+    const box = h("span", { class: "field-error error", id: `err-${input.name}`, role: "alert", hidden: true });
+    input.labels[0].append(box);
+    input.setAttribute("aria-errormessage", box.id);
+    input.addEventListener("input", () => {
+      clearFieldError(input);
+      if (!$("form-error").hidden) { $("form-error").hidden = true; $("form-error").textContent = ""; }
+    });
+  }
+}
+
+const MAKE_SOURCE = { robots: "from the robots' own positions", market: "the current estimate" };
+
+function moneyRows(c) {
+  const rows = [];
+  if (c.escrow) rows.push(["held in escrow (budget and NFT mint reserve)", c.escrow, "cost-escrow"]);
+  if (c.deposit) rows.push(["job box deposit (back when the box goes)", c.deposit, "cost-deposit"]);
+  if (c.price) rows.push(["price of the listed map", c.price, "cost-price"]);
+  rows.push([`transaction fees, up to (${algo(c.fees_now)} with the order)`, c.fees, "cost-fees"]);
+  return rows;
 }
 
 function decisionView(d) {
   const reasons = d.reasons.map((r) => h("li", {}, r));
   for (const n of d.notes || []) reasons.push(h("li", { class: "error" }, n));
+  const est = d.make_estimate;
+  const c = d.cost;
+  const money = [];
+  if (c && c.ordered) {
+    money.push(h("table", { class: "money", "aria-label": `Money for cell ${d.cell_id}` }, h("tbody", {},
+      moneyRows(c).map(([label, v, cls]) => h("tr", { class: cls }, h("td", {}, label), h("td", { class: "num" }, algo(v)))),
+      h("tr", { class: "cost-total" }, h("th", { scope: "row" }, "you pay"), h("td", { class: "num" }, algo(c.total))),
+      h("tr", { class: "cost-mbr" }, h("td", {}, "minimum balance locked (NFT opt-in)"), h("td", { class: "num" }, algo(c.mbr))))));
+  } else if (d.decision === "unserved" && c) {
+    money.push(h("p", { class: "help" }, "Nothing is paid for this cell unless you order it anyway."));
+  } else {
+    money.push(h("p", { class: "help cost-none" }, "Nothing to pay for this cell."));
+  }
   return h("article", { class: "quote", "data-cell": String(d.cell_id) },
     h("h3", {}, h("span", { class: "mono" }, `cell ${d.cell_id}`),
       h("span", { class: `badge decision-${d.decision}`, "data-decision": d.decision }, d.decision)),
     h("p", { class: "prices" },
       h("span", {}, "buy: ", d.listing ? `${algo(d.listing.price_microalgo)} (NFT ${d.listing.asset_id})` : "nothing listed"),
-      h("span", {}, "make: ", d.make_estimate ? `${algo(d.make_estimate.price_microalgo)} est.` : "price set by the auction"),
+      h("span", { class: "make-estimate", "data-source": est ? est.source : "" }, "make: ",
+        est ? `${algo(est.price_microalgo)} est., ${MAKE_SOURCE[est.source] || est.source}` : "price set by the auction"),
       h("span", {}, "expected: ", algo(d.expected_microalgo))),
+    est ? h("p", { class: "help" }, `Make estimate: ${est.method}.`) : null,
+    money,
     h("ul", { "aria-label": `Reasons for cell ${d.cell_id}` }, reasons));
+}
+
+// What leaves the account when the order is placed: every job's payment when all open at once;
+// one after another, the first job's (the others pay theirs as each opens), and the maps bought.
+function sentNow(q) {
+  const costs = q.decisions.map((d) => d.cost).filter((c) => c && c.ordered);
+  const jobs = costs.filter((c) => c.escrow > 0), buys = costs.filter((c) => c.escrow === 0);
+  const sequential = $("order-form").elements.mode.value === "sequential";
+  const opened = sequential ? jobs.slice(0, 1) : jobs;
+  return [...opened, ...buys].reduce((sum, c) => sum + c.now, 0);
+}
+
+function totalsView(q) {
+  const t = q.totals;
+  const now = sentNow(q);
+  return h("section", { class: "totals", id: "quote-totals", "aria-label": "Order total" },
+    h("h3", {}, `Total for ${t.cells} cell${t.cells === 1 ? "" : "s"} to pay for`),
+    h("table", { class: "money" }, h("tbody", {},
+      h("tr", {}, h("td", {}, "held in escrow"), h("td", { class: "num", id: "total-escrow" }, algo(t.escrow))),
+      h("tr", {}, h("td", {}, "box deposits"), h("td", { class: "num", id: "total-deposit" }, algo(t.deposit))),
+      h("tr", {}, h("td", {}, "maps bought"), h("td", { class: "num", id: "total-price" }, algo(t.price))),
+      h("tr", {}, h("td", {}, "transaction fees, up to"), h("td", { class: "num", id: "total-fees", "data-micro": String(t.fees) }, algo(t.fees))),
+      h("tr", { class: "cost-total" }, h("th", { scope: "row" }, "your balance falls by"),
+        h("td", { class: "num", id: "total-pay", "data-micro": String(t.total) }, algo(t.total))),
+      h("tr", {}, h("td", {}, "minimum balance locked on top"), h("td", { class: "num", id: "total-mbr" }, algo(t.mbr))),
+      h("tr", {}, h("td", {}, "of the total, sent when you order"),
+        h("td", { class: "num", id: "total-now", "data-micro": String(now) }, algo(now))))),
+    h("p", { class: "help" }, "The escrow is the budget per cell: what the auction does not pay comes back, with the deposits, " +
+      "when the job ends; a job nobody bids on is refunded whole." +
+      (q.unserved && q.unserved.length && !q.anyway ? ` Not counted: ${q.unserved.length} cell(s) nobody serves.` : "")));
 }
 
 async function getQuotes() {
@@ -400,7 +592,7 @@ async function getQuotes() {
   $("quotes").replaceChildren(h("p", { class: "help" }, "Asking the market…"));
   try {
     const q = await post("/api/quote", formBody(false));
-    $("quotes").replaceChildren(h("h3", {}, "Make or buy"), ...q.decisions.map(decisionView));
+    $("quotes").replaceChildren(h("h3", {}, "Make or buy"), totalsView(q), ...q.decisions.map(decisionView));
     announce(`Quotes ready for ${q.decisions.length} cell${q.decisions.length > 1 ? "s" : ""}`);
   } catch (err) {
     $("quotes").replaceChildren();
@@ -410,14 +602,42 @@ async function getQuotes() {
   }
 }
 
+// Cells nobody serves: the person is asked once, naming them; only a confirmation sends the
+// order with `anyway` (a cancel sends nothing).
+function confirmUnserved(cells) {
+  const dialog = $("unserved-dialog");
+  $("unserved-text").textContent = `No robot serves cell${cells.length > 1 ? "s" : ""} ${cells.join(", ")} ` +
+    "(outside every robot's site): nobody is expected to bid. Order anyway to open a job all the same; " +
+    "the escrow is refunded if no robot bids.";
+  return new Promise((resolve) => {
+    const done = (yes) => { dialog.onclose = null; if (dialog.open) dialog.close(); resolve(yes); };
+    $("unserved-confirm").onclick = () => done(true);
+    $("unserved-cancel").onclick = () => done(false);
+    dialog.onclose = () => done(false); // Escape
+    dialog.showModal();
+    $("unserved-cancel").focus();
+  });
+}
+
 async function placeOrder(ev) {
   ev.preventDefault();
   showFormError(null);
   $("btn-order").disabled = true;
+  $("bar-order").disabled = true; // one order per click, from either button
   try {
-    const result = await post("/api/orders", formBody(true));
+    let result;
+    try {
+      result = await post("/api/orders", formBody(true));
+    } catch (err) {
+      if (!(err instanceof ApiError) || !err.extra.unserved) throw err;
+      if (!await confirmUnserved(err.extra.unserved)) {
+        announce("Order cancelled: nothing was ordered");
+        return;
+      }
+      result = await post("/api/orders", { ...formBody(true), anyway: true });
+    }
     const o = result.order;
-    $("quotes").replaceChildren(h("h3", {}, `Order ${o.order_id} placed`), ...result.decisions.map(decisionView));
+    $("quotes").replaceChildren(h("h3", {}, `Order ${o.order_id} placed`), totalsView(result), ...result.decisions.map(decisionView));
     announce(`Order ${o.order_id} placed for ${o.cells.length} cell${o.cells.length > 1 ? "s" : ""}`);
     S.selected.clear();
     S.jobPinned = false;
@@ -429,20 +649,21 @@ async function placeOrder(ev) {
     showFormError(err);
   } finally {
     $("btn-order").disabled = S.selected.size === 0;
+    $("bar-order").disabled = S.selected.size === 0;
   }
 }
 
 function cellLine(order, c) {
   const items = [h("span", { class: "mono", title: String(c.cell_id) }, `cell ${cellName(c.cell_id)}`)];
   if (c.kind === "bought") {
-    items.push(h("span", { class: "badge s-accepted" }, "bought"), `NFT ${c.asset} for ${algo(c.price)}`);
+    items.push(h("span", { class: "badge s-accepted" }, "bought"), `NFT ${c.asset} for ${algo(c.price)}`, txLinks(c.tx));
   } else if (c.kind === "job") {
     const j = c.job;
     const phase = j.awaiting_acceptance ? "delivered" : (j.phase || j.state);
     const key = { closing: "open", paid: "delivered", reclaimed: "unmapped", expired: "unmapped" }[phase] || phase;
     items.push(h("span", { class: `badge s-${key}`, "data-phase": phase }, JOB_TEXT[phase] || phase));
     if (j.state === "rejected") items.push(h("span", { class: "error" }, `not accepted: ${j.notes.join("; ")}`));
-    items.push(h("button", { type: "button", id: `watch-${j.job_id}`, onclick: () => showJob(j.job_id, true) }, `Job ${j.job_id}`));
+    items.push(h("button", { type: "button", id: `watch-${j.job_id}`, onclick: () => showJob(j.job_id, true) }, `Job ${j.job_id}`), txLinks(j.tx));
     if (j.awaiting_acceptance) {
       items.push(h("button", { type: "button", class: "primary", id: `accept-${j.job_id}`, onclick: () => accept(j.job_id) },
         `Review and accept job ${j.job_id}`));
@@ -451,6 +672,10 @@ function cellLine(order, c) {
     items.push(h("span", { class: "badge s-queued" }, "queued: opens after the previous auction"));
   } else if (c.kind === "owned") {
     items.push(h("span", { class: "badge s-accepted" }, "you already hold a map"));
+  } else if (c.kind === "in_progress") {
+    items.push(h("span", { class: "badge s-queued" }, "not ordered again: your job for it is under way"));
+  } else if (c.kind === "unserved") {
+    items.push(h("span", { class: "badge decision-none" }, "not ordered: no robot serves it"));
   } else {
     items.push(h("span", { class: "badge decision-none" }, "not ordered: over budget"));
   }
@@ -612,10 +837,11 @@ function renderJob(j) {
     h("tbody", {}, rows.length ? rows : h("tr", {}, h("td", { colspan: "4" }, "No bid yet.")))));
   const parts = [
     h("h3", {}, `Job ${j.job_id}, cell `, h("span", { class: "mono" }, String(j.cell_id))),
-    h("p", { id: "job-phase", "data-phase": phase }, h("strong", {}, JOB_TEXT[phase] || phase),
+    h("p", { id: "job-phase", "data-phase": phase }, h("strong", {}, jobText(phase, j.ours)),
       " (round ", h("span", { id: "job-round" }, now), `; budget ${algo(j.max_price)}` + (j.bond ? `, bond ${algo(j.bond)} per bid)` : ")")),
     timeline, table,
   ];
+  if (j.tx && Object.keys(j.tx).length) parts.splice(2, 0, h("p", { class: "help", id: "job-txs" }, "Transactions:", txLinks(j.tx)));
   if (j.winner) parts.push(h("p", { id: "job-winner" }, `Awarded to ${who(j.winner_name, j.winner)} at ${algo(j.price)}.`));
   if (j.asset) parts.push(deliveryView(j, oj));
   if (oj && oj.notes && oj.notes.length) parts.push(h("p", { class: "help" }, `Orderer notes: ${oj.notes.join("; ")}`));
@@ -728,7 +954,8 @@ function renderMarket(m) {
     table("Jobs", ["Job", "Cell", "Orderer", "Phase", "Bids", "Revealed", "Budget", "Winner", "Price", "NFT"],
       m.jobs.map((j) => h("tr", { "data-job": String(j.job_id) },
         h("td", {}, h("button", { type: "button", onclick: () => { selectTab("order"); showJob(j.job_id, true); } }, `Job ${j.job_id}`)),
-        h("td", { class: "mono" }, j.cell_id), h("td", {}, who(j.orderer_name, j.orderer)), h("td", {}, JOB_TEXT[j.phase] || j.phase),
+        h("td", { class: "mono" }, j.cell_id), h("td", {}, who(j.orderer_name, j.orderer)),
+        h("td", { "data-phase": j.phase }, jobText(j.phase, S.network && j.orderer === S.network.orderer.address)),
         h("td", { class: "num" }, j.bids), h("td", { class: "num" }, j.reveals), h("td", { class: "num" }, algo(j.max_price)),
         h("td", {}, j.winner ? who(j.winner_name, j.winner) : "–"), h("td", { class: "num" }, j.price ? algo(j.price) : "–"),
         h("td", {}, j.asset ? ex("asset", j.asset) : "–"))), "jobs-table"),
@@ -903,10 +1130,7 @@ async function poll() {
     await refreshJob();
     if (S.tab === "market") renderMarket(await api("/api/market"));
     if (S.tab === "mine" && Math.random() < 0.3) await loadMyMaps();
-    if (Math.random() < 0.2) {
-      const n = await api("/api/network");
-      $("net-balance").textContent = algo(n.orderer.balance_microalgo);
-    }
+    if (Math.random() < 0.2) showHoldings((await api("/api/network")).orderer);
   } catch (err) {
     $("banner").hidden = false;
     $("banner").textContent = `Dashboard server unreachable: ${err.message}`;
@@ -956,6 +1180,7 @@ function mapCard(m) {
     try {
       const body = withPrice ? { price_algo: Number(price.value) } : {};
       const r = await post(`/api/maps/${id}/${verb}`, body);
+      S.sellTx.set(id, { [verb === "delist" ? "delist" : "list"]: r.tx_id });
       announce(r.state === "listed" ? `NFT ${id} listed at ${algo(r.price_microalgo)}` : `NFT ${id} is back with you`);
       S.rendered.mine = null;
       await loadMyMaps();
@@ -976,7 +1201,7 @@ function mapCard(m) {
       h("h3", {}, `NFT ${id}, cell ${m.cell_id}`),
       h("p", { class: "map-state", id: `state-${id}` }, m.state === "listed"
         ? `listed at ${algo(m.price_microalgo)} until round ${m.expires_round}` : "held by you"),
-      h("p", { class: "help" }, `coverage ${m.coverage_permille}‰, ${m.resolution_m} m per map cell`),
+      h("p", { class: "help" }, `coverage ${m.coverage_permille}‰, ${m.resolution_m} m per map cell`, txLinks(S.sellTx.get(id))),
       h("label", { for: `price-${id}` }, "Price, ALGO "), price, " ", buttons, err));
 }
 
@@ -999,11 +1224,16 @@ async function goto(ev) {
 
 async function main() {
   renderSelection();
+  setUpFieldErrors();
   $("btn-quote").addEventListener("click", getQuotes);
+  // the phone's bar: the same actions as the form's buttons, then the answer in view
+  $("bar-quote").addEventListener("click", async () => { await getQuotes(); $("quotes").scrollIntoView({ block: "start" }); });
+  $("bar-order").addEventListener("click", () => $("order-form").requestSubmit($("btn-order")));
   $("order-form").addEventListener("submit", placeOrder);
   $("btn-clear").addEventListener("click", () => { S.selected.clear(); renderSelection(); if (S.state) paint(S.state); });
   $("goto").addEventListener("submit", goto);
   setUpViewer();
+  window.addEventListener("resize", () => { if (S.area) setViewBox(S.area.bbox); });
   $("goto-site").addEventListener("click", () => { $("goto-input").value = ""; loadArea(""); });
   for (const el of $("order-form").elements) el.addEventListener("input", () => { el.dataset.touched = "1"; });
   $("tab-order").addEventListener("click", () => selectTab("order"));

@@ -24,7 +24,9 @@ from agents.audit import (
 from deploy.market import DEFAULT_DISPUTE_RULES as RULES
 from sim.outputs import map_yaml, pgm_bytes
 
-pytestmark = pytest.mark.slow  # three simulated surveys (about 15 s on a quiet machine)
+# Three simulated surveys (about 15 s on a quiet machine), made once: the module's tests share
+# one xdist worker, so the module fixture is not built again on the other.
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("audit_surveys")]
 
 MIXES = [bytes([k]) * 32 for k in range(40)]
 CELL = "h5"
