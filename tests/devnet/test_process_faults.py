@@ -4,6 +4,7 @@ and never leaves a lock or a process behind."""
 
 from __future__ import annotations
 
+import fcntl
 import os
 import shutil
 import signal
@@ -92,9 +93,27 @@ def test_two_starts_on_one_data_dir_one_runs_the_other_says_so(data_dir: Path) -
     assert cli("stop", "--data-dir", str(data_dir)).returncode == 0
 
 
+def _waits_for_flock(pid: int) -> bool:
+    """Whether the process waits for a flock (a "->" line of /proc/locks names it)."""
+    for line in Path("/proc/locks").read_text().splitlines():
+        fields = line.split()
+        if "->" in fields:
+            at = fields.index("->")
+            if fields[at + 1 : at + 2] == ["FLOCK"] and fields[at + 4 : at + 5] == [str(pid)]:
+                return True
+    return False
+
+
 def test_sigterm_while_starting_ends_the_start_and_leaves_a_usable_data_dir(data_dir) -> None:
-    """A start used to ignore SIGTERM while it waited in flock, and a later start hung."""
+    """A start used to ignore SIGTERM while it waited in flock, and a later start hung.
+
+    The test holds the data dir's evaluator lock, as an evaluator left by a killed devnet
+    would, so the start is surely waiting in flock when the signal comes (a sleep guessed it,
+    and lost on a quiet machine that opened the ledger in under 0.3 s)."""
     command = [sys.executable, "-m", "devnet", "start", "--foreground"]
+    data_dir.mkdir(parents=True, exist_ok=True)
+    held = os.open(data_dir / jig.EVAL_LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
+    fcntl.flock(held, fcntl.LOCK_EX)
     proc = subprocess.Popen(
         [*command, "--data-dir", str(data_dir), *PORTS],
         cwd=ROOT,
@@ -104,13 +123,17 @@ def test_sigterm_while_starting_ends_the_start_and_leaves_a_usable_data_dir(data
     )
     try:
         assert "creating or opening the ledger" in proc.stdout.readline()
-        time.sleep(0.3)  # inside the ledger's creation (it takes seconds)
+        waiting = time.time() + 20
+        while not _waits_for_flock(proc.pid) and time.time() < waiting:
+            time.sleep(0.05)
+        assert _waits_for_flock(proc.pid), "the start never reached the evaluator lock"
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=20)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+        os.close(held)
     assert proc.returncode == 130 and "stopped before it was ready" in out, out
     assert processes_using(data_dir) == []
     started = cli("start", "--data-dir", str(data_dir), *PORTS, timeout=90)
