@@ -20,6 +20,13 @@ _SENTINEL = (
     "the only reader of `corner` is `corner >= 0`: any negative fill marks 'no corner' alike"
 )
 _BIND = "Signature.bind only checks that two positional arguments fit the signature; it never looks at their values"
+_CORNER_0 = "corner 0 of every face is the face's origin, (0, 0) in its frame, which is its diamond's origin: its encoded id is already that pentagon's id (checked for GP(1,0) to GP(5,3)), so marking it or not gives the same ids"
+_T1_CORNER = "on a closed face an edge value of 1 beside another edge value of 0 occurs only when T = 1 (lattice points on an edge are T/gcd(m, n) apart in that value), and there the point is the next corner, which the next line marks again"
+_POLE_D = "d only picks a diamond for ids off the poles; a pole id's face, a and b are replaced by its pentagon's a few lines below, and d[origin] excludes the poles"
+_DIAGONAL = "x == 0 is the diagonal the diamond's two faces share: its points have the same position in either face's frame, and every caller of _decode uses the position (xyz, neighbours), never the frame"
+_POLE_TILE = "tile 11 is TILE_S, a pole: np.where takes the pole branch for it, so the second branch never sees tile 11"
+_POLE_OR = "tile == TILE_N implies pole, so pole | (tile == TILE_N) is pole: the south pole is marked VERTEX_N here and VERTEX_S by the next line, as before"
+_KINDS = "numpy dtype kinds are single letters from 'biufcmMOSUV': adding X to the set of accepted kinds accepts nothing more"
 
 EQUIVALENT: dict[str, tuple[str, str]] = {
     "agents.cost.x_load_cost_function__mutmut_7": (
@@ -109,5 +116,57 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
     "sim.grid.grid.xǁGoldbergGridǁ_decode__mutmut_49": (
         "vertex = np.full(face.shape, -1, )",
         _FULL_INT,
+    ),
+    "sim.grid.grid.xǁGoldbergGridǁ_as_ids__mutmut_4": (
+        'if arr.dtype.kind not in "XXuiXX":',
+        _KINDS,
+    ),
+    "sim.grid.grid.xǁGoldbergGridǁ_canonical__mutmut_61": (
+        "corner[(e0 == 1) & (e2 == 0)] = 0",
+        _T1_CORNER + "; and " + _CORNER_0,
+    ),
+    "sim.grid.grid.xǁGoldbergGridǁ_canonical__mutmut_63": (
+        "corner[(e0 == 0) & (e2 == 1)] = 0",
+        _T1_CORNER + "; and " + _CORNER_0,
+    ),
+    "sim.grid.grid.xǁGoldbergGridǁ_canonical__mutmut_80": (
+        "at_vertex = corner > 0",
+        _CORNER_0,
+    ),
+    "sim.grid.grid.xǁGoldbergGridǁ_canonical__mutmut_81": (
+        "at_vertex = corner >= 1",
+        _CORNER_0,
+    ),
+    "sim.grid.grid.xǁGoldbergGridǁ_decode__mutmut_12": (
+        "d = np.clip(tile - 1, None, 9)",
+        _POLE_D,
+    ),
+    "sim.grid.grid.xǁGoldbergGridǁ_decode__mutmut_13": (
+        "d = np.clip(tile - 1, 0, None)",
+        _POLE_D,
+    ),
+    "sim.grid.grid.xǁGoldbergGridǁ_decode__mutmut_20": (
+        "d = np.clip(tile - 1, 0, 10)",
+        _POLE_D,
+    ),
+    "sim.grid.grid.xǁGoldbergGridǁ_decode__mutmut_22": (
+        "second = x <= 0",
+        _DIAGONAL,
+    ),
+    "sim.grid.grid.xǁGoldbergGridǁ_decode__mutmut_23": (
+        "second = x < 1",
+        _DIAGONAL + " (and x is an integer)",
+    ),
+    "sim.grid.grid.xǁGoldbergGridǁ_decode__mutmut_51": (
+        "vertex = np.full(face.shape, -2, dtype=np.int64)",
+        _SENTINEL.replace("corner", "vertex"),
+    ),
+    "sim.grid.grid.xǁGoldbergGridǁ_decode__mutmut_53": (
+        "vertex[pole | (tile == TILE_N)] = VERTEX_N",
+        _POLE_OR,
+    ),
+    "sim.grid.grid.xǁGoldbergGridǁ_fields__mutmut_45": (
+        "(tile >= 1) & (tile <= 11) & (s >= 0) & (s < T) & (y >= 0) & (y < T),",
+        _POLE_TILE,
     ),
 }

@@ -7,6 +7,8 @@ chain: `id = tile << 2k | i << k | j`, k = bit_length(m + 2n) (sim/grid/ids.py).
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -94,7 +96,7 @@ def test_scalars_in_scalars_out(grid, located):
 )
 def test_what_is_not_an_id_is_refused_clearly(ids, message):
     grid = GoldbergGrid(2, 1, 1.0)
-    with pytest.raises(GridError, match=message):
+    with pytest.raises(GridError, match="^" + re.escape(message)):  # the message, not a part
         grid.is_valid(ids)
 
 
