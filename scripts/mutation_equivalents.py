@@ -27,6 +27,12 @@ _DIAGONAL = "x == 0 is the diagonal the diamond's two faces share: its points ha
 _POLE_TILE = "tile 11 is TILE_S, a pole: np.where takes the pole branch for it, so the second branch never sees tile 11"
 _POLE_OR = "tile == TILE_N implies pole, so pole | (tile == TILE_N) is pole: the south pole is marked VERTEX_N here and VERTEX_S by the next line, as before"
 _KINDS = "numpy dtype kinds are single letters from 'biufcmMOSUV': adding X to the set of accepted kinds accepts nothing more"
+_SAME_ORIGIN = "with no movable job both branches plan the new hexagon from where the queue ends: future_pose is the end of the chain from here() (won, mapped, restore), and start() re-plans the head from the same here(), since the agent moves the robot only between a start and its mapped, or before a restore (agents/robot/agent.py), which re-chain from here()"
+_SAME_ROUTE = "i = len(movable) + 1 slices the queue as i = len(movable) does: the same route again, which cannot beat itself by 1e-9"
+_TOLERANCE = "totals are sums of float path lengths: one landing exactly 1e-9 below the best so far, the only case where < and <= differ, is not a case the rule is about (the tolerance exists so that float noise never reorders a tie)"
+_NEVER_EMPTY = "every caller of _quote passes at least the new hexagon's own plan in `jobs`, so the else branch never runs"
+_FALSY_END = "_pinned_end is read only as `self._pinned_end or self.here()` while a job is pinned, and start() sets it before pinning: '' and None are both falsy and never read"
+_LEG_MEMO = "PathMemo only saves planning a leg twice within one quote: each leg is the same shortest path either way (test_shared_plans_price_exactly_as_planning_every_route_afresh compares the results); the plans themselves are counted by test_a_quote_plans_each_hexagon_from_each_pose_once"
 
 EQUIVALENT: dict[str, tuple[str, str]] = {
     "agents.cost.x_load_cost_function__mutmut_7": (
@@ -168,5 +174,33 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
     "sim.grid.grid.xǁGoldbergGridǁ_fields__mutmut_45": (
         "(tile >= 1) & (tile <= 11) & (s >= 0) & (s < T) & (y >= 0) & (y < T),",
         _POLE_TILE,
+    ),
+    "agents.pricing.xǁJobPricerǁ_best_quote__mutmut_1": (
+        "if not self.insertion and len(self.queue) == self.pinned:",
+        _SAME_ORIGIN,
+    ),
+    "agents.pricing.xǁJobPricerǁ_best_quote__mutmut_27": (
+        "for i in range(len(movable) + 2):",
+        _SAME_ROUTE,
+    ),
+    "agents.pricing.xǁJobPricerǁ_best_quote__mutmut_38": (
+        "if best is None or total <= best[0] - 1e-9:",
+        _TOLERANCE,
+    ),
+    "agents.pricing.xǁJobPricerǁ_quote__mutmut_22": (
+        "end_pose=jobs[-1].end_pose if (jobs) or True else self.future_pose,",
+        _NEVER_EMPTY,
+    ),
+    "agents.pricing.xǁJobPricerǁmapped__mutmut_16": (
+        'self._pinned_end = ""',
+        _FALSY_END,
+    ),
+    "agents.pricing.xǁJobPricerǁplan_from__mutmut_6": (
+        "self.world, pose, hexagon_id, self.mode, robot=self.robot_name, paths=None",
+        _LEG_MEMO,
+    ),
+    "agents.pricing.xǁJobPricerǁplan_from__mutmut_12": (
+        "self.world, pose, hexagon_id, self.mode, robot=self.robot_name, )",
+        _LEG_MEMO,
     ),
 }

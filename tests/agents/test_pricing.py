@@ -9,13 +9,16 @@ from `sim.estimate.plan_job` chained by hand.
 from __future__ import annotations
 
 import itertools
+import math
 import random
+from dataclasses import replace
 
 import pytest
 
 from agents.cost import CostModel
 from agents.pricing import JobPricer, Quote
 from sim.estimate import plan_job
+from sim.geometry import Pose
 from sim.scenario import default_scenario
 from sim.world import build_world
 
@@ -229,3 +232,113 @@ def test_shared_plans_price_exactly_as_planning_every_route_afresh(world, seed):
     assert quote.price_microalgo == cost.price(marginal).price_microalgo
     assert quote.route == route
     assert quote.end_pose == end
+
+
+# -- the rules a table of plans pins down (each found by the mutation run: scripts/mutation.py)
+
+
+class TablePricer(JobPricer):
+    """JobPricer whose plans are read from a table: hexagon -> (distance, end point), plus the
+    straight line from the pose to the end point with `by_pose`, so that ties and marginal
+    distances can be set exactly; it counts its plans."""
+
+    def __init__(
+        self, world, table: dict[str, tuple[float, tuple[float, float]]], by_pose=False, **kw
+    ):
+        super().__init__(world, "r1", CostModel.from_config({}), **kw)
+        self.table, self.plans, self.by_pose = table, 0, by_pose
+        self.template = plan_job(world, world.robot("r1").estimate(), "h0", robot="r1")
+
+    def plan_from(self, pose, hexagon_id):
+        self.plans += 1
+        distance, (x, y) = self.table[hexagon_id]
+        if self.by_pose:
+            distance += math.hypot(x - pose.x, y - pose.y)
+        return replace(
+            self.template,
+            hexagon_id=hexagon_id,
+            start=pose,
+            travel_m=0.0,
+            tour_m=distance,
+            end_pose=Pose(x, y, 0.0),
+            unreachable=0,
+        )
+
+
+def test_on_a_tie_the_new_job_goes_at_the_earliest_place(world):
+    # Every place adds the same distance (plans do not depend on the pose): the first one wins,
+    # so the same wins always give the same route.
+    p = TablePricer(world, {h: (5.0, (i, 0.0)) for i, h in enumerate(("h1", "h2", "h3", "h4"))})
+    for h in ("h1", "h2", "h3"):
+        p.won(h)
+    assert p.queue == ["h3", "h2", "h1"]
+    quote = p.quote("h4")
+    assert quote.route == ("h4", "h3", "h2", "h1")
+    assert quote.breakdown.distance_m == pytest.approx(5.0)
+
+
+def test_the_price_is_of_the_marginal_distance_however_small_and_never_below_zero(world):
+    p = TablePricer(world, {"h1": (10.0, (1.0, 0.0)), "h2": (0.5, (2.0, 0.0))})
+    p.won("h1")
+    assert p.quote("h2").breakdown.distance_m == pytest.approx(0.5)
+    free = TablePricer(world, {"h1": (10.0, (1.0, 0.0)), "h2": (0.0, (2.0, 0.0))})
+    free.won("h1")
+    assert free.quote("h2").breakdown.distance_m == 0.0
+
+
+def test_a_quote_plans_each_hexagon_from_each_pose_once(world):
+    # Plans depend only on the hexagon here, so a route's poses are the hexagons' ends: a
+    # quote over a queue of k needs k + 1 plans from the origin's chain and the insertions
+    # share them (O(queue) plans, not the O(queue^2) of planning every route afresh).
+    names = [f"h{i}" for i in range(7)]
+    table = {h: (3.0 + i, (float(i), 1.0)) for i, h in enumerate(names)}
+    p = TablePricer(world, table)
+    for h in names[:6]:
+        p.won(h)
+    p.plans = 0
+    p.quote("h6")
+    shared = p.plans
+    afresh = TablePricer(world, table, reuse_plans=False)
+    for h in names[:6]:
+        afresh.won(h)
+    afresh.plans = 0
+    afresh.quote("h6")
+    assert shared <= 3 * 7 < afresh.plans, (shared, afresh.plans)
+
+
+def test_starting_a_job_that_is_not_the_head_of_the_queue_pins_nothing(world):
+    p = planner(world)
+    p.start("h4")  # nothing won
+    assert (p.queue, p.pinned) == ([], 0)
+    p.won("h4")
+    p.won("h0")
+    p.start(p.queue[1])  # not the head
+    assert p.pinned == 0
+    p.start(p.queue[0])
+    assert p.pinned == 1
+
+
+def test_dropping_a_queued_job_keeps_planning_from_where_the_job_under_way_ends(world):
+    # Plans that cost the straight line from the pose to the hexagon's end point: where the
+    # movable part of the queue starts shows in every price.
+    spots = {"h1": (30.0, 0.0), "h2": (0.0, 40.0), "h3": (-50.0, 0.0), "h4": (29.0, 1.0)}
+    table = {h: (1.0, xy) for h, xy in spots.items()}
+    p = TablePricer(world, table, by_pose=True)
+    p.restore(["h1", "h2", "h3"])
+    p.start("h1")  # under way: it will end at h1's point, far from the depot
+    p.mapped("h3")  # dropped, not mapped: h1 is still under way
+    assert (p.queue, p.pinned) == (["h1", "h2"], 1)
+    quote = p.quote("h4")  # h4 lies next to h1's end: it goes right after the job under way
+    assert quote.route == ("h1", "h4", "h2")
+    via = math.dist(spots["h1"], spots["h4"]) + math.dist(spots["h4"], spots["h2"]) + 1.0
+    assert quote.breakdown.distance_m == pytest.approx(via - math.dist(spots["h1"], spots["h2"]))
+
+
+def test_a_quote_plans_on_the_robots_own_map_in_the_pricers_mode(world):
+    frontier = JobPricer(world, "r1", CostModel.from_config({}), mode="frontier")
+    assert frontier.quote("h2").planned.mode == "frontier"
+    blind = build_world(default_scenario(seed=7))
+    blind.robot("r1").known.logodds[:] = 10.0  # the robot believes everything is rock
+    walled = JobPricer(blind, "r1", CostModel.from_config({}))
+    assert not walled.quote("h2").reachable  # a plan on no robot's map would go straight
+    assert planner(world).quote("h2").reachable
