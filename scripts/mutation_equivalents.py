@@ -33,6 +33,7 @@ _TOLERANCE = "totals are sums of float path lengths: one landing exactly 1e-9 be
 _NEVER_EMPTY = "every caller of _quote passes at least the new hexagon's own plan in `jobs`, so the else branch never runs"
 _FALSY_END = "_pinned_end is read only as `self._pinned_end or self.here()` while a job is pinned, and start() sets it before pinning: '' and None are both falsy and never read"
 _LEG_MEMO = "PathMemo only saves planning a leg twice within one quote: each leg is the same shortest path either way (test_shared_plans_price_exactly_as_planning_every_route_afresh compares the results); the plans themselves are counted by test_a_quote_plans_each_hexagon_from_each_pose_once"
+_ZERO_MINIMUM = "a score is in [0, 1] (a Beta mean; Order refuses a minimum outside 0..1), so with a minimum of 0 the next test, score >= 0, returns [] as well"
 
 EQUIVALENT: dict[str, tuple[str, str]] = {
     "agents.cost.x_load_cost_function__mutmut_7": (
@@ -202,5 +203,9 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
     "agents.pricing.xǁJobPricerǁplan_from__mutmut_12": (
         "self.world, pose, hexagon_id, self.mode, robot=self.robot_name, )",
         _LEG_MEMO,
+    ),
+    "agents.make_or_buy.x_seller_shortfalls__mutmut_2": (
+        "if minimum < 0:",
+        _ZERO_MINIMUM,
     ),
 }

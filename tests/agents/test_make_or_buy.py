@@ -445,3 +445,18 @@ def test_at_one_price_the_better_record_is_bought():
 def test_a_minimum_seller_score_outside_0_to_1_is_refused(score):
     with pytest.raises(ValueError, match="minimum seller score is 0..1"):
         Order(cells=(42,), resolution_m=0.05, min_coverage_permille=900, min_seller_score=score)
+
+
+def test_a_seller_exactly_at_the_minimum_is_bought_from_and_a_minimum_of_one_is_allowed():
+    picky = Order(cells=(42,), resolution_m=0.05, min_coverage_permille=900, min_seller_score=0.6)
+    d = decide_cell(picky, 42, [], [scored(100_000, 0.6, 1)], AUCTIONS)
+    assert d.decision is Decision.BUY and d.listing.listing_id == 1
+    strictest = Order(cells=(42,), resolution_m=0.05, min_coverage_permille=900, min_seller_score=1)
+    d = decide_cell(strictest, 42, [], [scored(100_000, 0.99, 1)], AUCTIONS)
+    assert d.decision is Decision.MAKE
+
+
+def test_a_listing_whose_seller_was_not_looked_up_names_no_record():
+    d = decide_cell(ORDER, 42, [], [listing(120_000, listing_id=3)], AUCTIONS)
+    supply = [r for r in d.reasons if r.startswith("supply:")]
+    assert len(supply) == 1 and supply[0].endswith(" at 0.120000 ALGO"), supply
