@@ -36,7 +36,7 @@ sys.path.insert(0, str(ROOT))
 from algokit_utils import AppCallParams, AppCreateParams  # noqa: E402
 from algosdk.transaction import OnComplete  # noqa: E402
 
-from deploy.market import DEFAULT_RULES, MarketConfig, deploy_market  # noqa: E402
+from deploy.market import DEFAULT_DISPUTE_RULES, DEFAULT_RULES, MarketConfig, deploy_market  # noqa: E402
 from fleet.chain import ChainSession, chain_session  # noqa: E402
 from market import client as mk  # noqa: E402
 
@@ -78,7 +78,36 @@ def cell(i: int) -> int:
 class MethodCost:
     txns: int
     fee: int
-    opcodes: int
+    opcodes: int  # of every app call in the group (a `noop` carrying references included)
+    budget: int  # 700 per app call of the group: the pool those opcodes draw on
+
+    @property
+    def headroom(self) -> int:
+        return self.budget - self.opcodes
+
+
+class _Caught(Exception):
+    """Carries the group a client method was about to send (see `caught_group`)."""
+
+    def __init__(self, group: mk.MappingMarketComposer) -> None:
+        self.group = group
+
+
+def caught_group(market: mk.Market, action: Callable[[], object]) -> mk.MappingMarketComposer:
+    """The group `action` would send, not sent: the client's dispute methods build and send in
+    one step (no `compose_` twin), so `market.send` is shadowed for the call to catch it."""
+
+    def catch(group: mk.MappingMarketComposer, populate: bool = False) -> mk.CallResult:
+        raise _Caught(group)
+
+    market.send = catch  # type: ignore[method-assign]
+    try:
+        action()
+    except _Caught as caught:
+        return caught.group
+    finally:
+        del market.send
+    raise RuntimeError("the action sent no group")
 
 
 @dataclass
@@ -91,16 +120,29 @@ class Meter:
     methods: dict[str, MethodCost] = field(default_factory=dict)
 
     def send(self, label: str, compose: Callable[[], mk.MappingMarketComposer]) -> mk.CallResult:
-        if label not in self.methods:
-            opcodes = self.opcodes(compose)
-            result = self.market.send(compose())
-            self.methods[label] = MethodCost(len(result.tx_ids), result.fees, opcodes)
-            return result
-        return self.market.send(compose())
+        return self.call(label, lambda: self.market.send(compose()), compose)
 
-    def opcodes(self, compose: Callable[[], mk.MappingMarketComposer]) -> int:
+    def call(
+        self,
+        label: str,
+        action: Callable[[], mk.CallResult],
+        compose: Callable[[], mk.MappingMarketComposer] | None = None,
+    ) -> mk.CallResult:
+        """Runs `action` (a client call that sends one group); the first call of each label is
+        measured first, on the group `compose` builds (by default: the one `action` would send)."""
+        if label in self.methods:
+            return action()
+        opcodes, budget = self.opcodes(compose or (lambda: caught_group(self.market, action)))
+        result = action()
+        self.methods[label] = MethodCost(len(result.tx_ids), result.fees, opcodes, budget)
+        return result
+
+    def opcodes(self, compose: Callable[[], mk.MappingMarketComposer]) -> tuple[int, int]:
+        """(opcodes used by the group's app calls, their pooled budget)."""
         group = compose()
-        sender = group.composer().build_transactions().transactions[-1].sender
+        built = group.composer().build_transactions().transactions
+        sender = built[-1].sender
+        budget = BUDGET_PER_APP_CALL * sum(1 for t in built if t.type == "appl")
         group.add_transaction(
             self.market.algorand.create_transaction.app_call(
                 AppCallParams(
@@ -117,12 +159,12 @@ class Meter:
             found = re.search(r"local program cost was (\d+)", str(exc))
             if found is None:
                 raise
-            return 2 * BUDGET_PER_APP_CALL - int(found.group(1))
+            return budget + BUDGET_PER_APP_CALL - int(found.group(1)), budget
         results = response["txn-groups"][0]["txn-results"]
-        consumed = [r.get("app-budget-consumed") for r in results]
-        if consumed[-2] is None:
+        consumed = [r.get("app-budget-consumed") for r in results[:-1]]
+        if all(c is None for c in consumed):
             raise RuntimeError("simulate reported neither a budget failure nor the cost")
-        return int(consumed[-2])
+        return sum(int(c or 0) for c in consumed), budget
 
 
 @dataclass
@@ -300,6 +342,43 @@ def other_paths(meter: Meter, orderer, robots) -> None:
     meter.send("unregister_provider", lambda: market.compose_unregister_provider(fresh.address))
 
 
+def metered_market(
+    chain: ChainSession,
+    rules: mk.Rules = RULES,
+    disputes: mk.DisputeRules = DEFAULT_DISPUTE_RULES,
+    arbiter: str | None = None,
+) -> Meter:
+    """A new market under `rules` (and dispute rules, arbiter), with the burner app to meter it."""
+    config = MarketConfig(rules=rules, disputes=disputes, arbiter=arbiter)
+    deployed = deploy_market(
+        chain.algorand,
+        chain.dispenser,
+        config,
+        path=Path(tempfile.mkdtemp()) / "deployments.json",
+    )
+    market = mk.Market(chain.algorand, deployed.deployment.app_id)
+    burner = chain.algorand.send.app_create(
+        AppCreateParams(
+            sender=chain.dispenser.address,
+            approval_program=BURNER,
+            clear_state_program="#pragma version 10\npushint 1\n",
+        )
+    ).app_id
+    return Meter(chain, market, burner)
+
+
+def print_methods(meter: Meter, title: str) -> None:
+    print(title)
+    head = ("method", "txns", "fee", "opcodes", "budget", "headroom")
+    print(" | ".join(head))
+    print(" | ".join("---" for _ in head))
+    for name, cost in sorted(meter.methods.items()):
+        print(
+            f"{name} | {cost.txns} | {cost.fee:,} | {cost.opcodes} | {cost.budget} | "
+            f"{cost.headroom}"
+        )
+
+
 def parse_bidders(text: str) -> list[int]:
     try:
         values = [int(x) for x in text.split(",") if x]
@@ -318,21 +397,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     with chain_session() as chain:
         print(f"network: {chain.algorand.client.network().genesis_id}", flush=True)
-        deployed = deploy_market(
-            chain.algorand,
-            chain.dispenser,
-            MarketConfig(rules=RULES),
-            path=Path(tempfile.mkdtemp()) / "deployments.json",
-        )
-        market = mk.Market(chain.algorand, deployed.deployment.app_id)
-        burner = chain.algorand.send.app_create(
-            AppCreateParams(
-                sender=chain.dispenser.address,
-                approval_program=BURNER,
-                clear_state_program="#pragma version 10\npushint 1\n",
-            )
-        ).app_id
-        meter = Meter(chain, market, burner)
+        meter = metered_market(chain)
+        market = meter.market
         orderer = chain.new_account(200)
         robots = [chain.new_account(20) for _ in range(max(args.bidders))]
         for i, r in enumerate(robots):
@@ -366,13 +432,7 @@ def main(argv: list[str] | None = None) -> int:
         f"job {mk.JOB_BOX_MBR}, bid {mk.BID_BOX_MBR}, listing {mk.LISTING_BOX_MBR})"
     )
     print()
-    print("Per method (worst case measured: the fullest path)")
-    head = ("method", "txns", "fee", "opcodes", "headroom of 700")
-    print(" | ".join(head))
-    print(" | ".join("---" for _ in head))
-    for name, cost in sorted(meter.methods.items()):
-        headroom = BUDGET_PER_APP_CALL - cost.opcodes
-        print(f"{name} | {cost.txns} | {cost.fee} | {cost.opcodes} | {headroom}")
+    print_methods(meter, "Per method (worst case measured: the fullest path)")
     return 0
 
 
