@@ -24,6 +24,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import os
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
@@ -57,7 +58,7 @@ from agents.robot.state import (
 )
 from agents.runtime import learn_award_prices, median_price, short_error
 from agents.site import Site, robot_world
-from market.client import MIN_LISTING_PRICE, DisputeStage, Market, Status, new_salt
+from market.client import MAX_COVERAGE, MIN_LISTING_PRICE, DisputeStage, Market, Status, new_salt
 from market.content import ContentStore
 from market.events import EventFollower
 from market.metadata import DeclaredQuality, GridParams, MapFiles, MapFrame, build_metadata
@@ -130,6 +131,7 @@ class RobotAgent:
         self._jobs_seen = 0  # the market's job count at the last tick (for the quiet-spell line)
         self._auctions: dict[int, Any] = {}  # job id -> its box, read while it was open
         self.mapping_backend = backend_for(config, self.world, site, self.grid)
+        self._junk_delivered = 0  # deliveries made junk by the [cheat] of a test or demo
 
     # ------------------------------------------------------------------ the loop
 
@@ -934,11 +936,15 @@ class RobotAgent:
     def _deliver(self, job_id: int, entry: JobEntry, job: Any) -> str:
         assert entry.result is not None  # delivered only once mapped
         coverage = entry.result.coverage_permille
+        cid_digest = bytes.fromhex(entry.result.cid_digest)
+        junk = self._junk_delivered < self.config.cheat_junk_deliveries
+        if junk:  # the [cheat] of a test or demo: random bytes claimed as a perfect map
+            cid_digest, coverage = os.urandom(32), MAX_COVERAGE
         try:
             result = self._timed(
                 self.market.deliver,
                 job_id,
-                cid_digest=bytes.fromhex(entry.result.cid_digest),
+                cid_digest=cid_digest,
                 content_hash=bytes.fromhex(entry.result.content_hash),
                 coverage=coverage,
                 resolution_mm=int(job.detail.resolution_mm),
@@ -949,6 +955,13 @@ class RobotAgent:
         entry.phase = JobPhase.DELIVERED
         self._unqueue(job_id)
         self.save()
+        if junk:
+            self._junk_delivered += 1
+            return (
+                f"job {job_id}: CHEAT ([cheat] junk_deliveries): delivered cell {entry.cell_id} "
+                f"as NFT {entry.asset} naming random bytes as its metadata, {coverage} per mille "
+                "claimed"
+            )
         return (
             f"job {job_id}: delivered cell {entry.cell_id} as NFT {entry.asset} "
             f"({coverage} per mille, metadata {entry.metadata_cid})"

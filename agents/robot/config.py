@@ -44,6 +44,12 @@
                                      # if its audit fee covers our average drive to the spots;
                                      # when drawn, drive to the sample spots, score, report
 
+    [cheat]                          # TEST AND DEMO ONLY, off by default: a dishonest robot
+    junk_deliveries = 0              # its first N deliveries since the agent started name 32
+                                     # random bytes as the map's metadata CID and claim full
+                                     # coverage (the junk the dispute path exists for);
+                                     # `python -m fleet.demo --dishonest` turns it on
+
     [agent]
     state_dir = "state/alpha-1"      # crash-safe state: open bids' salts, won jobs, pose
     out_dir = "maps/alpha-1"         # the map files of each delivered job
@@ -142,6 +148,8 @@ class RobotConfig:
     backend: BackendConfig = SIMULATION
     audit: AuditPolicy = AuditPolicy()
     min_orderer_score: float = 0.0  # agents.reputation.orderer_problem
+    # A test and demo cheat, never a policy: the first N deliveries are junk ([cheat]).
+    cheat_junk_deliveries: int = 0
 
 
 @dataclass(frozen=True)
@@ -157,8 +165,9 @@ class SurveyPolicy:
 def load_robot_config(path: str | Path) -> RobotConfig:
     root = root_table(path).only(
         "name", "company", "site", "account", "market", "cost", "mapping", "content", "agent",
-        "survey", "bidding", "audit",
+        "survey", "bidding", "audit", "cheat",
     )  # fmt: skip
+    cheat = root.sub("cheat").only("junk_deliveries")
     audit = root.sub("audit").only("enabled")
     survey = root.sub("survey").only(
         "enabled", "max_surveys", "idle_s", "list_factor", "undercut", "resolution_m"
@@ -208,4 +217,5 @@ def load_robot_config(path: str | Path) -> RobotConfig:
         backend=parse_backend(mapping),
         audit=AuditPolicy(enabled=audit.flag("enabled", False)),
         min_orderer_score=min_orderer_score,
+        cheat_junk_deliveries=cheat.integer("junk_deliveries", 0, minimum=0),
     )
