@@ -10,7 +10,10 @@
    a second orderer, needing that cell, buys it instead of having it made;
 5. a table per cell, totals, map PNGs and an allocation picture under out/demo/, and
    out/demo/summary.json with the same figures and a check that every microalgo is accounted for;
-6. with --keep-running, the market stays live (devnet, block clock, IPFS nodes, robots) for a
+6. with --dishonest, alpha-1 delivers junk for its first cell (the robot config's [cheat], a
+   test and demo option): so-1's validation refuses the map and rejects it with a bond, alpha-1's
+   own check concedes, and so-1 is refunded (6 of 7 cells accepted, money conserved);
+7. with --keep-running, the market stays live (devnet, block clock, IPFS nodes, robots) for a
    person to attach to with the orderer CLI or the dashboard, until Ctrl-C.
 """
 
@@ -27,17 +30,23 @@ from typing import Any
 
 from agents.errors import UserError, run_cli
 from agents.orderer.state import JobState
-from agents.robot.state import JobEntry, SurveyEntry, SurveyPhase
+from agents.robot.state import JobEntry, JobPhase, SurveyEntry, SurveyPhase
 from fleet.folder import DEMO_LAT_LON, DEMO_ROBOTS, MarketFolder, SiteSpec, demo_cells, prepare
 from fleet.live import MarketSession, wait_until
 from fleet.processes import AgentProcess, orderer_process, robot_process, start_nodes
-from market.client import Market
+from market.client import BID_BOX_MBR, Market, Outcome
 from market.events import fetch_block, sender
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 LAT, LON = DEMO_LAT_LON
 ROBOTS = DEMO_ROBOTS
 CLOCK_S = 0.25  # a block every quarter second, as a person watching expects things to move
+CHEAT_ROBOT = "alpha-1"  # --dishonest: its first delivery is junk (agents.robot.config [cheat])
+# --dishonest: the orderers' review window. The orderer fetches a map it cannot find again for
+# the first half of the window, each try waiting up to 20 s for an IPFS peer; at a round every
+# 0.25 s, the default 100 rounds (25 s) can run out during a try, and the junk robot then claims
+# its payment. 400 rounds (100 s) leave it time to reject.
+DISHONEST_REVIEW_ROUNDS = 400
 ORDER_DEFAULTS = {
     "resolution_m": 0.05,
     "min_coverage_permille": 900,
@@ -70,7 +79,7 @@ def fees_paid(algorand, addresses: set[str], first: int, last: int) -> int:
 
 def printer(prefix_width: int = 8):
     keep = ("WON", "delivered", "paid", "claimed", "registered", "lost", "error", "Traceback",
-            "surveyed", "published")  # fmt: skip
+            "surveyed", "published", "rejected", "conceded", "defended")  # fmt: skip
 
     def on_line(name: str, line: str) -> None:
         text = line.split(": ", 1)[-1] if ": " in line else line
@@ -117,6 +126,52 @@ def collect(folder: MarketFolder, market: Market) -> list[dict[str, Any]]:
             }
         )
     return rows
+
+
+def make_dishonest(folder: MarketFolder, robot: str = CHEAT_ROBOT) -> None:
+    """Turn on the robot's [cheat]: its first delivery names random bytes as its map."""
+    path = folder.robot(robot).config_path
+    path.write_text(path.read_text() + "\n[cheat]\njunk_deliveries = 1\n")
+
+
+def dishonest_scene(
+    folder: MarketFolder, market: Market, rows: list[dict[str, Any]], since: int
+) -> dict[str, Any]:
+    """What became of the cheat's delivery: the orderer's reasons and the robot's answer (from
+    both agents' ledgers), and the dispute's money (from its Resolved event on chain)."""
+    so = folder.orderer_state("so-1")
+    refunded = [j for j in so.jobs.values() if j.state == JobState.REFUNDED]
+    cheat = folder.robot_state(CHEAT_ROBOT)
+    conceded = {int(k): e for k, e in cheat.jobs.items() if e.phase is JobPhase.CONCEDED}
+    scene: dict[str, Any] = {
+        "robot": CHEAT_ROBOT,
+        "refunded_jobs": [j.job_id for j in refunded],
+        "conceded_jobs": sorted(conceded),
+    }
+    if refunded:
+        job = refunded[0]
+        scene.update(
+            cell_id=job.cell_id,
+            job_id=job.job_id,
+            rejection=job.notes[0] if job.notes else "",  # the first problem its check found
+            robot_reason=conceded[job.job_id].reason if job.job_id in conceded else "",
+        )
+        for row in rows:
+            if row["job_id"] == job.job_id:
+                row["winner"] = f"{CHEAT_ROBOT}!"
+        for e in market.events(min_round=since):
+            if e.name == "Resolved" and int(e.args["job_id"]) == job.job_id:
+                scene["resolved"] = {k: int(v) for k, v in e.args.items()}
+        scene["bid_bond"] = market.bond_for(so.orders[0].max_price_microalgo)
+    resolved = scene.get("resolved", {})
+    scene["ok"] = (
+        len(refunded) == 1
+        and scene["conceded_jobs"] == scene["refunded_jobs"]
+        and resolved.get("outcome") == Outcome.MAP_BAD
+        and resolved.get("to_winner") == BID_BOX_MBR  # its bid box's deposit, nothing more
+        and resolved.get("burned") == scene.get("bid_bond")
+    )
+    return scene
 
 
 def print_table(rows: list[dict[str, Any]]) -> None:
@@ -211,6 +266,12 @@ def main(argv: list[str] | None = None) -> int:
         help="robots drive only after no auction was open for this many rounds (0: at once)",
     )
     parser.add_argument(
+        "--dishonest",
+        action="store_true",
+        help=f"{CHEAT_ROBOT} delivers junk for its first cell (a test and demo cheat): so-1 "
+        "rejects it, the robot concedes, so-1 is refunded",
+    )
+    parser.add_argument(
         "--keep-running",
         action="store_true",
         help="leave the live market running at the end (robots bidding, a block every 0.25 s) "
@@ -220,6 +281,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.hold_rounds < 0:
         parser.error("--hold-rounds must be 0 or more")
     robots = [dataclasses.replace(r, hold_rounds=args.hold_rounds) for r in ROBOTS]
+    order_defaults = dict(ORDER_DEFAULTS)
+    if args.dishonest:
+        order_defaults["accept_rounds"] = DISHONEST_REVIEW_ROUNDS
     started = time.time()
     out: Path = args.out
     if out.exists():
@@ -237,8 +301,10 @@ def main(argv: list[str] | None = None) -> int:
         seven, site_cells = demo_cells(grid)
         folder = prepare(
             out, algorand, app_id, SiteSpec(cells=site_cells), robots, ("so-1", "so-2"),
-            order_defaults=ORDER_DEFAULTS, ipfs=args.content == "ipfs",
+            order_defaults=order_defaults, ipfs=args.content == "ipfs",
         )  # fmt: skip
+        if args.dishonest:
+            make_dishonest(folder)
         if folder.nodes:
             t_nodes = time.time()
             processes.extend(start_nodes(folder))
@@ -278,6 +344,7 @@ def main(argv: list[str] | None = None) -> int:
             if so1.proc.returncode != 0:
                 raise UserError(f"so-1's order did not finish (exit {so1.proc.returncode})")
             rows = collect(folder, market)
+            scene = dishonest_scene(folder, market, rows, start_round) if args.dishonest else None
 
             say("4. idle, beta-1 surveys an unmapped cell on its own and lists the map for sale")
 
@@ -337,6 +404,8 @@ def main(argv: list[str] | None = None) -> int:
             f"(ratio {total_price / total_real if total_real else 0:.2f}); "
             f"{total_dist:.1f} m driven"
         )
+        if scene is not None:
+            say_scene(scene, market)
         if bought:
             say(
                 f"so-2 bought cell {resale['cell_id']} (NFT {bought['asset']}) for "
@@ -371,6 +440,7 @@ def main(argv: list[str] | None = None) -> int:
             },
             "survey_sale": {"cell_id": resale["cell_id"], "nft": resale["nft"], "bought": bought},
             "conservation": conservation,
+            "dishonest": scene,
             "wall_s": round(time.time() - started, 1),
         }
         own = {p.name: p.identity.peer_id for p in folder.nodes}
@@ -399,7 +469,10 @@ def main(argv: list[str] | None = None) -> int:
             f"wrote {out / 'summary.json'}, {out / 'allocation.png'} and map pictures in {pictures}"
         )
         say(f"demo finished in {time.time() - started:.0f} s")
-        ok = conservation["ok"] and len(made) == len(rows) and bool(bought)
+        expected = len(rows) - 1 if scene is not None else len(rows)  # the junk is refunded
+        ok = conservation["ok"] and len(made) == expected and bool(bought)
+        if scene is not None:
+            ok = ok and scene["ok"]
         if folder.nodes:
             ok = ok and summary["ipfs"]["every_fetch_from_another_node"]
         if args.keep_running:
@@ -409,6 +482,25 @@ def main(argv: list[str] | None = None) -> int:
         for p in processes:
             p.stop()
         session.close()
+
+
+def say_scene(scene: dict[str, Any], market: Market) -> None:
+    if "job_id" not in scene:
+        say(f"dishonest scene: no job of {CHEAT_ROBOT} was rejected and refunded")
+        return
+    resolved = scene.get("resolved", {})
+    say(
+        f"dishonest scene: {CHEAT_ROBOT} delivered junk for cell {scene['cell_id']} (job "
+        f"{scene['job_id']}, marked ! above); so-1's validation refused it and rejected it with "
+        f"a challenge bond ({scene['rejection'].split(': ')[0]}); {CHEAT_ROBOT} "
+        f"{scene['robot_reason'] or 'did not concede'}"
+    )
+    say(
+        f"  the market found the map bad: {resolved.get('to_orderer', 0) / 1e6:.6f} ALGO back to "
+        f"so-1 (its escrow, challenge bond and deposits), {resolved.get('to_winner', 0) / 1e6:.6f} "
+        f"to {CHEAT_ROBOT} (its bid box deposit), {resolved.get('burned', 0) / 1e6:.6f} burned "
+        "(its bid bond); nothing paid for the junk"
+    )
 
 
 def keep_running(
