@@ -497,9 +497,9 @@ def say_scene(scene: dict[str, Any], market: Market) -> None:
     )
     say(
         f"  the market found the map bad: {resolved.get('to_orderer', 0) / 1e6:.6f} ALGO back to "
-        f"so-1 (its escrow, challenge bond and deposits), {resolved.get('to_winner', 0) / 1e6:.6f} "
-        f"to {CHEAT_ROBOT} (its bid box deposit), {resolved.get('burned', 0) / 1e6:.6f} burned "
-        "(its bid bond); nothing paid for the junk"
+        f"so-1 (the job's escrow with the challenge bond), "
+        f"{resolved.get('to_winner', 0) / 1e6:.6f} to {CHEAT_ROBOT} (its bid box deposit), "
+        f"{resolved.get('burned', 0) / 1e6:.6f} burned (its bid bond); nothing paid for the junk"
     )
 
 
