@@ -108,6 +108,10 @@ class OrdererAgent:
     def round(self) -> int:
         return self.market.last_round()
 
+    def _round_now(self) -> int:
+        """The chain's round now, even inside a step (whose own round may be old by now)."""
+        return int(self.algorand.client.algod.status()["last-round"])
+
     # ------------------------------------------------------------------ make or buy
 
     def learn_prices(self) -> None:
@@ -446,14 +450,18 @@ class OrdererAgent:
             before, job.state = job.state, JobState.DELIVERED
             fetched = getattr(self.store, "fetch_count", 0)
             problems = self.validate(job, onchain)
-            if (
-                problems
-                and status == Status.DELIVERED
-                and all(UNAVAILABLE in p for p in problems)
-                and current < _patience_end(onchain)
-            ):
-                job.state = before  # the seller's node may be back later: fetch again next poll
-                return f"job {job.job_id}: map not fetched yet, will retry: {'; '.join(problems)}"
+            if problems and status == Status.DELIVERED:
+                # A fetch that found no peer may have taken many rounds: judge the time left on
+                # the chain's round now, not the one this step began with.
+                now = self._round_now()
+                if all(UNAVAILABLE in p for p in problems) and may_fetch_again(
+                    began=current, now=now, patience_end=_patience_end(onchain)
+                ):
+                    job.state = before  # the seller's node may be back: fetch again next poll
+                    return (
+                        f"job {job.job_id}: map not fetched yet, will retry: {'; '.join(problems)}"
+                    )
+                current = now
             if problems:
                 job.notes.extend(problems)
                 if status == Status.DELIVERED and current <= int(onchain.accept_end):
@@ -730,6 +738,14 @@ def _decision_dict(d: CellDecision) -> dict[str, Any]:
 
 
 UNAVAILABLE = "not available"  # agents.market_view's word for content that could not be fetched
+
+
+def may_fetch_again(*, began: int, now: int, patience_end: int) -> bool:
+    """Whether content that could not be fetched may be tried once more: only if another
+    attempt as long as this one (from round `began` to `now`) still ends before the patience
+    round. Silence pays the winner, so the last attempt must leave time to reject: a junk
+    delivery whose every fetch waits out a timeout is rejected, never paid by default."""
+    return now + max(0, now - began) < patience_end
 
 
 def _patience_end(onchain: Any) -> int:

@@ -10,6 +10,7 @@ map, the junk an independent audit found paid before the dispute path existed.
 from __future__ import annotations
 
 import os
+import time
 from dataclasses import replace
 
 import pytest
@@ -23,7 +24,7 @@ from agents.robot.config import AuditPolicy, load_robot_config
 from agents.robot.state import AuditPhase, JobPhase
 from agents.site import load_site
 from market import client as mk
-from market.content import content_store_from_config
+from market.content import LocalContentStore, content_store_from_config
 from market.content.cid import parse_cid
 
 pytestmark = [pytest.mark.devnet, pytest.mark.timeout(240)]
@@ -57,12 +58,34 @@ def tamper(robot: RobotAgent) -> None:
     robot.market.deliver = junk
 
 
+class SlowWhenMissing(LocalContentStore):
+    """The orderer's store as an IPFS node sees content nobody serves: it looks for a peer
+    until its timeout, here 18 rounds of the test's block clock, before it gives up (a
+    timeout long against the review window, as 20 s are against the demo's 25 s)."""
+
+    def __init__(self, directory, chain, rounds: int) -> None:
+        super().__init__(directory)
+        self.chain, self.rounds = chain, rounds
+
+    def get(self, cid):
+        if not self.has(cid):
+            until = self.chain.last_round() + self.rounds
+            deadline = time.monotonic() + 60
+            while self.chain.last_round() < until and time.monotonic() < deadline:
+                time.sleep(0.05)
+        return super().get(cid)
+
+
 def test_a_junk_delivery_is_rejected_and_the_orderer_refunded(chain, market, tmp_path) -> None:
+    """Also when every fetch of the junk waits out a timeout: the orderer does not start a
+    fetch that would end past half the review window (it used to, rejected too late, and the
+    junk was paid by its silence)."""
     with live_market(chain, market, tmp_path, robots=TWO_ROBOTS[:1]) as live:
         robot = in_process_robot(live, "west")
         tamper(robot)
         wait_until(lambda: robot.tick() and robot.state.registered, 60, "the robot to register")
         so = live.orderer()
+        so.store = SlowWhenMissing(so.store.directory, chain, rounds=18)
         first_round, before = chain.last_round() + 1, live.balances()
         burned_before = market.burned()
         record, _ = so.place_order(

@@ -281,3 +281,14 @@ def test_a_defending_robot_appeals_a_failing_report_inside_the_window() -> None:
     assert robot._follow_defence(7, job, entry, current=50) is None and appeals == [7]
     report.passed = False  # the window closed: the report decides
     assert robot._follow_defence(7, job, entry, current=150) is None and appeals == [7]
+
+
+def test_a_fetch_is_tried_again_only_if_another_as_long_ends_before_the_patience_round():
+    from agents.orderer.agent import may_fetch_again
+
+    # review window of 100 rounds from a delivery at 1000: patience until 1050
+    assert may_fetch_again(began=1000, now=1002, patience_end=1050)  # a quick "no peer"
+    assert not may_fetch_again(began=1000, now=1080, patience_end=1050)  # an IPFS timeout
+    assert not may_fetch_again(began=1040, now=1046, patience_end=1050)  # would end at 1052
+    assert may_fetch_again(began=1040, now=1040, patience_end=1050)
+    assert not may_fetch_again(began=1050, now=1050, patience_end=1050)
