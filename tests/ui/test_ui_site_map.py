@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import test_ui_browser as browser_tests
 from deadlines import seconds
+from page_waits import wait_for_js
 from playwright.sync_api import expect
 from site_map_reader import agreement, export_frame, load_as_map_server, load_files
 
@@ -186,7 +187,7 @@ def test_a_delivered_map_opens_full_size_with_zoom_pan_and_downloads(page, live,
     expect(dialog).to_be_visible()
     expect(page.locator("#viewer-title")).to_contain_text(f"Map NFT {asset}")
     img = page.locator("#viewer-img")
-    page.wait_for_function("document.getElementById('viewer-img').naturalWidth > 0")
+    wait_for_js(page, "document.getElementById('viewer-img').naturalWidth > 0")
     page.locator("#zoom-full").click()
     expect(page.locator("#zoom-level")).to_have_text("100%")
     natural = page.evaluate("document.getElementById('viewer-img').naturalWidth")
@@ -234,7 +235,7 @@ def test_export_site_map_button_shows_the_export_and_refuses_a_cell_without_a_ma
     expect(links).to_have_count(3)
     text = page.request.get(live.url.rstrip("/") + links.nth(1).get_attribute("href")).text()
     assert "mode: trinary" in text and str(cell_id) in text
-    page.wait_for_function("document.getElementById('viewer-img').naturalWidth > 0")
+    wait_for_js(page, "document.getElementById('viewer-img').naturalWidth > 0")
     page.locator("#viewer-close").click()
     unheld = outside_cell(live)
     cell(page, unheld).click()
@@ -320,7 +321,7 @@ def test_ids_link_to_the_explorer_when_one_is_configured(page, live, held):
 def test_job_windows_count_down_and_nothing_reads_undefined(page):
     """The job panel as the page draws it: polling paused, a job given as the API gives it."""
     page.evaluate("() => { S.paused = true; }")  # poll() returns at once
-    page.wait_for_function("() => !polling")  # a poll under way has drawn its job
+    wait_for_js(page, "!polling")  # a poll under way has drawn its job
     page.evaluate("() => { S.rendered.job = null; }")
     try:
         page.evaluate("() => { CLOCK.samples = [[100, 0], [110, 5]]; }")  # 0.5 s per round

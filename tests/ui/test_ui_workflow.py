@@ -19,6 +19,7 @@ import pytest
 import test_ui_browser as browser_tests
 import test_ui_site_map as site_map_tests
 from deadlines import seconds
+from page_waits import wait_for_js
 from playwright.sync_api import expect
 
 from market.client import JOB_BOX_MBR, MINT_RESERVE
@@ -381,7 +382,7 @@ SCREEN_WIDTH_JS = """el => {
 
 def test_the_scale_bar_measures_the_cells_as_drawn(page, live):
     page.click("#goto-site")  # the site's area, as /api/area gives it
-    page.wait_for_function("() => S.area && S.area.centre === null && S.areaQuery === ''")
+    wait_for_js(page, "S.area && S.area.centre === null && S.areaQuery === ''")
     bar = page.locator("#scale-bar")
     metres = float(bar.get_attribute("data-metres"))
     assert bar.locator("text").text_content() == f"{metres:g} m"
