@@ -14,7 +14,11 @@ saying what is wrong, which the server sends as `{"error": "..."}`.
     GET  /api/orders                  our orders with their cells and jobs
     GET  /api/jobs/ID                 a job of the market: windows, bids (sealed, then revealed)
     POST /api/jobs/ID/accept {force?} validate the delivery and accept it
-    GET  /api/market                  providers, jobs, bids, map NFTs, listings, sales
+    POST /api/jobs/ID/reject {reason} reject a held delivery (the agent's rejection, bond paid)
+    GET  /api/disputes                every dispute: stage, deadline, evidence, audit, outcome
+    GET  /api/disputes/ID/evidence.json|report.json  the orderer's / auditor's evidence, by CID
+    GET  /api/market                  providers, orderers (with reputation), jobs, bids, map
+                                      NFTs, listings, sales, disputes
     GET  /api/maps/ID                 a map NFT's metadata, checked by CID
     GET  /api/maps/ID/preview.png     its PNG preview, fetched by CID and verified
     GET  /api/maps/ID/map.pgm|map.yaml  its map_server files, fetched by CID and verified
@@ -40,6 +44,7 @@ from sim.grid import GridError
 from ui import selling
 from ui.area import MAX_RINGS
 from ui.dashboard import MICRO, ActionError, Dashboard, OrderRequest
+from ui.disputes import reason_problem
 from ui.site_view import SiteViewError
 
 MAX_CELLS = 50  # per quote or order
@@ -296,6 +301,29 @@ def post_accept(dash: Dashboard, params: dict[str, str], body: Any, **_: Any) ->
     return dash.accept(job_id, force)
 
 
+def post_reject(dash: Dashboard, params: dict[str, str], body: Any, **_: Any) -> Any:
+    job_id = _path_id(params, "id", "job")
+    if not isinstance(body, dict):
+        raise ApiError(400, "the request body must be a JSON object with a 'reason'")
+    _only(body, {"reason"})
+    problem = reason_problem(body.get("reason"))
+    if problem:
+        raise ApiError(400, problem)
+    return dash.reject(job_id, body["reason"].strip())
+
+
+def get_disputes(dash: Dashboard, **_: Any) -> Any:
+    return {"round": dash.last_round, "disputes": dash.disputes()}
+
+
+def get_dispute_document(dash: Dashboard, params: dict[str, str], **_: Any) -> Any:
+    job_id = _path_id(params, "id", "job")
+    which = params["which"]
+    if which not in ("evidence", "report"):
+        raise ApiError(404, f"no dispute document {which!r} (evidence.json, report.json)")
+    return Binary(dash.dispute_document(job_id, which), "application/json")
+
+
 def get_market(dash: Dashboard, **_: Any) -> Any:
     return dash.market_view()
 
@@ -386,6 +414,9 @@ ROUTES: list[tuple[str, str, Any]] = [
     ("GET", "/api/orders", get_orders),
     ("GET", "/api/jobs/{id}", get_job),
     ("POST", "/api/jobs/{id}/accept", post_accept),
+    ("POST", "/api/jobs/{id}/reject", post_reject),
+    ("GET", "/api/disputes", get_disputes),
+    ("GET", "/api/disputes/{id}/{which}.json", get_dispute_document),
     ("GET", "/api/market", get_market),
     ("GET", "/api/maps/{id}", get_map),
     ("GET", "/api/maps/{id}/preview.png", get_map_png),

@@ -52,6 +52,7 @@ class CellState:
     note: str = ""
     job_price: int | None = None  # the winning bid once awarded, else the job's budget
     job_price_of: str = ""  # "winning bid" or "budget"
+    disputed: bool = False  # a delivery rejected, its dispute not resolved
 
     def to_json(self) -> dict:
         return {
@@ -63,6 +64,7 @@ class CellState:
             "note": self.note,
             "job_price": self.job_price,
             "job_price_of": self.job_price_of,
+            "disputed": self.disputed,
         }
 
 
@@ -83,13 +85,19 @@ def cell_state(
             Outcome.AWARDED: MapState.AWARDED,
             Outcome.DELIVERED: MapState.DELIVERED,
             Outcome.PAID: MapState.DELIVERED,
+            Outcome.DISPUTED: MapState.DELIVERED,  # the map's legend marks the dispute
         }[phase]
         paid = phase == Outcome.PAID
         note = "the winner claimed payment; the NFT waits for the orderer" if paid else ""
+        disputed = phase == Outcome.DISPUTED
+        if disputed:
+            note = "delivery rejected: in dispute"
         price, of = (job.price, "winning bid") if job.price else (job.max_price, "budget")
-        return CellState(cell_id, state, job.job_id, newest_map, cheapest, note, price, of)
+        return CellState(
+            cell_id, state, job.job_id, newest_map, cheapest, note, price, of, disputed
+        )
     note = ""
-    if job is not None and job.outcome in (Outcome.EXPIRED, Outcome.RECLAIMED):
+    if job is not None and job.outcome in (Outcome.EXPIRED, Outcome.RECLAIMED, Outcome.REFUNDED):
         note = f"job {job.job_id} ended without a map ({job.outcome})"
     if listings:
         return CellState(cell_id, MapState.LISTED, None, newest_map, cheapest, note)

@@ -35,10 +35,12 @@ from sim.grid import GridError, LocalFrame
 from ui import money, selling
 from ui.area import Area, area_around, site_area, site_frame
 from ui.cells import STATES, cell_states
+from ui.disputes import DisputeReader, audit_spots, dispute_json, rejection_terms
 from ui.history import MarketHistory
 from ui.orderer import DashboardOrderer
 from ui.robots import STALE_S, read_robots
 from ui.site_view import SiteView
+from ui.standing import StandingBook
 
 log = logging.getLogger("ui")
 
@@ -112,6 +114,8 @@ class Dashboard:
         self._balance: tuple[float, dict[str, int]] = (0.0, {})
         self._distances: dict[int, float | None] = {}  # map NFT -> metres its robot drove
         self.site_view = SiteView(self)
+        self.dispute_reader = DisputeReader(self.algorand, self.market, self.store)
+        self.standing = StandingBook(self.market)
         with self.lock:
             self._snapshot_orders()
 
@@ -248,7 +252,9 @@ class Dashboard:
         with self._view:
             last = self.last_round
             cells = cell_states(self.history, last, self._queued)
+        spots = [s for s in (self._audit_spots(area, job) for job in self._disputed()) if s]
         return {
+            "audit_spots": spots,
             "round": last,
             "cells": {
                 str(k): {**v.to_json(), "mine": bool(v.asset and self.site_view.is_mine(v.asset))}
@@ -260,6 +266,75 @@ class Dashboard:
             "error": self.last_error,
             "history": self.history_progress(),
         }
+
+    # ------------------------------------------------------------------ disputes, reputation
+
+    def _disputed(self) -> list[Any]:
+        """Copies of the jobs with a dispute, newest first (read outside the view lock)."""
+        with self._view:
+            return [
+                copy.deepcopy(j)
+                for j in sorted(self.history.jobs.values(), key=lambda j: -j.job_id)
+                if j.dispute is not None
+            ]
+
+    def _audit_spots(self, area: Area, job: Any) -> dict[str, Any] | None:
+        rules = self.market.dispute_rules
+        scores = self.dispute_reader.scores(job.dispute)
+        try:
+            return audit_spots(self.grid, area, job, int(rules.spots), int(rules.spot_pass), scores)
+        except GridError:
+            return None
+
+    def disputes(self) -> list[dict[str, Any]]:
+        """Every dispute of the market: stage and deadline from its box while it is live, the
+        rest from its events, the evidence from the content store."""
+        names, last = self.names(), self.last_round
+        out = []
+        for job in self._disputed():
+            entry = dispute_json(self.dispute_reader, job, last, names)
+            entry["orderer_reputation"] = self.standing.orderer(job.dispute.orderer, last)
+            entry["winner_reputation"] = self.standing.provider(job.winner, last)
+            out.append(entry)
+        return out
+
+    def dispute_document(self, job_id: int, which: str) -> bytes:
+        """The orderer's evidence or the auditor's report, fetched by the CID the chain names
+        and verified against it."""
+        with self._view:
+            job = self.history.jobs.get(job_id)
+            dispute = copy.deepcopy(job.dispute) if job is not None else None
+        if dispute is not None:
+            digest = dispute.evidence if which == "evidence" else dispute.report
+        else:  # the events not read yet (or before the history): the live box names both
+            box = self.market.dispute(job_id)
+            if box is None:
+                raise ActionError(404, f"job {job_id} has no dispute (since round "
+                                  f"{self.history_from})")  # fmt: skip
+            raw = box.evidence if which == "evidence" else box.report
+            digest = bytes(raw).hex() if which == "evidence" or box.reported else ""
+        if not digest:
+            raise ActionError(404, f"job {job_id}: no audit report yet")
+        data, why = self.dispute_reader.document(digest)
+        if data is None:
+            raise ActionError(502, why)
+        return data
+
+    def orderers(self) -> list[dict[str, Any]]:
+        """Every orderer the market's jobs name, with its rejection record."""
+        names, last = self.names(), self.last_round
+        with self._view:
+            seen = sorted({j.orderer for j in self.history.jobs.values() if j.orderer})
+            jobs = {a: sum(1 for j in self.history.jobs.values() if j.orderer == a) for a in seen}
+        return [
+            {
+                "address": a,
+                "name": names.get(a, ""),
+                "jobs": jobs[a],
+                "reputation": self.standing.orderer(a, last),
+            }
+            for a in seen
+        ]
 
     def history_progress(self) -> dict[str, int]:
         try:
@@ -420,6 +495,16 @@ class Dashboard:
             out["chain"] = None  # settled: the box is gone, the events remain
         if ours is not None:
             out["orderer_job"] = self._job_json(ours)
+        for b in out["bids"]:
+            b["reputation"] = self.standing.provider(b["bidder"], last)
+        if record is not None and record.dispute is not None:
+            out["dispute"] = dispute_json(self.dispute_reader, copy.deepcopy(record), last, names)
+        if ours is not None and box is not None and Status(box.status) == Status.DELIVERED:
+            out["rejection"] = {
+                **rejection_terms(self.market, self.agent.address, int(box.price)),
+                "review_end": int(box.accept_end),
+                "rounds_left": max(0, int(box.accept_end) - last),
+            }
         return out
 
     def market_view(self) -> dict[str, Any]:
@@ -481,9 +566,20 @@ class Dashboard:
                 for ls in sorted(h.listings.values(), key=lambda ls: (ls.cell_id, ls.price))
             ]
             sales = [asdict(s) for s in h.sales]
+        for p in providers:
+            p["reputation"] = self.standing.provider(p["address"], last)
+        for j in jobs:
+            j["winner_reputation"] = self.standing.provider(j["winner"], last)
+            j["orderer_reputation"] = self.standing.orderer(j["orderer"], last)
+        for b in bids:
+            b["reputation"] = self.standing.provider(b["bidder"], last)
+        for ls in listings:
+            ls["seller_reputation"] = self.standing.provider(ls["seller"], last)
         return {
             "round": last,
             "providers": providers,
+            "orderers": self.orderers(),
+            "disputes": self.disputes(),
             "jobs": jobs,
             "bids": bids,
             "nfts": nfts,
@@ -667,6 +763,7 @@ class Dashboard:
             else {
                 "asset_id": d.listing.asset_id,
                 "seller": d.listing.seller,
+                "seller_reputation": self.standing.provider(d.listing.seller, self.last_round),
                 "price_microalgo": d.listing.price_microalgo,
                 "resolution_m": d.listing.resolution_m,
                 "coverage_permille": d.listing.coverage_permille,
@@ -729,6 +826,8 @@ class Dashboard:
                 )
             if job.state is JobState.ACCEPTED:
                 raise ActionError(409, f"job {job_id} is already accepted (NFT {job.asset})")
+            if job.state in (JobState.REJECTING, JobState.DISPUTED):
+                raise ActionError(409, f"job {job_id} is rejected: its dispute decides")
             onchain = self.market.job(job_id)
             if onchain is None or onchain.status not in (Status.DELIVERED, Status.PAID):
                 raise ActionError(409, f"job {job_id} has no delivery waiting for acceptance")
@@ -754,4 +853,50 @@ class Dashboard:
                 "asset": job.asset,
                 "message": message,
                 "tx_id": self.agent.txbook.of_job(job_id).get("accept", ""),
+            }
+
+    def reject(self, job_id: int, reason: str) -> dict[str, Any]:
+        """The person's Reject of a delivery held for acceptance: the agent's own rejection
+        with the reason as its evidence; refused with one line when it cannot be sent."""
+        with self.lock:
+            job = self.agent.state.jobs.get(str(job_id))
+            if job is None:
+                raise ActionError(
+                    404, f"job {job_id} is not one of {self.agent.config.name}'s jobs"
+                )
+            if job.state in (JobState.ACCEPTED, JobState.COLLECTED):
+                raise ActionError(409, f"job {job_id} is already accepted (NFT {job.asset})")
+            if job.state in (JobState.REJECTING, JobState.DISPUTED):
+                raise ActionError(409, f"job {job_id} is already rejected: its dispute is open")
+            onchain = self.market.job(job_id)
+            if onchain is None or Status(onchain.status) != Status.DELIVERED:
+                raise ActionError(409, f"job {job_id} has no delivery waiting for acceptance")
+            if job.state is not JobState.DELIVERED:
+                raise ActionError(409, f"job {job_id} is {job.state}: the orderer has not seen "
+                                  "its delivery yet, try again in a moment")  # fmt: skip
+            current = int(self.algorand.client.algod.status()["last-round"])
+            if current >= int(onchain.accept_end):
+                raise ActionError(409, f"job {job_id}: the review window closed at round "
+                                  f"{onchain.accept_end}: too late to reject")  # fmt: skip
+            terms = rejection_terms(self.market, self.agent.address, int(onchain.price))
+            info = self.algorand.client.algod.account_info(self.agent.address)
+            spendable = int(info["amount"]) - int(info.get("min-balance", 0))
+            if spendable < int(terms["payment"]) + 2_000:
+                raise ActionError(409, f"not enough funds: rejecting job {job_id} pays "
+                                  f"{int(terms['payment']) / MICRO:.6f} ALGO, "
+                                  f"{self.agent.config.name} can spend "
+                                  f"{spendable / MICRO:.6f} ALGO")  # fmt: skip
+            message = self.agent.reject_now(job, reason)
+            self.note(message)
+            self._snapshot_orders()
+            if job.state is not JobState.DISPUTED:
+                raise ActionError(409, message)
+            box = self.market.dispute(job_id)
+            return {
+                "job_id": job_id,
+                "state": job.state,
+                "evidence_cid": job.evidence_cid,
+                "bond": int(box.bond) if box is not None else int(terms["bond"]),
+                "message": message,
+                "tx_id": self.agent.txbook.of_job(job_id).get("reject", ""),
             }

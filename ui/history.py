@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
 
+ZERO_ADDRESS = "AAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAY5HFKQ"  # no auditor drawn
+
 
 class Outcome(StrEnum):
     """What became of a job, from its events (the contract's `Status`, plus how it ended)."""
@@ -23,10 +25,14 @@ class Outcome(StrEnum):
     PAID = "paid"  # the winner claimed after the acceptance deadline; the NFT still waits
     ACCEPTED = "accepted"
     RECLAIMED = "reclaimed"
+    DISPUTED = "disputed"  # the orderer rejected the delivery; the dispute decides
+    REFUNDED = "refunded"  # the dispute found the map bad (or was void): the NFT destroyed
 
     @property
     def active(self) -> bool:
-        return self in (Outcome.OPEN, Outcome.AWARDED, Outcome.DELIVERED, Outcome.PAID)
+        return self in (
+            Outcome.OPEN, Outcome.AWARDED, Outcome.DELIVERED, Outcome.PAID, Outcome.DISPUTED
+        )  # fmt: skip
 
 
 class AuctionPhase(StrEnum):
@@ -90,6 +96,7 @@ class JobRecord:
     paid_round: int | None = None
     finished_round: int | None = None
     refund: int | None = None  # what a reclaim returned to the orderer
+    dispute: DisputeRecord | None = None  # set by a rejection
 
     def phase(self, last_round: int) -> str:
         """The auction window for an open job, else its outcome."""
@@ -100,6 +107,36 @@ class JobRecord:
     @property
     def reveals(self) -> int:
         return sum(1 for b in self.bids.values() if b.revealed_round is not None)
+
+
+@dataclass
+class DisputeRecord:
+    """A rejected delivery's dispute, as its events told it (the box holds only the live
+    part, and is deleted at the end)."""
+
+    job_id: int
+    orderer: str
+    evidence: str  # hex CID digest of the orderer's reasons (a CIDv0 in the content store)
+    bond: int
+    rejected_round: int
+    deadline: int  # the current stage's, as the last event set it
+    stage: str = "rejected"  # market.client.DisputeStage's name, lower case, or "resolved"
+    defended_round: int | None = None
+    mix: str = ""  # hex, once the orderer revealed its seed: the sample spots follow from it
+    attempts: int = 0  # auditor draws made
+    auditor: str = ""  # the drawn auditor ("" until one is drawn)
+    missed: list[str] = field(default_factory=list)  # auditors drawn who stayed silent
+    reported_round: int | None = None
+    passes: int | None = None
+    passed: bool | None = None
+    report: str = ""  # hex CID digest of the auditor's evidence
+    appellant: str = ""
+    outcome: str = ""  # "map_bad", "map_good", "void" once resolved
+    resolved_round: int | None = None
+    to_winner: int | None = None
+    to_orderer: int | None = None
+    to_auditor: int | None = None
+    burned: int | None = None
 
 
 @dataclass
@@ -299,6 +336,86 @@ class MarketHistory:
         asset = self.assets.get(asset_id)
         if asset is not None:
             asset.holder, asset.state = a["seller"], "held"
+
+    # ---- disputes (contracts/mapping_market/README.md, "Disputes")
+
+    def _dispute(self, a: dict[str, Any]) -> DisputeRecord | None:
+        job = self._job(a)
+        return job.dispute if job is not None else None
+
+    def _on_Rejected(self, rnd: int, a: dict[str, Any]) -> None:
+        job = self._job(a)
+        if job is not None:
+            job.outcome = Outcome.DISPUTED
+            job.dispute = DisputeRecord(
+                job_id=job.job_id,
+                orderer=a["orderer"],
+                evidence=bytes(a["evidence"]).hex(),
+                bond=int(a["bond"]),
+                rejected_round=rnd,
+                deadline=int(a["deadline"]),
+            )
+
+    def _on_Defended(self, rnd: int, a: dict[str, Any]) -> None:
+        d = self._dispute(a)
+        if d is not None:
+            d.stage, d.defended_round, d.deadline = "defended", rnd, int(a["deadline"])
+
+    def _on_SeedRevealed(self, rnd: int, a: dict[str, Any]) -> None:
+        d = self._dispute(a)
+        if d is not None:
+            d.stage, d.mix = "drawing", bytes(a["mix"]).hex()
+
+    def _on_AuditorDrawn(self, rnd: int, a: dict[str, Any]) -> None:
+        d = self._dispute(a)
+        if d is None:
+            return
+        d.attempts = int(a["attempt"]) + 1
+        if a["auditor"] != ZERO_ADDRESS:  # the zero address: an ineligible draw, draw again
+            d.stage, d.auditor, d.deadline = "audit", a["auditor"], int(a["deadline"])
+
+    def _on_AuditorMissed(self, rnd: int, a: dict[str, Any]) -> None:
+        d = self._dispute(a)
+        if d is not None:
+            d.missed.append(a["auditor"])
+            d.stage, d.auditor = "drawing", ""
+
+    def _on_Reported(self, rnd: int, a: dict[str, Any]) -> None:
+        d = self._dispute(a)
+        if d is not None:
+            d.stage, d.reported_round = "reported", rnd
+            d.passes, d.passed, d.report = (
+                int(a["passes"]),
+                bool(a["passed"]),
+                bytes(a["report"]).hex(),
+            )
+
+    def _on_Appealed(self, rnd: int, a: dict[str, Any]) -> None:
+        d = self._dispute(a)
+        if d is not None:
+            d.stage, d.appellant, d.deadline = "appealed", a["appellant"], int(a["deadline"])
+
+    def _on_Resolved(self, rnd: int, a: dict[str, Any]) -> None:
+        job = self._job(a)
+        if job is None or job.dispute is None:
+            return
+        d = job.dispute
+        d.stage, d.resolved_round = "resolved", rnd
+        d.outcome = ("map_bad", "map_good", "void")[int(a["outcome"])]
+        d.to_winner, d.to_orderer = int(a["to_winner"]), int(a["to_orderer"])
+        d.to_auditor, d.burned = int(a["to_auditor"]), int(a["burned"])
+        if d.outcome == "map_good":
+            job.outcome, job.paid_round = Outcome.PAID, rnd  # the orderer collects the NFT
+        else:
+            job.outcome, job.finished_round = Outcome.REFUNDED, rnd
+            self.assets.pop(job.asset, None)  # the NFT is destroyed
+
+    def disputes(self) -> list[DisputeRecord]:
+        """Every dispute the events told of, newest first."""
+        return sorted(
+            (j.dispute for j in self.jobs.values() if j.dispute is not None),
+            key=lambda d: -d.job_id,
+        )
 
 
 def _job_id(job: JobRecord) -> int:

@@ -6,7 +6,8 @@ choice per order: accept validated deliveries automatically (the agent's own beh
 for the person to look at the map and click Accept. `DashboardOrderer` overrides only
 `accept_delivery`: for an order placed with auto-accept off, a delivery that passed validation is
 held (the agent retries acceptance on each step, and the hold answers each time) until
-`accept_now` is called. The orders held this way are recorded beside the agent's own state file,
+`accept_now` (or `reject_now`, the agent's own rejection with the person's reason) is called.
+The orders held this way are recorded beside the agent's own state file,
 so a restarted dashboard keeps holding them.
 
 The orderer's key is loaded here from its config file and stays in this process.
@@ -78,6 +79,17 @@ class DashboardOrderer(OrdererAgent):
         """The person's click: accept (the agent's own acceptance, with its retries)."""
         message = super().accept_delivery(job)
         if job.state is JobState.ACCEPTED:
+            self.policy.release(job.job_id)
+        self.save()
+        return message
+
+    def reject_now(self, job: OrderedJob, reason: str) -> str:
+        """The person's Reject: the agent's own rejection (the reason as the evidence JSON in
+        the content store, a secret seed in the ledger, then `Market.reject`), so that the
+        agent then follows the dispute as it follows its own rejections."""
+        job.notes.append(f"rejected by hand: {reason}")
+        message = self._reject(job, [reason])
+        if job.state is JobState.DISPUTED:
             self.policy.release(job.job_id)
         self.save()
         return message

@@ -1,4 +1,5 @@
-"""The transaction ids of what the dashboard's orderer sent: order, accept, buy, list, delist.
+"""The transaction ids of what the dashboard's orderer sent: order, accept, reject, buy, list,
+delist.
 
 Blocks carry the market's events but not the ids of the transactions that logged them, so the
 dashboard keeps the ids of its own calls as they return (`market.client.CallResult.tx_ids`),
@@ -18,6 +19,9 @@ from market.client import CallResult
 KINDS = {
     "JobCreated": ("job", "job_id", "order"),
     "Accepted": ("job", "job_id", "accept"),
+    "Rejected": ("job", "job_id", "reject"),
+    "SeedRevealed": ("job", "job_id", "reveal seed"),
+    "Appealed": ("job", "job_id", "appeal"),
     "Sold": ("asset", "asset", "buy"),
     "Listed": ("asset", "asset", "list"),
     "Delisted": ("asset", "asset", "delist"),
