@@ -6,7 +6,7 @@
 const SVGNS = "http://www.w3.org/2000/svg";
 const POLL_MS = 1000;
 const ROBOT_COLOURS = ["#e4572e", "#29a3ff", "#f2c14e", "#a06cd5", "#4cc9a0", "#ff7ab6"];
-const FINAL_PHASES = new Set(["accepted", "reclaimed", "expired"]);
+const FINAL_PHASES = new Set(["accepted", "reclaimed", "expired", "refunded"]);
 const JOB_TEXT = {
   commit: "auction open: robots commit sealed bids",
   reveal: "auction open: robots reveal their prices",
@@ -18,6 +18,8 @@ const JOB_TEXT = {
   expired: "no valid bid: escrow returned",
   reclaimed: "escrow reclaimed",
   open: "auction open",
+  disputed: "delivery rejected: the dispute decides",
+  refunded: "the dispute found the map bad: escrow refunded",
 };
 // Another orderer's job: the same phases, in words that do not claim its NFT for the reader.
 const THEIR_TEXT = { ...JOB_TEXT, accepted: "accepted: the orderer holds the map NFT" };
@@ -148,6 +150,23 @@ function replace(id, key, data, build) {
   if (hadFocus && $(hadFocus)) $(hadFocus).focus();
 }
 
+// A reputation as the chain's counters give it: "new (0.5)" for an identity with no record
+// (the neutral prior, not an earned figure), else the score, with the counters as its title.
+function repBadge(rep, kind) {
+  if (!rep) return null;
+  const c = rep.counters || {};
+  const title = kind === "orderer"
+    ? `rejections ${rep.rejections}, upheld ${rep.rejections_upheld}, overturned ${rep.rejections_overturned}`
+    : `won ${c.won || 0}, delivered ${c.delivered || 0}, accepted ${(c.accepted || 0) + (c.accepted_by_timeout || 0)}, ` +
+      `disputes won ${c.disputes_won || 0} / lost ${c.disputes_lost || 0}, conceded ${c.conceded || 0}, defaults ${c.defaults || 0}, ` +
+      `audits ${c.audits_done || 0} (overturned ${c.audits_overturned || 0}, missed ${c.audits_missed || 0})`;
+  return h("span", { class: `rep${rep.new ? " rep-new" : ""}`, title, "data-score": String(rep.score) }, ` score ${rep.label}`);
+}
+
+function whoRep(name, addr, rep, kind) {
+  return h("span", {}, who(name, addr), repBadge(rep, kind));
+}
+
 // ---------------------------------------------------------------- network and legend
 
 async function loadNetwork() {
@@ -169,7 +188,8 @@ async function loadNetwork() {
     h("li", {}, h("span", { class: `swatch s-${key}`, "aria-hidden": "true" }), label)));
   $("map-legend").replaceChildren(
     h("li", {}, h("span", { class: "swatch mine-key", "aria-hidden": "true" }), "my map, drawn in its cell"),
-    h("li", {}, h("span", { class: "swatch theirs-key", "aria-hidden": "true" }), "another's map, drawn in its cell"));
+    h("li", {}, h("span", { class: "swatch theirs-key", "aria-hidden": "true" }), "another's map, drawn in its cell"),
+    h("li", {}, h("span", { class: "swatch disputed-key", "aria-hidden": "true" }), "delivery rejected: in dispute (dots: audit spots, green pass, red fail)"));
 }
 
 // The header's money: the balance algod reports, what of it can be spent, and what is locked
@@ -223,6 +243,7 @@ function buildMap(area) {
   svg.replaceChildren();
   const cellLayer = s("g", { class: "cells" });
   const robotLayer = s("g", { class: "robots", "aria-hidden": "true", id: "robot-layer" });
+  const spotLayer = s("g", { class: "audit-spots", id: "spot-layer" });
   S.cells = new Map();
   const first = area.cells.find((c) => c.in_site) || area.cells[0];
   if (!S.focusId || !area.cells.some((c) => c.id === S.focusId)) S.focusId = first ? first.id : null;
@@ -247,7 +268,7 @@ function buildMap(area) {
     cellLayer.append(g);
     S.cells.set(c.id, { g, poly, state, info: c, centre: [cx, cy], stateKey: "unmapped" });
   }
-  svg.append(cellLayer, robotLayer, scaleBar(area.bbox));
+  svg.append(cellLayer, spotLayer, robotLayer, scaleBar(area.bbox));
   updateCellLabels();
 }
 
@@ -322,7 +343,8 @@ function paint(state) {
     const key = cs ? cs.state : "unmapped";
     entry.stateKey = key;
     entry.poly.setAttribute("class", `s-${key}`);
-    let text = (S.selected.has(id) ? "✓ " : "") + SHORT_STATE[key];
+    let text = (S.selected.has(id) ? "✓ " : "") + (cs && cs.disputed ? "disputed" : SHORT_STATE[key]);
+    entry.g.classList.toggle("disputed", !!(cs && cs.disputed));
     if (key === "listed" && cs.listing_price) text = `${text} ${(cs.listing_price / 1e6).toFixed(3)}`;
     if (entry.info.pentagon && !SHORT_STATE[key]) text = `${text}pentagon`;
     drawOverlay(entry, cs);
@@ -333,6 +355,30 @@ function paint(state) {
   }
   updateCellLabels();
   drawRobots(state.robots);
+  drawSpots(state.audit_spots || []);
+}
+
+// The auditor's sample spots of each dispute whose seeds are both revealed (agents.audit's, as
+// the server computed them), coloured pass or fail once the auditor reported its scores.
+function drawSpots(disputes) {
+  const layer = $("spot-layer");
+  if (!layer) return;
+  const key = JSON.stringify(disputes) + S.areaQuery;
+  if (layer.dataset.key === key) return;
+  layer.dataset.key = key;
+  layer.replaceChildren();
+  for (const d of disputes) {
+    d.spots.forEach((p, i) => {
+      const verdict = p.passed === null ? "pending" : (p.passed ? "pass" : "fail");
+      const c = s("circle", { cx: p.x, cy: -p.y, r: 0.22, class: `spot spot-${verdict}`,
+        "data-job": String(d.job_id), "data-spot": String(i) });
+      const t = s("title", {});
+      t.textContent = `Job ${d.job_id}, sample spot ${i + 1}: ` +
+        (p.score === null ? "not reported yet" : `${p.score}‰ (${p.passed ? "passes" : "fails"})`);
+      c.append(t);
+      layer.append(c);
+    });
+  }
 }
 
 // An accepted (or listed) map is drawn inside its hexagon: the server resamples it into the
@@ -547,7 +593,8 @@ function decisionView(d) {
     h("h3", {}, h("span", { class: "mono" }, `cell ${d.cell_id}`),
       h("span", { class: `badge decision-${d.decision}`, "data-decision": d.decision }, d.decision)),
     h("p", { class: "prices" },
-      h("span", {}, "buy: ", d.listing ? `${algo(d.listing.price_microalgo)} (NFT ${d.listing.asset_id})` : "nothing listed"),
+      h("span", {}, "buy: ", d.listing ? `${algo(d.listing.price_microalgo)} (NFT ${d.listing.asset_id}, seller ${short(d.listing.seller)}` : "nothing listed",
+        d.listing ? repBadge(d.listing.seller_reputation) : null, d.listing ? ")" : null),
       h("span", { class: "make-estimate", "data-source": est ? est.source : "" }, "make: ",
         est ? `${algo(est.price_microalgo)} est., ${MAKE_SOURCE[est.source] || est.source}` : "price set by the auction"),
       h("span", {}, "expected: ", algo(d.expected_microalgo))),
@@ -844,6 +891,7 @@ function renderJob(j) {
   if (j.tx && Object.keys(j.tx).length) parts.splice(2, 0, h("p", { class: "help", id: "job-txs" }, "Transactions:", txLinks(j.tx)));
   if (j.winner) parts.push(h("p", { id: "job-winner" }, `Awarded to ${who(j.winner_name, j.winner)} at ${algo(j.price)}.`));
   if (j.asset) parts.push(deliveryView(j, oj));
+  if (j.dispute) parts.push(disputeView(j.dispute, now));
   if (oj && oj.notes && oj.notes.length) parts.push(h("p", { class: "help" }, `Orderer notes: ${oj.notes.join("; ")}`));
   // The round moves every poll: show it in place, rebuild the panel only when something else
   // changed (so that its buttons stay put under the person's pointer).
@@ -884,11 +932,86 @@ function deliveryView(j, oj) {
   if (oj && oj.awaiting_acceptance) {
     actions.push(h("button", { type: "button", class: "primary", id: "btn-accept", onclick: () => accept(j.job_id) },
       `Accept the map and pay ${algo(j.price)}`));
+    if (j.rejection) actions.push(rejectForm(j));
   } else if (oj && oj.state === "accepted") {
     actions.push(h("p", { class: "ok", id: "job-accepted" }, `Accepted: NFT ${j.asset} is yours.`));
   }
   return h("div", { class: "delivery" }, h("div", {}, figure), h("div", {}, h("ul", {}, facts), actions,
     h("p", { id: "accept-error", class: "error", role: "alert", hidden: true })));
+}
+
+// Reject with a reason: the orderer agent's own rejection (the reason as its evidence, a
+// challenge bond at stake), shown with what it costs before the click.
+function rejectForm(j) {
+  const r = j.rejection;
+  const deposits = r.payment - r.bond;
+  return h("form", { id: "reject-form", class: "reject-form", onsubmit: (ev) => { ev.preventDefault(); reject(j.job_id); } },
+    h("label", { for: "reject-reason" }, "Or reject it, saying why (one line)"),
+    h("input", { id: "reject-reason", name: "reason", type: "text", required: true, maxlength: "200",
+      placeholder: "e.g. rocks missing at the north-east corner", autocomplete: "off" }),
+    h("p", { class: "help", id: "reject-terms" },
+      `Rejecting puts a challenge bond of ${algo(r.bond)} at stake` +
+      (deposits > 0 ? ` (the call pays ${algo(r.payment)}: ${algo(deposits)} of box deposits${r.first_rejection ? ", your record's kept for good" : ""})` : "") +
+      `. The provider concedes (you get your escrow and bond back) or defends; then an auditor of a third company ` +
+      `re-surveys sample spots, and the side the audit finds against pays the ${algo(r.audit_fee)} audit fee. ` +
+      `Review window: until round ${r.review_end}.`),
+    h("button", { type: "submit", id: "btn-reject", class: "danger" }, `Reject (bond ${algo(r.bond)})`));
+}
+
+async function reject(jobId) {
+  const input = $("reject-reason");
+  const reason = input ? input.value.trim() : "";
+  const el = $("accept-error");
+  if (!reason) {
+    if (el) { el.hidden = false; el.textContent = "Say why you reject the map (one line)."; }
+    if (input) input.focus();
+    return;
+  }
+  const btn = $("btn-reject");
+  if (btn) btn.disabled = true;
+  try {
+    const r = await post(`/api/jobs/${jobId}/reject`, { reason });
+    announce(r.message);
+    S.jobId = jobId;
+    await poll();
+  } catch (err) {
+    if (el) { el.hidden = false; el.textContent = err.message; } else { announce(err.message); }
+    if (btn) btn.disabled = false;
+  }
+}
+
+// A dispute: its stage and deadline (from its box), the evidence fetched by CID, the auditor,
+// the report with its per-spot scores, and who was paid what.
+function disputeView(d, now) {
+  const items = [
+    h("li", { id: "dispute-stage", "data-stage": d.stage }, h("strong", {}, "Stage: "), d.stage_text),
+  ];
+  if (known(d.deadline)) {
+    items.push(h("li", { id: "dispute-deadline", "data-deadline": String(d.deadline) }, `Deadline: round ${d.deadline}, `,
+      h("span", { class: "window-left", "data-to": String(d.deadline) }, roundsLeftText(Math.max(0, d.deadline - now + 1))),
+      " (then anyone can advance it: the silent side's default applies)"));
+  }
+  items.push(h("li", {}, `Rejected by ${who(d.orderer_name, d.orderer)} in round ${d.rejected_round}, bond ${algo(d.bond)}; evidence `,
+    h("a", { href: d.evidence.url, target: "_blank", rel: "noopener", class: "mono", id: "dispute-evidence" }, `${d.evidence.cid.slice(0, 16)}…`),
+    d.evidence.problems ? `: ${d.evidence.problems.join("; ")}` : (d.evidence.unavailable ? ` (${d.evidence.unavailable})` : "")));
+  if (d.auditor) items.push(h("li", { id: "dispute-auditor" }, `Auditor: ${who(d.auditor_name, d.auditor)}`, d.attempts > 1 ? ` (draw ${d.attempts})` : ""));
+  if (d.missed && d.missed.length) items.push(h("li", {}, `Silent auditors (stake burned): ${d.missed.map(short).join(", ")}`));
+  if (d.audit) {
+    const a = d.audit;
+    items.push(h("li", { id: "dispute-audit", "data-passes": String(a.passes) },
+      `Audit: ${a.passes} of ${a.spots} spots agree (${a.spots_needed} needed at ${a.spot_pass}‰): `,
+      h("strong", {}, a.passed ? "passed" : "failed"), "; report ",
+      h("a", { href: a.report_url, target: "_blank", rel: "noopener", class: "mono" }, `${a.report_cid.slice(0, 16)}…`),
+      a.scores ? h("ol", { class: "spot-scores", "aria-label": "Scores per sample spot" }, a.scores.map((sc, i) =>
+        h("li", { class: a.spot_passed[i] ? "ok" : "error" }, `${sc}‰ ${a.spot_passed[i] ? "✓" : "✗"}`))) : null));
+  }
+  if (d.appellant) items.push(h("li", {}, `Appealed by ${who(d.appellant_name, d.appellant)}`));
+  if (d.outcome) {
+    const o = d.outcome;
+    items.push(h("li", { id: "dispute-outcome", "data-outcome": o.outcome }, h("strong", {}, o.text), ` (round ${o.round}): `,
+      `to the provider ${algo(o.to_winner)}, to the orderer ${algo(o.to_orderer)}, to the auditor ${algo(o.to_auditor)}, burned ${algo(o.burned)}`));
+  }
+  return h("section", { class: "dispute", "aria-label": "Dispute" }, h("h4", {}, "Dispute"), h("ul", {}, items));
 }
 
 async function accept(jobId) {
@@ -945,11 +1068,21 @@ function renderMarket(m) {
   replace("market", "market", m, () => [
     h("h2", {}, `Market at round ${m.round}`),
     h("div", { class: "market-grid" },
-      table("Providers", ["Company", "Robot", "Address", "Registered"], m.providers.map((p) => h("tr", {},
-        h("td", {}, p.name), h("td", {}, p.display), h("td", { class: "mono", title: p.address }, ex("account", p.address, short(p.address))),
-        h("td", { class: "num" }, `round ${p.registered_round}`))), "providers-table"),
+      table("Providers", ["Company", "Robot", "Address", "Registered", "Score", "Won", "Delivered", "Accepted",
+        "Disputes won / lost", "Conceded", "Defaults", "Audits (overturned, missed)"], m.providers.map((p) => {
+        const r = p.reputation || { counters: {} }, c = r.counters || {};
+        return h("tr", { "data-provider": p.address },
+          h("td", {}, p.name), h("td", {}, p.display), h("td", { class: "mono", title: p.address }, ex("account", p.address, short(p.address))),
+          h("td", { class: "num" }, `round ${p.registered_round}`),
+          h("td", { class: `num score${r.new ? " rep-new" : ""}`, "data-score": String(r.score) }, r.label),
+          h("td", { class: "num" }, c.won || 0), h("td", { class: "num" }, c.delivered || 0),
+          h("td", { class: "num" }, (c.accepted || 0) + (c.accepted_by_timeout || 0)),
+          h("td", { class: "num" }, `${c.disputes_won || 0} / ${c.disputes_lost || 0}`), h("td", { class: "num" }, c.conceded || 0),
+          h("td", { class: "num" }, c.defaults || 0),
+          h("td", { class: "num" }, `${c.audits_done || 0} (${c.audits_overturned || 0}, ${c.audits_missed || 0})`));
+      }), "providers-table"),
       table("Listings", ["NFT", "Cell", "Seller", "Price", "Listed"], m.listings.map((l) => h("tr", {},
-        h("td", {}, ex("asset", l.asset_id)), h("td", { class: "mono" }, l.cell_id), h("td", {}, who(l.seller_name, l.seller)),
+        h("td", {}, ex("asset", l.asset_id)), h("td", { class: "mono" }, l.cell_id), h("td", {}, whoRep(l.seller_name, l.seller, l.seller_reputation)),
         h("td", { class: "num" }, algo(l.price)), h("td", { class: "num" }, `round ${l.listed_round}`))), "listings-table")),
     table("Jobs", ["Job", "Cell", "Orderer", "Phase", "Bids", "Revealed", "Budget", "Winner", "Price", "NFT"],
       m.jobs.map((j) => h("tr", { "data-job": String(j.job_id) },
@@ -957,13 +1090,33 @@ function renderMarket(m) {
         h("td", { class: "mono" }, j.cell_id), h("td", {}, who(j.orderer_name, j.orderer)),
         h("td", { "data-phase": j.phase }, jobText(j.phase, S.network && j.orderer === S.network.orderer.address)),
         h("td", { class: "num" }, j.bids), h("td", { class: "num" }, j.reveals), h("td", { class: "num" }, algo(j.max_price)),
-        h("td", {}, j.winner ? who(j.winner_name, j.winner) : "–"), h("td", { class: "num" }, j.price ? algo(j.price) : "–"),
+        h("td", {}, j.winner ? whoRep(j.winner_name, j.winner, j.winner_reputation) : "–"), h("td", { class: "num" }, j.price ? algo(j.price) : "–"),
         h("td", {}, j.asset ? ex("asset", j.asset) : "–"))), "jobs-table"),
     table("Bids", ["Job", "Bidder", "Committed", "Revealed", "Price", "Result"], m.bids.map((b) => h("tr", {},
-      h("td", {}, b.job_id), h("td", {}, who(b.name, b.bidder)), h("td", { class: "num" }, `round ${b.committed_round}`),
+      h("td", {}, b.job_id), h("td", {}, whoRep(b.name, b.bidder, b.reputation)), h("td", { class: "num" }, `round ${b.committed_round}`),
       h("td", { class: "num" }, b.revealed_round ? `round ${b.revealed_round}` : "–"),
       h("td", { class: "num" }, b.price !== null ? algo(b.price) : "sealed"),
       h("td", {}, b.winner ? "won" : (b.settled ? "settled" : "open")))), "bids-table-all"),
+    table("Orderers", ["Orderer", "Address", "Jobs", "Score", "Rejections", "Upheld", "Overturned"], (m.orderers || []).map((o) => {
+      const r = o.reputation;
+      return h("tr", { "data-orderer": o.address }, h("td", {}, o.name || "–"),
+        h("td", { class: "mono", title: o.address }, ex("account", o.address, short(o.address))), h("td", { class: "num" }, o.jobs),
+        h("td", { class: `num score${r.new ? " rep-new" : ""}`, "data-score": String(r.score) }, r.label),
+        h("td", { class: "num" }, r.rejections), h("td", { class: "num" }, r.rejections_upheld), h("td", { class: "num" }, r.rejections_overturned));
+    }), "orderers-table"),
+    table("Disputes", ["Job", "Cell", "Orderer", "Provider", "Stage", "Deadline", "Evidence", "Auditor", "Audit", "Outcome"],
+      (m.disputes || []).map((d) => h("tr", { "data-job": String(d.job_id), "data-stage": d.stage },
+        h("td", {}, h("button", { type: "button", onclick: () => { selectTab("order"); showJob(d.job_id, true); } }, `Job ${d.job_id}`)),
+        h("td", { class: "mono" }, d.cell_id), h("td", {}, whoRep(d.orderer_name, d.orderer, d.orderer_reputation, "orderer")),
+        h("td", {}, whoRep(d.winner_name, d.winner, d.winner_reputation)), h("td", {}, d.stage_text),
+        h("td", { class: "num" }, known(d.deadline) ? `round ${d.deadline} (${roundsLeftText(Math.max(0, d.deadline - m.round + 1))})` : "–"),
+        h("td", {}, h("a", { href: d.evidence.url, target: "_blank", rel: "noopener", class: "mono" }, `${d.evidence.cid.slice(0, 10)}…`),
+          d.evidence.problems ? ` ${d.evidence.problems.join("; ")}` : ""),
+        h("td", {}, d.auditor ? who(d.auditor_name, d.auditor) : "–"),
+        h("td", {}, d.audit ? `${d.audit.passes} of ${d.audit.spots} spots ${d.audit.passed ? "passed" : "failed"}` +
+          (d.audit.scores ? ` (${d.audit.scores.join(", ")}‰)` : "") : "–"),
+        h("td", {}, d.outcome ? `${d.outcome.text}: provider ${algo(d.outcome.to_winner)}, orderer ${algo(d.outcome.to_orderer)}, ` +
+          `auditor ${algo(d.outcome.to_auditor)}, burned ${algo(d.outcome.burned)}` : "open"))), "disputes-table"),
     table("Map NFTs", ["NFT", "Cell", "Job", "Made by", "Held by", "State", "Map"], m.nfts.map((n) => h("tr", {},
       h("td", {}, ex("asset", n.asset_id)), h("td", { class: "mono" }, n.cell_id), h("td", {}, n.job_id || "survey"), h("td", {}, who(n.maker_name, n.maker)),
       h("td", {}, n.holder ? who(n.holder_name, n.holder) : "the market"),
