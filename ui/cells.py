@@ -86,12 +86,15 @@ def cell_state(
             Outcome.DELIVERED: MapState.DELIVERED,
             Outcome.PAID: MapState.DELIVERED,
             Outcome.DISPUTED: MapState.DELIVERED,  # the map's legend marks the dispute
+            Outcome.FOUND_GOOD: MapState.DELIVERED,
         }[phase]
         paid = phase == Outcome.PAID
         note = "the winner claimed payment; the NFT waits for the orderer" if paid else ""
         disputed = phase == Outcome.DISPUTED
         if disputed:
             note = "delivery rejected: in dispute"
+        elif phase == Outcome.FOUND_GOOD:
+            note = "the dispute found the map good: the NFT waits for the orderer"
         price, of = (job.price, "winning bid") if job.price else (job.max_price, "budget")
         return CellState(
             cell_id, state, job.job_id, newest_map, cheapest, note, price, of, disputed

@@ -293,8 +293,8 @@ class Dashboard:
         out = []
         for job in self._disputed():
             entry = dispute_json(self.dispute_reader, job, last, names)
-            entry["orderer_reputation"] = self.standing.orderer(job.dispute.orderer, last)
-            entry["winner_reputation"] = self.standing.provider(job.winner, last)
+            entry["orderer_reputation"] = self.orderer_standing(job.dispute.orderer)
+            entry["winner_reputation"] = self.provider_standing(job.winner)
             out.append(entry)
         return out
 
@@ -320,9 +320,16 @@ class Dashboard:
             raise ActionError(502, why)
         return data
 
+    def provider_standing(self, address: str) -> dict[str, Any] | None:
+        """A provider's reputation, read again from its box once new events were read."""
+        return self.standing.provider(address, self.history.events_seen)
+
+    def orderer_standing(self, address: str) -> dict[str, Any] | None:
+        return self.standing.orderer(address, self.history.events_seen)
+
     def orderers(self) -> list[dict[str, Any]]:
         """Every orderer the market's jobs name, with its rejection record."""
-        names, last = self.names(), self.last_round
+        names = self.names()
         with self._view:
             seen = sorted({j.orderer for j in self.history.jobs.values() if j.orderer})
             jobs = {a: sum(1 for j in self.history.jobs.values() if j.orderer == a) for a in seen}
@@ -331,7 +338,7 @@ class Dashboard:
                 "address": a,
                 "name": names.get(a, ""),
                 "jobs": jobs[a],
-                "reputation": self.standing.orderer(a, last),
+                "reputation": self.orderer_standing(a),
             }
             for a in seen
         ]
@@ -496,7 +503,7 @@ class Dashboard:
         if ours is not None:
             out["orderer_job"] = self._job_json(ours)
         for b in out["bids"]:
-            b["reputation"] = self.standing.provider(b["bidder"], last)
+            b["reputation"] = self.provider_standing(b["bidder"])
         if record is not None and record.dispute is not None:
             out["dispute"] = dispute_json(self.dispute_reader, copy.deepcopy(record), last, names)
         if ours is not None and box is not None and Status(box.status) == Status.DELIVERED:
@@ -567,14 +574,14 @@ class Dashboard:
             ]
             sales = [asdict(s) for s in h.sales]
         for p in providers:
-            p["reputation"] = self.standing.provider(p["address"], last)
+            p["reputation"] = self.provider_standing(p["address"])
         for j in jobs:
-            j["winner_reputation"] = self.standing.provider(j["winner"], last)
-            j["orderer_reputation"] = self.standing.orderer(j["orderer"], last)
+            j["winner_reputation"] = self.provider_standing(j["winner"])
+            j["orderer_reputation"] = self.orderer_standing(j["orderer"])
         for b in bids:
-            b["reputation"] = self.standing.provider(b["bidder"], last)
+            b["reputation"] = self.provider_standing(b["bidder"])
         for ls in listings:
-            ls["seller_reputation"] = self.standing.provider(ls["seller"], last)
+            ls["seller_reputation"] = self.provider_standing(ls["seller"])
         return {
             "round": last,
             "providers": providers,
@@ -763,7 +770,7 @@ class Dashboard:
             else {
                 "asset_id": d.listing.asset_id,
                 "seller": d.listing.seller,
-                "seller_reputation": self.standing.provider(d.listing.seller, self.last_round),
+                "seller_reputation": self.provider_standing(d.listing.seller),
                 "price_microalgo": d.listing.price_microalgo,
                 "resolution_m": d.listing.resolution_m,
                 "coverage_permille": d.listing.coverage_permille,

@@ -27,11 +27,13 @@ class Outcome(StrEnum):
     RECLAIMED = "reclaimed"
     DISPUTED = "disputed"  # the orderer rejected the delivery; the dispute decides
     REFUNDED = "refunded"  # the dispute found the map bad (or was void): the NFT destroyed
+    FOUND_GOOD = "found_good"  # the dispute found the map good: paid, the NFT waits
 
     @property
     def active(self) -> bool:
         return self in (
-            Outcome.OPEN, Outcome.AWARDED, Outcome.DELIVERED, Outcome.PAID, Outcome.DISPUTED
+            Outcome.OPEN, Outcome.AWARDED, Outcome.DELIVERED, Outcome.PAID, Outcome.DISPUTED,
+            Outcome.FOUND_GOOD,
         )  # fmt: skip
 
 
@@ -405,7 +407,7 @@ class MarketHistory:
         d.to_winner, d.to_orderer = int(a["to_winner"]), int(a["to_orderer"])
         d.to_auditor, d.burned = int(a["to_auditor"]), int(a["burned"])
         if d.outcome == "map_good":
-            job.outcome, job.paid_round = Outcome.PAID, rnd  # the orderer collects the NFT
+            job.outcome, job.paid_round = Outcome.FOUND_GOOD, rnd  # the orderer collects it
         else:
             job.outcome, job.finished_round = Outcome.REFUNDED, rnd
             self.assets.pop(job.asset, None)  # the NFT is destroyed

@@ -4,8 +4,10 @@ A provider's record is its `r` box (`Market.reputation`, kept for good from its 
 registration) and its score `market.client.reputation_score`; an orderer's is its `o` box
 (`Market.orderer_record`, from its first rejection) scored by `agents.reputation` (the share
 of its settled rejections that stood). An identity with nothing counted yet shows "new (0.5)":
-the neutral prior, not a figure that looks earned. The boxes are read at most once a round per
-party: a page asks for them on every refresh.
+the neutral prior, not a figure that looks earned. Every counter moves with a market event, so
+a party's boxes are read again only once the dashboard has read new events (`version`, the
+history's event count): a page asks for them on every refresh, a round every fraction of a
+second.
 """
 
 from __future__ import annotations
@@ -55,33 +57,33 @@ def orderer_json(record: Any | None) -> dict[str, Any]:
 
 
 class StandingBook:
-    """The parties' records, each read from its box at most once per round."""
+    """The parties' records, each read from its box once per `version` of the history."""
 
     def __init__(self, market: Any) -> None:
         self.market = market
         self._cache: dict[tuple[str, str], tuple[int, dict[str, Any]]] = {}
         self._lock = threading.Lock()
 
-    def _get(self, kind: str, address: str, rnd: int, read) -> dict[str, Any]:
+    def _get(self, kind: str, address: str, version: int, read) -> dict[str, Any]:
         with self._lock:
             hit = self._cache.get((kind, address))
-        if hit is not None and hit[0] == rnd:
+        if hit is not None and hit[0] == version:
             return hit[1]
         value = read(address)
         with self._lock:
-            self._cache[(kind, address)] = (rnd, value)
+            self._cache[(kind, address)] = (version, value)
         return value
 
-    def provider(self, address: str, rnd: int) -> dict[str, Any] | None:
+    def provider(self, address: str, version: int) -> dict[str, Any] | None:
         if not address:
             return None
         return self._get(
-            "provider", address, rnd, lambda a: provider_json(self.market.reputation(a))
+            "provider", address, version, lambda a: provider_json(self.market.reputation(a))
         )
 
-    def orderer(self, address: str, rnd: int) -> dict[str, Any] | None:
+    def orderer(self, address: str, version: int) -> dict[str, Any] | None:
         if not address:
             return None
         return self._get(
-            "orderer", address, rnd, lambda a: orderer_json(self.market.orderer_record(a))
+            "orderer", address, version, lambda a: orderer_json(self.market.orderer_record(a))
         )

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import threading
 import time
 import urllib.request
@@ -21,8 +22,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import test_ui_browser as browser_tests
 from algosdk import mnemonic
 from deadlines import seconds
+from playwright.sync_api import expect
 
 from agents.accounts import write_mnemonic_file
 from agents.audit import sample_spots
@@ -137,6 +140,30 @@ def test_a_rejection_from_the_dashboard_lands_on_chain_with_its_evidence(live):
     status, state = live.call("GET", "/api/state")
     shown_cell = state["cells"][str(cell)]
     assert shown_cell["disputed"] and shown_cell["note"] == "delivery rejected: in dispute"
+
+    # The agent follows the dispute as it follows its own rejections: the robot defends, so-1
+    # reveals its seed and draws; the sandbox has no audit pool, so the arbiter decides. The
+    # arbiter (the market's deployer) rules the map bad, so that so-1's order ends (other tests
+    # wait for so-1 to have nothing under way), and so-1's agent books the refund.
+    live.wait_for(
+        "the agent's dispute to reach the arbiter",
+        lambda: (
+            (d := live.market.dispute(job_id)) is not None and d.stage == mk.DisputeStage.APPEALED
+        ),
+    )
+    arbiter = dispenser(live.box.algorand, live.box.env)
+    assert arbiter.address == live.market.arbiter
+    resolved = next(
+        e.args for e in live.market.rule(arbiter.address, job_id, False).events
+        if e.name == "Resolved"
+    )  # fmt: skip
+    ours = live.dashboard.agent.state.jobs[str(job_id)]
+    live.wait_for("so-1's refund", lambda: ours.state.final, 30)
+    assert ours.state == "refunded"
+    outcome = live.wait_for(
+        "the outcome in the panel", lambda: _dispute_of(live.call, job_id)["outcome"], 30
+    )
+    assert outcome["outcome"] == "map_bad" and outcome["to_orderer"] == int(resolved["to_orderer"])
 
 
 # ---------------------------------------------------------------- a dispute driven by hand
@@ -347,8 +374,8 @@ def test_the_disputes_panel_follows_a_dispute_to_its_outcome(live, side):
         shown = providers[account.address]
         assert shown["counters"] == {k: int(v) for k, v in asdict(record).items()}
         assert shown["score"] == pytest.approx(mk.reputation_score(record))
-    assert providers[side.winner.address]["counters"]["disputes_won"] == 1
-    assert providers[side.auditor.address]["counters"]["audits_overturned"] == 1
+    assert providers[side.winner.address]["counters"]["disputes_won"] >= 1
+    assert providers[side.auditor.address]["counters"]["audits_overturned"] >= 1
     assert providers[side.newcomer.address]["label"] == "new (0.5)"
     assert (
         providers[side.winner.address]["label"]
@@ -358,7 +385,67 @@ def test_the_disputes_panel_follows_a_dispute_to_its_outcome(live, side):
     record = m.orderer_record(side.orderer.address)
     shown = orderers[side.orderer.address]
     assert (shown["rejections"], shown["rejections_upheld"], shown["rejections_overturned"]) == (
-        int(record.rejections), int(record.rejections_upheld), int(record.rejections_overturned)
-    ) == (1, 0, 1)  # fmt: skip
+        int(record.rejections),
+        int(record.rejections_upheld),
+        int(record.rejections_overturned),
+    )
+    assert shown["rejections_overturned"] >= 1 and shown["label"] == f"{shown['score']:.2f}"
     bids = [b for b in view["bids"] if b["job_id"] == job_id]
     assert bids and all(b["reputation"] == providers[b["bidder"]] for b in bids)
+
+
+# ---------------------------------------------------------------- what a person sees
+
+browser = browser_tests.browser  # the browser tests' chromium (Debian's, headless)
+
+
+def test_the_page_shows_the_dispute_its_spots_and_the_reputations(browser, live, side):
+    m = side.market
+    cell = int(m.goldberg_grid().latlon_to_cell(-10.0, 30.001))
+    job_id = _delivered_job(live, side, cell)
+    seed = hashlib.sha256(b"browser test orderer").digest()
+    evidence = _put(side.store, {"problems": ["the rocks of the crater rim are missing"]})
+    m.reject(side.orderer.address, job_id, evidence=evidence, seed=seed)
+    m.defend(side.winner.address, job_id)
+    m.reveal_seed(side.orderer.address, job_id, seed)
+    m.draw_auditor(side.orderer.address, job_id)
+    scores = [900, 880, 990, 720, 750, 800, 910, 200]  # 7 of 8 pass: the map passes
+    m.report(side.auditor.address, job_id, scores, _put(side.store, {"scores": scores}))
+    _settled(side, job_id, lambda e: e["stage"] == "reported" and e["audit"])
+    side.dashboard.default_centre = cell  # no site: the page opens around the disputed cell
+
+    page = browser.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda exc: errors.append(str(exc)))
+    page.on("console", lambda msg: msg.type == "error" and errors.append(msg.text))
+    try:
+        page.goto(side.url)
+        spots = page.locator(f'#spot-layer circle[data-job="{job_id}"]')
+        expect(spots).to_have_count(len(scores))
+        expect(page.locator(f'#spot-layer circle.spot-fail[data-job="{job_id}"]')).to_have_count(1)
+        expect(page.locator(f'#spot-layer circle.spot-pass[data-job="{job_id}"]')).to_have_count(7)
+        expect(page.locator(f'#map .cell[data-cell="{cell}"]')).to_have_class(
+            re.compile(r"\bdisputed\b")
+        )
+        browser_tests.OUT.mkdir(parents=True, exist_ok=True)
+        page.click("#tab-market")
+        row = page.locator(f'#disputes-table tr[data-job="{job_id}"]')
+        expect(row).to_contain_text("audit reported")
+        expect(row).to_contain_text("7 of 8 spots passed")
+        newcomer = page.locator(f'#providers-table tr[data-provider="{side.newcomer.address}"]')
+        expect(newcomer.locator("td.score")).to_have_text("new (0.5)")
+        orderer_row = page.locator(f'#orderers-table tr[data-orderer="{side.orderer.address}"]')
+        expect(orderer_row).to_be_visible()
+        page.screenshot(
+            path=str(browser_tests.OUT / "dashboard-disputes-market.png"), full_page=True
+        )
+        row.locator("button").click()
+        expect(page.locator("#dispute-stage")).to_have_attribute("data-stage", "reported")
+        expect(page.locator("#dispute-audit")).to_contain_text("7 of 8 spots agree")
+        expect(page.locator("#dispute-audit .spot-scores li")).to_have_count(len(scores))
+        expect(page.locator("#dispute-deadline .window-left")).to_contain_text("rounds left")
+        page.locator("#dispute-stage").scroll_into_view_if_needed()
+        page.screenshot(path=str(browser_tests.OUT / "dashboard-dispute.png"), full_page=True)
+    finally:
+        page.close()
+    assert errors == []

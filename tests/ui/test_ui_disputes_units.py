@@ -74,7 +74,13 @@ def test_a_dispute_found_good_leaves_the_nft_for_the_orderer_to_collect():
         "job_id": 1, "outcome": mk.Outcome.MAP_GOOD, "to_winner": 1_000_000, "to_orderer": 0,
         "to_auditor": 0, "burned": 0,
     })  # fmt: skip
-    assert h.jobs[1].outcome is Outcome.PAID and h.assets[ASSET].state == "awaiting acceptance"
+    assert (
+        h.jobs[1].outcome is Outcome.FOUND_GOOD and h.assets[ASSET].state == "awaiting acceptance"
+    )
+    assert (
+        cell_state(h, CELL, 28).state == "delivered"
+        and "found the map good" in cell_state(h, CELL, 28).note
+    )
     h.apply(29, "Accepted", {"job_id": 1, "orderer": SO, "asset": ASSET})
     assert h.jobs[1].outcome is Outcome.ACCEPTED and h.assets[ASSET].holder == SO
 

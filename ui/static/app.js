@@ -20,6 +20,7 @@ const JOB_TEXT = {
   open: "auction open",
   disputed: "delivery rejected: the dispute decides",
   refunded: "the dispute found the map bad: escrow refunded",
+  found_good: "the dispute found the map good: the provider is paid, the NFT waits for the orderer",
 };
 // Another orderer's job: the same phases, in words that do not claim its NFT for the reader.
 const THEIR_TEXT = { ...JOB_TEXT, accepted: "accepted: the orderer holds the map NFT" };
@@ -370,7 +371,7 @@ function drawSpots(disputes) {
   for (const d of disputes) {
     d.spots.forEach((p, i) => {
       const verdict = p.passed === null ? "pending" : (p.passed ? "pass" : "fail");
-      const c = s("circle", { cx: p.x, cy: -p.y, r: 0.22, class: `spot spot-${verdict}`,
+      const c = s("circle", { cx: p.x, cy: -p.y, r: 0.3, class: `spot spot-${verdict}`,
         "data-job": String(d.job_id), "data-spot": String(i) });
       const t = s("title", {});
       t.textContent = `Job ${d.job_id}, sample spot ${i + 1}: ` +
@@ -707,7 +708,8 @@ function cellLine(order, c) {
   } else if (c.kind === "job") {
     const j = c.job;
     const phase = j.awaiting_acceptance ? "delivered" : (j.phase || j.state);
-    const key = { closing: "open", paid: "delivered", reclaimed: "unmapped", expired: "unmapped" }[phase] || phase;
+    const key = { closing: "open", paid: "delivered", reclaimed: "unmapped", expired: "unmapped",
+      disputed: "delivered", found_good: "delivered", refunded: "unmapped" }[phase] || phase;
     items.push(h("span", { class: `badge s-${key}`, "data-phase": phase }, JOB_TEXT[phase] || phase));
     if (j.state === "rejected") items.push(h("span", { class: "error" }, `not accepted: ${j.notes.join("; ")}`));
     items.push(h("button", { type: "button", id: `watch-${j.job_id}`, onclick: () => showJob(j.job_id, true) }, `Job ${j.job_id}`), txLinks(j.tx));
@@ -729,7 +731,7 @@ function cellLine(order, c) {
   return h("li", { "data-cell": String(c.cell_id) }, items);
 }
 
-const CELL_DONE = new Set(["accepted", "reclaimed", "expired", "collected"]);
+const CELL_DONE = new Set(["accepted", "reclaimed", "expired", "collected", "refunded"]);
 
 function cellDone(c) {
   if (c.kind === "queued") return false;
@@ -867,8 +869,9 @@ function renderJob(j) {
     windowItem("Delivery", j.reveal_end, j.delivered_round || j.delivery_end, now,
       j.delivered_round ? `delivered in round ${j.delivered_round}` : `by round ${roundText(j.delivery_end)}`),
     windowItem("Acceptance", j.delivered_round || Infinity, chain.accept_end || Infinity, now,
-      chain.accept_end ? `by round ${chain.accept_end}` : (j.finished_round ? `done in round ${j.finished_round}` : "after delivery"),
-      FINAL_PHASES.has(j.phase)));
+      j.dispute ? `rejected in round ${j.dispute.rejected_round}` :
+        (chain.accept_end ? `by round ${chain.accept_end}` : (j.finished_round ? `done in round ${j.finished_round}` : "after delivery")),
+      FINAL_PHASES.has(j.phase) || !!j.dispute));
   const sealed = phase === "commit";
   const rows = j.bids.map((b) => h("tr", { "data-bidder": b.bidder, class: b.winner ? "winner" : "" },
     h("td", {}, who(b.name, b.bidder), b.winner ? h("strong", {}, " (winner)") : ""),
@@ -1003,7 +1006,7 @@ function disputeView(d, now) {
       h("strong", {}, a.passed ? "passed" : "failed"), "; report ",
       h("a", { href: a.report_url, target: "_blank", rel: "noopener", class: "mono" }, `${a.report_cid.slice(0, 16)}…`),
       a.scores ? h("ol", { class: "spot-scores", "aria-label": "Scores per sample spot" }, a.scores.map((sc, i) =>
-        h("li", { class: a.spot_passed[i] ? "ok" : "error" }, `${sc}‰ ${a.spot_passed[i] ? "✓" : "✗"}`))) : null));
+        h("li", { class: a.spot_passed[i] ? "ok" : "error" }, `spot ${i + 1}: ${sc}‰ ${a.spot_passed[i] ? "✓" : "✗"}`))) : null));
   }
   if (d.appellant) items.push(h("li", {}, `Appealed by ${who(d.appellant_name, d.appellant)}`));
   if (d.outcome) {
@@ -1067,8 +1070,7 @@ function table(caption, heads, rows, id) {
 function renderMarket(m) {
   replace("market", "market", m, () => [
     h("h2", {}, `Market at round ${m.round}`),
-    h("div", { class: "market-grid" },
-      table("Providers", ["Company", "Robot", "Address", "Registered", "Score", "Won", "Delivered", "Accepted",
+    table("Providers", ["Company", "Robot", "Address", "Registered", "Score", "Won", "Delivered", "Accepted",
         "Disputes won / lost", "Conceded", "Defaults", "Audits (overturned, missed)"], m.providers.map((p) => {
         const r = p.reputation || { counters: {} }, c = r.counters || {};
         return h("tr", { "data-provider": p.address },
@@ -1083,7 +1085,7 @@ function renderMarket(m) {
       }), "providers-table"),
       table("Listings", ["NFT", "Cell", "Seller", "Price", "Listed"], m.listings.map((l) => h("tr", {},
         h("td", {}, ex("asset", l.asset_id)), h("td", { class: "mono" }, l.cell_id), h("td", {}, whoRep(l.seller_name, l.seller, l.seller_reputation)),
-        h("td", { class: "num" }, algo(l.price)), h("td", { class: "num" }, `round ${l.listed_round}`))), "listings-table")),
+        h("td", { class: "num" }, algo(l.price)), h("td", { class: "num" }, `round ${l.listed_round}`))), "listings-table"),
     table("Jobs", ["Job", "Cell", "Orderer", "Phase", "Bids", "Revealed", "Budget", "Winner", "Price", "NFT"],
       m.jobs.map((j) => h("tr", { "data-job": String(j.job_id) },
         h("td", {}, h("button", { type: "button", onclick: () => { selectTab("order"); showJob(j.job_id, true); } }, `Job ${j.job_id}`)),
