@@ -36,7 +36,7 @@ from ui import money, selling
 from ui.area import Area, area_around, site_area, site_frame
 from ui.cells import STATES, cell_states
 from ui.disputes import DisputeReader, audit_spots, dispute_json, rejection_terms
-from ui.history import MarketHistory
+from ui.history import MarketHistory, Outcome
 from ui.orderer import DashboardOrderer
 from ui.robots import STALE_S, read_robots
 from ui.site_view import SiteView
@@ -506,6 +506,8 @@ class Dashboard:
             b["reputation"] = self.provider_standing(b["bidder"])
         if record is not None and record.dispute is not None:
             out["dispute"] = dispute_json(self.dispute_reader, copy.deepcopy(record), last, names)
+            # found bad or void: the market destroyed the NFT, there is no map to fetch
+            out["asset_destroyed"] = record.outcome == Outcome.REFUNDED
         if ours is not None and box is not None and Status(box.status) == Status.DELIVERED:
             out["rejection"] = {
                 **rejection_terms(self.market, self.agent.address, int(box.price)),
@@ -740,7 +742,7 @@ class Dashboard:
             jobs = [
                 (j.asset, j.winner, j.price)
                 for j in self.history.jobs.values()
-                if j.asset and j.winner and j.price
+                if j.asset and j.winner and j.price and j.outcome != Outcome.REFUNDED
             ]
         out = []
         for asset, winner, price in jobs:

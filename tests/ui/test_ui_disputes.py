@@ -164,6 +164,10 @@ def test_a_rejection_from_the_dashboard_lands_on_chain_with_its_evidence(live):
         "the outcome in the panel", lambda: _dispute_of(live.call, job_id)["outcome"], 30
     )
     assert outcome["outcome"] == "map_bad" and outcome["to_orderer"] == int(resolved["to_orderer"])
+    status, detail = live.call("GET", f"/api/jobs/{job_id}")
+    assert status == 200 and detail["asset_destroyed"] and detail["dispute"]["stage"] == "resolved"
+    status, gone = live.call("GET", f"/api/maps/{detail['asset']}")
+    assert status == 404  # the market destroyed the NFT of a map found bad
 
 
 # ---------------------------------------------------------------- a dispute driven by hand

@@ -804,7 +804,7 @@ async function refreshJob() {
     return;
   }
   const j = S.job;
-  if (j.asset && !S.maps.has(j.asset)) {
+  if (j.asset && !j.asset_destroyed && !S.maps.has(j.asset)) {
     try { S.maps.set(j.asset, await api(`/api/maps/${j.asset}`)); } catch (err) { S.maps.set(j.asset, { error: err.message }); }
   }
   renderJob(j);
@@ -893,7 +893,9 @@ function renderJob(j) {
   ];
   if (j.tx && Object.keys(j.tx).length) parts.splice(2, 0, h("p", { class: "help", id: "job-txs" }, "Transactions:", txLinks(j.tx)));
   if (j.winner) parts.push(h("p", { id: "job-winner" }, `Awarded to ${who(j.winner_name, j.winner)} at ${algo(j.price)}.`));
-  if (j.asset) parts.push(deliveryView(j, oj));
+  if (j.asset && j.asset_destroyed) {
+    parts.push(h("p", { id: "job-nft-destroyed" }, `Map NFT ${j.asset} was destroyed: the dispute found the map bad (or was void).`));
+  } else if (j.asset) parts.push(deliveryView(j, oj));
   if (j.dispute) parts.push(disputeView(j.dispute, now));
   if (oj && oj.notes && oj.notes.length) parts.push(h("p", { class: "help" }, `Orderer notes: ${oj.notes.join("; ")}`));
   // The round moves every poll: show it in place, rebuild the panel only when something else
