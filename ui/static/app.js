@@ -900,7 +900,11 @@ function renderJob(j) {
   if (oj && oj.notes && oj.notes.length) parts.push(h("p", { class: "help" }, `Orderer notes: ${oj.notes.join("; ")}`));
   // The round moves every poll: show it in place, rebuild the panel only when something else
   // changed (so that its buttons stay put under the person's pointer).
-  const key = JSON.stringify([{ ...j, round: null }, phase, S.maps.get(j.asset) || null]);
+  // (the rounds left move every round: they are counted down in place, not re-rendered)
+  const still = { ...j, round: null,
+    rejection: j.rejection ? { ...j.rejection, rounds_left: null } : null,
+    dispute: j.dispute ? { ...j.dispute, rounds_left: null } : null };
+  const key = JSON.stringify([still, phase, S.maps.get(j.asset) || null]);
   if (S.rendered.job === key) {
     if ($("job-round")) $("job-round").textContent = now;
     updateCountdowns(now);
@@ -908,7 +912,9 @@ function renderJob(j) {
   }
   S.rendered.job = key;
   const hadFocus = document.activeElement && document.activeElement.id;
+  const typed = $("reject-reason") ? $("reject-reason").value : ""; // a reason being written
   $("job").replaceChildren(...parts);
+  if (typed && $("reject-reason")) $("reject-reason").value = typed;
   if (hadFocus && $(hadFocus)) $(hadFocus).focus();
 }
 
