@@ -23,7 +23,13 @@ from algosdk import abi
 from multiformats import CID, multihash
 
 from agents.audit import sample_spots
-from market.client import DisputeStage, challenge_bond, rejection_payment
+from market.client import (
+    DISPUTE_BOX_MBR,
+    ORDERER_BOX_MBR,
+    DisputeStage,
+    challenge_bond,
+    rejection_payment,
+)
 from market.events import fetch_block
 from sim.external_map import cell_polygon
 from sim.grid import local_frame
@@ -69,6 +75,8 @@ def rejection_terms(market: Any, orderer: str, price: int) -> dict[str, int | bo
     return {
         "bond": challenge_bond(rules, price),
         "payment": rejection_payment(rules, price, first),
+        "dispute_deposit": DISPUTE_BOX_MBR,
+        "record_deposit": ORDERER_BOX_MBR if first else 0,
         "first_rejection": first,
         "audit_fee": int(rules.audit_fee),
     }
@@ -209,7 +217,9 @@ def dispute_json(
             "report_cid": evidence_cid(d.report),
             "report_url": f"/api/disputes/{job.job_id}/report.json",
         }
-    if d.appellant:
+    if d.appellant == ZERO_ADDRESS:  # no independent auditor could be drawn
+        out["escalated"] = True
+    elif d.appellant:
         out["appellant"], out["appellant_name"] = d.appellant, names.get(d.appellant, "")
     if d.outcome:
         out["outcome"] = {

@@ -96,6 +96,7 @@ def test_a_rejection_from_the_dashboard_lands_on_chain_with_its_evidence(live):
     first = live.market.orderer_record(live.dashboard.agent.address) is None
     assert terms["payment"] == mk.rejection_payment(rules, int(onchain.price), first)
     assert terms["review_end"] == int(onchain.accept_end)
+    assert terms["bond"] + terms["dispute_deposit"] + terms["record_deposit"] == terms["payment"]
 
     # a reason is required, one line, limited; each mistake is one line and nothing is sent
     for body, words in (
@@ -150,6 +151,9 @@ def test_a_rejection_from_the_dashboard_lands_on_chain_with_its_evidence(live):
         lambda: (
             (d := live.market.dispute(job_id)) is not None and d.stage == mk.DisputeStage.APPEALED
         ),
+    )
+    live.wait_for(  # the sandbox has no audit pool: the panel says why the arbiter decides
+        "the escalation in the panel", lambda: _dispute_of(live.call, job_id).get("escalated"), 30
     )
     arbiter = dispenser(live.box.algorand, live.box.env)
     assert arbiter.address == live.market.arbiter

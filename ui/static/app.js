@@ -955,14 +955,15 @@ function deliveryView(j, oj) {
 // challenge bond at stake), shown with what it costs before the click.
 function rejectForm(j) {
   const r = j.rejection;
-  const deposits = r.payment - r.bond;
+  const deposits = `${algo(r.dispute_deposit)} for the dispute's box (back at the end)` +
+    (r.record_deposit ? ` and ${algo(r.record_deposit)} for your reputation record (kept for good)` : "");
   return h("form", { id: "reject-form", class: "reject-form", onsubmit: (ev) => { ev.preventDefault(); reject(j.job_id); } },
     h("label", { for: "reject-reason" }, "Or reject it, saying why (one line)"),
     h("input", { id: "reject-reason", name: "reason", type: "text", required: true, maxlength: "200",
       placeholder: "e.g. rocks missing at the north-east corner", autocomplete: "off" }),
     h("p", { class: "help", id: "reject-terms" },
       `Rejecting puts a challenge bond of ${algo(r.bond)} at stake` +
-      (deposits > 0 ? ` (the call pays ${algo(r.payment)}: ${algo(deposits)} of box deposits${r.first_rejection ? ", your record's kept for good" : ""})` : "") +
+      ` (the call pays ${algo(r.payment)}: the bond, ${deposits})` +
       `. The provider concedes (you get your escrow and bond back) or defends; then an auditor of a third company ` +
       `re-surveys sample spots, and the side the audit finds against pays the ${algo(r.audit_fee)} audit fee. ` +
       `Review window: until round ${r.review_end}.`),
@@ -1016,7 +1017,8 @@ function disputeView(d, now) {
       a.scores ? h("ol", { class: "spot-scores", "aria-label": "Scores per sample spot" }, a.scores.map((sc, i) =>
         h("li", { class: a.spot_passed[i] ? "ok" : "error" }, `spot ${i + 1}: ${sc}‰ ${a.spot_passed[i] ? "✓" : "✗"}`))) : null));
   }
-  if (d.appellant) items.push(h("li", {}, `Appealed by ${who(d.appellant_name, d.appellant)}`));
+  if (d.escalated) items.push(h("li", {}, "No independent auditor could be drawn: the arbiter decides"));
+  else if (d.appellant) items.push(h("li", {}, `Appealed by ${who(d.appellant_name, d.appellant)}`));
   if (d.outcome) {
     const o = d.outcome;
     items.push(h("li", { id: "dispute-outcome", "data-outcome": o.outcome }, h("strong", {}, o.text), ` (round ${o.round}): `,
