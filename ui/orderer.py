@@ -88,7 +88,7 @@ class DashboardOrderer(OrdererAgent):
         the content store, a secret seed in the ledger, then `Market.reject`), so that the
         agent then follows the dispute as it follows its own rejections."""
         job.notes.append(f"rejected by hand: {reason}")
-        message = self._reject(job, [reason])
+        message = self.reject(job, [reason])
         if job.state is JobState.DISPUTED:
             self.policy.release(job.job_id)
         self.save()

@@ -465,7 +465,7 @@ class OrdererAgent:
             if problems:
                 job.notes.extend(problems)
                 if status == Status.DELIVERED and current <= int(onchain.accept_end):
-                    return self._reject(job, problems)
+                    return self.reject(job, problems)
                 job.state = JobState.REJECTED
                 return f"job {job.job_id}: delivery NOT accepted: {'; '.join(problems)}"
             return self.accept_delivery(job) + _fetched_from(self.store, fetched)
@@ -491,7 +491,7 @@ class OrdererAgent:
 
     # ------------------------------------------------------------------ disputes
 
-    def _reject(self, job: OrderedJob, problems: list[str]) -> str:
+    def reject(self, job: OrderedJob, problems: list[str]) -> str:
         """Refuse a delivery that failed validation: our reasons go to the content store (the
         evidence's CID digest goes on chain), a fresh secret seed to the ledger, both before
         the rejection is sent, so a restart re-sends the same rejection or finds it landed."""

@@ -70,7 +70,7 @@ def test_the_seed_is_kept_before_the_rejection_and_a_restart_sends_the_same(tmp_
     agent = orderer(tmp_path, market)
     job = OrderedJob(job_id=7, cell_id=3, order_id=1, asset=9)
     agent.state.jobs["7"] = job
-    said = agent._reject(job, ["metadata not available"])
+    said = agent.reject(job, ["metadata not available"])
     assert "reject failed, will retry" in said
     assert job.state is JobState.REJECTING and job.seed and job.evidence_cid
     saved = OrdererState.from_json(json.loads(agent.path.read_text()))
@@ -87,7 +87,7 @@ def test_it_reveals_the_committed_seed_and_advances_only_what_favours_it(tmp_pat
     market = StandIn()
     agent = orderer(tmp_path, market)
     job = OrderedJob(job_id=7, cell_id=3, order_id=1, asset=9)
-    agent._reject(job, ["coverage 500 per mille is too low"])
+    agent.reject(job, ["coverage 500 per mille is too low"])
     committed = market.calls[0][3]
     market.dispute_box.stage = DisputeStage.DEFENDED
     agent._step_dispute(job, onchain(), current=20)
@@ -103,7 +103,7 @@ def test_a_pass_of_a_map_its_checks_refused_is_appealed_inside_the_window(tmp_pa
     market = StandIn()
     agent = orderer(tmp_path, market)
     job = OrderedJob(job_id=7, cell_id=3, order_id=1, asset=9)
-    agent._reject(job, ["the map file covers 600 per mille of the cell, not the 1000 it declares"])
+    agent.reject(job, ["the map file covers 600 per mille of the cell, not the 1000 it declares"])
     market.dispute_box.stage, market.dispute_box.passed = DisputeStage.REPORTED, True
     said = agent._step_dispute(job, onchain(), current=50)  # the appeal window is open
     assert market.calls[-1] == ("appeal", 7)
@@ -120,7 +120,7 @@ def test_the_outcome_is_booked(tmp_path, found_good: bool) -> None:
     market = StandIn()
     agent = orderer(tmp_path, market)
     job = OrderedJob(job_id=7, cell_id=3, order_id=1, asset=9)
-    agent._reject(job, ["the PGM does not match the metadata's content hash"])
+    agent.reject(job, ["the PGM does not match the metadata's content hash"])
     market.dispute_box = None  # resolved
     agent._step_dispute(job, onchain(status=Status.PAID) if found_good else None, current=300)
     if found_good:
