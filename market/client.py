@@ -19,6 +19,7 @@ import copy
 import hashlib
 import secrets
 import threading
+import urllib.error
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -557,7 +558,9 @@ class Market:
             return self.algorand.client.algod.status()
         if view.status is None:
             fresh = view.status is None and view.global_state is None and not view.boxes
-            view.status = self.algorand.client.algod.status()
+            waited = getattr(self._local, "waited", None)
+            self._local.waited = None
+            view.status = waited if waited is not None else self.algorand.client.algod.status()
             if fresh:
                 self._carry_over(view)
         return view.status
@@ -576,6 +579,23 @@ class Market:
 
     def last_round(self) -> int:
         return int(self.status()["last-round"])
+
+    def wait_for_round_after(self, round_: int, *, max_wait_s: float) -> int:
+        """A long poll (algod's status/wait-for-block-after): returns the round as soon as the
+        chain is past `round_`, or `round_` after about `max_wait_s` with no new block. The
+        status it brought back is the next tick's first read, so an agent idle at the tip
+        sends one long poll and its tick's reads per round, not a status read every poll."""
+        algod = self.algorand.client.algod
+        try:
+            status = algod.status_after_block(round_, timeout=max(max_wait_s, 0.001))
+        except TimeoutError:
+            return round_
+        except urllib.error.URLError as exc:
+            if isinstance(exc.reason, TimeoutError):
+                return round_
+            raise
+        self._local.waited = status
+        return int(status["last-round"])
 
     def _global_state(self) -> dict[str, Any]:
         """The app's global state, all keys in one read (the typed client's per-key properties

@@ -175,6 +175,22 @@ class RobotAgent:
             elif time.time() - said >= WATCHING_S:  # a quiet robot still says it is there
                 log.info("round %d: %s", tick.round, self.watching())
                 said = time.time()
+            self._pause(tick)
+
+    def _pause(self, tick: Tick) -> None:
+        """Wait for the chain to move rather than poll it: everything a robot reacts to comes
+        with a new block (deadlines are rounds), so an idle robot long-polls for the next
+        round, at most `round_wait_s` (its timed work, retries and the idle survey, waits no
+        longer than that). A robot with work of its own (actions this tick, won jobs to map)
+        or not yet registered ticks again after `poll_s`. A failed wait is the next tick's to
+        meet (the outage handling of `run`)."""
+        wait_s = self.config.round_wait_s
+        if wait_s <= 0 or tick.actions or self.state.queue or not self.state.registered:
+            time.sleep(self.config.poll_s)
+            return
+        try:
+            self.market.wait_for_round_after(tick.round, max_wait_s=wait_s)
+        except Exception:
             time.sleep(self.config.poll_s)
 
     def watching(self) -> str:

@@ -47,7 +47,8 @@
     [agent]
     state_dir = "state/alpha-1"      # crash-safe state: open bids' salts, won jobs, pose
     out_dir = "maps/alpha-1"         # the map files of each delivered job
-    poll_s = 0.25
+    poll_s = 0.25                    # between ticks while the robot has work of its own
+    round_wait_s = 2.0               # idle: long-poll the next round this long at most (0: poll)
     max_queue = 8                    # stop bidding while this many won jobs wait to be mapped
 
 The network comes from the environment (ALGOD_SERVER ... or the devnet's devnet.env).
@@ -142,6 +143,7 @@ class RobotConfig:
     backend: BackendConfig = SIMULATION
     audit: AuditPolicy = AuditPolicy()
     min_orderer_score: float = 0.0  # agents.reputation.orderer_problem
+    round_wait_s: float = 2.0  # the longest an idle robot long-polls for the next round
 
 
 @dataclass(frozen=True)
@@ -168,7 +170,7 @@ def load_robot_config(path: str | Path) -> RobotConfig:
         "mode", "hold_rounds", "expected_s", "backend", "live", "live_speed", "external"
     )
     bidding = root.sub("bidding").only("max_bond_algo", "min_orderer_score")
-    agent = root.sub("agent").only("state_dir", "out_dir", "poll_s", "max_queue")
+    agent = root.sub("agent").only("state_dir", "out_dir", "poll_s", "round_wait_s", "max_queue")
     name = root.text("name", REQUIRED)
     min_orderer_score = bidding.number("min_orderer_score", 0.0, minimum=0.0)
     if min_orderer_score > 1.0:
@@ -196,6 +198,7 @@ def load_robot_config(path: str | Path) -> RobotConfig:
         state_dir=agent.path("state_dir", f"state/{name}"),
         out_dir=agent.path("out_dir", f"maps/{name}"),
         poll_s=agent.number("poll_s", 0.25, minimum=0.01),
+        round_wait_s=agent.number("round_wait_s", 2.0, minimum=0.0),
         max_queue=agent.integer("max_queue", 8, minimum=1),
         survey=SurveyPolicy(
             enabled=survey.flag("enabled", False),
