@@ -86,6 +86,7 @@ class OrdererAgent:
         self.account = account
         self.address = account.address
         self.market = market
+        self.stepped_round: int | None = None  # the round the last step saw
         self.store = store
         self.path = config.state_dir / "state.json"
         self._site_cells: frozenset[int] | None = None
@@ -247,7 +248,7 @@ class OrdererAgent:
 
     def _step(self) -> list[str]:
         actions: list[str] = []
-        current = self.round()
+        current = self.stepped_round = self.round()
         self.learn_prices()
         for record in self.state.orders:
             if not record.done:
@@ -678,6 +679,7 @@ class OrdererAgent:
         deadline = None if timeout_s is None else time.time() + timeout_s
         said = time.time()
         while True:
+            actions: list[str] = []
             try:
                 actions = self.step()
                 for action in actions:
@@ -696,6 +698,23 @@ class OrdererAgent:
                 return True
             if not until_done or (deadline is not None and time.time() > deadline):
                 return False
+            self._pause(busy=bool(actions), deadline=deadline)
+
+    def _pause(self, *, busy: bool, deadline: float | None) -> None:
+        """Wait for the chain to move rather than poll it: what the orderer waits for (bids,
+        deliveries, deadlines in rounds) comes with a new block, so an idle step is followed by
+        a long poll for the next round, at most `round_wait_s` and never past the deadline; a
+        step that acted is followed by `poll_s`. A failed wait is the next step's to meet."""
+        wait_s = self.config.round_wait_s
+        if deadline is not None:
+            wait_s = min(wait_s, max(0.0, deadline - time.time()))
+        if busy or wait_s <= 0:
+            time.sleep(self.config.poll_s)
+            return
+        try:
+            seen = self.stepped_round if self.stepped_round is not None else self.round()
+            self.market.wait_for_round_after(seen, max_wait_s=wait_s)
+        except Exception:
             time.sleep(self.config.poll_s)
 
 

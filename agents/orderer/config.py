@@ -26,7 +26,8 @@ min_seller_score = 0.0           # buy no listing whose seller's record scores b
 
 [agent]
 state_dir = "state/so-1"
-poll_s = 0.25
+poll_s = 0.25                    # between steps while the orderer has work of its own
+round_wait_s = 2.0               # idle: long-poll the next round this long at most (0: poll)
 """
 
 from __future__ import annotations
@@ -66,12 +67,13 @@ class OrdererConfig:
     order: OrderDefaults
     state_dir: Path
     poll_s: float
+    round_wait_s: float = 2.0  # the longest an idle orderer long-polls for the next round
 
 
 def load_orderer_config(path: str | Path) -> OrdererConfig:
     root = root_table(path).only("name", "site", "account", "market", "content", "order", "agent")
     market = root.sub("market").only("app_id")
-    agent = root.sub("agent").only("state_dir", "poll_s")
+    agent = root.sub("agent").only("state_dir", "poll_s", "round_wait_s")
     order = root.sub("order").only(
         "resolution_m",
         "min_coverage_permille",
@@ -111,4 +113,5 @@ def load_orderer_config(path: str | Path) -> OrdererConfig:
         order=defaults,
         state_dir=agent.path("state_dir", f"state/{name}"),
         poll_s=agent.number("poll_s", 0.25, minimum=0.01),
+        round_wait_s=agent.number("round_wait_s", 2.0, minimum=0.0),
     )
