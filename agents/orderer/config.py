@@ -27,7 +27,7 @@ min_seller_score = 0.0           # buy no listing whose seller's record scores b
 [agent]
 state_dir = "state/so-1"
 poll_s = 0.25                    # between steps while the orderer has work of its own
-round_wait_s = 2.0               # idle: long-poll the next round this long at most (0: poll)
+round_wait_s = 3.0               # idle: long-poll the next round this long at most (0: poll)
 """
 
 from __future__ import annotations
@@ -67,7 +67,7 @@ class OrdererConfig:
     order: OrderDefaults
     state_dir: Path
     poll_s: float
-    round_wait_s: float = 2.0  # the longest an idle orderer long-polls for the next round
+    round_wait_s: float = 3.0  # the longest an idle orderer long-polls for the next round
 
 
 def load_orderer_config(path: str | Path) -> OrdererConfig:
@@ -113,5 +113,5 @@ def load_orderer_config(path: str | Path) -> OrdererConfig:
         order=defaults,
         state_dir=agent.path("state_dir", f"state/{name}"),
         poll_s=agent.number("poll_s", 0.25, minimum=0.01),
-        round_wait_s=agent.number("round_wait_s", 2.0, minimum=0.0),
+        round_wait_s=agent.number("round_wait_s", 3.0, minimum=0.0),
     )

@@ -48,7 +48,7 @@
     state_dir = "state/alpha-1"      # crash-safe state: open bids' salts, won jobs, pose
     out_dir = "maps/alpha-1"         # the map files of each delivered job
     poll_s = 0.25                    # between ticks while the robot has work of its own
-    round_wait_s = 2.0               # idle: long-poll the next round this long at most (0: poll)
+    round_wait_s = 3.0               # idle: long-poll the next round this long at most (0: poll)
     max_queue = 8                    # stop bidding while this many won jobs wait to be mapped
 
 The network comes from the environment (ALGOD_SERVER ... or the devnet's devnet.env).
@@ -143,7 +143,7 @@ class RobotConfig:
     backend: BackendConfig = SIMULATION
     audit: AuditPolicy = AuditPolicy()
     min_orderer_score: float = 0.0  # agents.reputation.orderer_problem
-    round_wait_s: float = 2.0  # the longest an idle robot long-polls for the next round
+    round_wait_s: float = 3.0  # the longest an idle robot long-polls for the next round
 
 
 @dataclass(frozen=True)
@@ -198,7 +198,7 @@ def load_robot_config(path: str | Path) -> RobotConfig:
         state_dir=agent.path("state_dir", f"state/{name}"),
         out_dir=agent.path("out_dir", f"maps/{name}"),
         poll_s=agent.number("poll_s", 0.25, minimum=0.01),
-        round_wait_s=agent.number("round_wait_s", 2.0, minimum=0.0),
+        round_wait_s=agent.number("round_wait_s", 3.0, minimum=0.0),
         max_queue=agent.integer("max_queue", 8, minimum=1),
         survey=SurveyPolicy(
             enabled=survey.flag("enabled", False),
