@@ -18,10 +18,10 @@ The contract runs as TEAL, not as Python: `--contract` takes the hand-made mutan
 `scripts/contract_mutants.py` (each breaks one rule that moves money), rebuilds the TEAL with each
 in a scratch copy of the tree and runs, on the devnet, the tests that must catch it.
 
-Not part of `make test`: it takes several minutes (each mutant runs its own tests). The award rule
-(`market/award.py`) joins the list once its rewrite has landed. `sim/estimate.py` (plan_job) is
-not on it: it plans on a pymunk world, and the tests that pin its numbers drive simulations (tens
-of seconds per mutant, hours for its mutants); the experiments' pinned records cover it instead.
+Not part of `make test`: it takes several minutes (each mutant runs its own tests).
+`sim/estimate.py` (plan_job) is not on it: it plans on a pymunk world, and the tests that pin its
+numbers drive simulations (tens of seconds per mutant, hours for its mutants); the experiments'
+pinned records cover it instead.
 """
 
 from __future__ import annotations
@@ -70,6 +70,7 @@ MODULES = (
         ("sim/grid/ids.py", "sim/grid/grid.py"),
         ("sim.grid.ids.*", *(f"sim.grid.grid.xǁGoldbergGridǁ{m}*" for m in GRID_ID_METHODS)),
     ),
+    Module("award rule", ("market/award.py",), ("market.award.*",)),
     Module(
         "CID",
         ("market/content/cid.py", "market/content/dagpb.py"),
