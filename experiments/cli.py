@@ -12,7 +12,9 @@ from typing import Any, NoReturn
 
 from experiments.allocation import ExperimentError
 from experiments.analysis import jsonable, read_rows, write_rows
-from experiments.protocol import LABEL_FIELDS, TrialResults
+from experiments.executors import EXECUTORS, ExecutorChoice, ExecutorError
+from experiments.methods import FULLSTACK_METHODS
+from experiments.protocol import LABEL_FIELDS, TrialResults, default_workers
 from experiments.runner import RECORD_FIELDS
 from sim.scenario import ScenarioError
 
@@ -64,6 +66,50 @@ def name_list(text: str) -> list[str]:
     return names
 
 
+def add_executor_options(p: Parser) -> None:
+    """--workers, --executor and --scheduler: where the trials run."""
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        default=default_workers(),
+        help="local processes (default: the CPU count, at most 8); with --executor dask and "
+        "no --scheduler, the processes of the local Dask cluster",
+    )
+    p.add_argument(
+        "--executor",
+        choices=EXECUTORS,
+        default="local",
+        help="local (default): processes on this machine; dask: tasks on the Dask cluster "
+        "--scheduler names or, without --scheduler, on a local Dask cluster of --workers "
+        "processes started for this run",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="with --executor dask: the address of a running scheduler, e.g. "
+        "tcp://10.0.0.5:8786 (its workers, of the same checkout, do the work; --workers is "
+        "then unused)",
+    )
+
+
+def executor_choice(args: argparse.Namespace, methods: Sequence[str]) -> ExecutorChoice:
+    """The executor the options name. The full-stack methods run one devnet and the robots'
+    processes from this process: they refuse a Dask cluster and other local processes before
+    any work (`FullStackAuction` refuses them too, from inside a worker)."""
+    on_chain = [m for m in methods if m in FULLSTACK_METHODS]
+    if on_chain and args.executor == "dask":
+        raise ValueError(
+            f"{on_chain[0]} runs the market on one devnet from this process: it cannot run "
+            "with --executor dask (use --executor local --workers 1)"
+        )
+    if on_chain and args.workers > 1:
+        raise ExperimentError(
+            f"{on_chain[0]} runs one devnet for the whole experiment: use --workers 1"
+        )
+    return ExecutorChoice(args.executor, args.workers, args.scheduler)
+
+
 def write_results(out: Path, results: TrialResults) -> list[dict[str, Any]]:
     """runs.csv (every run) and allocations.jsonl (every allocation, bids and awards)."""
     out.mkdir(parents=True, exist_ok=True)
@@ -99,18 +145,26 @@ def recorded_runs(out: Path) -> tuple[list[dict[str, Any]], list[str], dict]:
 
 
 def run_cli(main: Callable[[Sequence[str] | None], int], argv: Sequence[str] | None) -> int:
-    """Call main; expected failures become one `error:` line and exit code 2 (1 for I/O)."""
+    """Call main; expected failures become one `error:` line (with the trial a failing job
+    came from) and exit code 2 (1 for I/O and a failed experiment)."""
     try:
         return main(argv)
-    except (ScenarioError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except (ScenarioError, ValueError, ExecutorError) as exc:
+        print(f"error: {_with_notes(exc, str(exc))}", file=sys.stderr)
         return 2
     except ExperimentError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {_with_notes(exc, str(exc))}", file=sys.stderr)
         return 1
     except OSError as exc:
-        print(f"error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
+        text = f"{exc.strerror or exc}: {exc.filename or ''}".rstrip(": ")
+        print(f"error: {_with_notes(exc, text)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+
+
+def _with_notes(exc: BaseException, text: str) -> str:
+    """The error's text and, in parentheses, its notes (the trial a failing job came from)."""
+    notes = getattr(exc, "__notes__", ())
+    return f"{text} ({'; '.join(notes)})" if notes else text

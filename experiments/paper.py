@@ -12,6 +12,7 @@ the robots drive their routes in the simulation, and the records go to
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 import time
@@ -35,7 +36,9 @@ from experiments.analysis import (
 )
 from experiments.cli import (
     Parser,
+    add_executor_options,
     add_report_options,
+    executor_choice,
     int_list,
     name_list,
     positive_int,
@@ -44,9 +47,10 @@ from experiments.cli import (
     write_json,
     write_results,
 )
+from experiments.executors import open_executor
 from experiments.methods import FULLSTACK_METHODS, METHODS, make_methods
 from experiments.problem import default_costs
-from experiments.protocol import Progress, default_workers, run_trials, subset_trials
+from experiments.protocol import Progress, run_trials, subset_trials
 from sim.scenario import Scenario, default_scenario, load_scenario
 
 AUCTION = "auction_sequential"
@@ -56,23 +60,29 @@ QUICK_KS = (1, 2, 3)
 
 
 def build_parser() -> Parser:
-    p = Parser(prog="python -m experiments.paper", description=__doc__.split("\n\n")[0])
+    p = Parser(
+        prog="python -m experiments.paper",
+        description=__doc__.split("\n\n")[0],
+        epilog="examples:\n  python -m experiments.paper --quick\n"
+        "  python -m experiments.paper --executor dask --scheduler tcp://SCHEDULER-HOST:8786",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--quick", action="store_true", help="smoke run: k = 1, 2, 3, one draw each")
     p.add_argument("--out", type=Path, default=Path("out/experiments"), help="output folder")
     p.add_argument("--draws", type=positive_int, default=10, help="random subsets per k (10)")
     p.add_argument("--k", type=int_list, default=None, help="subset sizes, e.g. 1-7 or 2,4")
     p.add_argument("--seed", type=int, default=1, help="experiment seed (subsets, random picks)")
-    p.add_argument("--workers", type=positive_int, default=default_workers(), help="processes")
     p.add_argument(
         "--methods",
         type=name_list,
         default=list(PAPER_METHODS),
         help=f"comma-separated, of: {', '.join(METHODS)}; on the real market (a grid "
-        f"scenario, --workers 1): {', '.join(FULLSTACK_METHODS)}",
+        f"scenario, --workers 1, --executor local): {', '.join(FULLSTACK_METHODS)}",
     )
     p.add_argument(
         "--scenario", type=Path, default=None, help="another scenario file (T = its hexagons)"
     )
+    add_executor_options(p)
     add_report_options(p)
     return p
 
@@ -221,14 +231,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     ks = args.k or (list(QUICK_KS) if args.quick else list(range(1, len(scenario.hexagons) + 1)))
     draws = 1 if args.quick and args.draws == 10 else args.draws
     make_methods(args.methods)  # unknown names fail here, before any work
+    choice = executor_choice(args, args.methods)
     costs = default_costs([r.name for r in scenario.robots])
     trials = subset_trials("paper", scenario, costs, ks, draws, args.seed)
     progress = Progress(None if args.quiet else sys.stderr)
-    progress.say(f"paper setup: {scenario.name}; k = {ks}, {draws} draws each, {len(args.methods)} methods, {args.workers} workers")  # fmt: skip
     t0 = time.perf_counter()
-    results = run_trials(
-        trials, args.methods, workers=args.workers, optimal_max_k=8, progress=progress
-    )
+    with open_executor(choice) as executor:
+        where = executor.describe()
+        progress.say(f"paper setup: {scenario.name}; k = {ks}, {draws} draws each, {len(args.methods)} methods, on {where}")  # fmt: skip
+        results = run_trials(
+            trials, args.methods, executor=executor, optimal_max_k=8, progress=progress
+        )
     rows = write_results(args.out, results)
     setup = {
         "scenario": scenario.name,
@@ -240,6 +253,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "seed": args.seed,
         "methods": list(args.methods),
         "workers": args.workers,
+        "executor": where,
         "cpus": os.cpu_count(),
         "sim_runs": results.sim_runs,
         "runtime_s": time.perf_counter() - t0,

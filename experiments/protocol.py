@@ -19,15 +19,14 @@ import json
 import os
 import sys
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from multiprocessing import get_all_start_methods, get_context
 from typing import Any, TextIO
 
 import numpy as np
 
 from experiments.allocation import Allocation, JobOutcome
+from experiments.executors import Executor, LocalProcesses
 from experiments.methods import make_methods
 from experiments.problem import Problem
 from experiments.runner import (
@@ -165,38 +164,6 @@ def _drive_task(
     return out, time.perf_counter() - t0
 
 
-def _pool_map(
-    fn: Callable[..., Any],
-    jobs: Sequence[tuple[Any, ...]],
-    workers: int,
-    on_done: Callable[[int, Any], None],
-) -> list[Any]:
-    """fn(*job) for every job, in worker processes (inline when workers == 1); results in job
-    order; on_done(index, result) as each one finishes."""
-    results: list[Any] = [None] * len(jobs)
-    if workers <= 1:
-        for i, job in enumerate(jobs):
-            results[i] = fn(*job)
-            on_done(i, results[i])
-        return results
-    # fork: workers inherit the imported modules (no re-import, no __main__ guard needed)
-    method = "fork" if "fork" in get_all_start_methods() else "spawn"
-    with ProcessPoolExecutor(workers, mp_context=get_context(method)) as pool:
-        pending: dict[Future, int] = {pool.submit(fn, *job): i for i, job in enumerate(jobs)}
-        try:
-            while pending:
-                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    i = pending.pop(fut)
-                    results[i] = fut.result()
-                    on_done(i, results[i])
-        except BaseException:
-            for fut in pending:
-                fut.cancel()
-            raise
-    return results
-
-
 @dataclass
 class TrialResults:
     """Everything a set of trials produced."""
@@ -255,11 +222,14 @@ def run_trials(
     methods: Sequence[str],
     *,
     workers: int = 1,
+    executor: Executor | None = None,
     optimal_max_k: int = 8,
     progress: Progress | None = None,
 ) -> TrialResults:
-    """Run every method on every trial (see the module docstring for the phases)."""
+    """Run every method on every trial (see the module docstring for the phases), on the
+    executor given (default: `workers` local processes)."""
     progress = progress or Progress(None)
+    executor = executor or LocalProcesses(workers)
     t0 = time.perf_counter()
     for names in {tuple(t.methods or methods) for t in trials}:
         make_methods(names, optimal_max_k)  # fail early on unknown names
@@ -269,19 +239,19 @@ def run_trials(
     tally = _Tally(progress, "decide", sizes)
 
     def decided(i: int, _: Any) -> None:
-        t = trials[i]
-        tally.done(i, f"{t.experiment} {t.config} draw {t.draw}")
+        tally.done(i, _trial_name(trials[i]))
 
-    decisions: list[list[PlannedAllocation]] = _pool_map(
+    decisions: list[list[PlannedAllocation]] = executor.map(
         _decide_task,
         [(t.problem, tuple(t.methods or methods), optimal_max_k) for t in trials],
-        workers,
         decided,
+        lambda i: f"deciding {_trial_name(trials[i])}",
     )
 
     # 2. drive each distinct (scenario, routes) once, the biggest first
     keys: dict[tuple[str, tuple], int] = {}
     runs: list[tuple[Scenario, dict[str, tuple[str, ...]]]] = []
+    first_use: list[str] = []  # per run: the first trial and method that drives it
     run_of: list[list[int]] = []
     scen_keys = {id(t.problem.scenario): scenario_key(t.problem.scenario) for t in trials}
     for t, ds in zip(trials, decisions, strict=True):
@@ -294,6 +264,7 @@ def run_trials(
             if key not in keys:
                 keys[key] = len(runs)
                 runs.append((t.problem.scenario, dict(d.allocation.routes)))
+                first_use.append(f"{d.allocation.method} of {_trial_name(t)}")
             idx.append(keys[key])
         run_of.append(idx)
     weight = [_run_weight(d) for ds in decisions for d in ds]
@@ -311,7 +282,12 @@ def run_trials(
         used = sum(1 for q in routes.values() if q)
         drives.done(j, f"{n} hexagons, {used} robots: {result[1]:.1f} s")
 
-    ordered = _pool_map(_drive_task, [runs[i] for i in order], workers, driven)
+    ordered = executor.map(
+        _drive_task,
+        [runs[i] for i in order],
+        driven,
+        lambda j: f"driving the routes of {first_use[order[j]]}",
+    )
     outcomes: list[tuple[tuple[JobOutcome, ...], float]] = [((), 0.0)] * len(runs)
     for j, i in enumerate(order):
         outcomes[i] = ordered[j]
@@ -331,6 +307,10 @@ def run_trials(
     wall = time.perf_counter() - t0
     progress.say(f"done: {len(trials)} draws, {len(runs)} simulation runs in {_hms(wall)}")
     return TrialResults(list(trials), decisions, records, len(runs), wall)
+
+
+def _trial_name(t: Trial) -> str:
+    return f"{t.experiment} {t.config} draw {t.draw}"
 
 
 @dataclass

@@ -12,6 +12,7 @@ summary.json and one PNG per sweep to --out.
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 import time
@@ -22,8 +23,9 @@ from typing import Any
 
 from experiments import cli, plots
 from experiments.analysis import group, markdown_table, method_table, select
+from experiments.executors import open_executor
 from experiments.layouts import grid_scenario
-from experiments.protocol import Progress, Trial, default_workers, run_trials, subset_trials
+from experiments.protocol import Progress, Trial, run_trials, subset_trials
 
 SWEEP_METHODS = (
     "random",
@@ -182,18 +184,24 @@ def plot_sweeps(rows: Sequence[dict[str, Any]], out: Path, methods: Sequence[str
 
 
 def build_parser() -> cli.Parser:
-    p = cli.Parser(prog="python -m experiments.sweep", description=__doc__.split("\n\n")[0])
+    p = cli.Parser(
+        prog="python -m experiments.sweep",
+        description=__doc__.split("\n\n")[0],
+        epilog="examples:\n  python -m experiments.sweep --quick --only robots\n"
+        "  python -m experiments.sweep --executor dask --workers 2   (a local Dask cluster)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--quick", action="store_true", help="a small version of every sweep")
     p.add_argument(
         "--only", type=cli.name_list, default=list(SWEEPS), help=f"of: {', '.join(SWEEPS)}"
     )
     p.add_argument("--draws", type=cli.positive_int, default=None, help="draws per configuration")
     p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--workers", type=cli.positive_int, default=default_workers())
     p.add_argument("--out", type=Path, default=Path("out/experiments/sweep"))
     p.add_argument(
         "--methods", type=cli.name_list, default=None, help="override every sweep's methods"
     )
+    cli.add_executor_options(p)
     cli.add_report_options(p)
     return p
 
@@ -223,17 +231,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         draws = args.draws or (1 if args.quick else DEFAULT_DRAWS[sweep])
         for c in configs(sweep, args.quick):
             trials += trials_for(c, draws, args.seed, args.methods)
-    progress = Progress(None if args.quiet else sys.stderr)
-    progress.say(f"sweeps {', '.join(args.only)}: {len(trials)} draws, {args.workers} workers")
-    t0 = time.perf_counter()
     methods = list(args.methods or LAYOUT_METHODS)
-    results = run_trials(
-        trials, methods, workers=args.workers, optimal_max_k=OPTIMAL_MAX_K, progress=progress
-    )
+    choice = cli.executor_choice(args, sorted({m for t in trials for m in t.methods or methods}))
+    progress = Progress(None if args.quiet else sys.stderr)
+    t0 = time.perf_counter()
+    with open_executor(choice) as executor:
+        where = executor.describe()
+        progress.say(f"sweeps {', '.join(args.only)}: {len(trials)} draws, on {where}")
+        results = run_trials(
+            trials, methods, executor=executor, optimal_max_k=OPTIMAL_MAX_K, progress=progress
+        )
     rows = cli.write_results(args.out, results)
     runtime = time.perf_counter() - t0
     meta = {"sweeps": args.only, "draws": len(trials), "sim_runs": results.sim_runs,
-            "methods": methods, "workers": args.workers, "cpus": os.cpu_count(),
+            "methods": methods, "workers": args.workers, "executor": where, "cpus": os.cpu_count(),
             "quick": args.quick, "seed": args.seed, "runtime_s": runtime}  # fmt: skip
     made = report(rows, args.out, methods, meta)
     print(f"{len(rows)} runs ({results.sim_runs} simulations) in {runtime:.0f} s -> {args.out}: "
