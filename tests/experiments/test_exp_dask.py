@@ -110,6 +110,14 @@ def test_an_address_where_no_scheduler_answers_is_one_error_line(tmp_path, capsy
     assert capsys.readouterr().err == done.stderr
 
 
+def test_a_workers_address_is_not_a_scheduler(tmp_path, capsys, cluster):
+    _, client = cluster
+    worker = sorted(client.scheduler_info()["workers"])[0]
+    argv = ["--quick", "--out", str(tmp_path / "out"), "--executor", "dask", "--scheduler", worker]
+    assert _run(paper.main, argv) == 2
+    assert capsys.readouterr().err == f"error: {worker} is a Dask Worker, not a scheduler\n"
+
+
 @pytest.mark.parametrize(
     "main, argv, message",
     [
