@@ -69,15 +69,16 @@ def _idle_robot(live, round_wait_s: float) -> RobotAgent:
     )
 
 
-def _requests_per_round(live, robot: RobotAgent, seconds: float) -> float:
-    """The robot's requests per round over `seconds` of its loop with nothing to bid on (the
-    block clock's own requests left out)."""
+def _requests_per_round(live, robot: RobotAgent, seconds: float) -> tuple[float, float]:
+    """(all requests, requests for the round) per round over `seconds` of the robot's loop
+    with nothing to bid on; the block clock's own requests are left out."""
     before, first = request_counts(live.chain), live.chain.last_round()
     robot.run(until=time.time() + seconds)
     after, last = request_counts(live.chain), live.chain.last_round()
-    sent = sum(n - before.get(k, 0) for k, n in after.items() if k != CLOCK)
-    assert last - first >= 2, "the block clock stood still"
-    return sent / (last - first)
+    sent = {k: n - before.get(k, 0) for k, n in after.items() if k != CLOCK}
+    rounds = last - first
+    assert rounds >= 2, "the block clock stood still"
+    return sum(sent.values()) / rounds, (sent.get(WAIT, 0) + sent.get(STATUS, 0)) / rounds
 
 
 def test_an_idle_robot_sends_a_few_requests_a_round_not_one_per_poll(
@@ -85,9 +86,10 @@ def test_an_idle_robot_sends_a_few_requests_a_round_not_one_per_poll(
 ) -> None:
     # A block a second, as a slow public network's rounds; the robot polls every 0.1 s.
     with live_market(chain, market, tmp_path, robots=TWO_ROBOTS[:1], clock_s=1.0) as live:
-        robot = _idle_robot(live, round_wait_s=2.0)
+        robot = _idle_robot(live, round_wait_s=3.0)
         wait_until(lambda: robot.tick() and robot.state.registered, 60, "the robot registered")
-        waiting = _requests_per_round(live, robot, 4.0)
-        assert waiting <= 4  # the wait, and the new round's reads
-        polling = _requests_per_round(live, _idle_robot(live, round_wait_s=0.0), 4.0)
-        assert polling >= 2 * waiting, (polling, waiting)  # the loop before: a read per poll
+        everything, for_the_round = _requests_per_round(live, robot, 4.0)
+        assert for_the_round <= 2  # one wait a round (two if a block is late)
+        assert everything <= 6  # and the new round's reads: the app, a box or two
+        _, polled = _requests_per_round(live, _idle_robot(live, round_wait_s=0.0), 4.0)
+        assert polled >= 2 * for_the_round, (polled, for_the_round)  # before: one per poll

@@ -28,6 +28,7 @@ def spent_by(chain, work) -> dict[str, int]:
 
 
 def test_a_tick_reads_the_round_the_globals_and_each_box_once(chain, market: Market) -> None:
+    chain.advance_rounds(1)  # a round of its own: nothing carried from another test's tick
     stranger = chain.algorand.account.random().address
     seen = {}
 
@@ -77,6 +78,7 @@ def test_a_send_in_a_tick_makes_the_next_reads_fresh_and_params_are_read_once(
 
 
 def test_ticks_in_the_same_round_read_only_the_round(chain, market: Market) -> None:
+    chain.advance_rounds(1)  # a round of its own: nothing carried from another test's tick
     stranger = chain.algorand.account.random().address
     seen = []
 
