@@ -22,7 +22,6 @@ re-sends a commit or delivery that did not land, and maps again a job whose map 
 from __future__ import annotations
 
 import hashlib
-import json
 import logging
 import os
 import time
@@ -56,6 +55,7 @@ from agents.robot.state import (
     SurveyEntry,
     SurveyPhase,
 )
+from agents.robot.status import RobotStatus, write_status
 from agents.runtime import learn_award_prices, median_price, short_error
 from agents.site import Site, robot_world
 from market.client import MAX_COVERAGE, MIN_LISTING_PRICE, DisputeStage, Market, Status, new_salt
@@ -1247,23 +1247,23 @@ class RobotAgent:
     def _write_status(self, current: int) -> None:
         """A read-only status the robot publishes about itself (for people and the web UI)."""
         robot = self.world.robots[self.config.name]
-        status = {
-            "robot": self.config.name,
-            "company": self.config.company,
-            "address": self.address,
-            "app_id": self.market.app_id,
-            "round": current,
-            "updated": time.time(),
-            "pose": robot.pose.as_list(),
-            "queue": list(self.state.queue),
-            "last_path": self.last_path,
-            "jobs": {
+        x, y, heading = robot.pose.as_list()
+        status = RobotStatus(
+            name=self.config.name,
+            company=self.config.company,
+            address=self.address,
+            app_id=self.market.app_id,
+            round=current,
+            updated=time.time(),
+            x=x,
+            y=y,
+            heading_rad=heading,
+            last_path=self.last_path,
+            queue=list(self.state.queue),
+            jobs={
                 k: {"cell_id": v.cell_id, "phase": v.phase, "price": v.price, "asset": v.asset}
                 for k, v in self.state.jobs.items()
                 if v.phase != JobPhase.PASSED
             },
-        }
-        path = self.config.state_dir / "status.json"
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(status, indent=1))
-        tmp.replace(path)
+        )
+        write_status(self.config.state_dir, status)

@@ -18,10 +18,10 @@ from pathlib import Path
 
 from deadlines import seconds
 
-from agents.durable import read_json
 from agents.orderer.agent import OrdererAgent
 from agents.orderer.config import load_orderer_config
 from agents.robot.state import JobEntry, JobPhase
+from agents.robot.status import read_status
 from fleet.chain import ChainSession
 from fleet.folder import MarketFolder, RobotSpecEntry, SiteSpec, prepare
 from fleet.processes import AgentProcess, BlockClock, robot_process
@@ -86,8 +86,10 @@ class LiveMarket:
 
     def robot_ticked_since(self, name: str, since: float) -> bool:
         """Whether the robot has published its status (it does every tick) after `since`."""
-        status = read_json(self.folder.root / "state" / name / "status.json") or {}
-        return float(status.get("updated", 0.0)) > since
+        try:
+            return read_status(self.folder.root / "state" / name).updated > since
+        except (OSError, ValueError):  # not written yet, or caught mid-replace on a slow disk
+            return False
 
     def robot_phase(self, name: str, job_id: int | None) -> JobPhase | None:
         entry = self.robot_job(name, job_id) if job_id else None

@@ -292,3 +292,18 @@ def test_a_fetch_is_tried_again_only_if_another_as_long_ends_before_the_patience
     assert not may_fetch_again(began=1040, now=1046, patience_end=1050)  # would end at 1052
     assert may_fetch_again(began=1040, now=1040, patience_end=1050)
     assert not may_fetch_again(began=1050, now=1050, patience_end=1050)
+
+
+def test_a_published_status_reads_back_as_written_and_a_torn_one_is_refused(tmp_path):
+    from agents.robot.status import RobotStatus, read_status, write_status
+
+    status = RobotStatus(
+        name="alpha-1", company="Alpha", address="AL" * 29, app_id=7, round=12, updated=1.5,
+        x=1.0, y=-2.0, heading_rad=0.25, last_path=[[0.0, 0.0], [1.0, -2.0]], queue=[3],
+        jobs={"3": {"cell_id": 42, "phase": "won", "price": 9, "asset": 0}},
+    )  # fmt: skip
+    write_status(tmp_path, status)
+    assert read_status(tmp_path) == status
+    (tmp_path / "status.json").write_text('{"robot": "alpha-1", "pose": [1.0')
+    with pytest.raises(ValueError):
+        read_status(tmp_path)

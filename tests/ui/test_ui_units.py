@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from agents.orderer.state import JobState, OrderedJob
+from agents.robot.status import parse_status
 from sim.grid import GoldbergGrid, GridError
 from sim.scenario import scenario_from_dict
 from ui.__main__ import main
@@ -23,7 +24,7 @@ from ui.area import MAX_RINGS, area_around, site_area, site_frame
 from ui.cells import STATES, cell_state, cell_states
 from ui.history import MarketHistory, Outcome, auction_phase
 from ui.orderer import AcceptancePolicy, DashboardOrderer
-from ui.robots import parse_status, read_robots
+from ui.robots import read_robots
 from ui.server import make_server
 
 MOON = GoldbergGrid(302_078, 0, 1_737_400.0)
