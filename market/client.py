@@ -21,7 +21,7 @@ import secrets
 import threading
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from dataclasses import field as dataclass_field
 from enum import IntEnum
 from typing import Any
@@ -44,7 +44,6 @@ from contracts.artifacts.mapping_market.mapping_market_client import (
     Auditor,
     Bid,
     Bounds,
-    Detail,
     Dispute,
     DisputeRules,
     Grid,
@@ -59,6 +58,7 @@ from contracts.artifacts.mapping_market.mapping_market_client import (
     Rules,
     Windows,
 )
+from contracts.artifacts.mapping_market.mapping_market_client import Detail as _SpecDetail
 from sim.grid import GoldbergGrid
 
 __all__ = [
@@ -140,6 +140,16 @@ class Outcome(IntEnum):
 
 
 # ------------------------------------------------------------------ ARC-56 structs and sizes
+
+
+@dataclass(frozen=True)
+class Detail(_SpecDetail):
+    """A job's requirements (`create_job`): of the map, `resolution_mm` and `min_coverage`; of a
+    bidder, the gate `min_jobs` (paid jobs on its record) and `min_score_bps` (its score in basis
+    points, `gate_figures`). The gate defaults to 0 and 0, as on chain: no gate."""
+
+    min_jobs: int = 0
+    min_score_bps: int = 0
 
 
 def _struct_type(name: str) -> str:
@@ -245,14 +255,19 @@ def draw_index(mix: bytes, attempt: int, pool_size: int) -> int:
     return int.from_bytes(digest[:8], "big") % pool_size
 
 
-def reputation_score(record: Reputation | None) -> float:
-    """A provider's score in [0, 1]: the mean of a Beta(1, 1) prior updated by its good
-    outcomes (accepted, accepted by timeout, disputes won, audits done) and bad ones
-    (conceded, disputes lost, defaults, unrevealed bids, audits overturned or missed). A new
-    identity scores 0.5: neither trusted nor distrusted."""
+def paid_jobs(record: Reputation | None) -> int:
+    """A provider's jobs whose map was paid: accepted, accepted by timeout, disputes won."""
     if record is None:
-        return 0.5
-    good = record.accepted + record.accepted_by_timeout + record.disputes_won + record.audits_done
+        return 0
+    return record.accepted + record.accepted_by_timeout + record.disputes_won
+
+
+def _good_and_bad(record: Reputation | None) -> tuple[int, int]:
+    """Good outcomes (paid jobs, audits done) and bad ones (conceded, disputes lost, defaults,
+    unrevealed bids, audits overturned or missed) of a record; none for a new identity."""
+    if record is None:
+        return 0, 0
+    good = paid_jobs(record) + record.audits_done
     bad = (
         record.conceded
         + record.disputes_lost
@@ -261,7 +276,40 @@ def reputation_score(record: Reputation | None) -> float:
         + record.audits_overturned
         + record.audits_missed
     )
+    return good, bad
+
+
+def reputation_score(record: Reputation | None) -> float:
+    """A provider's score in [0, 1]: the mean of a Beta(1, 1) prior updated by its good
+    and bad outcomes (`_good_and_bad`). A new identity scores 0.5: neither trusted nor
+    distrusted."""
+    good, bad = _good_and_bad(record)
     return (good + 1) / (good + bad + 2)
+
+
+def score_bps(record: Reputation | None) -> int:
+    """`reputation_score` in whole basis points, rounded down, exactly as the contract's gate
+    computes it: (good + 1) x 10,000 // (good + bad + 2); 5,000 for a new identity."""
+    good, bad = _good_and_bad(record)
+    return (good + 1) * BPS // (good + bad + 2)
+
+
+def gate_problem(record: Reputation | None, detail: Detail) -> str | None:
+    """Why `commit_bid` would refuse a bidder with this record on a job of this detail (one
+    line), or None when the record meets the job's gate. No record counts as zeros."""
+    jobs, score = paid_jobs(record), score_bps(record)
+    if jobs < detail.min_jobs:
+        return f"the job asks for {detail.min_jobs} paid jobs, our record has {jobs}"
+    if score < detail.min_score_bps:
+        return f"the job asks for a score of {detail.min_score_bps} bps, our record scores {score}"
+    return None
+
+
+def detail_problem(detail: Detail) -> str | None:
+    """Why `create_job` would refuse this gate (one line), or None."""
+    if detail.min_score_bps > BPS:
+        return f"min_score_bps is at most {BPS:,} (basis points), got {detail.min_score_bps}"
+    return None
 
 
 def job_payment(max_price: int) -> int:
@@ -915,7 +963,9 @@ class Market:
             payment = self._payment(sender, bid_payment(int(self._require_job(job_id).bond)))
         pay = payment
         sealed = sealed if sealed is not None else commitment(job_id, sender, price, salt)
+        # The bidder's record box: the job's gate reads it.
         boxes = [job_box(job_id), bid_box(job_id, sender), provider_box(sender)]
+        boxes.append(reputation_box(sender))
         return self._group().commit_bid((job_id, sealed, pay), self._params(sender, boxes=boxes))
 
     def commit_bid(
@@ -1245,6 +1295,18 @@ class Market:
         """A provider's counters (kept for good from its first registration), or None."""
         raw = self._box(reputation_box(account))
         return None if raw is None else decode_struct("Reputation", raw)
+
+    def record_figures(self, sender: str, records: Sequence[Reputation]) -> list[tuple[int, int]]:
+        """The contract's own (paid jobs, score in basis points) of each record, by its
+        read-only method: simulated, 16 calls a group (nothing is sent or paid)."""
+        figures: list[tuple[int, int]] = []
+        for start in range(0, len(records), 16):
+            group = self._group()
+            for i, record in enumerate(records[start : start + 16]):
+                params = replace(self._params(sender), note=i.to_bytes(2, "big"))
+                group.record_figures((record,), params)
+            figures += [(int(r.value[0]), int(r.value[1])) for r in group.simulate().returns]
+        return figures
 
     def orderer_record(self, account: str) -> OrdererRecord | None:
         """An orderer's rejection counters (from its first rejection), or None."""

@@ -241,6 +241,38 @@ def ensure_record(key: Bytes, size: UInt64) -> UInt64:
 
 
 @subroutine
+def record_of(account: Account) -> Reputation:
+    """An account's provider record; all zeros when it has none (a new identity). A missing box
+    reads as no bytes, and padding them to the struct's size gives the zeros without a branch."""
+    value, _exists = op.Box.get(reputation_key(account))
+    return Reputation.from_bytes(value + op.bzero(size_of(Reputation) - value.length))
+
+
+@subroutine
+def gate_figures(record: Reputation) -> tuple[UInt64, UInt64]:
+    """What a job's gate reads of a record: its paid jobs (accepted, accepted by timeout,
+    disputes won: maps that were paid) and its score in basis points, the integer Beta(1, 1)
+    mean (good + 1) x 10,000 // (good + bad + 2), good and bad counted exactly as
+    market.client.reputation_score counts them (a new identity scores 5,000). Sums of uint32
+    counters, so nothing overflows."""
+    paid = (
+        record.accepted.as_uint64()
+        + record.accepted_by_timeout.as_uint64()
+        + record.disputes_won.as_uint64()
+    )
+    good = paid + record.audits_done.as_uint64()
+    bad = (
+        record.conceded.as_uint64()
+        + record.disputes_lost.as_uint64()
+        + record.defaults.as_uint64()
+        + record.unrevealed.as_uint64()
+        + record.audits_overturned.as_uint64()
+        + record.audits_missed.as_uint64()
+    )
+    return paid, (good + 1) * BPS // (good + bad + 2)
+
+
+@subroutine
 def bump(key: Bytes, field: UInt64) -> None:
     """One more in a uint32 counter of a record box (it wraps at 2^32, never fails)."""
     offset = field * COUNTER_BYTES
@@ -527,6 +559,7 @@ class MappingMarket(ARC4Contract):
         coverage = detail.min_coverage.as_uint64()
         assert coverage >= rules.min_coverage.as_uint64(), "coverage below the market's"
         assert coverage <= MAX_COVERAGE, "coverage is per mille"
+        assert detail.min_score_bps.as_uint64() <= BPS, "min_score_bps is at most 10,000"
         escrow = max_price + mint_reserve()
         check_payment(pay, escrow + job_box_mbr())
 
@@ -589,7 +622,9 @@ class MappingMarket(ARC4Contract):
         self, job_id: UInt64, commitment: Hash32, bond: gtxn.PaymentTransaction
     ) -> UInt64:
         """Commit sha256(job_id || bidder || price || salt) in the commit window; `bond` pays the
-        job's bid bond plus the bid box's minimum balance. Returns the bid's sequence number."""
+        job's bid bond plus the bid box's minimum balance. The bidder's record must meet the
+        job's gate (`Detail.min_jobs`, `Detail.min_score_bps`): a refusal fails the whole group,
+        bond included. Returns the bid's sequence number."""
         assert Txn.sender in self.providers, "not a registered provider"
         job = self._job(job_id)
         assert job.status.as_uint64() == OPEN and Global.round <= job.commit_end.as_uint64(), (
@@ -598,6 +633,11 @@ class MappingMarket(ARC4Contract):
         assert arc4.Address(Txn.sender) != job.orderer, "the orderer cannot bid on its own job"
         key = BidKey(job_id=arc4.UInt64(job_id), bidder=arc4.Address(Txn.sender))
         assert key not in self.bids, "one bid per bidder per job"
+        # The job's gate, on the bidder's record now (a later change of it traps no bond: the
+        # gate is read here only, never by a reveal or a settlement).
+        paid_jobs, score = gate_figures(record_of(Txn.sender))
+        assert paid_jobs >= job.detail.min_jobs.as_uint64(), "too few paid jobs for the job's gate"
+        assert score >= job.detail.min_score_bps.as_uint64(), "score below the job's gate"
         check_payment(bond, job.bond.as_uint64() + bid_box_mbr())
         seq = job.bids.as_uint64()
         self.bids[key] = Bid(
@@ -1122,6 +1162,12 @@ class MappingMarket(ARC4Contract):
         assert self.auditors[Txn.sender].busy.as_uint64() == 0, "an audit is pending"
         self._leave_pool(Txn.sender)
         send_algos(Txn.sender, self.disputes_rules.value.audit_stake.as_uint64() + pool_deposit())
+
+    @arc4.abimethod(readonly=True)
+    def record_figures(self, record: Reputation) -> tuple[UInt64, UInt64]:
+        """The gate's figures of any record (paid jobs, score in basis points), by the same
+        subroutine commit_bid uses: how a client checks its arithmetic against the contract's."""
+        return gate_figures(record)
 
     @arc4.abimethod
     def noop(self) -> None:

@@ -21,11 +21,15 @@ class Grid(arc4.Struct):
 
 
 class Detail(arc4.Struct):
-    """What the delivered map must reach: map-cell size at most `resolution_mm` millimetres,
-    at least `min_coverage` per mille of the hexagon observed."""
+    """What the orderer requires. Of the delivered map: map-cell size at most `resolution_mm`
+    millimetres, at least `min_coverage` per mille of the hexagon observed. Of a bidder (the
+    gate, checked by commit_bid): at least `min_jobs` paid jobs on its record and a score of at
+    least `min_score_bps` (see contract.gate_figures); 0 and 0 let any registered robot bid."""
 
     resolution_mm: arc4.UInt64
     min_coverage: arc4.UInt64
+    min_jobs: arc4.UInt64
+    min_score_bps: arc4.UInt64
 
 
 class Bounds(arc4.Struct):

@@ -40,7 +40,21 @@ GRID = Grid(m=arc4.UInt64(3), n=arc4.UInt64(1), radius_m=arc4.UInt64(1_737_400))
 # Every cell of GP(3, 1), as sim.grid numbers them (132 = 10 T + 2 for T = 13).
 CELLS = [int(c) for c in GoldbergGrid(3, 1, 1_737_400.0).all_cells()]
 CELL = CELLS[40]
-DETAIL = Detail(resolution_mm=arc4.UInt64(50), min_coverage=arc4.UInt64(900))
+
+
+def detail(
+    resolution_mm: int, min_coverage: int, min_jobs: int = 0, min_score_bps: int = 0
+) -> Detail:
+    """A job's Detail struct; the bidders' gate 0 and 0 (none) unless given."""
+    return Detail(
+        resolution_mm=arc4.UInt64(resolution_mm),
+        min_coverage=arc4.UInt64(min_coverage),
+        min_jobs=arc4.UInt64(min_jobs),
+        min_score_bps=arc4.UInt64(min_score_bps),
+    )
+
+
+DETAIL = detail(50, 900)
 START_ROUND = 1_000
 W = client.Windows(commit=10, reveal=10, delivery=20, accept=20)
 

@@ -98,10 +98,10 @@ def test_box_names_have_the_contracts_lengths() -> None:
 def test_deposits_are_the_contracts_own() -> None:
     """Every deposit and reserve the client pays is what the contract computes (the box sizes of
     the ARC-56 spec against the contract's subroutines)."""
-    assert mk.struct_size("JobRequest") == 313 and mk.struct_size("Bid") == 49
+    assert mk.struct_size("JobRequest") == 329 and mk.struct_size("Bid") == 49
     assert mk.struct_size("MapRecord") == 32 and mk.struct_size("Listing") == 48
     with algopy_testing_context():
-        assert mk.JOB_BOX_MBR == int(contract.job_box_mbr()) == 2_500 + 400 * (9 + 313)
+        assert mk.JOB_BOX_MBR == int(contract.job_box_mbr()) == 2_500 + 400 * (9 + 329)
         assert mk.BID_BOX_MBR == int(contract.bid_box_mbr()) == 2_500 + 400 * (41 + 49)
         assert mk.REGISTRY_BOX_MBR == int(contract.registry_box_mbr()) == 2_500 + 400 * (9 + 32)
         assert mk.LISTING_BOX_MBR == int(contract.listing_box_mbr()) == 2_500 + 400 * (17 + 48)

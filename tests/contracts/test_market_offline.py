@@ -34,12 +34,13 @@ from offline_market import (
     bond_of,
     bounds,
     create,
+    detail,
     make_rules,
 )
 
 from contracts.mapping_market import contract as market_contract
 from contracts.mapping_market.contract import MappingMarket
-from contracts.mapping_market.types import Detail, Grid
+from contracts.mapping_market.types import Grid
 from market import client as client
 
 SALT = b"\x5a" * 32
@@ -357,21 +358,22 @@ def test_create_job_accepts_cells_of_every_kind(market: OfflineMarket) -> None:
     [
         ({"max_price": 0}, "max_price must be positive"),
         (
-            {"detail": Detail(resolution_mm=arc4.UInt64(0), min_coverage=arc4.UInt64(900))},
+            {"detail": detail(0, 900)},
             "positive",
         ),
         (
-            {"detail": Detail(resolution_mm=arc4.UInt64(101), min_coverage=arc4.UInt64(900))},
+            {"detail": detail(101, 900)},
             "resolution below the market's",
         ),
         (
-            {"detail": Detail(resolution_mm=arc4.UInt64(50), min_coverage=arc4.UInt64(499))},
+            {"detail": detail(50, 499)},
             "coverage below the market's",
         ),
         (
-            {"detail": Detail(resolution_mm=arc4.UInt64(50), min_coverage=arc4.UInt64(1_001))},
+            {"detail": detail(50, 1_001)},
             "per mille",
         ),
+        ({"detail": detail(50, 900, min_score_bps=10_001)}, "min_score_bps is at most 10,000"),
         (
             {"grid": Grid(m=arc4.UInt64(3), n=arc4.UInt64(2), radius_m=arc4.UInt64(1_737_400))},
             "not this market's grid",
@@ -386,8 +388,8 @@ def test_create_job_rejections(market: OfflineMarket, change: dict, message: str
 def test_create_job_accepts_detail_at_the_market_floor(market: OfflineMarket) -> None:
     so = market.account()
     for resolution, coverage in ((100, 500), (1, 1_000)):
-        detail = Detail(resolution_mm=arc4.UInt64(resolution), min_coverage=arc4.UInt64(coverage))
-        job = market.job(market.create_job(so, detail=detail))
+        wanted = detail(resolution, coverage)
+        job = market.job(market.create_job(so, detail=wanted))
         assert (job.detail.resolution_mm, job.detail.min_coverage) == (resolution, coverage)
 
 
