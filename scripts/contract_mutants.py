@@ -19,6 +19,7 @@ CONTRACT = "contracts/mapping_market/contract.py"
 ONCHAIN = "tests/contracts/test_market_onchain.py"
 ATTACKS = "tests/contracts/test_market_attacks.py"
 DISPUTES = "tests/contracts/test_market_disputes.py"
+GATE = "tests/contracts/test_market_gate.py"
 
 
 @dataclass(frozen=True)
@@ -121,5 +122,27 @@ MUTANTS: tuple[ContractMutant, ...] = (
         "burned = bps_of(rest, rules.burn_bps.as_uint64())",
         "burned = UInt64(0)",
         (DISPUTES, "-k", "honest_map_survives"),
+    ),
+    ContractMutant(
+        "gate-jobs-unchecked",
+        "a job's gate refuses a bidder with fewer paid jobs than it asks",
+        "        assert paid_jobs >= job.detail.min_jobs.as_uint64(), "
+        '"too few paid jobs for the job\'s gate"\n',
+        "",
+        (GATE, "-k", "fresh_sybil or farming"),
+    ),
+    ContractMutant(
+        "gate-score-unchecked",
+        "a job's gate refuses a bidder whose score is below the one it asks",
+        '        assert score >= job.detail.min_score_bps.as_uint64(), "score below the job\'s gate"\n',
+        "",
+        (GATE, "-k", "fresh_sybil or sunk_record"),
+    ),
+    ContractMutant(
+        "gate-score-off-by-one",
+        "a bidder whose score equals the job's minimum may bid",
+        "assert score >= job.detail.min_score_bps.as_uint64()",
+        "assert score > job.detail.min_score_bps.as_uint64()",
+        (GATE, "-k", "fresh_sybil or meets_the_gate"),
     ),
 )
