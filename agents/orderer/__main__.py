@@ -281,6 +281,12 @@ def _parser() -> argparse.ArgumentParser:
             "--max-price", type=float, default=None, metavar="ALGO", help="budget per cell, ALGO"
         )
         if name == "order":
+            p.epilog = (
+                "each job asks its bidders for the config's [order] min_provider_jobs (paid jobs\n"
+                "on the robot's record) and min_provider_score (0 to 1; a new robot scores 0.5),\n"
+                "checked on chain when a robot commits; 0 and 0 (the default): any robot bids\n\n"
+                + p.epilog
+            )
             p.add_argument("--mode", choices=MODES, default=None, help="one job at a time or all")
             p.add_argument("--no-wait", action="store_true", help="return once the order is placed")
             p.add_argument(

@@ -310,6 +310,8 @@ class OrdererAgent:
                     detail=Detail(
                         resolution_mm=round(record.resolution_m * 1000),
                         min_coverage=record.min_coverage_permille,
+                        min_jobs=self.config.order.min_provider_jobs,
+                        min_score_bps=self.config.order.min_provider_score_bps,
                     ),
                     windows=windows,
                 )

@@ -23,6 +23,10 @@ delivery_rounds = 600            # counted from the award
 accept_rounds = 200
 min_seller_score = 0.0           # buy no listing whose seller's record scores below this
                                  # (agents.reputation; a new seller scores 0.5)
+min_provider_jobs = 0            # the jobs' gate, checked on chain by commit_bid: a robot bids
+                                 # only with at least this many paid jobs on its record
+min_provider_score = 0.0         # ... and a score (0 to 1, market.client.score_bps) at least
+                                 # this; a new robot scores 0.5. 0 and 0: any robot bids
 
 [agent]
 state_dir = "state/so-1"
@@ -37,6 +41,7 @@ from typing import Any
 
 from agents.config import MAX_UINT64, REQUIRED, Table, root_table
 from agents.errors import ConfigError
+from market.client import BPS
 
 MODES = ("sequential", "parallel")
 
@@ -52,6 +57,8 @@ class OrderDefaults:
     delivery_rounds: int
     accept_rounds: int
     min_seller_score: float = 0.0
+    min_provider_jobs: int = 0  # the bidders' gate of every job (Detail.min_jobs)
+    min_provider_score_bps: int = 0  # and its least score (Detail.min_score_bps)
 
 
 @dataclass(frozen=True)
@@ -68,6 +75,14 @@ class OrdererConfig:
     poll_s: float
 
 
+def score(table: Table, key: str) -> float:
+    """A reputation score from 0 to 1 (default 0: no minimum)."""
+    value = table.number(key, 0.0, minimum=0.0)
+    if value > 1:
+        raise ConfigError(f"{table.where}: '{key}' is a score from 0 to 1, got {value:g}")
+    return value
+
+
 def load_orderer_config(path: str | Path) -> OrdererConfig:
     root = root_table(path).only("name", "site", "account", "market", "content", "order", "agent")
     market = root.sub("market").only("app_id")
@@ -82,6 +97,8 @@ def load_orderer_config(path: str | Path) -> OrdererConfig:
         "delivery_rounds",
         "accept_rounds",
         "min_seller_score",
+        "min_provider_jobs",
+        "min_provider_score",
     )
     name = root.text("name", REQUIRED)
     defaults = OrderDefaults(
@@ -93,13 +110,10 @@ def load_orderer_config(path: str | Path) -> OrdererConfig:
         reveal_rounds=order.integer("reveal_rounds", 8, minimum=1),
         delivery_rounds=order.integer("delivery_rounds", 600, minimum=1),
         accept_rounds=order.integer("accept_rounds", 200, minimum=1),
-        min_seller_score=order.number("min_seller_score", 0.0, minimum=0.0),
+        min_seller_score=score(order, "min_seller_score"),
+        min_provider_jobs=order.integer("min_provider_jobs", 0, minimum=0, maximum=MAX_UINT64),
+        min_provider_score_bps=round(score(order, "min_provider_score") * BPS),
     )
-    if defaults.min_seller_score > 1:
-        raise ConfigError(
-            f"{order.where}: 'min_seller_score' is a score from 0 to 1, "
-            f"got {defaults.min_seller_score:g}"
-        )
     return OrdererConfig(
         path=Path(path),
         name=name,

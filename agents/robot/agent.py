@@ -10,7 +10,8 @@ one step each job needs next; nothing is kept only in memory. A job's phases:
 A job is bid on only if the robot expects to honour it (agents.robot.readiness): the bond is one
 it accepts to risk, and the reveal and delivery windows are long enough for what it has measured
 of the chain's pace and of its own mapping, and (with `[bidding] min_orderer_score`) the
-orderer's record does not show too many overturned rejections (agents.reputation). The orderer
+orderer's record does not show too many overturned rejections (agents.reputation), and its own
+record meets the job's gate (market.client.gate_problem, what commit_bid checks). The orderer
 closes its auctions; the robot closes one only when the orderer is late, and settles its own
 revealed bid.
 
@@ -57,7 +58,14 @@ from agents.robot.state import (
 )
 from agents.runtime import learn_award_prices, median_price, short_error
 from agents.site import Site, robot_world
-from market.client import MIN_LISTING_PRICE, DisputeStage, Market, Status, new_salt
+from market.client import (
+    MIN_LISTING_PRICE,
+    DisputeStage,
+    Market,
+    Status,
+    gate_problem,
+    new_salt,
+)
 from market.content import ContentStore
 from market.events import EventFollower
 from market.metadata import DeclaredQuality, GridParams, MapFiles, MapFrame, build_metadata
@@ -129,6 +137,7 @@ class RobotAgent:
         self._audit_declined: str | None = None  # why the audit fee does not pay us
         self._jobs_seen = 0  # the market's job count at the last tick (for the quiet-spell line)
         self._auctions: dict[int, Any] = {}  # job id -> its box, read while it was open
+        self._own_record: tuple[int, Any] | None = None  # (round read at, our Reputation)
         self.mapping_backend = backend_for(config, self.world, site, self.grid)
 
     # ------------------------------------------------------------------ the loop
@@ -351,7 +360,7 @@ class RobotAgent:
         elif len(self.state.queue) >= self.config.max_queue:
             return None  # busy: look again next tick while the window is open
         else:
-            reason = self._orderer_problem(job.orderer) or ""
+            reason = self._orderer_problem(job.orderer) or self._gate_problem(job, current) or ""
         if reason:
             self.state.set(
                 job_id, JobEntry(cell_id=int(job.cell_id), phase=JobPhase.PASSED, reason=reason)
@@ -395,6 +404,16 @@ class RobotAgent:
             return None
         standing = from_orderer_box(self.market.orderer_record(orderer))
         return orderer_problem(standing, min_score=minimum)
+
+    def _gate_problem(self, job: Any, current: int) -> str | None:
+        """Why the job's gate (min_jobs, min_score_bps, checked on chain by commit_bid) would
+        refuse our commitment, so that a doomed commit never costs a fee. Only a gated job reads
+        our record: one box read a round (the record changes only with a block)."""
+        if job.detail.min_jobs == 0 and job.detail.min_score_bps == 0:
+            return None
+        if self._own_record is None or self._own_record[0] != current:
+            self._own_record = (current, self.market.reputation(self.address))
+        return gate_problem(self._own_record[1], job.detail)
 
     def _capacity(self) -> Capacity:
         return Capacity(

@@ -4,6 +4,7 @@ the robot's ledger."""
 from __future__ import annotations
 
 import json
+import re
 from itertools import permutations
 from pathlib import Path
 
@@ -281,3 +282,79 @@ def test_a_defending_robot_appeals_a_failing_report_inside_the_window() -> None:
     assert robot._follow_defence(7, job, entry, current=50) is None and appeals == [7]
     report.passed = False  # the window closed: the report decides
     assert robot._follow_defence(7, job, entry, current=150) is None and appeals == [7]
+
+
+# ---------------------------------------------------------------- the jobs' gate (issue 14)
+
+
+def test_the_orderers_gate_comes_from_its_config(tmp_path: Path) -> None:
+    from agents.orderer.config import load_orderer_config
+
+    cfg = tmp_path / "so.toml"
+    head = 'name = "so"\n[account]\nmnemonic_env = "X"\n[order]\n'
+    cfg.write_text(head)
+    plain = load_orderer_config(cfg).order
+    assert (plain.min_provider_jobs, plain.min_provider_score_bps) == (0, 0)  # no gate
+    cfg.write_text(head + "min_provider_jobs = 3\nmin_provider_score = 0.6\n")
+    gated = load_orderer_config(cfg).order
+    assert (gated.min_provider_jobs, gated.min_provider_score_bps) == (3, 6_000)
+    for line, words in (
+        ("min_provider_score = 1.5", "'min_provider_score' is a score from 0 to 1, got 1.5"),
+        ("min_provider_jobs = -1", "'min_provider_jobs' must be >= 0, got -1"),
+    ):
+        cfg.write_text(head + line + "\n")
+        with pytest.raises(ConfigError, match=re.escape(words)):
+            load_orderer_config(cfg)
+
+
+def test_a_robot_passes_a_job_whose_gate_its_record_misses_without_a_commit() -> None:
+    """The robot checks its own record against the job's gate before anything is priced or
+    paid: one read of its record a round, none for a job without a gate."""
+    from types import SimpleNamespace
+
+    from agents.robot.agent import RobotAgent
+    from market import client as mk
+
+    fields = [f.name for f in mk.APP_SPEC.structs["Reputation"]]
+
+    class Chain:
+        reads = 0
+        record = mk.Reputation(**dict.fromkeys(fields, 0))
+
+        def reputation(self, address: str) -> mk.Reputation:
+            self.reads += 1
+            return self.record
+
+        def __getattr__(self, name: str):  # a commit, or any other call, would be a failure
+            raise AssertionError(f"the robot called market.{name}")
+
+    class NoPlanner:
+        def quote(self, hexagon):
+            raise AssertionError("a gated-out job is not priced")
+
+    chain = Chain()
+    robot = object.__new__(RobotAgent)
+    robot.market, robot.address, robot._own_record = chain, "ROBOT", None
+    robot.state = RobotState(robot="r", address="ROBOT", app_id=1)
+    robot.config = SimpleNamespace(max_queue=4, min_orderer_score=0.0)
+    robot.site = SimpleNamespace(hexagon_of=lambda cell: "hexagon")
+    robot.planner = NoPlanner()
+    robot.save = lambda: None
+
+    def job(**gate: int) -> SimpleNamespace:
+        detail = mk.Detail(resolution_mm=50, min_coverage=900, **gate)
+        return SimpleNamespace(
+            status=mk.Status.OPEN, commit_end=20, cell_id=7, orderer="SO", detail=detail
+        )
+
+    line = robot._consider(1, job(min_jobs=1), current=10)
+    assert line == "job 1: pass (the job asks for 1 paid jobs, our record has 0)"
+    assert robot.state.entry(1).phase == JobPhase.PASSED
+    line = robot._consider(2, job(min_score_bps=5_001), current=10)
+    assert line == "job 2: pass (the job asks for a score of 5001 bps, our record scores 5000)"
+    assert chain.reads == 1  # one read in the round
+    assert robot._gate_problem(job(), current=11) is None and chain.reads == 1  # no gate
+    assert robot._gate_problem(job(min_score_bps=5_000), current=11) is None  # the new prior
+    chain.record = mk.Reputation(**{**dict.fromkeys(fields, 0), "accepted": 1})
+    assert robot._gate_problem(job(min_jobs=1, min_score_bps=6_666), current=12) is None
+    assert chain.reads == 3  # read again in each new round
