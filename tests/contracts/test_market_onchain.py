@@ -489,6 +489,7 @@ def test_rekey_to_and_close_to_are_refused(chain, market, orderer, robots) -> No
     job_id = open_job(market, orderer.address, commits=1, reveals=1)
     amount = mk.bid_payment(market.bond_for(MAX_PRICE))
     boxes = [mk.job_box(job_id), mk.bid_box(job_id, robot), mk.provider_box(robot)]
+    boxes.append(mk.reputation_box(robot))  # the job's gate reads the bidder's record
     sealed = mk.commitment(job_id, robot, 10, mk.new_salt())
 
     rekeying = TransactionWithSigner(
