@@ -326,11 +326,20 @@ class OrdererAgent:
             actions.append(
                 f"cell {_nth(record, cell)}: job {result.value} open, "
                 f"{format_algo(record.max_price_microalgo)} escrowed (each bid bonds "
-                f"{format_algo(self.market.bond_for(record.max_price_microalgo))})"
+                f"{format_algo(self.market.bond_for(record.max_price_microalgo))}"
+                f"{self._gate_text()})"
             )
             if record.mode == "sequential":
                 break
         return actions
+
+    def _gate_text(self) -> str:
+        """The bidders' gate of the jobs this orderer opens, for its job lines ("" for none)."""
+        jobs = self.config.order.min_provider_jobs
+        score = self.config.order.min_provider_score_bps
+        if jobs == 0 and score == 0:
+            return ""
+        return f"; bidders need {jobs} paid job(s) and a score of {score / 10_000:.4g}"
 
     def _track(self, record: OrderRecord, cell: int, job_id: int, current: int) -> None:
         record.jobs[str(cell)] = job_id

@@ -288,16 +288,22 @@ def test_a_defending_robot_appeals_a_failing_report_inside_the_window() -> None:
 
 
 def test_the_orderers_gate_comes_from_its_config(tmp_path: Path) -> None:
+    from agents.orderer.agent import OrdererAgent
     from agents.orderer.config import load_orderer_config
 
     cfg = tmp_path / "so.toml"
     head = 'name = "so"\n[account]\nmnemonic_env = "X"\n[order]\n'
-    cfg.write_text(head)
-    plain = load_orderer_config(cfg).order
+    cfg.with_name("plain.toml").write_text(head)
+    plain = load_orderer_config(cfg.with_name("plain.toml")).order
     assert (plain.min_provider_jobs, plain.min_provider_score_bps) == (0, 0)  # no gate
     cfg.write_text(head + "min_provider_jobs = 3\nmin_provider_score = 0.6\n")
-    gated = load_orderer_config(cfg).order
-    assert (gated.min_provider_jobs, gated.min_provider_score_bps) == (3, 6_000)
+    gated = load_orderer_config(cfg)
+    assert (gated.order.min_provider_jobs, gated.order.min_provider_score_bps) == (3, 6_000)
+    orderer = object.__new__(OrdererAgent)  # its job lines say what the bidders need
+    orderer.config = gated
+    assert orderer._gate_text() == "; bidders need 3 paid job(s) and a score of 0.6"
+    orderer.config = load_orderer_config(cfg.with_name("plain.toml"))
+    assert orderer._gate_text() == ""
     for line, words in (
         ("min_provider_score = 1.5", "'min_provider_score' is a score from 0 to 1, got 1.5"),
         ("min_provider_jobs = -1", "'min_provider_jobs' must be >= 0, got -1"),
