@@ -200,6 +200,7 @@ def job_of(orderer: str):
     return SimpleNamespace(
         status=mk.Status.OPEN, commit_end=100, reveal_end=150, cell_id=4, orderer=orderer,
         max_price=1_000_000, bond=100_000, windows=windows,
+        detail=mk.Detail(resolution_mm=50, min_coverage=900),  # no bidders' gate
     )  # fmt: skip
 
 
