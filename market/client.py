@@ -146,7 +146,7 @@ class Outcome(IntEnum):
 class Detail(_SpecDetail):
     """A job's requirements (`create_job`): of the map, `resolution_mm` and `min_coverage`; of a
     bidder, the gate `min_jobs` (paid jobs on its record) and `min_score_bps` (its score in basis
-    points, `gate_figures`). The gate defaults to 0 and 0, as on chain: no gate."""
+    points, `score_bps`). The gate defaults to 0 and 0, as on chain: no gate."""
 
     min_jobs: int = 0
     min_score_bps: int = 0
@@ -302,13 +302,6 @@ def gate_problem(record: Reputation | None, detail: Detail) -> str | None:
         return f"the job asks for {detail.min_jobs} paid jobs, our record has {jobs}"
     if score < detail.min_score_bps:
         return f"the job asks for a score of {detail.min_score_bps} bps, our record scores {score}"
-    return None
-
-
-def detail_problem(detail: Detail) -> str | None:
-    """Why `create_job` would refuse this gate (one line), or None."""
-    if detail.min_score_bps > BPS:
-        return f"min_score_bps is at most {BPS:,} (basis points), got {detail.min_score_bps}"
     return None
 
 
@@ -963,9 +956,12 @@ class Market:
             payment = self._payment(sender, bid_payment(int(self._require_job(job_id).bond)))
         pay = payment
         sealed = sealed if sealed is not None else commitment(job_id, sender, price, salt)
-        # The bidder's record box: the job's gate reads it.
-        boxes = [job_box(job_id), bid_box(job_id, sender), provider_box(sender)]
-        boxes.append(reputation_box(sender))
+        boxes = [
+            job_box(job_id),
+            bid_box(job_id, sender),
+            provider_box(sender),
+            reputation_box(sender),  # the job's gate reads the bidder's record
+        ]
         return self._group().commit_bid((job_id, sealed, pay), self._params(sender, boxes=boxes))
 
     def commit_bid(

@@ -453,6 +453,28 @@ def test_the_orderer_cannot_bid_on_its_own_job(market: OfflineMarket) -> None:
     assert market.job(job_id).bids == 0
 
 
+def test_the_bidders_gate_reads_the_bidders_record(market: OfflineMarket) -> None:
+    """Issue 14: a new identity (its record all zeros, or no record box at all) has no paid job
+    and scores 5,000; a job's gate refuses it below those, before any money moves. The devnet
+    tests: test_market_gate.py."""
+    so = market.account()
+    (robot,) = registered(market, 1)
+    jobs = market.create_job(so, detail=detail(50, 900, min_jobs=1))
+    with reject("too few paid jobs for the job's gate"):
+        market.commit(robot, jobs, 1, SALT)
+    score = market.create_job(so, detail=detail(50, 900, min_score_bps=5_001))
+    with reject("score below the job's gate"):
+        market.commit(robot, score, 1, SALT)
+    assert market.job(jobs).bids == market.job(score).bids == 0
+    prior = market.create_job(so, detail=detail(50, 900, min_score_bps=5_000))
+    record = b"r" + robot.bytes.value
+    assert market.box_value(record) == bytes(48)  # registration made it, all zeros
+    market.ctx.ledger.delete_box(market.app, record)
+    assert market.box_value(record) is None
+    market.commit(robot, prior, 1, SALT)  # no record box counts as zeros: 5,000 passes
+    assert market.bid(prior, robot) is not None
+
+
 def test_reveal_bid_checks_window_commitment_and_price(market: OfflineMarket) -> None:
     so = market.account()
     robot, other = registered(market, 2)
