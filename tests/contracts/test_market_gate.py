@@ -191,10 +191,9 @@ def test_a_sunk_record_is_refused_and_the_gate_traps_no_bond(chain, market) -> N
     robot = provider(chain, market, "Sinking Works", algos=20)
     orderer = chain.new_account(40)
     books = Books(chain, market, [orderer.address, robot.address])
-    paid_job(chain, market, books, orderer, robot)  # score 6,666
     sealed = open_job(market, books, orderer, gate())
     commit(market, books, sealed, robot, PRICE)  # never opened
-    gated = open_job(market, books, orderer, gate(min_score_bps=6_000), reveal=30)
+    gated = open_job(market, books, orderer, gate(min_score_bps=5_000), reveal=30)  # a newcomer's
     salt = commit(market, books, gated, robot, PRICE)
     land_at(chain, market.job(sealed).reveal_end + 1)
     books(market.close_auction(orderer.address, sealed), orderer.address)
@@ -202,15 +201,15 @@ def test_a_sunk_record_is_refused_and_the_gate_traps_no_bond(chain, market) -> N
     bond = int(market.bond_for(5 * ALGO))
     assert books.burned() == bond
     record = market.reputation(robot.address)
-    assert (record.unrevealed, mk.score_bps(record)) == (1, 5_000)  # (1 + 1) x 10,000 // 4
-    later = open_job(market, books, orderer, gate(min_score_bps=6_000))
+    assert (record.unrevealed, mk.score_bps(record)) == (1, 3_333)  # 10,000 // 3
+    later = open_job(market, books, orderer, gate(min_score_bps=5_000))
     refused(chain, market, robot, later, "score below the job's gate")
     assert market.job(gated).status == mk.Status.OPEN  # its reveal window is still ahead
     win_and_deliver(chain, market, books, gated, orderer, robot, PRICE, salt)
     books(market.reclaim(orderer.address, sealed), orderer.address)
     expire_and_reclaim(chain, market, books, later, orderer)
-    assert books.delta(robot.address) == 2 * PRICE - bond  # two paid maps, one sealed bond
-    assert books.delta(orderer.address) == -(2 * PRICE + 2 * mk.MINT_RESERVE)
+    assert books.delta(robot.address) == PRICE - bond  # its map paid, its sealed bond burned
+    assert books.delta(orderer.address) == -(PRICE + mk.MINT_RESERVE)
     books.check_conserved()
 
 
