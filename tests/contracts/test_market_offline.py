@@ -34,12 +34,13 @@ from offline_market import (
     bond_of,
     bounds,
     create,
+    detail,
     make_rules,
 )
 
 from contracts.mapping_market import contract as market_contract
 from contracts.mapping_market.contract import MappingMarket
-from contracts.mapping_market.types import Detail, Grid
+from contracts.mapping_market.types import Grid
 from market import client as client
 
 SALT = b"\x5a" * 32
@@ -357,21 +358,22 @@ def test_create_job_accepts_cells_of_every_kind(market: OfflineMarket) -> None:
     [
         ({"max_price": 0}, "max_price must be positive"),
         (
-            {"detail": Detail(resolution_mm=arc4.UInt64(0), min_coverage=arc4.UInt64(900))},
+            {"detail": detail(0, 900)},
             "positive",
         ),
         (
-            {"detail": Detail(resolution_mm=arc4.UInt64(101), min_coverage=arc4.UInt64(900))},
+            {"detail": detail(101, 900)},
             "resolution below the market's",
         ),
         (
-            {"detail": Detail(resolution_mm=arc4.UInt64(50), min_coverage=arc4.UInt64(499))},
+            {"detail": detail(50, 499)},
             "coverage below the market's",
         ),
         (
-            {"detail": Detail(resolution_mm=arc4.UInt64(50), min_coverage=arc4.UInt64(1_001))},
+            {"detail": detail(50, 1_001)},
             "per mille",
         ),
+        ({"detail": detail(50, 900, min_score_bps=10_001)}, "min_score_bps is at most 10,000"),
         (
             {"grid": Grid(m=arc4.UInt64(3), n=arc4.UInt64(2), radius_m=arc4.UInt64(1_737_400))},
             "not this market's grid",
@@ -386,8 +388,8 @@ def test_create_job_rejections(market: OfflineMarket, change: dict, message: str
 def test_create_job_accepts_detail_at_the_market_floor(market: OfflineMarket) -> None:
     so = market.account()
     for resolution, coverage in ((100, 500), (1, 1_000)):
-        detail = Detail(resolution_mm=arc4.UInt64(resolution), min_coverage=arc4.UInt64(coverage))
-        job = market.job(market.create_job(so, detail=detail))
+        wanted = detail(resolution, coverage)
+        job = market.job(market.create_job(so, detail=wanted))
         assert (job.detail.resolution_mm, job.detail.min_coverage) == (resolution, coverage)
 
 
@@ -449,6 +451,28 @@ def test_the_orderer_cannot_bid_on_its_own_job(market: OfflineMarket) -> None:
     with reject("the orderer cannot bid on its own job"):
         market.commit(so, job_id, 0, SALT)
     assert market.job(job_id).bids == 0
+
+
+def test_the_bidders_gate_reads_the_bidders_record(market: OfflineMarket) -> None:
+    """Issue 14: a new identity (its record all zeros, or no record box at all) has no paid job
+    and scores 5,000; a job's gate refuses it below those, before any money moves. The devnet
+    tests: test_market_gate.py."""
+    so = market.account()
+    (robot,) = registered(market, 1)
+    jobs = market.create_job(so, detail=detail(50, 900, min_jobs=1))
+    with reject("too few paid jobs for the job's gate"):
+        market.commit(robot, jobs, 1, SALT)
+    score = market.create_job(so, detail=detail(50, 900, min_score_bps=5_001))
+    with reject("score below the job's gate"):
+        market.commit(robot, score, 1, SALT)
+    assert market.job(jobs).bids == market.job(score).bids == 0
+    prior = market.create_job(so, detail=detail(50, 900, min_score_bps=5_000))
+    record = b"r" + robot.bytes.value
+    assert market.box_value(record) == bytes(48)  # registration made it, all zeros
+    market.ctx.ledger.delete_box(market.app, record)
+    assert market.box_value(record) is None
+    market.commit(robot, prior, 1, SALT)  # no record box counts as zeros: 5,000 passes
+    assert market.bid(prior, robot) is not None
 
 
 def test_reveal_bid_checks_window_commitment_and_price(market: OfflineMarket) -> None:
