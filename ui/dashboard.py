@@ -494,6 +494,8 @@ class Dashboard:
                 "reveal_end": int(box.reveal_end),
                 "min_coverage_permille": int(box.detail.min_coverage),
                 "resolution_mm": int(box.detail.resolution_mm),
+                "min_jobs": int(box.detail.min_jobs),  # the bidders' gate (0 and 0: none)
+                "min_score_bps": int(box.detail.min_score_bps),
             }
             if record is None:
                 out["cell_id"] = int(box.cell_id)

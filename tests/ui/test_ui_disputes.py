@@ -421,6 +421,24 @@ def test_the_page_shows_the_dispute_its_spots_and_the_reputations(browser, live,
     m.report(side.auditor.address, job_id, scores, _put(side.store, {"scores": scores}))
     _settled(side, job_id, lambda e: e["stage"] == "reported" and e["audit"])
     side.dashboard.default_centre = cell  # no site: the page opens around the disputed cell
+    gated = m.create_job(  # a job only robots with a record may bid on
+        side.orderer.address,
+        int(m.goldberg_grid().latlon_to_cell(-10.0, 30.2)),
+        max_price=ALGO,
+        detail=mk.Detail(50, 900, min_jobs=2, min_score_bps=6000),
+        windows=mk.Windows(commit=10, reveal=10, delivery=100, accept=300),
+    ).value
+    status, shown = side.call("GET", f"/api/jobs/{gated}")
+    assert status == 200, shown
+    box = m.job(gated)
+    assert (
+        (shown["chain"]["min_jobs"], shown["chain"]["min_score_bps"])
+        == (
+            int(box.detail.min_jobs),
+            int(box.detail.min_score_bps),
+        )
+        == (2, 6000)
+    )
 
     page = browser.new_page()
     errors: list[str] = []
@@ -447,6 +465,10 @@ def test_the_page_shows_the_dispute_its_spots_and_the_reputations(browser, live,
         page.screenshot(
             path=str(browser_tests.OUT / "dashboard-disputes-market.png"), full_page=True
         )
+        page.locator(f'#jobs-table tr[data-job="{gated}"] button').click()
+        expect(page.locator("#job-gate")).to_contain_text("at least 2 paid job(s)")
+        expect(page.locator("#job-gate")).to_contain_text("scoring at least 0.60")
+        page.click("#tab-market")
         row.locator("button").click()
         expect(page.locator("#dispute-stage")).to_have_attribute("data-stage", "reported")
         expect(page.locator("#dispute-audit")).to_contain_text("7 of 8 spots agree")

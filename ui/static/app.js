@@ -891,6 +891,12 @@ function renderJob(j) {
       " (round ", h("span", { id: "job-round" }, now), `; budget ${algo(j.max_price)}` + (j.bond ? `, bond ${algo(j.bond)} per bid)` : ")")),
     timeline, table,
   ];
+  const gate = j.chain || {};
+  if (gate.min_jobs || gate.min_score_bps) {
+    parts.splice(2, 0, h("p", { class: "help", id: "job-gate" },
+      `Only robots with at least ${gate.min_jobs} paid job(s) and a record scoring at least ` +
+      `${(gate.min_score_bps / 10000).toFixed(2)} may bid (the job's gate; a new identity scores 0.50).`));
+  }
   if (j.tx && Object.keys(j.tx).length) parts.splice(2, 0, h("p", { class: "help", id: "job-txs" }, "Transactions:", txLinks(j.tx)));
   if (j.winner) parts.push(h("p", { id: "job-winner" }, `Awarded to ${who(j.winner_name, j.winner)} at ${algo(j.price)}.`));
   if (j.asset && j.asset_destroyed) {
