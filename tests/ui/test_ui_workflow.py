@@ -370,13 +370,17 @@ def test_transaction_ids_link_to_the_explorer(page, live, held):
 # ---------------------------------------------------------------------- the map
 
 
-SCREEN_WIDTH_JS = """el => {
-    // the on-screen distance between the leftmost and rightmost points of a shape's geometry
-    // (strokes, focus and selection outlines left out)
-    const ctm = el.getScreenCTM(), b = el.getBBox(), svg = el.ownerSVGElement;
-    const at = (x, y) => { const p = svg.createSVGPoint(); p.x = x; p.y = y; return p.matrixTransform(ctm); };
-    const a = at(b.x, b.y), z = at(b.x + b.width, b.y);
-    return Math.hypot(z.x - a.x, z.y - a.y);
+SCREEN_WIDTHS_JS = """selectors => {
+    // the on-screen distance between the leftmost and rightmost points of each shape's geometry
+    // (strokes, focus and selection outlines left out), all in one turn of the page's script:
+    // the map redraws on its own polls, and a shape found in one call may be replaced by the next
+    const width = (el) => {
+        const ctm = el.getScreenCTM(), b = el.getBBox(), svg = el.ownerSVGElement;
+        const at = (x, y) => { const p = svg.createSVGPoint(); p.x = x; p.y = y; return p.matrixTransform(ctm); };
+        const a = at(b.x, b.y), z = at(b.x + b.width, b.y);
+        return Math.hypot(z.x - a.x, z.y - a.y);
+    };
+    return selectors.map((sel) => width(document.querySelector(sel)));
 }"""
 
 
@@ -386,12 +390,14 @@ def test_the_scale_bar_measures_the_cells_as_drawn(page, live):
     bar = page.locator("#scale-bar")
     metres = float(bar.get_attribute("data-metres"))
     assert bar.locator("text").text_content() == f"{metres:g} m"
-    bar_px = bar.locator("path").evaluate(SCREEN_WIDTH_JS)
     # a cell's width on screen against its width in metres (the area's polygons, from the API)
     area = {c["id"]: c for c in live.call("GET", "/api/area")[1]["cells"]}
     centre = live.box.seven[0]
     xs = [p[0] for p in area[centre]["polygon"]]
-    cell_px = cell(page, centre).locator("polygon").evaluate(SCREEN_WIDTH_JS)
+    expect(cell(page, centre)).to_be_visible()
+    bar_px, cell_px = page.evaluate(
+        SCREEN_WIDTHS_JS, ["#scale-bar path", f'#map .cell[data-cell="{centre}"] polygon']
+    )
     assert bar_px / metres == pytest.approx(cell_px / (max(xs) - min(xs)), rel=0.01)
     assert bar_px > 40  # a bar a person can read
 
