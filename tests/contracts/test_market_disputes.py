@@ -177,6 +177,7 @@ def test_a_random_bytes_delivery_is_refunded_to_the_orderer(chain, market, terms
         chain, market, pool, "Junk Maps", JUNK
     )
     assert drawn in {a.address for a in pool}
+    audits_before = market.reputation(drawn).audits_done  # the pool is the module's
     books(market.report(drawn, job_id, [0] * SPOTS, REPORT), drawn)
     dispute = market.dispute(job_id)
     assert (dispute.stage, dispute.passed, dispute.passes) == (mk.DisputeStage.REPORTED, False, 0)
@@ -197,7 +198,7 @@ def test_a_random_bytes_delivery_is_refunded_to_the_orderer(chain, market, terms
     assert market.map_of_cell(job.cell_id) is None  # the registry never names the junk
     assert not asset_exists(chain, job.asset)  # the NFT is destroyed
     assert market.reputation(junk.address).disputes_lost == 1
-    assert market.reputation(drawn).audits_done == 1
+    assert market.reputation(drawn).audits_done == audits_before + 1
     assert market.orderer_record(orderer.address).rejections_upheld == 1
 
 
@@ -244,6 +245,7 @@ def test_a_lazy_auditors_pass_of_junk_is_overturned_and_earns_it_nothing(
     orderer, junk, arbiter_account, books, job_id, job, drawn = audited_job(
         chain, market, pool, "Junk Maps Two", JUNK
     )
+    overturned_before = market.reputation(drawn).audits_overturned  # the pool is the module's
     books(market.report(drawn, job_id, [1000] * SPOTS, REPORT), drawn)  # never looked
     assert market.dispute(job_id).passed
     books(market.appeal(orderer.address, job_id), orderer.address)
@@ -262,7 +264,7 @@ def test_a_lazy_auditors_pass_of_junk_is_overturned_and_earns_it_nothing(
     assert books.burned() == bond
     books.check_conserved()
     assert market.map_of_cell(job.cell_id) is None
-    assert market.reputation(drawn).audits_overturned == 1
+    assert market.reputation(drawn).audits_overturned == overturned_before + 1
 
 
 def test_an_auditor_overturned_on_the_winners_appeal_pays_the_winner_its_fee(
@@ -274,6 +276,7 @@ def test_an_auditor_overturned_on_the_winners_appeal_pays_the_winner_its_fee(
     orderer, honest, arbiter_account, books, job_id, job, drawn = audited_job(
         chain, market, pool, "Honest Rovers Two", GOOD_MAP
     )
+    overturned_before = market.reputation(drawn).audits_overturned  # the pool is the module's
     books(market.report(drawn, job_id, [0] * SPOTS, REPORT), drawn)
     assert not market.dispute(job_id).passed
     books(market.appeal(honest.address, job_id), honest.address)
@@ -294,7 +297,7 @@ def test_an_auditor_overturned_on_the_winners_appeal_pays_the_winner_its_fee(
     assert books.delta(arbiter_account) == terms.appeal_fee
     assert books.burned() == burned
     books.check_conserved()
-    assert market.reputation(drawn).audits_overturned == 1
+    assert market.reputation(drawn).audits_overturned == overturned_before + 1
 
 
 def test_the_winner_conceding_refunds_the_orderer(chain, market, terms) -> None:
@@ -343,14 +346,16 @@ def test_a_silent_winner_concedes_and_a_silent_orderer_loses(chain, market, term
     books.check_conserved()
 
 
-def test_a_silent_auditor_forfeits_its_stake_and_another_is_drawn(chain, market, terms) -> None:
+def test_a_silent_auditor_forfeits_its_stake_and_another_is_drawn(
+    chain, terms, arbiter, tmp_path
+) -> None:
     """The drawn auditor never reports: its stake is burned, its deposits come back, it leaves
     the pool, and the next draw picks the other member; the audit then runs as usual."""
+    market = new_market(  # its own, for a pool of exactly two; the module's pool stays whole
+        chain, tmp_path, rules=DEFAULT_RULES, name="Two", disputes=terms, arbiter=arbiter.address
+    )
     orderer = chain.new_account(40)
     robot = provider(chain, market, "Honest Rovers")
-    while market.pool_size():  # a pool of exactly two members for this test
-        member = market.pool_member(0)
-        market.leave_audit_pool(member)
     lazy, diligent = provider(chain, market, "Lazy Audits"), provider(chain, market, "Diligent")
     people = [orderer.address, robot.address, lazy.address, diligent.address]
     books = Books(chain, market, people)
@@ -409,10 +414,7 @@ def test_no_auditor_and_a_silent_arbiter_give_everyone_their_money_back(
     books.check_conserved()
 
 
-def test_only_the_parties_act_at_each_stage(chain, market) -> None:
-    # its own auditors: another test empties the module's pool on purpose
-    auditor(chain, market, "Rille Checks")
-    auditor(chain, market, "Regolith Audits")
+def test_only_the_parties_act_at_each_stage(chain, market, pool) -> None:
     orderer, stranger = chain.new_account(40), chain.new_account(5)
     robot = provider(chain, market, "Honest Rovers")
     books = Books(chain, market, [orderer.address, robot.address])
