@@ -43,7 +43,9 @@ def plain(value: Any) -> Any:
     return value
 
 
-def subscribed_events(chain, app_id: int, after_round: int) -> list[tuple[int, str, Any]]:
+def subscribed_events(
+    chain, app_id: int, *, after_round: int, last_round: int
+) -> list[tuple[int, str, Any]]:
     watermark = {"round": after_round}
     subscriber = AlgorandSubscriber(
         {
@@ -59,8 +61,7 @@ def subscribed_events(chain, app_id: int, after_round: int) -> list[tuple[int, s
         chain.algorand.client.algod,
     )
     found = []
-    last = chain.last_round()
-    while watermark["round"] < last:
+    while watermark["round"] < last_round:
         result = subscriber.poll_once()
         for block in result.get("block_metadata") or []:
             assert len(block["seed"]) == 44 and "rewards_calculation_round" in block["rewards"]
@@ -69,12 +70,13 @@ def subscribed_events(chain, app_id: int, after_round: int) -> list[tuple[int, s
                 found.append(
                     (txn["confirmed-round"], event["event_name"], plain(event["args_by_name"]))
                 )
-    return found
+    return [f for f in found if f[0] <= last_round]
 
 
 @pytest.fixture(scope="module")
-def story(chain, tmp_path_factory) -> tuple[mk.Market, int]:
-    """A market and its first story: two providers, one auction, the loser's bond settled."""
+def story(chain, tmp_path_factory) -> tuple[mk.Market, int, int]:
+    """A market and its first story: two providers, one auction, the loser's bond settled;
+    with the rounds just before and at its end (other tests add to the market later)."""
     market = new_market(chain, tmp_path_factory.mktemp("deploy"), name="SubscribedMarket")
     start = chain.last_round()
     orderer = chain.new_account(30)
@@ -85,13 +87,13 @@ def story(chain, tmp_path_factory) -> tuple[mk.Market, int]:
     bids = [(robots[0], 900_000, True), (robots[1], 700_000, True)]
     auction = run_auction(market, chain, books, orderer, bids, moon_cell(77, 7))
     settle_losers(market, books, auction, robots)
-    return market, start
+    return market, start, chain.last_round()
 
 
 def test_the_subscriber_finds_the_events_the_event_follower_finds(chain, story) -> None:
-    market, start = story
+    market, start, end = story
     follower = EventFollower(chain.algorand, market.app_id, next_round=start + 1)
-    followed = [(e.round, e.event.name, plain(e.event.args)) for e in follower.poll()]
+    followed = [(e.round, e.event.name, plain(e.event.args)) for e in follower.poll(last_round=end)]
     names = [name for _, name, _ in followed]
     assert names == [
         "ProviderRegistered",
@@ -104,7 +106,7 @@ def test_the_subscriber_finds_the_events_the_event_follower_finds(chain, story) 
         "Awarded",
         "BidSettled",
     ]
-    assert subscribed_events(chain, market.app_id, start) == followed
+    assert subscribed_events(chain, market.app_id, after_round=start, last_round=end) == followed
 
 
 def request_counts(chain) -> dict[str, int]:
@@ -113,7 +115,7 @@ def request_counts(chain) -> dict[str, int]:
 
 
 def test_a_follower_at_the_tip_costs_one_long_poll_and_one_block_per_round(chain, story) -> None:
-    market, _ = story
+    market, _, _ = story
     follower = EventFollower(chain.algorand, market.app_id, next_round=chain.last_round() + 1)
     late = chain.new_account(20)
     market.register_provider(late.address, "Late Robotics")
@@ -135,7 +137,7 @@ def test_a_follower_at_the_tip_costs_one_long_poll_and_one_block_per_round(chain
 
 
 def test_a_jobs_bids_are_one_paged_read_of_its_own_boxes(chain, story) -> None:
-    market, _ = story
+    market, _, _ = story
     job_id = market.job_count()
     job = market.job(job_id)
     assert job is not None and job.status == mk.Status.AWARDED
