@@ -239,7 +239,8 @@ class RobotAgent:
                 self._write_status(current)
                 return Tick(current, actions)
         job_count = self._jobs_seen = self.market.job_count()
-        for job_id in range(self.state.scan_from, job_count + 1):
+        looked_at = self._jobs_to_look_at(job_count)
+        for job_id in looked_at:
             action = self._step_job(job_id, current)
             if action:
                 actions.append(action)
@@ -253,7 +254,7 @@ class RobotAgent:
         action = self._maybe_survey(current)
         if action:
             actions.append(action)
-        self._advance_scan(job_count)
+        self._keep_watching(looked_at, job_count)
         self._write_status(current)
         return Tick(current, [a for a in actions if a])
 
@@ -1248,20 +1249,52 @@ class RobotAgent:
 
     # ------------------------------------------------------------------ bookkeeping
 
-    def _advance_scan(self, job_count: int) -> None:
-        """Move the scan start past jobs that need nothing more from this robot."""
-        moved = False
-        while self.state.scan_from <= job_count:
-            entry = self.state.entry(self.state.scan_from)
-            if entry is not None and entry.phase not in TERMINAL_PHASES:
-                break
-            if entry is None:
-                job = self._job_in_auction(self.state.scan_from, self._round())
-                if job is not None and job.status == Status.OPEN:
-                    break
-            self.state.scan_from += 1
-            moved = True
-        if moved:
+    def _jobs_to_look_at(self, job_count: int) -> list[int]:
+        """The jobs a tick steps: the ones watched (unfinished ones of ours, auctions we may still
+        bid in or are waiting on) and every job created since the last tick. A job passed over
+        for good (closed, or its windows gone by without a bid of ours) is not read again, so a
+        tick's reads grow with the robot's own work and the open auctions, not with history."""
+        if self.state.seen_to == 0 and not self.state.jobs and job_count:
+            self.state.seen_to = self._first_job_in_reach(job_count) - 1
+        ours = (int(k) for k, e in self.state.jobs.items() if e.phase not in TERMINAL_PHASES)
+        watched = set(self.state.watching).union(ours)
+        return sorted(watched.union(range(self.state.seen_to + 1, job_count + 1)))
+
+    def _first_job_in_reach(self, job_count: int) -> int:
+        """A robot that joins a market with a history: the first job whose auction may still be
+        running, found by bisection on the ids (they grow with the creation round) instead of
+        reading every job once. A job created before the longest commit and reveal windows the
+        market allows cannot be in its auction; a job whose box is gone is settled, and is taken
+        as old too (at worst an older job still open is not bid on: nothing is owed on it)."""
+        rules = self.market.rules
+        reach = int(rules.commit.max_rounds) + int(rules.reveal.max_rounds)
+        oldest_open_round = self._round() - reach
+
+        def too_old(job_id: int) -> bool:
+            job = self.market.job(job_id)
+            return job is None or int(job.created_round) < oldest_open_round
+
+        low, high = 1, job_count + 1  # the answer is in [low, high]
+        while low < high:
+            middle = (low + high) // 2
+            if too_old(middle):
+                low = middle + 1
+            else:
+                high = middle
+        return low
+
+    def _keep_watching(self, looked_at: list[int], job_count: int) -> None:
+        """Of the jobs this tick stepped, keep those that may need the robot again."""
+
+        def may_need_us(job_id: int) -> bool:
+            entry = self.state.entry(job_id)
+            if entry is not None:
+                return entry.phase not in TERMINAL_PHASES
+            return job_id in self._auctions  # still open and in its windows (_job_in_auction)
+
+        watching = [j for j in looked_at if may_need_us(j)]
+        if watching != self.state.watching or job_count != self.state.seen_to:
+            self.state.watching, self.state.seen_to = watching, job_count
             self.save()
 
     def _write_status(self, current: int) -> None:

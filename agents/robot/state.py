@@ -14,7 +14,8 @@ from typing import Any
 
 from agents.durable import load_state, write_json_atomic
 
-STATE_VERSION = 2  # 2: typed map results (MappedJob), one name for the metadata digest
+STATE_VERSION = 3  # 2: typed map results (MappedJob), one name for the metadata digest;
+# 3: the jobs looked at are `seen_to` and `watching` (version 2 kept one `scan_from`)
 
 
 class JobPhase(StrEnum):
@@ -168,7 +169,8 @@ class RobotState:
     address: str
     app_id: int
     pose: list[float] | None = None  # where the last mapped job left the robot
-    scan_from: int = 1  # jobs below this id need no more attention
+    seen_to: int = 0  # every job id up to this one has been looked at once
+    watching: list[int] = field(default_factory=list)  # ids up to seen_to that may need us still
     jobs: dict[str, JobEntry] = field(default_factory=dict)
     queue: list[int] = field(default_factory=list)  # won jobs, in mapping order
     registered: bool = False
@@ -195,6 +197,8 @@ class RobotState:
     def from_json(cls, data: dict[str, Any]) -> RobotState:
         data = dict(data)
         data.pop("version", None)
+        if "scan_from" in data:  # a version-2 ledger: ids from scan_from on are looked at again
+            data["seen_to"] = int(data.pop("scan_from")) - 1
         jobs = {k: _entry(JobEntry, JobPhase, v) for k, v in data.pop("jobs", {}).items()}
         surveys = {
             k: _entry(SurveyEntry, SurveyPhase, v) for k, v in data.pop("surveys", {}).items()

@@ -237,6 +237,19 @@ def test_robot_state_json_is_plain(tmp_path: Path) -> None:
     assert RobotState.from_json(data) == state
 
 
+def test_a_version_2_ledger_looks_again_at_the_jobs_its_scan_had_not_passed() -> None:
+    """Version 2 kept one `scan_from` (every job below it finished for this robot); version 3
+    keeps the jobs looked at (`seen_to`) and those still watched. An old ledger loads with every
+    job from its scan_from on to be looked at again once, so nothing it still owes is missed."""
+    old = {"robot": "r1", "address": "ADDR", "app_id": 5, "scan_from": 12, "version": 2}
+    old["jobs"] = {"14": {"cell_id": 9, "phase": "won"}}
+    state = RobotState.from_json(old)
+    assert (state.seen_to, state.watching) == (11, [])
+    assert state.entry(14).phase == JobPhase.WON
+    again = RobotState.from_json(json.loads(json.dumps(state.to_json())))
+    assert again == state and "scan_from" not in state.to_json()
+
+
 def test_the_quiet_spell_line_reads_nothing_from_the_chain() -> None:
     """`run` logs it outside its outage handling: a chain read there made robots exit during a
     devnet outage (found by scripts/soak.py), instead of riding the outage out."""
