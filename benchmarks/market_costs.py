@@ -1,6 +1,6 @@
 """What one MappingMarket job costs, for n bidders, and each method's opcode budget headroom.
 
-    python benchmarks/market_costs.py [--bidders 1,2,4,8]
+    python benchmarks/market_costs.py [--bidders 1,2,4,8] [--json OUT]
 
 Runs on the network the environment names (a private embedded devnet when ALGOD_SERVER is
 unset): deploys a market, runs one complete job per n (every bidder commits and reveals, the
@@ -12,6 +12,10 @@ winner delivers, the orderer accepts, the losers' bonds are settled) plus the ot
 2. per method: transactions in its group, fee, opcodes used and headroom against the 700-opcode
    budget of its one app call.
 
+`--json OUT` also writes both tables' figures, and each job's block bytes (the encoded length
+of its transactions as the blocks hold them, which MainNet's block size limit counts), for
+benchmarks/mainnet_model.py.
+
 Opcodes come from simulate's `app-budget-consumed` where the network reports it. The embedded
 devnet's simulate does not, so there the figure is measured by exhaustion: a burner app call that
 loops until the group's pooled budget runs out is appended to the group, and the method's cost is
@@ -22,12 +26,13 @@ N"); the burner's own cost is exact by construction, so the figure is exact too.
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import sys
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -35,6 +40,7 @@ sys.path.insert(0, str(ROOT))
 
 from algokit_utils import AppCallParams, AppCreateParams  # noqa: E402
 from algosdk.transaction import OnComplete  # noqa: E402
+from msgpack import Unpacker  # noqa: E402
 
 from deploy.market import DEFAULT_DISPUTE_RULES, DEFAULT_RULES, MarketConfig, deploy_market  # noqa: E402
 from fleet.chain import ChainSession, chain_session  # noqa: E402
@@ -177,6 +183,39 @@ class JobCost:
     bidders_in: int
     kept: int
     seconds: float
+    groups: int = 0  # groups sent: one POST /v2/transactions each
+    block_bytes: int = 0  # the job's transactions as its blocks encode them (`block_txn_sizes`)
+
+
+def block_txn_sizes(chain: ChainSession, rnd: int) -> list[int]:
+    """The encoded length of each transaction of block `rnd`, ApplyData included: what
+    go-algorand adds up against the consensus' MaxTxnBytesPerBlock. Read off algod's msgpack
+    block as it is, without decoding and encoding it again (which could change its bytes)."""
+    raw = chain.algorand.client.algod.block_info(rnd, response_format="msgpack")
+    reader = Unpacker(raw=True, strict_map_key=False)
+    reader.feed(raw)
+    for _ in range(reader.read_map_header()):
+        if reader.unpack() != b"block":
+            reader.skip()
+            continue
+        for _ in range(reader.read_map_header()):
+            if reader.unpack() != b"txns":
+                reader.skip()
+                continue
+            sizes = []
+            for _ in range(reader.read_array_header()):
+                start = reader.tell()
+                reader.skip()
+                sizes.append(reader.tell() - start)
+            return sizes
+        return []  # a block with no transactions has no "txns" key
+    raise RuntimeError(f"algod's block {rnd} has no block")
+
+
+def rounds_bytes(chain: ChainSession, first: int, last: int) -> tuple[int, int]:
+    """(transactions, their encoded bytes) in the blocks first..last."""
+    sizes = [n for rnd in range(first, last + 1) for n in block_txn_sizes(chain, rnd)]
+    return len(sizes), sum(sizes)
 
 
 def min_balance(chain: ChainSession, address: str) -> int:
@@ -260,7 +299,19 @@ def one_job(meter: Meter, orderer, robots, cell: int) -> JobCost:
         bidders_in=n * mk.bid_payment(market.bond_for(MAX_PRICE)),
         kept=min_balance(chain, market.address) - kept_before,
         seconds=time.perf_counter() - start,
+        groups=len(results),
+        block_bytes=job_block_bytes(chain, first_round + 1, results),
     )
+
+
+def job_block_bytes(chain: ChainSession, first: int, results: list[mk.CallResult]) -> int:
+    """The job's block bytes; on this benchmark's private chain nothing else sends, so the
+    blocks since the job began hold its transactions and none other (checked by their count)."""
+    txns, size = rounds_bytes(chain, first, chain.last_round())
+    sent = sum(len(r.tx_ids) for r in results)
+    if txns != sent:
+        raise RuntimeError(f"the job's blocks hold {txns} transactions, the job sent {sent}")
+    return size
 
 
 def awarded(meter: Meter, orderer, robot, cell: int, windows: mk.Windows) -> int:
@@ -379,6 +430,45 @@ def print_methods(meter: Meter, title: str) -> None:
         )
 
 
+@dataclass
+class Measured:
+    """What `measure` ran: the jobs, one per number of bidders, and every method's figures."""
+
+    jobs: list[JobCost]
+    meter: Meter
+
+    def to_json(self) -> dict:
+        market = self.meter.market
+        return {
+            "source": "benchmarks/market_costs.py",
+            "network": market.algorand.client.network().genesis_id,
+            "max_price": MAX_PRICE,
+            "bond": market.bond_for(MAX_PRICE),
+            "jobs": [asdict(j) for j in self.jobs],
+            "methods": {name: asdict(cost) for name, cost in sorted(self.meter.methods.items())},
+        }
+
+
+def measure(chain: ChainSession, bidders: list[int]) -> Measured:
+    """A new market on `chain`: one complete job per n of `bidders`, then the other paths."""
+    meter = metered_market(chain)
+    market = meter.market
+    orderer = chain.new_account(200)
+    robots = [chain.new_account(20) for _ in range(max(bidders))]
+    for i, r in enumerate(robots):
+        meter.send(
+            "register_provider",
+            lambda r=r, i=i: market.compose_register_provider(r.address, f"Company {i}"),
+        )
+    jobs = []
+    for k, n in enumerate(bidders):
+        print(f"job with {n} bidder(s) ...", flush=True)
+        jobs.append(one_job(meter, orderer, robots[:n], cell(10_000 + k)))
+    print("other paths ...", flush=True)
+    other_paths(meter, orderer, robots)
+    return Measured(jobs, meter)
+
+
 def parse_bidders(text: str) -> list[int]:
     try:
         values = [int(x) for x in text.split(",") if x]
@@ -394,24 +484,18 @@ def parse_bidders(text: str) -> list[int]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="benchmarks/market_costs.py", description=__doc__)
     parser.add_argument("--bidders", type=parse_bidders, default=[1, 2, 4, 8])
+    parser.add_argument(
+        "--json", type=Path, metavar="OUT", help="also write the figures to this JSON file"
+    )
     args = parser.parse_args(argv)
     with chain_session() as chain:
         print(f"network: {chain.algorand.client.network().genesis_id}", flush=True)
-        meter = metered_market(chain)
-        market = meter.market
-        orderer = chain.new_account(200)
-        robots = [chain.new_account(20) for _ in range(max(args.bidders))]
-        for i, r in enumerate(robots):
-            meter.send(
-                "register_provider",
-                lambda r=r, i=i: market.compose_register_provider(r.address, f"Company {i}"),
-            )
-        jobs = []
-        for k, n in enumerate(args.bidders):
-            print(f"job with {n} bidder(s) ...", flush=True)
-            jobs.append(one_job(meter, orderer, robots[:n], cell(10_000 + k)))
-        print("other paths ...", flush=True)
-        other_paths(meter, orderer, robots)
+        measured = measure(chain, args.bidders)
+        meter, market, jobs = measured.meter, measured.meter.market, measured.jobs
+        figures = measured.to_json()
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(figures, indent=2) + "\n")
 
     print()
     print(
