@@ -1,7 +1,7 @@
 """What a dispute adds to one MappingMarket job: transactions, fees and money per party, rounds
 from delivery to settlement, and each dispute method's opcode headroom (issue 14).
 
-    python benchmarks/dispute_costs.py [--paths accepted,conceded,...]
+    python benchmarks/dispute_costs.py [--paths accepted,conceded,...] [--json OUT]
 
 Runs on the network the environment names (a private embedded devnet when ALGOD_SERVER is
 unset): deploys a market with an arbiter and two auditors of third companies in its pool, then
@@ -17,6 +17,8 @@ contracts/mapping_market/README.md's "Disputes", and prints:
 3. per method: transactions, fee, opcodes against the group's pooled budget (as
    benchmarks/market_costs.py measures them).
 
+`--json OUT` also writes the first two tables' figures, for benchmarks/mainnet_model.py.
+
 A dev-mode chain makes a block per transaction and the embedded devnet makes empty blocks at
 about 10 a second, so the windows here are a few rounds; every window a path waits out is then
 counted at its default length (the deadline is the stage's start plus the window, so the figure
@@ -27,10 +29,12 @@ is exact): the dispute windows of deploy/market.py and the orderer's default rev
 from __future__ import annotations
 
 import argparse
+import json
+import pathlib  # `Path` below is a dispute path: files are `pathlib.Path`
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -532,6 +536,15 @@ def print_paths(costs: list[PathCost]) -> None:
         print("an undrawn pool member moved money:", "; ".join(strays))
 
 
+def paths_json(costs: list[PathCost]) -> dict:
+    """The per-path figures as `--json` writes them."""
+    return {
+        "source": "benchmarks/dispute_costs.py",
+        "mainnet_round_s": MAINNET_ROUND_S,
+        "paths": [{**asdict(c), "mainnet_s": c.mainnet_s} for c in costs],
+    }
+
+
 def parse_paths(text: str) -> list[Path]:
     keys = [k for k in text.split(",") if k]
     known = {p.key: p for p in PATHS}
@@ -544,6 +557,9 @@ def parse_paths(text: str) -> list[Path]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="benchmarks/dispute_costs.py", description=__doc__)
     parser.add_argument("--paths", type=parse_paths, default=PATHS, help="comma-separated")
+    parser.add_argument(
+        "--json", type=pathlib.Path, metavar="OUT", help="also write the figures to this JSON file"
+    )
     args = parser.parse_args(argv)
     with chain_session() as chain:
         print(f"network: {chain.algorand.client.network().genesis_id}", flush=True)
@@ -552,6 +568,9 @@ def main(argv: list[str] | None = None) -> int:
         for path in args.paths:
             print(f"{path.title} ...", flush=True)
             costs.append(run_path(bench, path))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(paths_json(costs), indent=2) + "\n")
     print()
     print_paths(costs)
     print()
