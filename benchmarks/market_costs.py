@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import secrets
 import sys
 import tempfile
 import time
@@ -42,7 +43,13 @@ from algokit_utils import AppCallParams, AppCreateParams  # noqa: E402
 from algosdk.transaction import OnComplete  # noqa: E402
 from msgpack import Unpacker  # noqa: E402
 
-from deploy.market import DEFAULT_DISPUTE_RULES, DEFAULT_RULES, MarketConfig, deploy_market  # noqa: E402
+from deploy.market import (  # noqa: E402
+    APP_NAME,
+    DEFAULT_DISPUTE_RULES,
+    DEFAULT_RULES,
+    MarketConfig,
+    deploy_market,
+)
 from fleet.chain import ChainSession, chain_session  # noqa: E402
 from market import client as mk  # noqa: E402
 
@@ -399,8 +406,11 @@ def metered_market(
     disputes: mk.DisputeRules = DEFAULT_DISPUTE_RULES,
     arbiter: str | None = None,
 ) -> Meter:
-    """A new market under `rules` (and dispute rules, arbiter), with the burner app to meter it."""
-    config = MarketConfig(rules=rules, disputes=disputes, arbiter=arbiter)
+    """A new market under `rules` (and dispute rules, arbiter), with the burner app to meter it.
+    Its name is its own: deployment is idempotent by name, and a second benchmark on the same
+    chain (the model's, a test's) would otherwise be handed the first one's market."""
+    name = f"{APP_NAME}-metered-{secrets.token_hex(4)}"
+    config = MarketConfig(rules=rules, disputes=disputes, arbiter=arbiter, name=name)
     deployed = deploy_market(
         chain.algorand,
         chain.dispenser,
