@@ -286,12 +286,14 @@ class StorageRow:
 def storage(
     s: Scenario, kinds: list[BoxKind], companies: int, in_flight: float
 ) -> list[StorageRow]:
-    """The app's storage for the scenario: boxes by kind (and the NFTs the app created)."""
+    """The app's storage for the scenario: boxes by kind (and the NFTs the app created), each
+    count at its worst: every job paid, every disputed job another orderer's first rejection,
+    `in_flight` jobs open at once with all their bids."""
     box = {k.map: k for k in kinds}
     disputed = s.jobs * s.dispute_share
     counts = {
         "reputation": s.robots,
-        "registry": min(s.jobs, s.cells),
+        "registry": min(s.jobs, s.cells),  # a cell mapped again keeps its one entry
         "orderer_records": min(s.orderers, math.ceil(disputed)),
         "providers": s.robots,
         "auditors": companies,  # one pool member per company
@@ -330,8 +332,11 @@ def requests_per_second(agents: float, per_agent_round: float, round_s: float) -
 
 def measured_figures(args: argparse.Namespace) -> tuple[dict, dict]:
     """The market's and the disputes' figures: read from the files given, else measured now."""
-    market = read_json(args.market_costs) if args.market_costs else None
-    disputes = read_json(args.dispute_costs) if args.dispute_costs else None
+    market = disputes = None
+    if args.market_costs:
+        market = read_json(args.market_costs, "market_costs.py", ("jobs", "methods"))
+    if args.dispute_costs:
+        disputes = read_json(args.dispute_costs, "dispute_costs.py", ("paths",))
     if market is None or disputes is None:
         from fleet.chain import chain_session
 
@@ -349,13 +354,19 @@ def measured_figures(args: argparse.Namespace) -> tuple[dict, dict]:
     return market, disputes
 
 
-def read_json(path: Path) -> dict:
+def read_json(path: Path, script: str, keys: tuple[str, ...]) -> dict:
+    """A JSON file `script --json` wrote; any other file is one error line and exit 2."""
     try:
         data = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
-        print(f"error: cannot read {path}: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
-    return data
+        problem = f"cannot read {path}: {exc}"
+    else:
+        missing = [k for k in keys if not isinstance(data, dict) or k not in data]
+        if not missing:
+            return data
+        problem = f"{path} is not what {script} --json writes: no {', '.join(missing)}"
+    print(f"error: {problem}", file=sys.stderr)
+    raise SystemExit(2)
 
 
 def model(s: Scenario, market: dict, disputes: dict | None, spec: dict) -> dict:
@@ -372,7 +383,7 @@ def model(s: Scenario, market: dict, disputes: dict | None, spec: dict) -> dict:
     per_txn_bytes = bytes_per_txn(market)
     kinds = box_kinds(spec, s.name_bytes)
     lifetime = job_lifetime_rounds()
-    in_flight = min(s.jobs, s.jobs / s.rounds * lifetime)
+    in_flight = min(s.jobs, s.jobs / s.rounds * lifetime)  # jobs a round x rounds each
 
     txns = s.jobs * (settled.txns + s.dispute_share * worst[1])
     groups = s.jobs * settled.groups

@@ -181,6 +181,7 @@ def test_the_default_requests_figure_is_the_one_agents_readme_gives() -> None:
         (["--dispute-share", "2"], "error: argument --dispute-share: a share between 0 and 1"),
         (["--bidders", "20", "--robots", "10"], "error: --bidders and every --companies"),
         (["--market-costs", "/nonexistent.json"], "error: cannot read /nonexistent.json"),
+        (["--market-costs", str(mm.SPEC_PATH)], "is not what market_costs.py --json writes"),
     ],
 )
 def test_a_bad_option_is_one_error_line_and_exit_2(argv, message, capsys, tmp_path) -> None:
