@@ -37,8 +37,8 @@ def app_boxes(market: mk.Market) -> dict[bytes, bytes]:
 @pytest.fixture(scope="module")
 def run(chain) -> dict:
     """A market with two registered robots, one open job with a sealed bid, one complete job
-    with both bidding, and a survey listed for sale; each step's change of the app's minimum
-    balance recorded."""
+    with both bidding, a survey listed for sale, a delivery rejected and a robot in the audit
+    pool: a box of every kind, each step's change of the app's minimum balance recorded."""
     meter = mc.metered_market(chain)
     market = meter.market
     orderer = chain.new_account(50)
@@ -52,7 +52,7 @@ def run(chain) -> dict:
 
     for r in robots:
         step("register_provider", lambda r=r: market.register_provider(r.address, NAME))
-    windows = mk.Windows(commit=20, reveal=20, delivery=20, accept=20)
+    windows = mk.Windows(commit=2, reveal=1, delivery=5, accept=5)
     created = {}
     step(
         "create_job",
@@ -84,6 +84,21 @@ def run(chain) -> dict:
             price=1_500_000,
         ),
     )
+    # A delivery rejected (the dispute box, the orderer's record) and a robot in the audit pool.
+    rejected = mc.awarded(meter, orderer, robots[1], mc.cell(4), windows)
+    market.deliver(
+        robots[1].address,
+        rejected,
+        cid_digest=b"\x07" * 32,
+        content_hash=b"\x08" * 32,
+        coverage=950,
+        resolution_mm=40,
+    )
+    step(
+        "reject",
+        lambda: market.reject(orderer.address, rejected, evidence=b"\x09" * 32, seed=salt),
+    )
+    step("join_audit_pool", lambda: market.join_audit_pool(robots[0].address))
     return {"boxes": app_boxes(market), "steps": steps, "measured": mc.Measured([job], meter)}
 
 
@@ -94,17 +109,18 @@ def test_every_box_on_chain_has_the_size_the_spec_gives(run) -> None:
         kind = KINDS[name[:1]]  # a box of a kind the model does not know fails here
         assert (len(name), len(value)) == (kind.name_bytes, kind.value_bytes), kind.map
         seen.add(kind.map)
-    # providers, reputation, the open job and its bid, the paid cell's registry, the listing
-    assert seen == {"providers", "reputation", "jobs", "bids", "registry", "listings"}
+    assert seen == {kind.map for kind in KINDS.values()}  # every kind the contract has
 
 
 @pytest.mark.devnet
 def test_each_deposit_is_the_apps_minimum_balance_change(run) -> None:
     steps, k = run["steps"], {kind.map: kind.mbr for kind in KINDS.values()}
     assert steps["register_provider"] == k["providers"] + k["reputation"]
-    assert steps["create_job"] == k["jobs"] == mk.box_mbr(9, 329)  # 2,500 + 400 x bytes
+    assert steps["create_job"] == k["jobs"] == 2_500 + 400 * (9 + 329)
     assert steps["commit_bid"] == k["bids"]
     assert steps["publish_map"] == k["listings"] + mk.ASSET_MBR
+    assert steps["reject"] == k["disputes"] + k["orderer_records"]  # its first rejection
+    assert steps["join_audit_pool"] == k["auditors"] + k["slots"]
     # A complete job leaves what the model counts as kept for good: the cell's registry box
     # and the NFT the app created; its job and bid boxes are gone.
     assert run["measured"].jobs[0].kept == k["registry"] + mk.ASSET_MBR
