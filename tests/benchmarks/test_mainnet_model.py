@@ -96,7 +96,7 @@ def run(chain) -> dict:
     )
     step(
         "reject",
-        lambda: market.reject(orderer.address, rejected, evidence=b"\x09" * 32, seed=salt),
+        lambda: market.reject(orderer.address, rejected, evidence=b"\x09" * 32, seed=mk.new_salt()),
     )
     step("join_audit_pool", lambda: market.join_audit_pool(robots[0].address))
     return {"boxes": app_boxes(market), "steps": steps, "measured": mc.Measured([job], meter)}
