@@ -66,10 +66,11 @@ class FreeTier:
 
 
 NODELY = FreeTier()
-# go-algorand config/consensus.go: v33 sets MaxTxnBytesPerBlock = 5 * 1024 * 1024, unchanged
-# since; what counts is each transaction as the block encodes it, ApplyData included.
+# go-algorand config/consensus.go: v33 sets MaxTxnBytesPerBlock = 5 * 1024 * 1024, and no later
+# version (v34 to v41, future) changes it; what counts is each transaction as the block encodes
+# it, ApplyData included.
 MAX_TXN_BYTES_PER_BLOCK = 5 * 1024 * 1024
-BLOCK_SOURCE = "go-algorand config/consensus.go, MaxTxnBytesPerBlock (5 MiB since v33)"
+BLOCK_SOURCE = "go-algorand config/consensus.go, MaxTxnBytesPerBlock (5 MiB from v33 to v41)"
 
 # ---- 1. transactions and fees per job path
 
