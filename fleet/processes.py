@@ -193,6 +193,27 @@ def robot_process(
     return _agent_process(folder, folder.robot(name), ["agents.robot", "run"], network_env, on_line)
 
 
+def company_process(
+    folder: MarketFolder,
+    company: str,
+    network_env: Mapping[str, str],
+    on_line: Callable[[str, str], None] | None = None,
+    robots: Sequence[str] | None = None,
+) -> AgentProcess:
+    """Every robot of `company` in `folder` (or only `robots`, by name) in one process
+    (`python -m agents.robot company`, agents/robot/company.py), logged to
+    logs/company-<company>.log, each line naming its robot."""
+    select = ["--robots", ",".join(robots)] if robots else ["--company", company]
+    return AgentProcess(
+        name=f"company {company}",
+        command=[sys.executable, "-m", "agents.robot", "company", "--folder", str(folder.root)]
+        + select,
+        log_path=folder.root / "logs" / f"company-{slug(company)}.log",
+        env=child_env(network_env),
+        on_line=on_line,
+    )
+
+
 def orderer_process(
     folder: MarketFolder,
     name: str,

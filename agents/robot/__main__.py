@@ -3,6 +3,7 @@
 robot-agent run --config robots/alpha-1.toml      # until stopped (Ctrl-C or SIGTERM)
 robot-agent check --config robots/alpha-1.toml    # validate the config, show the account
 robot-agent status --config robots/alpha-1.toml   # what the robot's ledger holds
+robot-agent company --folder out/demo --company "Alpha Robotics"   # a company's robots, one process
 """
 
 from __future__ import annotations
@@ -108,8 +109,12 @@ def main(argv: list[str] | None = None) -> int:
                 metavar="S",
                 help="stop after this many seconds (default: until Ctrl-C or SIGTERM)",
             )
+    _add_company_command(sub)
     args = parser.parse_args(argv)
     _quiet_libraries()
+
+    if args.command == "company":
+        return _run_company(args)
 
     if args.command == "status":
         config = load_robot_config(args.config)
@@ -158,6 +163,46 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         logging.getLogger("robot").info("stopping; the ledger is saved")
     return 0
+
+
+def _add_company_command(sub) -> None:
+    help_text = "run every robot of one company of a market folder in one process"
+    p = sub.add_parser(
+        "company",
+        help=help_text,
+        description=help_text[0].upper() + help_text[1:] + " (each with its own key, "
+        "ledger, status.json and pricing; see agents/robot/company.py).",
+        epilog='examples:\n  robot-agent company --folder out/demo --company "Alpha Robotics"\n'
+        "  robot-agent company --folder out/demo --robots alpha-1,alpha-2 --for-seconds 600",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--folder", required=True, metavar="DIR", help="the market folder (its robots/*.toml)"
+    )
+    p.add_argument("--company", metavar="NAME", help="the company whose robots to run")
+    p.add_argument("--robots", metavar="A,B", help="the robots to run, by name (robots/NAME.toml)")
+    p.add_argument(
+        "--for-seconds",
+        type=float,
+        default=None,
+        metavar="S",
+        help="stop after this many seconds (default: until Ctrl-C or SIGTERM)",
+    )
+
+
+def _run_company(args) -> int:
+    from pathlib import Path
+
+    from agents.robot.company import company_configs, run_company
+
+    if args.company is None and args.robots is None:
+        raise UserError("name the robots to run: --company NAME or --robots A,B")
+    robots = [n.strip() for n in args.robots.split(",") if n.strip()] if args.robots else None
+    if args.robots is not None and not robots:
+        raise UserError("--robots: give robot names separated by commas, e.g. alpha-1,alpha-2")
+    paths = company_configs(Path(args.folder), args.company, robots)
+    until = None if args.for_seconds is None else time.time() + args.for_seconds
+    return run_company(paths, until)
 
 
 def entry_point() -> None:
