@@ -9,6 +9,7 @@ A robot whose tick fails with a bug is rebuilt from its ledger while the other k
 from __future__ import annotations
 
 import logging
+import re
 import threading
 import time
 from pathlib import Path
@@ -16,15 +17,18 @@ from types import SimpleNamespace
 
 import pytest
 from market_harness import fees_since, live_market, step_until, wait_until
+from test_tick_requests import request_counts
 
 from agents.make_or_buy import Order
 from agents.orderer.state import JobState
 from agents.robot.company import CompanyHost, RobotSlot
 from agents.robot.state import JobPhase
+from agents.robot.status import read_status
 from fleet.folder import RobotSpecEntry
 from fleet.processes import company_process
 from market.client import Windows
 
+WAIT = "GET /v2/status/wait-for-block-after/{round}"
 COMPANY = "Twin Robotics"
 TWINS = (
     RobotSpecEntry("west", COMPANY, (-11.0, 0.0, 0.0)),
@@ -132,8 +136,10 @@ def test_two_robots_in_one_company_process_end_an_order_as_two_robot_processes(
         winner = o["robots"][o["winner"]]
         assert winner[0] is JobPhase.DONE and winner[2] == o["price"], o
     assert "hosting 2 robot(s) of Twin Robotics in one process" in text
-    for name in ("west", "east"):  # each robot's own lines, in its own name
-        assert f" {name}: round " in text and "WON cell" in text
+    for robot in live.folder.robots:  # each robot's own lines and status, in its own name
+        assert re.search(rf" {robot.name}: round \d+: job \d+: WON cell", text), text
+        status = read_status(live.folder.root / "state" / robot.name)
+        assert (status.name, status.address) == (robot.name, robot.account.address)
 
 
 @pytest.mark.devnet
@@ -145,6 +151,14 @@ def test_sigterm_mid_auction_saves_both_ledgers_and_a_restarted_host_finishes(
     with live_market(chain, market, tmp_path, TWINS) as live:
         host = live.processes["host"] = company_process(live.folder, COMPANY, live.env).start()
         wait_until(lambda: _registered(live), 60, "both robots to register")
+        time.sleep(1.0)  # past the registrations' ticks: both robots idle at the tip
+        counts, tip = request_counts(chain), chain.last_round()
+        time.sleep(3.0)
+        waits = request_counts(chain).get(WAIT, 0) - counts.get(WAIT, 0)
+        rounds = chain.last_round() - tip
+        assert rounds >= 5, "the block clock stood still"
+        assert waits <= rounds + 2, (waits, rounds)  # one long poll a round for both robots
+
         first_round, before = chain.last_round() + 1, live.balances()
         so, record = _order(live, "parallel", commit=20, reveal=12)
         so.step()
