@@ -15,6 +15,11 @@ each with fresh accounts. It measures, per robot:
   page among the processes that map it, so the processes' common libraries count once);
 - with --jobs J: one orderer process orders J cells at once (parallel auctions) after the idle
   spell, and the wall time to the order's end and the CPU seconds per robot while it ran.
+
+`--tick-latency` measures instead what one process costs a robot's loop (it has one GIL): the
+time of an idle robot's tick (`RobotAgent.tick`, at 0.2 s rounds; the devnet in a process of
+its own) alone, while a second robot of the same process maps cell after cell in its mapping
+thread, and while a second robot maps in another process.
 """
 
 from __future__ import annotations
@@ -183,6 +188,70 @@ def table(results: dict[tuple[int, bool], Figures], with_jobs: bool) -> str:
     return "\n".join(lines)
 
 
+def tick_latency(root: Path, samples: int = 40) -> None:
+    """Print the idle tick's median, 90th percentile and maximum in the three cases."""
+    import multiprocessing
+    import statistics
+    import threading
+
+    from agents.robot.company import SharedClients, build_robot
+    from deploy.network import algorand_client
+    from fleet.live import MarketSession
+    from sim.grid import seven_hexagons
+
+    with MarketSession(root=root / "session") as session:
+        market = session.market
+        grid = market.goldberg_grid()
+        middle = int(seven_hexagons(grid, *DEMO_LAT_LON).cells[0])
+        cells = [int(c) for c in grid.disk(middle, 2)]
+        robots = robots_of_one_company(2)
+        site = SiteSpec(cells=cells)
+        folder = prepare(root / "market", session.algorand, market.app_id, site, robots)
+        shared = SharedClients(algorand_client(session.env))
+        mapper, idler = (build_robot(r.config_path, shared) for r in folder.robots)
+
+        def drive(stop) -> None:
+            i = 0
+            while not stop.is_set():
+                out = root / "maps" / f"{os.getpid()}-{i}"
+                mapper.mapping_backend.make_map(cells[i % len(cells)], 50, 900, out)
+                i += 1
+
+        def ticks() -> list[float]:
+            spent = []
+            for _ in range(samples):
+                t0 = time.perf_counter()
+                idler.tick()
+                spent.append(time.perf_counter() - t0)
+                time.sleep(0.2)
+            return sorted(spent)
+
+        with session.clock(0.2):
+            while not (mapper.state.registered and idler.state.registered):
+                mapper.tick()
+                idler.tick()
+                time.sleep(0.1)
+            cases = {"alone": ticks()}
+            stop = threading.Event()
+            worker = threading.Thread(target=drive, args=(stop,))
+            worker.start()
+            cases["another robot of this process mapping"] = ticks()
+            stop.set()
+            worker.join()
+            forked = multiprocessing.get_context("fork")
+            stop = forked.Event()
+            child = forked.Process(target=drive, args=(stop,))
+            child.start()
+            cases["another process mapping"] = ticks()
+            stop.set()
+            child.join()
+    print(f"\nan idle robot's tick, {samples} samples each, {os.cpu_count()} cores")
+    print("| while | median ms | p90 ms | max ms |\n|---|---|---|---|")
+    for name, spent in cases.items():
+        median, p90 = statistics.median(spent), spent[int(0.9 * len(spent))]
+        print(f"| {name} | {1000 * median:.1f} | {1000 * p90:.1f} | {1000 * spent[-1]:.1f} |")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="1,4,16", help="robot counts, e.g. 1,4,16")
@@ -191,6 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--round-s", type=float, default=0.5)
     ap.add_argument("--block-ms", type=int, default=100)
     ap.add_argument("--out", type=Path, default=PROJECT_ROOT / "out" / "company_host")
+    ap.add_argument("--tick-latency", action="store_true", help="measure an idle tick instead")
     args = ap.parse_args(argv)
     try:
         sizes = [int(s) for s in args.sizes.split(",")]
@@ -204,6 +274,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     shutil.rmtree(args.out, ignore_errors=True)  # ledgers and records of an old devnet
     args.out.mkdir(parents=True)
+    if args.tick_latency:
+        tick_latency(args.out)
+        return 0
     results: dict[tuple[int, bool], Figures] = {}
     with chain_session(env={}, block_ms=args.block_ms) as net:
         deployed = deploy_market(
