@@ -241,3 +241,37 @@ def test_a_robot_that_raises_is_rebuilt_and_the_other_keeps_ticking(caplog):
     assert "failed (KeyError: 'a bug'); restarting it from its ledger" in caplog.text
     assert slots[0].crashes == 1 and slots[0].agent is not first["west"]
     assert slots[0].agent.saved == 1 and slots[1].agent.saved == 1  # close() saved both
+
+
+# ---------------------------------------------------------------- the command's refusals
+
+
+def _robot(folder: Path, name: str, company: str) -> None:
+    (folder / "robots").mkdir(parents=True, exist_ok=True)
+    (folder / "robots" / f"{name}.toml").write_text(
+        f'name = "{name}"\ncompany = "{company}"\nsite = "../site.toml"\n'
+        f'[account]\nmnemonic_file = "../keys/{name}.mnemonic"\n'
+    )
+
+
+@pytest.mark.parametrize(
+    ("args", "said"),
+    [
+        (["--folder", "{missing}", "--company", "Acme"], "no robots/ folder of robot configs"),
+        (["--folder", "{f}", "--company", "Nope"], "no robot of company 'Nope' (companies: Acme, Beta)"),
+        (["--folder", "{f}", "--robots", "a1,ghost"], "no config for robot(s) ghost (has a1, a2, b1)"),
+        (["--folder", "{f}", "--robots", "a1,b1"], "one host runs one company's robots; these belong to Acme, Beta"),
+        (["--folder", "{f}"], "name the robots to run: --company NAME or --robots A,B"),
+        (["--folder", "{f}", "--robots", ","], "--robots: give robot names separated by commas"),
+    ],
+)  # fmt: skip
+def test_the_company_command_refuses_a_mistake_in_one_line(tmp_path, capsys, args, said):
+    from agents.errors import run_cli
+    from agents.robot.__main__ import main
+
+    for name, company in (("a1", "Acme"), ("a2", "Acme"), ("b1", "Beta")):
+        _robot(tmp_path, name, company)
+    argv = [a.format(f=tmp_path, missing=tmp_path / "nowhere") for a in args]
+    assert run_cli(main, ["company", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and said in err[0], err
