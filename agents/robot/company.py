@@ -52,6 +52,7 @@ log = logging.getLogger("robot")
 WATCHING_S = 30.0  # a quiet robot says it is there this often (as RobotAgent.run does)
 RESTART_FIRST_S = 1.0  # a robot that failed is built again after this, doubling up to ...
 RESTART_MAX_S = 30.0
+MIN_WAIT_S = 0.05  # a long poll shorter than this is a sleep
 
 
 # ---------------------------------------------------------------- which robots
@@ -235,11 +236,7 @@ class CompanyHost:
         for slot in self.slots:
             if self.stop_requested:
                 return
-            now = time.monotonic()
-            due = now >= slot.due_at or (
-                slot.after_round is not None and self.seen_round > slot.after_round
-            )
-            if not due:
+            if not self._due(slot, time.monotonic()):
                 continue
             self.ticking = True
             self.on_robot(slot.name)
@@ -258,11 +255,11 @@ class CompanyHost:
         ones that the chain moved)."""
         now = time.monotonic()
         next_due = min((s.due_at for s in self.slots), default=now + 1.0)
-        if next_due <= now:
-            return
+        if next_due <= now or any(self._due(s, now) for s in self.slots):
+            return  # (an idle robot that ticked before another saw the chain move)
         idle = [s.after_round for s in self.slots if s.after_round is not None]
         polling = [s for s in self.slots if s.after_round is None]
-        if idle and not polling:
+        if idle and not polling and next_due - now >= MIN_WAIT_S:
             market = self._a_market()
             if market is not None:
                 try:
@@ -275,9 +272,22 @@ class CompanyHost:
         self._wake.wait(next_due - now)
 
     def stop(self) -> None:
-        """End the loop after the tick under way (safe from a signal handler)."""
+        """End the loop after the tick under way (from another thread)."""
         self.stop_requested = True
         self._wake.set()
+
+    def stop_after_tick(self) -> None:
+        """The same from a signal handler, which must not take the wake event's lock (the
+        interrupted code may hold it): raises KeyboardInterrupt to end a wait, and lets a
+        tick under way end first."""
+        self.stop_requested = True
+        if not self.ticking:
+            raise KeyboardInterrupt
+
+    def _due(self, slot: RobotSlot, now: float) -> bool:
+        return now >= slot.due_at or (
+            slot.after_round is not None and self.seen_round > slot.after_round
+        )
 
     def close(self) -> None:
         """Save every ledger and stop the mapping workers (a drive under way is dropped, and
@@ -434,16 +444,11 @@ def run_company(config_paths: Iterable[Path], until: float | None = None) -> int
         _say_started(slot.agent)
     about("")
 
-    def on_sigterm(*_: Any) -> None:
-        host.stop()
-        if not host.ticking:  # waiting: end the wait now; else the tick ends first
-            raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    previous = signal.signal(signal.SIGTERM, lambda *_: host.stop_after_tick())
     try:
         host.run(until)
-    except KeyboardInterrupt:
-        host.stop()
+    except KeyboardInterrupt:  # SIGTERM during a wait, or Ctrl-C
+        pass
     finally:
         signal.signal(signal.SIGTERM, previous)
         host.close()
