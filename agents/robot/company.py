@@ -164,15 +164,25 @@ def _is_idle(agent: Any, tick: Any) -> bool:
 
 
 def _forget_reads(agent: Any) -> None:
-    """After an outage or a fault, read every job again (as RobotAgent.run does)."""
-    agent._auctions.clear()
+    """After an outage or a fault, read every job again (as RobotAgent.run does; an agent
+    without that cache has nothing to forget)."""
+    cache = getattr(agent, "_auctions", None)
+    if cache is not None:
+        cache.clear()
 
 
-def _stop_mapping(agent: Any) -> threading.Thread:
-    """Stop the agent's mapping worker: nothing queued starts, the drive under way ends (its
-    result is dropped, as when a robot process stops). The thread returned ends with it."""
+def _stop_mapping(agent: Any, wait: bool = True) -> threading.Thread | None:
+    """Stop the agent's mapping worker: nothing queued starts, and a drive under way runs to
+    its end with its result dropped (its map is made again by the next agent, as after a robot
+    process stops). With `wait`, the thread returned ends when the worker has."""
+    executor = getattr(agent, "_executor", None)
+    if executor is None:
+        return None
+    if not wait:
+        executor.shutdown(wait=False, cancel_futures=True)
+        return None
     waiter = threading.Thread(
-        target=agent._executor.shutdown,
+        target=executor.shutdown,
         kwargs={"wait": True, "cancel_futures": True},
         name=f"stopping {agent.config.name}",
         daemon=True,
@@ -290,8 +300,9 @@ class CompanyHost:
         )
 
     def close(self) -> None:
-        """Save every ledger and stop the mapping workers (a drive under way is dropped, and
-        made again after a restart, as for a robot process that stops)."""
+        """Save every ledger and stop the mapping workers (a drive under way ends before the
+        process does, its result dropped and made again after a restart, as for a robot
+        process that stops)."""
         for slot in self.slots:
             if slot.agent is None:
                 continue
@@ -300,7 +311,7 @@ class CompanyHost:
                 slot.agent.save()
             except OSError as exc:
                 log.warning("saving the ledger failed: %s", local_text(exc))
-            slot.agent._executor.shutdown(wait=False, cancel_futures=True)
+            _stop_mapping(slot.agent, wait=False)
         self.on_robot("")
 
     # ---- one robot
