@@ -14,7 +14,8 @@ each with fresh accounts. It measures, per robot:
 - RSS and PSS (MiB) at the end of the idle spell (`/proc/PID/smaps_rollup`: PSS shares each
   page among the processes that map it, so the processes' common libraries count once);
 - with --jobs J: one orderer process orders J cells at once (parallel auctions) after the idle
-  spell, and the wall time to the order's end and the CPU seconds per robot while it ran.
+  spell: the wall time to the order's end, the CPU seconds per robot while it ran, and the RSS
+  per robot at its end.
 
 `--tick-latency` measures instead what one process costs a robot's loop (it has one GIL): the
 time of an idle robot's tick (`RobotAgent.tick`, at 0.2 s rounds; the devnet in a process of
@@ -72,6 +73,7 @@ class Figures:
     pss_mib: float
     order_wall_s: float | None = None
     order_cpu_s: float | None = None
+    order_rss_mib: float | None = None  # RSS per robot at the order's end
 
 
 def robots_of_one_company(n: int, radius_m: float = 12.0) -> list[RobotSpecEntry]:
@@ -160,6 +162,7 @@ def measure(net, market: Market, n: int, hosted: bool, args, root: Path) -> Figu
                 time.sleep(0.5)
             figures.order_wall_s = time.time() - t0
             figures.order_cpu_s = (cpu_total() - cpu2) / n
+            figures.order_rss_mib = sum(memory_mib(pid)[0] for pid in pids) / n
     finally:
         for p in processes:
             p.stop()
@@ -173,8 +176,8 @@ def table(results: dict[tuple[int, bool], Figures], with_jobs: bool) -> str:
     )
     rule = "|---|---|---|---|---|---|---|"
     if with_jobs:
-        head += " order wall s | order CPU s/robot |"
-        rule += "---|---|"
+        head += " order wall s | order CPU s/robot | RSS MiB/robot after it |"
+        rule += "---|---|---|"
     lines = [head, rule]
     for (n, hosted), f in sorted(results.items()):
         how = "1 company process" if hosted else f"{n} robot process{'es' if n > 1 else ''}"
@@ -183,7 +186,7 @@ def table(results: dict[tuple[int, bool], Figures], with_jobs: bool) -> str:
             f"| {f.idle_cpu_s_per_min:.2f} | {f.requests_per_round:.2f} |"
         )
         if with_jobs:
-            row += f" {f.order_wall_s:.1f} | {f.order_cpu_s:.2f} |"
+            row += f" {f.order_wall_s:.1f} | {f.order_cpu_s:.2f} | {f.order_rss_mib:.1f} |"
         lines.append(row)
     return "\n".join(lines)
 
