@@ -70,7 +70,7 @@ def company_configs(
     if robots:
         missing = [name for name in robots if not (robots_dir / f"{name}.toml").is_file()]
         if missing:
-            have = ", ".join(p.stem for p in paths) or "none"
+            have = ", ".join(sorted(p.stem for p in paths)) or "none"
             raise UserError(
                 f"{robots_dir}: no config for robot(s) {', '.join(missing)} (has {have})"
             )
@@ -86,6 +86,15 @@ def company_configs(
                 f"{robots_dir}: no robot of company {company!r} "
                 f"(companies: {', '.join(companies) or 'none'})"
             )
+    for key, what in ((lambda c: c.name, "name"), (lambda c: c.state_dir.resolve(), "state_dir")):
+        seen: dict[Any, Path] = {}
+        for c in configs:
+            if key(c) in seen:
+                raise UserError(
+                    f"{c.path} and {seen[key(c)]} give one {what} ({key(c)}): each robot needs "
+                    "its own ledger"
+                )
+            seen[key(c)] = c.path
     others = sorted({c.company for c in configs})
     if len(others) > 1:
         raise UserError(

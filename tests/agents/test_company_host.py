@@ -258,10 +258,11 @@ def _robot(folder: Path, name: str, company: str) -> None:
     ("args", "said"),
     [
         (["--folder", "{missing}", "--company", "Acme"], "no robots/ folder of robot configs"),
-        (["--folder", "{f}", "--company", "Nope"], "no robot of company 'Nope' (companies: Acme, Beta)"),
-        (["--folder", "{f}", "--robots", "a1,ghost"], "no config for robot(s) ghost (has a1, a2, b1)"),
+        (["--folder", "{f}", "--company", "Nope"], "no robot of company 'Nope' (companies: Acme, Beta, Twins)"),
+        (["--folder", "{f}", "--robots", "a1,ghost"], "no config for robot(s) ghost (has a1, a2, b1, t1, t1-copy)"),
         (["--folder", "{f}", "--robots", "a1,b1"], "one host runs one company's robots; these belong to Acme, Beta"),
         (["--folder", "{f}"], "name the robots to run: --company NAME or --robots A,B"),
+        (["--folder", "{f}", "--company", "Twins"], "give one name (t1): each robot needs its own ledger"),
         (["--folder", "{f}", "--robots", ","], "--robots: give robot names separated by commas"),
     ],
 )  # fmt: skip
@@ -271,6 +272,10 @@ def test_the_company_command_refuses_a_mistake_in_one_line(tmp_path, capsys, arg
 
     for name, company in (("a1", "Acme"), ("a2", "Acme"), ("b1", "Beta")):
         _robot(tmp_path, name, company)
+    _robot(tmp_path, "t1", "Twins")
+    (tmp_path / "robots" / "t1-copy.toml").write_text(  # another file, the same robot
+        (tmp_path / "robots" / "t1.toml").read_text()
+    )
     argv = [a.format(f=tmp_path, missing=tmp_path / "nowhere") for a in args]
     assert run_cli(main, ["company", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
