@@ -121,6 +121,9 @@ bench: $(STAMP)  ## every benchmark script (figures printed, nothing asserted)
 	$(PY) benchmarks/box_bench.py
 	$(PY) benchmarks/pricing_bench.py
 	$(PY) benchmarks/market_scale.py
+	$(PY) benchmarks/dispute_costs.py
+	$(PY) benchmarks/company_host.py
+	$(PY) benchmarks/mainnet_model.py
 
 lock:  ## re-resolve requirements.lock from pyproject.toml (needs network to PyPI)
 	@python=$$(scripts/find-python.sh) || exit 1; scripts/lock.sh "$$python"
