@@ -1,40 +1,56 @@
 """The market under load on the embedded devnet (batch mode); prints figures (not a test).
 
-    python benchmarks/market_scale.py [--robots 4] [--companies 2] [--orderers 2] [--jobs 4]
-        [--block-ms 100] [--round-s 0.5] [--timeout 900] [--out out/market_scale]
+    python benchmarks/market_scale.py [--robots 4 | --sizes 8,32,100] [--companies 2]
+        [--orderers 2] [--jobs 4] [--block-ms 100] [--round-s 0.5] [--timeout 900]
+        [--out out/market_scale]
 
 N robot processes in C companies and M orderer processes, each orderer ordering its share of the
 jobs (parallel auctions) on a site of Goldberg cells, against a private devnet in this process
 (batch mode: groups gather for --block-ms into one block; a clock adds a round every --round-s).
-At the end it prints jobs settled per minute, rounds per settled job, jobs expired, bonds
-forfeited, algod requests per agent per round (counted by the devnet's HTTP layer, the
-benchmark's own left out), CPU and RSS per robot process, and conservation: the algos of every
-account involved (the app's included) plus the fees they paid are what they were.
+At the end it prints jobs settled per minute, rounds per settled job, jobs expired (those for
+lack of a timely bid apart), bonds forfeited (honest robots' and orderers' apart from a
+cheater's), algod requests per agent per round (counted by the devnet's HTTP layer, the
+benchmark's own left out), CPU and RSS per robot process, algod latency (the benchmark's own
+status polls, timed here: the devnet does not time requests) and conservation: the algos of
+every account involved (the app's included) plus the fees they paid are what they were.
 
-This is the skeleton of issue 19's load benchmark: one size per run, no plots yet.
+`--sizes 8,32,100` runs each number of robots in turn, each on a fresh devnet (companies capped
+at the robots), writes each size's figures to `--out`/robots-NNN.json and then draws the growth
+plots, `--out`/growth.png, from every robots-*.json in `--out` (sizes run separately into one
+folder are drawn together). `--jobs` is one number for every size or one per size.
+
+The exit code is 1 when a job expired, an honest party's bond was forfeited, conservation is off,
+a job was left unsettled or the run timed out; 2 for bad options.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import math
 import os
+import statistics
 import sys
 import time
 from collections import Counter
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from agents.errors import UserError  # noqa: E402
+from agents.robot.config import load_robot_config  # noqa: E402
 from deploy.market import MarketConfig, deploy_market  # noqa: E402
 from deploy.network import advance_rounds  # noqa: E402
 from fleet.chain import chain_session  # noqa: E402
-from fleet.demo import balances, fees_paid  # noqa: E402
+from fleet.demo import balances  # noqa: E402
 from fleet.folder import DEMO_LAT_LON, RobotSpecEntry, SiteSpec, prepare  # noqa: E402
 from fleet.live import wait_registered  # noqa: E402
 from fleet.processes import BlockClock, orderer_process, robot_process  # noqa: E402
-from market.client import Market  # noqa: E402
-from market.events import EventFollower  # noqa: E402
+from market.client import Market, MarketEvent  # noqa: E402
+from market.events import events_in_block, fetch_block, sender  # noqa: E402
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 ORDER_DEFAULTS = {
@@ -47,8 +63,19 @@ ORDER_DEFAULTS = {
     "delivery_rounds": 400,
     "accept_rounds": 100,
 }
-# The benchmark's own calls (the round clock, its progress polls): left out of the agents' count.
+# The devnet's own routes, which only this benchmark calls (the round clock, the request counts).
 OWN_ROUTES = ("POST /v2/devnet/advance/{rounds}", "GET /v2/devnet/stats")
+STATUS_ROUTE, BLOCK_ROUTE = "GET /v2/status", "GET /v2/blocks/{round}"
+POLL_S = 1.0  # the benchmark's status poll (progress, and the algod latency it times)
+PROGRESS_S = 20.0  # a progress line at least this often, and whenever a job settles
+
+
+@dataclass(frozen=True)
+class Size:
+    robots: int
+    companies: int
+    orderers: int
+    jobs: int
 
 
 def robots_around(n: int, companies: int, radius_m: float = 12.0) -> list[RobotSpecEntry]:
@@ -85,73 +112,237 @@ def proc_figures(pid: int) -> tuple[float, float]:
     return cpu, rss_kib / 1024
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--robots", type=int, default=4)
-    ap.add_argument("--companies", type=int, default=2)
-    ap.add_argument("--orderers", type=int, default=2)
-    ap.add_argument("--jobs", type=int, default=4)
-    ap.add_argument("--block-ms", type=int, default=100)
-    ap.add_argument("--round-s", type=float, default=0.5)
-    ap.add_argument("--timeout", type=float, default=900.0, help="seconds for the whole run")
-    ap.add_argument("--out", type=Path, default=PROJECT_ROOT / "out" / "market_scale")
-    args = ap.parse_args(argv)
-    if min(args.robots, args.companies, args.orderers, args.jobs) < 1:
-        print("error: --robots, --companies, --orderers and --jobs must be at least 1")
-        return 2
-    if args.companies > args.robots:
-        print("error: --companies cannot exceed --robots")
-        return 2
+def own_cpu_s() -> float:
+    """CPU seconds of this process (the devnet's API, the benchmark) and of its children that
+    have ended (the devnet's evaluator runs, one a block; and the orderers once done)."""
+    fields = Path("/proc/self/stat").read_text().rpartition(")")[2].split()
+    return sum(int(f) for f in fields[11:15]) / os.sysconf("SC_CLK_TCK")
+
+
+def parse_counts(text: str, what: str) -> list[int]:
+    """`8,32,100` as numbers of at least 1 (ValueError naming `what` otherwise)."""
+    try:
+        values = [int(part) for part in text.split(",")]
+    except ValueError:
+        raise ValueError(
+            f"{what} must be whole numbers separated by commas, not {text!r}"
+        ) from None
+    if not values or min(values) < 1:
+        raise ValueError(f"{what} must be at least 1 each, not {text!r}")
+    return values
+
+
+def sizes_from(args: argparse.Namespace) -> list[Size]:
+    """The sizes to run, from --sizes (or --robots) and --jobs (one, or one per size)."""
+    robots = parse_counts(args.sizes, "--sizes") if args.sizes else [args.robots]
+    jobs = parse_counts(str(args.jobs), "--jobs")
+    if len(jobs) == 1:
+        jobs *= len(robots)
+    if len(jobs) != len(robots):
+        raise ValueError(f"--jobs names {len(jobs)} counts for {len(robots)} sizes")
+    if min(robots + [args.companies, args.orderers]) < 1:
+        raise ValueError("--robots, --companies and --orderers must be at least 1")
+    if not args.sizes and args.companies > args.robots:
+        raise ValueError("--companies cannot exceed --robots")
     if args.block_ms < 1 or args.round_s <= 0:
-        print("error: --block-ms must be at least 1 and --round-s positive")
-        return 2
-    args.out.mkdir(parents=True, exist_ok=True)
+        raise ValueError("--block-ms must be at least 1 and --round-s positive")
+    return [
+        Size(n, min(args.companies, n), args.orderers, j) for n, j in zip(robots, jobs, strict=True)
+    ]
+
+
+# ------------------------------------------------------------------ reading the chain
+
+
+@dataclass
+class Timings:
+    """Durations (seconds) of one kind of call the benchmark makes itself."""
+
+    samples: list[float] = field(default_factory=list)
+
+    def time(self, call: Callable[[], object]) -> object:
+        t = time.perf_counter()
+        try:
+            return call()
+        finally:
+            self.samples.append(time.perf_counter() - t)
+
+    def summary_ms(self) -> dict[str, float]:
+        if not self.samples:
+            return {"count": 0, "median": math.nan, "p95": math.nan, "max": math.nan}
+        ordered = sorted(self.samples)
+        p95 = ordered[min(len(ordered) - 1, math.ceil(0.95 * len(ordered)) - 1)]
+        return {
+            "count": len(ordered),
+            "median": round(statistics.median(ordered) * 1000, 1),
+            "p95": round(p95 * 1000, 1),
+            "max": round(ordered[-1] * 1000, 1),
+        }
+
+
+@dataclass
+class ChainReader:
+    """Reads each new block once: the market's events and the fees the run's accounts paid.
+    It counts its own algod requests so that they can be taken out of the agents' count."""
+
+    algorand: object
+    app_id: int
+    accounts: set[str]
+    next_round: int
+    events: list[MarketEvent] = field(default_factory=list)
+    fees: int = 0
+    own_requests: Counter = field(default_factory=Counter)
+    status_timings: Timings = field(default_factory=Timings)
+
+    def last_round(self) -> int:
+        self.own_requests[STATUS_ROUTE] += 1
+        status = self.status_timings.time(self.algorand.client.algod.status)
+        return int(status["last-round"])
+
+    def read_to(self, last: int) -> None:
+        while self.next_round <= last:
+            block = fetch_block(self.algorand, self.next_round)
+            self.own_requests[BLOCK_ROUTE] += 1
+            for stxn in block.get("txns", []) or []:
+                if sender(stxn) in self.accounts:
+                    self.fees += int(stxn["txn"].get("fee", 0))
+            self.events += [
+                MarketEvent(self.next_round, e) for e in events_in_block(block, self.app_id)
+            ]
+            self.next_round += 1
+
+    def count(self, name: str) -> int:
+        return sum(e.name == name for e in self.events)
+
+
+# ------------------------------------------------------------------ what the events say
+
+
+def expired_jobs(events: Iterable[MarketEvent]) -> dict[str, int]:
+    """Expired jobs: for lack of a timely bid (no bid revealed in time), or voided by a
+    commitment left sealed (some bids revealed, not all)."""
+    expired = [e.event.args for e in events if e.name == "Expired"]
+    no_bid = sum(int(a["reveals"]) == 0 for a in expired)
+    return {"total": len(expired), "no_timely_bid": no_bid, "voided": len(expired) - no_bid}
+
+
+def forfeits_by_party(events: list[MarketEvent]) -> list[tuple[str, int]]:
+    """(address, microalgos) of every amount the app burned, named by whose it was."""
+    winner = {
+        int(e.event.args["job_id"]): e.event.args["winner"] for e in events if e.name == "Awarded"
+    }
+    orderer = {
+        int(e.event.args["job_id"]): e.event.args["orderer"]
+        for e in events
+        if e.name == "JobCreated"
+    }
+    out = []
+    for e in events:
+        a = e.event.args
+        burned = int(a.get("burned", 0))
+        if not burned:
+            continue
+        if e.name == "BidSettled":
+            out.append((a["bidder"], burned))
+        elif e.name == "Paid":
+            out.append((a["winner"], burned))
+        elif e.name == "AuditorMissed":
+            out.append((a["auditor"], burned))
+        elif e.name == "Reclaimed":  # a late winner's bond
+            out.append((winner.get(int(a["job_id"]), ""), burned))
+        elif e.name == "Resolved":  # map bad: the winner's bond; map good: the orderer's part
+            job = int(a["job_id"])
+            out.append((winner.get(job, "") if int(a["outcome"]) == 0 else orderer[job], burned))
+        else:
+            out.append(("", burned))
+    return out
+
+
+def forfeit_figures(
+    burns: list[tuple[str, int]], cheaters: set[str], total_burned: int
+) -> dict[str, int]:
+    """Forfeits split between honest parties (every robot that is no cheater, and the orderers)
+    and cheaters; what the app burned that no event names is `unattributed`."""
+    honest = [(a, b) for a, b in burns if a and a not in cheaters]
+    cheat = [(a, b) for a, b in burns if a in cheaters]
+    return {
+        "honest_count": len(honest),
+        "honest_microalgo": sum(b for _, b in honest),
+        "cheater_count": len(cheat),
+        "cheater_microalgo": sum(b for _, b in cheat),
+        "unattributed_microalgo": total_burned - sum(b for a, b in burns if a),
+    }
+
+
+# ------------------------------------------------------------------ one size
+
+
+def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
+    """One run on a fresh devnet: the market deployed, the robots registered, the orders
+    placed, and the figures read once every orderer is done (or the timeout passed)."""
+    tag = f"[{size.robots} robots]"
     print(
-        f"{args.robots} robots in {args.companies} companies, {args.orderers} orderers, "
-        f"{args.jobs} jobs; devnet batch mode {args.block_ms} ms, a round every {args.round_s} s",
+        f"{tag} {size.robots} robots in {size.companies} companies, {size.orderers} orderers, "
+        f"{size.jobs} jobs; devnet batch mode {args.block_ms} ms, a round every {args.round_s} s",
         flush=True,
     )
     with chain_session(env={}, block_ms=args.block_ms) as net:
         algorand = net.algorand
         deployed = deploy_market(
-            algorand, net.dispenser, MarketConfig(), path=args.out / "deployments.json"
+            algorand, net.dispenser, MarketConfig(), path=out / "deployments.json"
         )
         market = Market(algorand, deployed.deployment.app_id)
         from sim.grid import seven_hexagons
 
         grid = market.goldberg_grid()
         middle = int(seven_hexagons(grid, *DEMO_LAT_LON).cells[0])
-        site_cells = [int(c) for c in grid.disk(middle, disk_for(args.jobs))]
-        job_cells = site_cells[: args.jobs]
-        orderer_names = [f"so-{i + 1}" for i in range(args.orderers)]
+        site_cells = [int(c) for c in grid.disk(middle, disk_for(size.jobs))]
+        job_cells = site_cells[: size.jobs]
+        orderer_names = [f"so-{i + 1}" for i in range(size.orderers)]
         folder = prepare(
-            args.out / "market",
+            out / "market",
             algorand,
             market.app_id,
             SiteSpec(cells=site_cells),
-            robots_around(args.robots, args.companies),
+            robots_around(size.robots, size.companies),
             orderer_names,
             order_defaults=ORDER_DEFAULTS,
         )
         env = net.devnet.env()
         everyone = [p.account.address for p in folder.robots + folder.orderers] + [market.address]
+        cheaters = {
+            p.account.address
+            for p in folder.robots
+            if load_robot_config(p.config_path).cheat_junk_deliveries > 0
+        }
         before = balances(algorand, everyone)
         burned_before = market.burned()
         first_round = int(algorand.client.algod.status()["last-round"]) + 1
-        processes = []
-        robots = []
-        with BlockClock(lambda: advance_rounds(algorand, 1), interval_s=args.round_s):
+        reader = ChainReader(algorand, market.app_id, set(everyone), first_round)
+        block_timings = Timings()
+        processes, robots, orderers = [], [], []
+        clock = BlockClock(
+            lambda: block_timings.time(lambda: advance_rounds(algorand, 1)),
+            interval_s=args.round_s,
+        )
+        with clock:
             for r in folder.robots:
                 robots.append(robot_process(folder, r.name, env).start())
             processes += robots
-            wait_registered(market, (p.account.address for p in folder.robots), 300)
-            print(f"{len(robots)} robots registered; ordering", flush=True)
+            wait_registered(
+                market, (p.account.address for p in folder.robots), 300 + 10 * size.robots
+            )
+            print(f"{tag} {len(robots)} robots registered; ordering", flush=True)
+            block_timings.samples.clear()  # the blocks of the ordering only
+            robot_cpu_at_start = {p.name: proc_figures(p.proc.pid)[0] for p in robots}
+            own_cpu_at_start = own_cpu_s()
+            orderer_cpu: dict[str, float] = {}  # the last reading of each while it ran
             requests_at_start = Counter(stats(algorand)["requests"])
-            round_at_start = int(algorand.client.algod.status()["last-round"])
+            round_at_start = reader.last_round()
+            own_at_start = Counter(reader.own_requests)
             t0 = time.time()
-            orderers = []
             for i, name in enumerate(orderer_names):
-                share = job_cells[i :: args.orderers]
+                share = job_cells[i :: size.orderers]
                 if not share:
                     continue
                 cells = ",".join(str(c) for c in share)
@@ -161,64 +352,271 @@ def main(argv: list[str] | None = None) -> int:
             processes += orderers
             deadline, shown = t0 + args.timeout, (-1, 0.0)
             while any(o.alive for o in orderers) and time.time() < deadline:
-                time.sleep(2.0)
-                done = sum(not o.alive for o in orderers)
-                if done != shown[0] or time.time() - shown[1] > 15:
-                    rnd = int(algorand.client.algod.status()["last-round"])
-                    print(f"  round {rnd}: {done}/{len(orderers)} orderers done", flush=True)
-                    shown = (done, time.time())
+                time.sleep(POLL_S)
+                for o in orderers:
+                    if o.alive:
+                        with contextlib.suppress(OSError, StopIteration):  # just ended
+                            orderer_cpu[o.name] = proc_figures(o.proc.pid)[0]
+                rnd = reader.last_round()
+                reader.read_to(rnd)
+                settled = reader.count("Paid")
+                if settled != shown[0] or time.time() - shown[1] > PROGRESS_S:
+                    running = sum(o.alive for o in orderers)
+                    print(
+                        f"{tag} {time.time() - t0:6.0f} s, round {rnd}: {settled}/{size.jobs} "
+                        f"jobs settled, {reader.count('Expired')} expired, "
+                        f"{running}/{len(orderers)} orderers running",
+                        flush=True,
+                    )
+                    shown = (settled, time.time())
             elapsed = time.time() - t0
-            rounds = int(algorand.client.algod.status()["last-round"]) - round_at_start
+            rounds = reader.last_round() - round_at_start
             requests = Counter(stats(algorand)["requests"]) - requests_at_start
-            figures = [proc_figures(p.proc.pid) for p in robots if p.alive]
+            requests -= reader.own_requests - own_at_start
+            robot_figures = [(p.name, *proc_figures(p.proc.pid)) for p in robots if p.alive]
+            for o in orderers:
+                if o.alive:
+                    orderer_cpu[o.name] = proc_figures(o.proc.pid)[0]
+            devnet_cpu = own_cpu_s() - own_cpu_at_start - sum(orderer_cpu.values())
         for p in processes:
             p.stop()
-        timed_out = elapsed >= args.timeout
         last_round = int(algorand.client.algod.status()["last-round"])
+        reader.read_to(last_round)
         after = balances(algorand, everyone)
-        fees = fees_paid(algorand, set(everyone), first_round, last_round)
-        follower = EventFollower(algorand, market.app_id, next_round=first_round)
-        follower.max_blocks_per_poll = last_round - first_round + 1
-        names = Counter(e.event.name for e in follower.poll())
         burned = market.burned() - burned_before
 
     agents = len(robots) + len(orderers)
-    agent_requests = sum(n for route, n in requests.items() if route not in OWN_ROUTES)
-    settled = names["Paid"]  # the winner paid, on acceptance or by its own claim
+    agent_requests = Counter({r: n for r, n in requests.items() if r not in OWN_ROUTES})
+    settled = reader.count("Paid")  # the winner paid, on acceptance or by its own claim
+    gap = sum(before.values()) - sum(after.values()) - reader.fees
+    cpu = [c - robot_cpu_at_start[name] for name, c, _ in robot_figures]
+    rss = [r for _, _, r in robot_figures]
+    return {
+        "size": asdict(size),
+        "block_ms": args.block_ms,
+        "round_s": args.round_s,
+        "wall_s": round(elapsed, 1),
+        "timed_out": elapsed >= args.timeout,
+        "rounds": rounds,
+        "round_interval_s": round(elapsed / rounds, 3) if rounds else math.nan,
+        "jobs_created": reader.count("JobCreated"),
+        "jobs_awarded": reader.count("Awarded"),
+        "jobs_settled": settled,
+        "jobs_settled_per_min": round(settled / max(elapsed / 60, 1e-9), 2),
+        "rounds_per_settled_job": round(rounds / settled, 1) if settled else math.nan,
+        "expired": expired_jobs(reader.events),
+        "forfeits": forfeit_figures(forfeits_by_party(reader.events), cheaters, burned),
+        "burned_microalgo": burned,
+        "agents": agents,
+        "agent_requests": sum(agent_requests.values()),
+        "requests_per_agent_per_round": round(
+            sum(agent_requests.values()) / max(agents * rounds, 1), 2
+        ),
+        "requests_by_route": dict(agent_requests.most_common()),
+        "robot_processes_alive": len(robot_figures),
+        "robot_cpu_s": round(statistics.fmean(cpu), 2) if cpu else math.nan,
+        "robot_cpu_pct": round(100 * statistics.fmean(cpu) / elapsed, 1) if cpu else math.nan,
+        "robot_rss_mib": round(statistics.fmean(rss), 1) if rss else math.nan,
+        "robot_rss_max_mib": round(max(rss), 1) if rss else math.nan,
+        "orderer_cpu_s": round(statistics.fmean(orderer_cpu.values()), 2)
+        if orderer_cpu
+        else math.nan,
+        "devnet_cpu_pct": round(100 * devnet_cpu / elapsed, 1),
+        "algod_status_ms": reader.status_timings.summary_ms(),
+        "block_ms_taken": block_timings.summary_ms(),
+        "accounts": len(everyone),
+        "fees_microalgo": reader.fees,
+        "conservation_gap_microalgo": gap,
+    }
+
+
+def failures(f: dict) -> list[str]:
+    """What makes the run fail (empty: it passed)."""
+    out = []
+    if f["timed_out"]:
+        out.append("timed out")
+    if f["jobs_settled"] < f["size"]["jobs"]:
+        out.append(f"{f['size']['jobs'] - f['jobs_settled']} job(s) not settled")
+    if f["expired"]["total"]:
+        out.append(f"{f['expired']['total']} job(s) expired")
+    forfeits = f["forfeits"]
+    if forfeits["honest_count"] or forfeits["unattributed_microalgo"]:
+        out.append("honest bonds forfeited")
+    if f["conservation_gap_microalgo"]:
+        out.append("conservation off")
+    if f["robot_processes_alive"] < f["size"]["robots"]:
+        out.append(f"{f['size']['robots'] - f['robot_processes_alive']} robot(s) exited")
+    return out
+
+
+def json_safe(value):
+    """NaN (a figure with nothing to measure) as null: JSON has no NaN."""
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    return value
+
+
+def print_summary(f: dict) -> None:
+    settled, rounds = f["jobs_settled"], f["rounds"]
+    expired, forfeits = f["expired"], f["forfeits"]
+    timed_out = "  (TIMED OUT)" if f["timed_out"] else ""
     print()
+    print(f"  wall time ordering                 {f['wall_s']:8.1f} s{timed_out}")
+    print(f"  rounds                             {rounds:8d}   ({f['round_interval_s']} s each)")
     print(
-        f"  wall time ordering                 {elapsed:8.1f} s{'  (TIMED OUT)' if timed_out else ''}"
+        f"  jobs created / awarded / settled   "
+        f"{f['jobs_created']} / {f['jobs_awarded']} / {settled}"
     )
-    print(f"  rounds                             {rounds:8d}")
+    print(f"  jobs settled per minute            {f['jobs_settled_per_min']:8.2f}")
+    print(f"  rounds per settled job             {f['rounds_per_settled_job']:8.1f}")
     print(
-        f"  jobs created / awarded / settled   {names['JobCreated']} / {names['Awarded']} / {settled}"
+        f"  jobs expired                       {expired['total']:8d}   "
+        f"({expired['no_timely_bid']} for lack of a timely bid, "
+        f"{expired['voided']} voided by a sealed bid)"
     )
-    print(f"  jobs settled per minute            {settled / max(elapsed / 60, 1e-9):8.2f}")
     print(
-        f"  rounds per settled job             {rounds / settled if settled else float('nan'):8.1f}"
+        f"  bonds forfeited, honest            {forfeits['honest_count']:8d}   "
+        f"({forfeits['honest_microalgo']} microalgos)"
     )
-    print(f"  jobs expired                       {names['Expired']:8d}")
-    print(f"  bonds forfeited (microalgos)       {burned:8d}")
     print(
-        f"  algod requests per agent per round {agent_requests / max(agents * rounds, 1):8.2f}"
-        f"   ({agent_requests} requests, {agents} agents)"
+        f"  bonds forfeited, cheaters          {forfeits['cheater_count']:8d}   "
+        f"({forfeits['cheater_microalgo']} microalgos)"
     )
-    top = ", ".join(f"{route} {n}" for route, n in requests.most_common(4))
-    print(f"  busiest routes                     {top}")
+    if forfeits["unattributed_microalgo"]:
+        print(f"  burned, named by no event          {forfeits['unattributed_microalgo']:8d}")
+    per = max(f["agents"] * rounds, 1)
+    print(
+        f"  algod requests per agent per round {f['requests_per_agent_per_round']:8.2f}"
+        f"   ({f['agent_requests']} requests, {f['agents']} agents)"
+    )
     print("  agents' requests by route          (count, per agent per round)")
-    for route, n in requests.most_common():
-        if route not in OWN_ROUTES:
-            print(f"    {route:<44} {n:7d} {n / max(agents * rounds, 1):7.2f}")
-    if figures:
-        cpu = sum(c for c, _ in figures) / len(figures)
-        rss = sum(r for _, r in figures) / len(figures)
-        print(f"  per robot process                  CPU {cpu:.1f} s, RSS {rss:.0f} MiB")
-    gap = sum(before.values()) - sum(after.values()) - fees
+    for route, n in f["requests_by_route"].items():
+        print(f"    {route:<44} {n:7d} {n / per:7.2f}")
+    print(
+        f"  per robot process                  CPU {f['robot_cpu_s']:.1f} s "
+        f"({f['robot_cpu_pct']:.1f} % of a core), RSS {f['robot_rss_mib']:.0f} MiB "
+        f"(max {f['robot_rss_max_mib']:.0f}; {f['robot_processes_alive']} alive at the end)"
+    )
+    print(f"  per orderer process                CPU {f['orderer_cpu_s']:.1f} s")
+    print(
+        f"  devnet (this process, evaluator)   CPU {f['devnet_cpu_pct']:.1f} % of a core "
+        "(with the benchmark's own polls)"
+    )
+    status, block = f["algod_status_ms"], f["block_ms_taken"]
+    print(
+        f"  algod latency, GET /v2/status      median {status['median']} ms, "
+        f"p95 {status['p95']} ms, max {status['max']} ms ({status['count']} polls of ours)"
+    )
+    print(
+        f"  a round's block (advance)          median {block['median']} ms, "
+        f"p95 {block['p95']} ms, max {block['max']} ms"
+    )
+    gap = f["conservation_gap_microalgo"]
     print(
         f"  conservation                       {'exact' if gap == 0 else f'OFF BY {gap}'} "
-        f"({len(everyone)} accounts, fees {fees} microalgos)"
+        f"({f['accounts']} accounts, fees {f['fees_microalgo']} microalgos)"
     )
-    return 0 if gap == 0 and not timed_out else 1
+
+
+# ------------------------------------------------------------------ growth plots
+
+PLOTS = (  # (figure key, title, y label)
+    ("jobs_settled_per_min", "jobs settled per minute", "jobs / min"),
+    ("rounds_per_settled_job", "rounds per settled job", "rounds"),
+    ("requests_per_agent_per_round", "algod requests per agent per round", "requests"),
+    ("robot_cpu_pct", "CPU per robot process", "% of a core"),
+    ("robot_rss_mib", "RSS per robot process", "MiB"),
+    ("algod_status_ms", "algod latency (GET /v2/status)", "ms"),
+)
+
+
+def number(value: float | None) -> float:
+    return math.nan if value is None else value
+
+
+def size_files(out: Path) -> list[Path]:
+    return sorted(out.glob("robots-*.json"))
+
+
+def draw_growth(runs: list[dict], path: Path) -> None:
+    """One panel per figure against the number of robots, a point per size."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = sorted(runs, key=lambda f: f["size"]["robots"])
+    robots = [f["size"]["robots"] for f in runs]
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7))
+    for ax, (key, title, unit) in zip(axes.flat, PLOTS, strict=True):
+        if key == "algod_status_ms":
+            for stat, style in (("median", "o-"), ("p95", "s--")):
+                ax.plot(robots, [number(f[key][stat]) for f in runs], style, label=stat)
+            ax.legend()
+        else:
+            ax.plot(robots, [number(f[key]) for f in runs], "o-")
+        ax.set_title(title)
+        ax.set_xlabel("robots")
+        ax.set_ylabel(unit)
+        ax.set_xticks(robots)
+        ax.set_ylim(bottom=0)
+        ax.grid(alpha=0.3)
+    jobs = ", ".join(f"{f['size']['robots']}: {f['size']['jobs']}" for f in runs)
+    fig.suptitle(f"the market under load on the embedded devnet (jobs per size: {jobs})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------ the command
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", type=int, default=4, help="robots of a single size")
+    ap.add_argument("--sizes", help="robots per size, in turn, e.g. 8,32,100 (draws plots)")
+    ap.add_argument("--companies", type=int, default=2, help="at most the robots of a size")
+    ap.add_argument("--orderers", type=int, default=2)
+    ap.add_argument("--jobs", default="4", help="jobs per size: one number, or one per size")
+    ap.add_argument("--block-ms", type=int, default=100)
+    ap.add_argument("--round-s", type=float, default=0.5)
+    ap.add_argument("--timeout", type=float, default=900.0, help="seconds for each size's run")
+    ap.add_argument("--out", type=Path, default=PROJECT_ROOT / "out" / "market_scale")
+    args = ap.parse_args(argv)
+    try:
+        sizes = sizes_from(args)
+    except ValueError as exc:
+        print(f"error: {exc}")
+        return 2
+    args.out.mkdir(parents=True, exist_ok=True)
+    failed = []
+    for size in sizes:
+        try:
+            figures = run_size(size, args, args.out / f"robots-{size.robots:03d}")
+        except UserError as exc:  # a robot that never registered, say
+            print(f"error: {size.robots} robots: {exc}")
+            return 1
+        print_summary(figures)
+        json_path = args.out / f"robots-{size.robots:03d}.json"
+        json_path.write_text(json.dumps(json_safe(figures), indent=2) + "\n")
+        print(f"  figures                            {json_path}")
+        problems = failures(figures)
+        if problems:
+            print(f"  FAILED: {', '.join(problems)}")
+            failed.append(size.robots)
+        print(flush=True)
+    if args.sizes:
+        runs = [json.loads(p.read_text()) for p in size_files(args.out)]
+        plot = args.out / "growth.png"
+        draw_growth(runs, plot)
+        print(
+            f"growth plots of {len(runs)} size(s) ({', '.join(str(f['size']['robots']) for f in runs)} robots): {plot}"
+        )
+    if failed:
+        print(f"sizes that failed: {', '.join(map(str, failed))} robots")
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":
