@@ -67,7 +67,8 @@ ORDER_DEFAULTS = {
 OWN_ROUTES = ("POST /v2/devnet/advance/{rounds}", "GET /v2/devnet/stats")
 STATUS_ROUTE, BLOCK_ROUTE = "GET /v2/status", "GET /v2/blocks/{round}"
 POLL_S = 1.0  # the benchmark's status poll (progress, and the algod latency it times)
-PROGRESS_S = 20.0  # a progress line at least this often, and whenever a job settles
+PROGRESS_S = 20.0  # a progress line at least this often,
+PROGRESS_MIN_S = 5.0  # and when jobs settled, at most this often
 
 
 @dataclass(frozen=True)
@@ -226,6 +227,39 @@ def expired_jobs(events: Iterable[MarketEvent]) -> dict[str, int]:
     return {"total": len(expired), "no_timely_bid": no_bid, "voided": len(expired) - no_bid}
 
 
+def bid_timing(events: list[MarketEvent]) -> dict[str, dict[str, float]]:
+    """How late in their windows the bids landed, in rounds: commits counted from the job's
+    creation (window: to commit_end), reveals from the reveal window's opening (commit_end + 1,
+    to reveal_end). A robot too busy to send in time shows here first, then as a forfeit."""
+    jobs = {int(e.event.args["job_id"]): e for e in events if e.name == "JobCreated"}
+
+    def lags(name: str, start: Callable[[MarketEvent], int]) -> list[int]:
+        return [
+            e.round - start(jobs[int(e.event.args["job_id"])])
+            for e in events
+            if e.name == name and int(e.event.args["job_id"]) in jobs
+        ]
+
+    def commit_end(job: MarketEvent) -> int:
+        return int(job.event.args["commit_end"])
+
+    commits = lags("BidCommitted", lambda job: job.round)
+    reveals = lags("BidRevealed", lambda job: commit_end(job) + 1)
+    windows = {
+        "commit": [commit_end(j) - j.round for j in jobs.values()],
+        "reveal": [int(j.event.args["reveal_end"]) - commit_end(j) - 1 for j in jobs.values()],
+    }
+    out = {}
+    for kind, values in (("commit", commits), ("reveal", reveals)):
+        out[kind] = {
+            "count": len(values),
+            "median": statistics.median(values) if values else math.nan,
+            "max": max(values) if values else math.nan,
+            "window": min(windows[kind]) if windows[kind] else math.nan,
+        }
+    return out
+
+
 def forfeits_by_party(events: list[MarketEvent]) -> list[tuple[str, int]]:
     """(address, microalgos) of every amount the app burned, named by whose it was."""
     winner = {
@@ -351,6 +385,16 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
                 orderers.append(orderer_process(folder, name, order, env).start())
             processes += orderers
             deadline, shown = t0 + args.timeout, (-1, 0.0)
+
+            def progress(rnd: int) -> None:
+                running = sum(o.alive for o in orderers)
+                print(
+                    f"{tag} {time.time() - t0:6.0f} s, round {rnd}: "
+                    f"{reader.count('Paid')}/{size.jobs} jobs settled, "
+                    f"{reader.count('Expired')} expired, {running}/{len(orderers)} orderers running",
+                    flush=True,
+                )
+
             while any(o.alive for o in orderers) and time.time() < deadline:
                 time.sleep(POLL_S)
                 for o in orderers:
@@ -359,16 +403,13 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
                             orderer_cpu[o.name] = proc_figures(o.proc.pid)[0]
                 rnd = reader.last_round()
                 reader.read_to(rnd)
-                settled = reader.count("Paid")
-                if settled != shown[0] or time.time() - shown[1] > PROGRESS_S:
-                    running = sum(o.alive for o in orderers)
-                    print(
-                        f"{tag} {time.time() - t0:6.0f} s, round {rnd}: {settled}/{size.jobs} "
-                        f"jobs settled, {reader.count('Expired')} expired, "
-                        f"{running}/{len(orderers)} orderers running",
-                        flush=True,
-                    )
+                settled, since = reader.count("Paid"), time.time() - shown[1]
+                if (settled != shown[0] and since >= PROGRESS_MIN_S) or since >= PROGRESS_S:
+                    progress(rnd)
                     shown = (settled, time.time())
+            rnd = reader.last_round()
+            reader.read_to(rnd)
+            progress(rnd)
             elapsed = time.time() - t0
             rounds = reader.last_round() - round_at_start
             requests = Counter(stats(algorand)["requests"]) - requests_at_start
@@ -405,6 +446,7 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
         "jobs_settled_per_min": round(settled / max(elapsed / 60, 1e-9), 2),
         "rounds_per_settled_job": round(rounds / settled, 1) if settled else math.nan,
         "expired": expired_jobs(reader.events),
+        "bid_lag_rounds": bid_timing(reader.events),
         "forfeits": forfeit_figures(forfeits_by_party(reader.events), cheaters, burned),
         "burned_microalgo": burned,
         "agents": agents,
@@ -486,6 +528,11 @@ def print_summary(f: dict) -> None:
     )
     if forfeits["unattributed_microalgo"]:
         print(f"  burned, named by no event          {forfeits['unattributed_microalgo']:8d}")
+    for kind, lag in f["bid_lag_rounds"].items():
+        print(
+            f"  {kind + 's landed, rounds into window':<34} median {lag['median']}, "
+            f"max {lag['max']} of {lag['window']} ({lag['count']} bids)"
+        )
     per = max(f["agents"] * rounds, 1)
     print(
         f"  algod requests per agent per round {f['requests_per_agent_per_round']:8.2f}"

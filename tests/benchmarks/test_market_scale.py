@@ -87,6 +87,9 @@ def test_the_figures_printed_are_the_ones_written(quick) -> None:
     assert f"median {f['algod_status_ms']['median']} ms" in text
     assert f"RSS {f['robot_rss_mib']:.0f} MiB" in text
     assert "[2 robots]" in text and "2/2 jobs settled" in text  # the progress, per size
+    for kind in ("commit", "reveal"):  # every bid landed inside its window
+        lag = f["bid_lag_rounds"][kind]
+        assert lag["count"] >= 2 and 0 <= lag["median"] <= lag["max"] <= lag["window"], kind
 
 
 @pytest.mark.devnet
@@ -129,6 +132,20 @@ def test_expired_jobs_tell_a_missing_bid_from_a_voided_auction() -> None:
         event(8, "Awarded", job_id=4, winner="W", price=1, delivery_end=99),
     ]
     assert ms.expired_jobs(events) == {"total": 3, "no_timely_bid": 2, "voided": 1}
+
+
+def test_bid_timing_counts_rounds_into_each_window() -> None:
+    events = [
+        event(10, "JobCreated", job_id=1, commit_end=18, reveal_end=26),
+        event(12, "BidCommitted", job_id=1, bidder="A", seq=0),  # 2 rounds after creation
+        event(18, "BidCommitted", job_id=1, bidder="B", seq=1),  # the window's last round
+        event(19, "BidRevealed", job_id=1, bidder="A", price=1),  # the reveal window's first
+        event(25, "BidRevealed", job_id=1, bidder="B", price=2),
+    ]
+    assert ms.bid_timing(events) == {
+        "commit": {"count": 2, "median": 5, "max": 8, "window": 8},
+        "reveal": {"count": 2, "median": 3, "max": 6, "window": 7},
+    }
 
 
 def test_forfeits_are_named_by_whose_bond_it_was() -> None:
