@@ -1,11 +1,12 @@
 """The market under load on the embedded devnet (batch mode); prints figures (not a test).
 
     python benchmarks/market_scale.py [--robots 4 | --sizes 8,32,100] [--companies 2]
-        [--orderers 2] [--jobs 4] [--block-ms 100] [--round-s 0.5] [--timeout 900]
-        [--out out/market_scale]
+        [--orderers 2] [--jobs 4] [--order-mode parallel|sequential] [--block-ms 100]
+        [--round-s 0.5] [--timeout 900] [--out out/market_scale]
 
 N robot processes in C companies and M orderer processes, each orderer ordering its share of the
-jobs (parallel auctions) on a site of Goldberg cells, against a private devnet in this process
+jobs (parallel auctions: all at once; sequential: each when the one before is awarded, a steady
+load) on a site of Goldberg cells, against a private devnet in this process
 (batch mode: groups gather for --block-ms into one block; a clock adds a round every --round-s).
 At the end it prints jobs settled per minute, rounds per settled job, jobs expired (those for
 lack of a timely bid apart), bonds forfeited (honest robots' and orderers' apart from a
@@ -46,18 +47,29 @@ from deploy.market import MarketConfig, deploy_market  # noqa: E402
 from deploy.network import advance_rounds  # noqa: E402
 from fleet.chain import chain_session  # noqa: E402
 from fleet.demo import balances  # noqa: E402
-from fleet.folder import DEMO_LAT_LON, RobotSpecEntry, SiteSpec, prepare  # noqa: E402
+from fleet.folder import (  # noqa: E402
+    DEMO_LAT_LON,
+    MarketFolder,
+    RobotSpecEntry,
+    SiteSpec,
+    prepare,
+)
 from fleet.live import wait_registered  # noqa: E402
-from fleet.processes import BlockClock, orderer_process, robot_process  # noqa: E402
+from fleet.processes import (  # noqa: E402
+    AgentProcess,
+    BlockClock,
+    orderer_process,
+    robot_process,
+)
 from market.client import Market, MarketEvent  # noqa: E402
 from market.events import events_in_block, fetch_block, sender  # noqa: E402
+from sim.grid import seven_hexagons  # noqa: E402
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 ORDER_DEFAULTS = {
     "resolution_m": 0.05,
     "min_coverage_permille": 900,
     "max_price_algo": 1.0,
-    "mode": "parallel",
     "commit_rounds": 8,
     "reveal_rounds": 8,
     "delivery_rounds": 400,
@@ -311,37 +323,92 @@ def forfeit_figures(
 # ------------------------------------------------------------------ one size
 
 
+def open_market(net, size: Size, out: Path) -> tuple[Market, MarketFolder, list[int]]:
+    """The market deployed, the site (a disk of cells big enough for the jobs) and the funded
+    accounts and configs of every robot and orderer; the cells to order."""
+    algorand = net.algorand
+    deployed = deploy_market(algorand, net.dispenser, MarketConfig(), path=out / "deployments.json")
+    market = Market(algorand, deployed.deployment.app_id)
+    grid = market.goldberg_grid()
+    middle = int(seven_hexagons(grid, *DEMO_LAT_LON).cells[0])
+    site_cells = [int(c) for c in grid.disk(middle, disk_for(size.jobs))]
+    folder = prepare(
+        out / "market",
+        algorand,
+        market.app_id,
+        SiteSpec(cells=site_cells),
+        robots_around(size.robots, size.companies),
+        [f"so-{i + 1}" for i in range(size.orderers)],
+        order_defaults=ORDER_DEFAULTS,
+    )
+    return market, folder, site_cells[: size.jobs]
+
+
+def start_orders(
+    folder: MarketFolder, job_cells: list[int], env: dict, mode: str, timeout_s: float
+) -> list[AgentProcess]:
+    """Each orderer's `orderer order` of its share of the cells: all auctioned at once
+    (`parallel`), or each when the one before is awarded (`sequential`)."""
+    orderers = []
+    for i, participant in enumerate(folder.orderers):
+        share = job_cells[i :: len(folder.orderers)]
+        if not share:
+            continue
+        order = ["order", "--cells", ",".join(map(str, share)), "--mode", mode]
+        order += ["--timeout", str(int(timeout_s))]
+        orderers.append(orderer_process(folder, participant.name, order, env).start())
+    return orderers
+
+
+def watch_orders(
+    tag: str, jobs: int, orderers: list[AgentProcess], reader: ChainReader, timeout_s: float
+) -> tuple[float, dict[str, float]]:
+    """Until every orderer is done or `timeout_s` passed, reading the chain as it grows and
+    printing the jobs settled so far; (the seconds it took, each orderer's last CPU seconds)."""
+    t0 = time.time()
+    orderer_cpu: dict[str, float] = {}
+
+    def progress(rnd: int) -> None:
+        running = sum(o.alive for o in orderers)
+        print(
+            f"{tag} {time.time() - t0:6.0f} s, round {rnd}: {reader.count('Paid')}/{jobs} "
+            f"jobs settled, {reader.count('Expired')} expired, "
+            f"{running}/{len(orderers)} orderers running",
+            flush=True,
+        )
+
+    shown = (-1, 0.0)  # (jobs settled, when) at the last progress line
+    while any(o.alive for o in orderers) and time.time() < t0 + timeout_s:
+        time.sleep(POLL_S)
+        for o in orderers:
+            with contextlib.suppress(OSError, StopIteration):  # ended just now
+                if o.alive:
+                    orderer_cpu[o.name] = proc_figures(o.proc.pid)[0]
+        rnd = reader.last_round()
+        reader.read_to(rnd)
+        settled, since = reader.count("Paid"), time.time() - shown[1]
+        if (settled != shown[0] and since >= PROGRESS_MIN_S) or since >= PROGRESS_S:
+            progress(rnd)
+            shown = (settled, time.time())
+    rnd = reader.last_round()
+    reader.read_to(rnd)
+    progress(rnd)
+    return time.time() - t0, orderer_cpu
+
+
 def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
-    """One run on a fresh devnet: the market deployed, the robots registered, the orders
-    placed, and the figures read once every orderer is done (or the timeout passed)."""
+    """One run on a fresh devnet: the market opened, the robots registered, the orders placed,
+    and the figures read once every orderer is done (or the timeout passed)."""
     tag = f"[{size.robots} robots]"
     print(
         f"{tag} {size.robots} robots in {size.companies} companies, {size.orderers} orderers, "
-        f"{size.jobs} jobs; devnet batch mode {args.block_ms} ms, a round every {args.round_s} s",
+        f"{size.jobs} jobs ({args.order_mode}); devnet batch mode {args.block_ms} ms, "
+        f"a round every {args.round_s} s",
         flush=True,
     )
     with chain_session(env={}, block_ms=args.block_ms) as net:
         algorand = net.algorand
-        deployed = deploy_market(
-            algorand, net.dispenser, MarketConfig(), path=out / "deployments.json"
-        )
-        market = Market(algorand, deployed.deployment.app_id)
-        from sim.grid import seven_hexagons
-
-        grid = market.goldberg_grid()
-        middle = int(seven_hexagons(grid, *DEMO_LAT_LON).cells[0])
-        site_cells = [int(c) for c in grid.disk(middle, disk_for(size.jobs))]
-        job_cells = site_cells[: size.jobs]
-        orderer_names = [f"so-{i + 1}" for i in range(size.orderers)]
-        folder = prepare(
-            out / "market",
-            algorand,
-            market.app_id,
-            SiteSpec(cells=site_cells),
-            robots_around(size.robots, size.companies),
-            orderer_names,
-            order_defaults=ORDER_DEFAULTS,
-        )
+        market, folder, job_cells = open_market(net, size, out)
         env = net.devnet.env()
         everyone = [p.account.address for p in folder.robots + folder.orderers] + [market.address]
         cheaters = {
@@ -354,73 +421,37 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
         first_round = int(algorand.client.algod.status()["last-round"]) + 1
         reader = ChainReader(algorand, market.app_id, set(everyone), first_round)
         block_timings = Timings()
-        processes, robots, orderers = [], [], []
         clock = BlockClock(
             lambda: block_timings.time(lambda: advance_rounds(algorand, 1)),
             interval_s=args.round_s,
         )
-        with clock:
-            for r in folder.robots:
-                robots.append(robot_process(folder, r.name, env).start())
-            processes += robots
-            wait_registered(
-                market, (p.account.address for p in folder.robots), 300 + 10 * size.robots
-            )
-            print(f"{tag} {len(robots)} robots registered; ordering", flush=True)
-            block_timings.samples.clear()  # the blocks of the ordering only
-            robot_cpu_at_start = {p.name: proc_figures(p.proc.pid)[0] for p in robots}
-            own_cpu_at_start = own_cpu_s()
-            orderer_cpu: dict[str, float] = {}  # the last reading of each while it ran
-            requests_at_start = Counter(stats(algorand)["requests"])
-            round_at_start = reader.last_round()
-            own_at_start = Counter(reader.own_requests)
-            t0 = time.time()
-            for i, name in enumerate(orderer_names):
-                share = job_cells[i :: size.orderers]
-                if not share:
-                    continue
-                cells = ",".join(str(c) for c in share)
-                order = ["order", "--cells", cells, "--mode", "parallel"]
-                order += ["--timeout", str(int(args.timeout))]
-                orderers.append(orderer_process(folder, name, order, env).start())
-            processes += orderers
-            deadline, shown = t0 + args.timeout, (-1, 0.0)
-
-            def progress(rnd: int) -> None:
-                running = sum(o.alive for o in orderers)
-                print(
-                    f"{tag} {time.time() - t0:6.0f} s, round {rnd}: "
-                    f"{reader.count('Paid')}/{size.jobs} jobs settled, "
-                    f"{reader.count('Expired')} expired, {running}/{len(orderers)} orderers running",
-                    flush=True,
-                )
-
-            while any(o.alive for o in orderers) and time.time() < deadline:
-                time.sleep(POLL_S)
+        robots: list[AgentProcess] = []
+        orderers: list[AgentProcess] = []
+        try:
+            with clock:
+                robots = [robot_process(folder, r.name, env).start() for r in folder.robots]
+                addresses = [p.account.address for p in folder.robots]
+                wait_registered(market, addresses, 300 + 10 * size.robots)
+                print(f"{tag} {len(robots)} robots registered; ordering", flush=True)
+                block_timings.samples.clear()  # the blocks of the ordering only
+                robot_cpu_at_start = {p.name: proc_figures(p.proc.pid)[0] for p in robots}
+                own_cpu_at_start = own_cpu_s()
+                requests_at_start = Counter(stats(algorand)["requests"])
+                round_at_start = reader.last_round()
+                own_at_start = Counter(reader.own_requests)
+                orderers = start_orders(folder, job_cells, env, args.order_mode, args.timeout)
+                elapsed, orderer_cpu = watch_orders(tag, size.jobs, orderers, reader, args.timeout)
+                rounds = reader.last_round() - round_at_start
+                requests = Counter(stats(algorand)["requests"]) - requests_at_start
+                requests -= reader.own_requests - own_at_start
+                robot_figures = [(p.name, *proc_figures(p.proc.pid)) for p in robots if p.alive]
                 for o in orderers:
                     if o.alive:
-                        with contextlib.suppress(OSError, StopIteration):  # just ended
-                            orderer_cpu[o.name] = proc_figures(o.proc.pid)[0]
-                rnd = reader.last_round()
-                reader.read_to(rnd)
-                settled, since = reader.count("Paid"), time.time() - shown[1]
-                if (settled != shown[0] and since >= PROGRESS_MIN_S) or since >= PROGRESS_S:
-                    progress(rnd)
-                    shown = (settled, time.time())
-            rnd = reader.last_round()
-            reader.read_to(rnd)
-            progress(rnd)
-            elapsed = time.time() - t0
-            rounds = reader.last_round() - round_at_start
-            requests = Counter(stats(algorand)["requests"]) - requests_at_start
-            requests -= reader.own_requests - own_at_start
-            robot_figures = [(p.name, *proc_figures(p.proc.pid)) for p in robots if p.alive]
-            for o in orderers:
-                if o.alive:
-                    orderer_cpu[o.name] = proc_figures(o.proc.pid)[0]
-            devnet_cpu = own_cpu_s() - own_cpu_at_start - sum(orderer_cpu.values())
-        for p in processes:
-            p.stop()
+                        orderer_cpu[o.name] = proc_figures(o.proc.pid)[0]
+                devnet_cpu = own_cpu_s() - own_cpu_at_start - sum(orderer_cpu.values())
+        finally:
+            for p in robots + orderers:
+                p.stop()
         last_round = int(algorand.client.algod.status()["last-round"])
         reader.read_to(last_round)
         after = balances(algorand, everyone)
@@ -434,6 +465,7 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
     rss = [r for _, _, r in robot_figures]
     return {
         "size": asdict(size),
+        "order_mode": args.order_mode,
         "block_ms": args.block_ms,
         "round_s": args.round_s,
         "wall_s": round(elapsed, 1),
@@ -627,6 +659,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--companies", type=int, default=2, help="at most the robots of a size")
     ap.add_argument("--orderers", type=int, default=2)
     ap.add_argument("--jobs", default="4", help="jobs per size: one number, or one per size")
+    ap.add_argument(
+        "--order-mode",
+        choices=("parallel", "sequential"),
+        default="parallel",
+        help="each orderer auctions its cells all at once, or one after another",
+    )
     ap.add_argument("--block-ms", type=int, default=100)
     ap.add_argument("--round-s", type=float, default=0.5)
     ap.add_argument("--timeout", type=float, default=900.0, help="seconds for each size's run")
