@@ -601,18 +601,51 @@ def print_summary(f: dict) -> None:
 
 # ------------------------------------------------------------------ growth plots
 
-PLOTS = (  # (figure key, title, y label)
-    ("jobs_settled_per_min", "jobs settled per minute", "jobs / min"),
-    ("rounds_per_settled_job", "rounds per settled job", "rounds"),
-    ("requests_per_agent_per_round", "algod requests per agent per round", "requests"),
-    ("robot_cpu_pct", "CPU per robot process", "% of a core"),
-    ("robot_rss_mib", "RSS per robot process", "MiB"),
-    ("algod_status_ms", "algod latency (GET /v2/status)", "ms"),
-)
-
 
 def number(value: float | None) -> float:
     return math.nan if value is None else value
+
+
+# One panel per entry: (title, y label, its lines as (label, the figure of a run)).
+PANELS: tuple[tuple[str, str, tuple[tuple[str, Callable[[dict], float]], ...]], ...] = (
+    ("jobs settled per minute", "jobs / min", (("", lambda f: f["jobs_settled_per_min"]),)),
+    ("rounds per settled job", "rounds", (("", lambda f: f["rounds_per_settled_job"]),)),
+    (
+        "algod requests per agent per round",
+        "requests",
+        (("", lambda f: f["requests_per_agent_per_round"]),),
+    ),
+    ("CPU per robot process", "% of a core", (("", lambda f: f["robot_cpu_pct"]),)),
+    (
+        "RSS per robot process",
+        "MiB",
+        (("mean", lambda f: f["robot_rss_mib"]), ("max", lambda f: f["robot_rss_max_mib"])),
+    ),
+    (
+        "algod latency (GET /v2/status)",
+        "ms",
+        (
+            ("median", lambda f: f["algod_status_ms"]["median"]),
+            ("p95", lambda f: f["algod_status_ms"]["p95"]),
+        ),
+    ),
+    (
+        "a round's block (POST advance)",
+        "ms",
+        (
+            ("median", lambda f: f["block_ms_taken"]["median"]),
+            ("p95", lambda f: f["block_ms_taken"]["p95"]),
+        ),
+    ),
+    (
+        "failures",
+        "jobs or bonds",
+        (
+            ("jobs expired", lambda f: f["expired"]["total"]),
+            ("honest bonds forfeited", lambda f: f["forfeits"]["honest_count"]),
+        ),
+    ),
+)
 
 
 def size_files(out: Path) -> list[Path]:
@@ -628,21 +661,22 @@ def draw_growth(runs: list[dict], path: Path) -> None:
 
     runs = sorted(runs, key=lambda f: f["size"]["robots"])
     robots = [f["size"]["robots"] for f in runs]
-    fig, axes = plt.subplots(2, 3, figsize=(13, 7))
-    for ax, (key, title, unit) in zip(axes.flat, PLOTS, strict=True):
-        if key == "algod_status_ms":
-            for stat, style in (("median", "o-"), ("p95", "s--")):
-                ax.plot(robots, [number(f[key][stat]) for f in runs], style, label=stat)
+    fig, axes = plt.subplots(2, 4, figsize=(17, 7))
+    for ax, (title, unit, lines) in zip(axes.flat, PANELS, strict=True):
+        for (label, figure), style in zip(lines, ("o-", "s--"), strict=False):
+            ax.plot(robots, [number(figure(f)) for f in runs], style, label=label or None)
+        if len(lines) > 1:
             ax.legend()
-        else:
-            ax.plot(robots, [number(f[key]) for f in runs], "o-")
         ax.set_title(title)
         ax.set_xlabel("robots")
         ax.set_ylabel(unit)
         ax.set_xticks(robots)
         ax.set_ylim(bottom=0)
         ax.grid(alpha=0.3)
-    jobs = ", ".join(f"{f['size']['robots']}: {f['size']['jobs']}" for f in runs)
+    jobs = ", ".join(
+        f"{f['size']['robots']}: {f['size']['jobs']} {f.get('order_mode', 'parallel')}"
+        for f in runs
+    )
     fig.suptitle(f"the market under load on the embedded devnet (jobs per size: {jobs})")
     fig.tight_layout()
     fig.savefig(path, dpi=100)

@@ -113,7 +113,7 @@ def test_the_growth_plot_is_drawn(quick) -> None:
     png = (out / "growth.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     width, height = struct.unpack(">II", png[16:24])
-    assert (width, height) == (1300, 700)  # six panels, 13 x 7 in at 100 dpi
+    assert (width, height) == (1700, 700)  # eight panels, 17 x 7 in at 100 dpi
     assert f"growth plots of 1 size(s) (2 robots): {out / 'growth.png'}" in text
 
 
