@@ -21,7 +21,8 @@ plots, `--out`/growth.png, from every robots-*.json in `--out` (sizes run separa
 folder are drawn together). `--jobs` is one number for every size or one per size.
 
 The exit code is 1 when a job expired, an honest party's bond was forfeited, conservation is off,
-a job was left unsettled or the run timed out; 2 for bad options.
+a job was left unsettled, a robot exited or the run timed out; 2 for bad options; 130 on Ctrl-C
+(the size under way is dropped, its agents and devnet stopped).
 """
 
 from __future__ import annotations
@@ -717,6 +718,9 @@ def main(argv: list[str] | None = None) -> int:
         except UserError as exc:  # a robot that never registered, say
             print(f"error: {size.robots} robots: {exc}")
             return 1
+        except KeyboardInterrupt:  # its agents and devnet are stopped on the way out
+            print(f"interrupted during the size of {size.robots} robots; sizes done: {args.out}")
+            return 130
         print_summary(figures)
         json_path = args.out / f"robots-{size.robots:03d}.json"
         json_path.write_text(json.dumps(json_safe(figures), indent=2) + "\n")
