@@ -13,7 +13,9 @@ lack of a timely bid apart), bonds forfeited (honest robots' and orderers' apart
 cheater's), algod requests per agent per round (counted by the devnet's HTTP layer, the
 benchmark's own left out), CPU and RSS per robot process, algod latency (the benchmark's own
 status polls, timed here: the devnet does not time requests) and conservation: the algos of
-every account involved (the app's included) plus the fees they paid are what they were.
+every account involved (the app's included) plus the fees they paid are what they were. It also
+times the clock's empty blocks and counts how many rounds into their windows the bids landed:
+under load, these show the break before any bond is lost.
 
 `--sizes 8,32,100` runs each number of robots in turn, each on a fresh devnet (companies capped
 at the robots), writes each size's figures to `--out`/robots-NNN.json and then draws the growth
