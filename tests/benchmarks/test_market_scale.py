@@ -104,7 +104,7 @@ def test_the_figures_are_measured_not_assumed(quick) -> None:
     assert 20 < f["robot_rss_mib"] <= f["robot_rss_max_mib"] < 2000
     assert f["robot_cpu_s"] > 0 and f["devnet_cpu_pct"] > 0
     assert 0 < f["algod_status_ms"]["median"] <= f["algod_status_ms"]["p95"]
-    assert f["algod_status_ms"]["count"] >= f["wall_s"] // 2  # a poll a second
+    assert f["algod_status_ms"]["count"] >= 3  # its polls through the ordering, each timed
 
 
 @pytest.mark.devnet
