@@ -34,6 +34,7 @@ import contextlib
 import json
 import math
 import os
+import re
 import statistics
 import sys
 import time
@@ -206,6 +207,7 @@ class ChainReader:
     accounts: set[str]
     next_round: int
     events: list[MarketEvent] = field(default_factory=list)
+    block_time: dict[int, int] = field(default_factory=dict)  # round -> its timestamp (s)
     fees: int = 0
     own_requests: Counter = field(default_factory=Counter)
     status_timings: Timings = field(default_factory=Timings)
@@ -219,6 +221,7 @@ class ChainReader:
         while self.next_round <= last:
             block = fetch_block(self.algorand, self.next_round)
             self.own_requests[BLOCK_ROUTE] += 1
+            self.block_time[self.next_round] = int(block.get("ts", 0))
             for stxn in block.get("txns", []) or []:
                 if sender(stxn) in self.accounts:
                     self.fees += int(stxn["txn"].get("fee", 0))
@@ -273,6 +276,44 @@ def bid_timing(events: list[MarketEvent]) -> dict[str, dict[str, float]]:
             "window": min(windows[kind]) if windows[kind] else math.nan,
         }
     return out
+
+
+# A robot logs each action of a tick when the tick ends, under the round the tick read first:
+# "00:49:08 r001: round 57: job 5: committed ...".
+TICK_LINE = re.compile(r"^(\d\d):(\d\d):(\d\d) \S+: round (\d+): ")
+
+
+def reaction_seconds(log_text: str, block_time: dict[int, int]) -> list[int]:
+    """For each tick a robot's log shows (those that acted), the seconds from the block it read
+    to the end of the tick: how long the robot took to act on what it saw (long ticks, sends
+    waiting for their confirmations). Whole seconds, as the log and the blocks keep time."""
+    ends: dict[int, int] = {}
+    for line in log_text.splitlines():
+        match = TICK_LINE.match(line)
+        if match:
+            hours, minutes, seconds, rnd = map(int, match.groups())
+            ends[rnd] = hours * 3600 + minutes * 60 + seconds  # its last line
+    out = []
+    for rnd, end in ends.items():
+        if rnd in block_time:
+            made = time.localtime(block_time[rnd])
+            start = made.tm_hour * 3600 + made.tm_min * 60 + made.tm_sec
+            out.append((end - start) % 86400)  # a tick across midnight
+    return out
+
+
+def reaction_figures(seconds: list[int], round_interval_s: float) -> dict[str, float]:
+    if not seconds:
+        nan = math.nan
+        return {"ticks": 0, "median_s": nan, "p95_s": nan, "max_s": nan, "max_rounds": nan}
+    ordered = sorted(seconds)
+    return {
+        "ticks": len(ordered),
+        "median_s": statistics.median(ordered),
+        "p95_s": ordered[min(len(ordered) - 1, math.ceil(0.95 * len(ordered)) - 1)],
+        "max_s": ordered[-1],
+        "max_rounds": round(ordered[-1] / round_interval_s, 1) if round_interval_s else math.nan,
+    }
 
 
 def forfeits_by_party(events: list[MarketEvent]) -> list[tuple[str, int]]:
@@ -457,6 +498,10 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
                 p.stop()
         last_round = int(algorand.client.algod.status()["last-round"])
         reader.read_to(last_round)
+        ordering_blocks = {r: t for r, t in reader.block_time.items() if r >= round_at_start}
+        reactions = [
+            s for p in robots for s in reaction_seconds(p.log_path.read_text(), ordering_blocks)
+        ]
         after = balances(algorand, everyone)
         burned = market.burned() - burned_before
 
@@ -490,6 +535,7 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
             sum(agent_requests.values()) / max(agents * rounds, 1), 2
         ),
         "requests_by_route": dict(agent_requests.most_common()),
+        "robot_reaction": reaction_figures(reactions, elapsed / rounds if rounds else 0.0),
         "robot_processes_alive": len(robot_figures),
         "robot_cpu_s": round(statistics.fmean(cpu), 2) if cpu else math.nan,
         "robot_cpu_pct": round(100 * statistics.fmean(cpu) / elapsed, 1) if cpu else math.nan,
@@ -568,6 +614,12 @@ def print_summary(f: dict) -> None:
             f"  {kind + 's landed, rounds into window':<34} median {lag['median']}, "
             f"max {lag['max']} of {lag['window']} ({lag['count']} bids)"
         )
+    tick = f["robot_reaction"]
+    print(
+        f"  robots' ticks, block read to acted median {tick['median_s']} s, p95 {tick['p95_s']} s, "
+        f"max {tick['max_s']} s (~{tick['max_rounds']} rounds; "
+        f"{tick['ticks']} ticks that acted)"
+    )
     per = max(f["agents"] * rounds, 1)
     print(
         f"  algod requests per agent per round {f['requests_per_agent_per_round']:8.2f}"

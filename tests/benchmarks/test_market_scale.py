@@ -9,6 +9,7 @@ import json
 import re
 import struct
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -104,6 +105,8 @@ def test_the_figures_are_measured_not_assumed(quick) -> None:
     assert 20 < f["robot_rss_mib"] <= f["robot_rss_max_mib"] < 2000
     assert f["robot_cpu_s"] > 0 and f["devnet_cpu_pct"] > 0
     assert 0 < f["algod_status_ms"]["median"] <= f["algod_status_ms"]["p95"]
+    reaction = f["robot_reaction"]  # the robots' ticks that acted (bids, deliveries) were read
+    assert reaction["ticks"] >= 2 and 0 <= reaction["median_s"] <= reaction["max_s"] < f["wall_s"]
     assert f["algod_status_ms"]["count"] >= 3  # its polls through the ordering, each timed
 
 
@@ -146,6 +149,32 @@ def test_bid_timing_counts_rounds_into_each_window() -> None:
         "commit": {"count": 2, "median": 5, "max": 8, "window": 8},
         "reveal": {"count": 2, "median": 3, "max": 6, "window": 7},
     }
+
+
+def local_ts(hms: str) -> int:
+    """Today's timestamp of a local time of day, as the robots' logs write it."""
+    day = time.localtime()
+    h, m, s = map(int, hms.split(":"))
+    return int(time.mktime((day.tm_year, day.tm_mon, day.tm_mday, h, m, s, 0, 0, -1)))
+
+
+def test_reaction_is_the_time_from_the_block_a_tick_read_to_its_last_action() -> None:
+    log = "\n".join(
+        [
+            "00:49:00 r001: r001 of Company 1 starting: account ABC",
+            "00:49:08 r001: round 57: job 5: commit failed, will retry",
+            "00:49:08 r001: round 57: job 6: commit failed, will retry",
+            "00:49:21 r001: round 64: job 5: commit window closed before the commitment landed",
+            "00:49:30 r001: round 70: watching the market",  # a round before the ordering
+        ]
+    )
+    blocks = {57: local_ts("00:48:55"), 64: local_ts("00:49:18")}
+    assert sorted(ms.reaction_seconds(log, blocks)) == [3, 13]
+    # a tick across midnight
+    late = {9: local_ts("23:59:58")}
+    assert ms.reaction_seconds("00:00:03 r002: round 9: job 1: revealed our bid", late) == [5]
+    figures = ms.reaction_figures([3, 13], round_interval_s=2.0)
+    assert figures == {"ticks": 2, "median_s": 8.0, "p95_s": 13, "max_s": 13, "max_rounds": 6.5}
 
 
 def test_forfeits_are_named_by_whose_bond_it_was() -> None:
