@@ -732,7 +732,10 @@ def draw_growth(runs: list[dict], path: Path) -> None:
         f"{f['size']['robots']}: {f['size']['jobs']} {f.get('order_mode', 'parallel')}"
         for f in runs
     )
-    fig.suptitle(f"the market under load on the embedded devnet (jobs per size: {jobs})")
+    pace = ", ".join(
+        sorted({f"a round every {f['round_s']} s, {f['block_ms']} ms batches" for f in runs})
+    )
+    fig.suptitle(f"the market under load on the embedded devnet ({pace}; jobs per size: {jobs})")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
