@@ -62,6 +62,7 @@ from fleet.live import wait_registered  # noqa: E402
 from fleet.processes import (  # noqa: E402
     AgentProcess,
     BlockClock,
+    company_process,
     orderer_process,
     robot_process,
 )
@@ -388,6 +389,19 @@ def open_market(net, size: Size, out: Path) -> tuple[Market, MarketFolder, list[
     return market, folder, site_cells[: size.jobs]
 
 
+def start_robots(
+    folder: MarketFolder, env: dict, hosts: str
+) -> tuple[list[AgentProcess], dict[str, int]]:
+    """The robots, one process each or one process per company; with how many robots each
+    process hosts (by process name)."""
+    if hosts == "processes":
+        robots = [robot_process(folder, r.name, env).start() for r in folder.robots]
+        return robots, {p.name: 1 for p in robots}
+    by_company = Counter(load_robot_config(r.config_path).company for r in folder.robots)
+    robots = [company_process(folder, company, env).start() for company in sorted(by_company)]
+    return robots, {p.name: by_company[p.name.removeprefix("company ")] for p in robots}
+
+
 def start_orders(
     folder: MarketFolder, job_cells: list[int], env: dict, mode: str, timeout_s: float
 ) -> list[AgentProcess]:
@@ -473,7 +487,7 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
         orderers: list[AgentProcess] = []
         try:
             with clock:
-                robots = [robot_process(folder, r.name, env).start() for r in folder.robots]
+                robots, hosted = start_robots(folder, env, args.hosts)
                 addresses = [p.account.address for p in folder.robots]
                 wait_registered(market, addresses, 300 + 10 * size.robots)
                 print(f"{tag} {len(robots)} robots registered; ordering", flush=True)
@@ -488,7 +502,12 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
                 rounds = reader.last_round() - round_at_start
                 requests = Counter(stats(algorand)["requests"]) - requests_at_start
                 requests -= reader.own_requests - own_at_start
-                robot_figures = [(p.name, *proc_figures(p.proc.pid)) for p in robots if p.alive]
+                robot_figures = [  # per robot: a company process's figures shared out
+                    (p.name, *(x / hosted[p.name] for x in proc_figures(p.proc.pid)))
+                    for p in robots
+                    if p.alive
+                    for _ in range(hosted[p.name])
+                ]
                 for o in orderers:
                     if o.alive:
                         orderer_cpu[o.name] = proc_figures(o.proc.pid)[0]
@@ -509,11 +528,12 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
     agent_requests = Counter({r: n for r, n in requests.items() if r not in OWN_ROUTES})
     settled = reader.count("Paid")  # the winner paid, on acceptance or by its own claim
     gap = sum(before.values()) - sum(after.values()) - reader.fees
-    cpu = [c - robot_cpu_at_start[name] for name, c, _ in robot_figures]
+    cpu = [c - robot_cpu_at_start[name] / hosted[name] for name, c, _ in robot_figures]
     rss = [r for _, _, r in robot_figures]
     return {
         "size": asdict(size),
         "order_mode": args.order_mode,
+        "hosts": args.hosts,
         "block_ms": args.block_ms,
         "round_s": args.round_s,
         "wall_s": round(elapsed, 1),
@@ -756,6 +776,12 @@ def main(argv: list[str] | None = None) -> int:
         choices=("parallel", "sequential"),
         default="parallel",
         help="each orderer auctions its cells all at once, or one after another",
+    )
+    ap.add_argument(
+        "--hosts",
+        choices=("processes", "company"),
+        default="processes",
+        help="one process per robot, or one per company hosting its robots",
     )
     ap.add_argument("--block-ms", type=int, default=100)
     ap.add_argument("--round-s", type=float, default=0.5)

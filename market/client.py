@@ -520,6 +520,15 @@ class CallResult:
         return found[0]
 
 
+@dataclass(frozen=True)
+class Submitted:
+    """A group sent without waiting for it (`Market.submit`): it lands whole in a round up to
+    `last_valid`, or never; the sender reads its effect from the chain, as for any write."""
+
+    tx_ids: list[str]
+    last_valid: int
+
+
 @dataclass
 class TickView:
     """What one agent tick has read from algod, each thing at most once, so that the tick's
@@ -848,6 +857,7 @@ class Market:
         boxes: Sequence[bytes] = (),
         accounts: Sequence[str] = (),
         assets: Sequence[int] = (),
+        validity_rounds: int | None = None,
     ) -> CommonAppCallParams:
         return CommonAppCallParams(
             sender=sender,
@@ -855,6 +865,7 @@ class Market:
             box_references=list(boxes),
             account_references=list(dict.fromkeys(accounts)),
             asset_references=list(assets),
+            validity_window=validity_rounds,
         )
 
     def _group(self) -> MappingMarketComposer:
@@ -898,6 +909,18 @@ class Market:
             round=max(int(c.get("confirmed-round", 0)) for c in result.confirmations),
             tx_ids=list(result.tx_ids),
         )
+
+    def submit(self, group: MappingMarketComposer) -> Submitted:
+        """Send a composed group and return at once, without waiting for its confirmation:
+        an agent with several writes due in one round sends them all into that round instead of
+        one per round, and learns that they landed from its next reads (a bid box, a flag)."""
+        view = self._view()
+        if view is not None:
+            view.forget()
+        built = group.composer().build()
+        tx_ids = built.atc.submit(self.algorand.client.algod)
+        last_valid = min(int(t.txn.last_valid_round) for t in built.transactions)
+        return Submitted(tx_ids=list(tx_ids), last_valid=last_valid)
 
     # ---- providers
 
@@ -971,9 +994,13 @@ class Market:
         salt: bytes,
         payment: Transaction | None = None,
         sealed: bytes | None = None,
+        validity_rounds: int | None = None,
     ) -> MappingMarketComposer:
+        """`validity_rounds` bounds the rounds the group may land in (algokit's default else)."""
         if payment is None:
-            payment = self._payment(sender, bid_payment(int(self._require_job(job_id).bond)))
+            bond = int(self._require_job(job_id).bond)
+            extra = {} if validity_rounds is None else {"validity_window": validity_rounds}
+            payment = self._payment(sender, bid_payment(bond), **extra)
         pay = payment
         sealed = sealed if sealed is not None else commitment(job_id, sender, price, salt)
         boxes = [
@@ -982,7 +1009,8 @@ class Market:
             provider_box(sender),
             reputation_box(sender),  # the job's gate reads the bidder's record
         ]
-        return self._group().commit_bid((job_id, sealed, pay), self._params(sender, boxes=boxes))
+        params = self._params(sender, boxes=boxes, validity_rounds=validity_rounds)
+        return self._group().commit_bid((job_id, sealed, pay), params)
 
     def commit_bid(
         self, sender: str, job_id: int, *, price: int, salt: bytes, **kw: Any
@@ -991,10 +1019,17 @@ class Market:
         return self.send(self.compose_commit_bid(sender, job_id, price=price, salt=salt, **kw))
 
     def compose_reveal_bid(
-        self, sender: str, job_id: int, *, price: int, salt: bytes
+        self,
+        sender: str,
+        job_id: int,
+        *,
+        price: int,
+        salt: bytes,
+        validity_rounds: int | None = None,
     ) -> MappingMarketComposer:
         boxes = [job_box(job_id), bid_box(job_id, sender)]
-        return self._group().reveal_bid((job_id, price, salt), self._params(sender, boxes=boxes))
+        params = self._params(sender, boxes=boxes, validity_rounds=validity_rounds)
+        return self._group().reveal_bid((job_id, price, salt), params)
 
     def reveal_bid(self, sender: str, job_id: int, *, price: int, salt: bytes) -> CallResult:
         return self.send(self.compose_reveal_bid(sender, job_id, price=price, salt=salt))

@@ -28,6 +28,7 @@ import os
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +75,9 @@ from market.metadata import DeclaredQuality, GridParams, MapFiles, MapFrame, bui
 from sim.geometry import Pose
 
 log = logging.getLogger("robot")
+# A commit or reveal is sent valid for this many rounds: it lands in them or never, and the robot
+# sends it again only after them (a real network's round is ~2.8 s).
+IN_FLIGHT_ROUNDS = 4
 WATCHING_S = 30.0  # a line at least this often while nothing happens
 
 ZERO_ADDRESS = "AAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAY5HFKQ"
@@ -453,44 +457,55 @@ class RobotAgent:
         self.send_time.add(time.monotonic() - started)
         return result
 
-    def _commit(self, job_id: int, job: Any, entry: JobEntry, current: int) -> str:
+    def _commit(self, job_id: int, job: Any, entry: JobEntry, current: int) -> str | None:
+        """Commit the sealed bid. It is sent without waiting for its block (`Market.submit`),
+        so the commitments and reveals due in one tick go into the same round, not one round
+        each; the next ticks read the bid box to learn that it landed, and send again only
+        once the last attempt's validity has run out."""
         if self.market.bid(job_id, self.address) is not None:
+            sent, entry.in_flight_until = entry.in_flight_until, 0
             entry.phase = JobPhase.COMMITTED
             self.save()
-            return f"job {job_id}: commitment found on chain"
+            if not sent:
+                return f"job {job_id}: commitment found on chain"
+            return (
+                f"job {job_id}: committed a sealed bid for cell {entry.cell_id} "
+                f"({format_algo(entry.price)}, hidden until the reveal; bond {format_algo(job.bond)})"
+            )
         if current + 1 > job.commit_end or job.status != Status.OPEN:
             entry.phase = JobPhase.PASSED
             entry.reason = "commit window closed before the commitment landed"
             self.save()
             return f"job {job_id}: {entry.reason}"
+        if current <= entry.in_flight_until:
+            return None  # on its way: it lands by then or never
         salt = bytes.fromhex(entry.salt)
+        compose = partial(
+            self.market.compose_commit_bid, self.address, job_id, price=entry.price, salt=salt
+        )
         try:
-            self._timed(self.market.commit_bid, job_id, price=entry.price, salt=salt)
+            sent = self.market.submit(compose(validity_rounds=IN_FLIGHT_ROUNDS))
         except Exception as exc:
             if failure_kind(exc) == CHAIN:
                 raise
-            why = self._why_refused(
-                exc,
-                lambda: self.market.compose_commit_bid(
-                    self.address, job_id, price=entry.price, salt=salt
-                ),
-                f"the bid bond for job {job_id}",
-            )
+            why = self._why_refused(exc, compose, f"the bid bond for job {job_id}")
             return f"job {job_id}: commit failed, will retry ({why})"
-        entry.phase = JobPhase.COMMITTED
+        entry.in_flight_until = sent.last_valid
         self.save()
-        return (
-            f"job {job_id}: committed a sealed bid for cell {entry.cell_id} "
-            f"({format_algo(entry.price)}, hidden until the reveal; bond {format_algo(job.bond)})"
-        )
+        return f"job {job_id}: sent a sealed bid (lands by round {sent.last_valid} or not at all)"
+
+    def _revealed(self, job_id: int, entry: JobEntry) -> str | None:
+        sent, entry.in_flight_until = entry.in_flight_until, 0
+        entry.phase = JobPhase.REVEALED
+        self.save()
+        return f"job {job_id}: revealed our bid of {format_algo(entry.price)}" if sent else None
 
     def _reveal(self, job_id: int, job: Any, entry: JobEntry, current: int) -> str | None:
+        """Reveal in the reveal window, sent like the commitment (no wait for the block)."""
         if job.status != Status.OPEN or current + 1 > job.reveal_end:
             bid = self.market.bid(job_id, self.address)
             if bid is not None and bid.revealed:
-                entry.phase = JobPhase.REVEALED
-                self.save()
-                return None
+                return self._revealed(job_id, entry)
             entry.phase = JobPhase.FORFEITED
             entry.reason = "reveal window missed: the bond is burned"
             self.save()
@@ -500,18 +515,26 @@ class RobotAgent:
             return None  # the reveal window opens after commit_end
         bid = self.market.bid(job_id, self.address)
         if bid is not None and bid.revealed:
-            entry.phase = JobPhase.REVEALED
-            self.save()
-            return None
+            return self._revealed(job_id, entry)
+        if current <= entry.in_flight_until:
+            return None  # on its way
         try:
-            self._timed(
-                self.market.reveal_bid, job_id, price=entry.price, salt=bytes.fromhex(entry.salt)
+            sent = self.market.submit(
+                self.market.compose_reveal_bid(
+                    self.address,
+                    job_id,
+                    price=entry.price,
+                    salt=bytes.fromhex(entry.salt),
+                    validity_rounds=IN_FLIGHT_ROUNDS,
+                )
             )
         except Exception as exc:
+            if failure_kind(exc) == CHAIN:
+                raise
             return f"job {job_id}: reveal failed, will retry ({short_error(exc)})"
-        entry.phase = JobPhase.REVEALED
+        entry.in_flight_until = sent.last_valid
         self.save()
-        return f"job {job_id}: revealed our bid of {format_algo(entry.price)}"
+        return f"job {job_id}: sent our reveal (lands by round {sent.last_valid} or not at all)"
 
     def _await_award(self, job_id: int, job: Any, entry: JobEntry, current: int) -> str | None:
         if job.status == Status.OPEN:
