@@ -922,6 +922,16 @@ class Market:
         last_valid = min(int(t.txn.last_valid_round) for t in built.transactions)
         return Submitted(tx_ids=list(tx_ids), last_valid=last_valid)
 
+    def in_flight(self, tx_id: str) -> tuple[bool, str]:
+        """Whether a submitted transaction may still land (the node holds it, unrefused), and
+        if not, why: the node's pool error, or that the node does not know it (any more)."""
+        try:
+            info = self.algorand.client.algod.pending_transaction_info(tx_id)
+        except AlgodHTTPError:
+            return False, "the node does not know it"
+        error = str(info.get("pool-error", "") or "") if isinstance(info, dict) else ""
+        return (not error), error
+
     # ---- providers
 
     def compose_register_provider(

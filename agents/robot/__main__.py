@@ -15,12 +15,12 @@ import sys
 import time
 
 from agents.accounts import load_account
-from agents.cost import format_algo, short_algo
+from agents.cost import short_algo
 from agents.durable import load_state
 from agents.errors import ConfigError, UserError, run_cli
-from agents.funds import spendable
 from agents.market_check import open_market
 from agents.robot.config import load_robot_config
+from agents.robot.startup import say_started
 from agents.robot.state import RobotState, StateStore
 from agents.site import load_site
 from deploy.network import algorand_client
@@ -143,20 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     _configure_logging(agent.config.name)
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     log = logging.getLogger("robot")
-    log.info(
-        "%s of %s starting: account %s (%s spendable), market app %d, %d jobs in its ledger",
-        agent.config.name,
-        agent.config.company,
-        agent.address,
-        format_algo(spendable(agent.algorand, agent.address)),
-        agent.market.app_id,
-        len(agent.state.jobs),
-    )
-    if agent.market.provider(agent.address) is None:
-        stake = int(agent.market.rules.provider_stake)
-        log.info("not registered yet: registering as a provider (stake %s)", format_algo(stake))
-    else:
-        log.info("registered as a provider of %s; watching for jobs", agent.config.company)
+    say_started(agent, log)
     until = None if args.for_seconds is None else time.time() + args.for_seconds
     try:
         agent.run(until)

@@ -75,9 +75,9 @@ from market.metadata import DeclaredQuality, GridParams, MapFiles, MapFrame, bui
 from sim.geometry import Pose
 
 log = logging.getLogger("robot")
-# A commit or reveal is sent valid for this many rounds: it lands in them or never, and the robot
-# sends it again only after them (a real network's round is ~2.8 s).
-IN_FLIGHT_ROUNDS = 4
+# A commit or reveal sent is looked after again this many rounds later: sent again if the node
+# refused or forgot it, else waited for (as a send that waits for its block gives up after 5).
+IN_FLIGHT_ROUNDS = 5
 WATCHING_S = 30.0  # a line at least this often while nothing happens
 
 ZERO_ADDRESS = "AAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAY5HFKQ"
@@ -461,9 +461,9 @@ class RobotAgent:
         """Commit the sealed bid. It is sent without waiting for its block (`Market.submit`),
         so the commitments and reveals due in one tick go into the same round, not one round
         each; the next ticks read the bid box to learn that it landed, and send again only
-        once the last attempt's validity has run out."""
+        if the node refused or forgot the last attempt (`_still_in_flight`)."""
         if self.market.bid(job_id, self.address) is not None:
-            sent, entry.in_flight_until = entry.in_flight_until, 0
+            sent, entry.in_flight_until, entry.in_flight_tx = entry.in_flight_tx, 0, ""
             entry.phase = JobPhase.COMMITTED
             self.save()
             if not sent:
@@ -477,25 +477,41 @@ class RobotAgent:
             entry.reason = "commit window closed before the commitment landed"
             self.save()
             return f"job {job_id}: {entry.reason}"
-        if current <= entry.in_flight_until:
-            return None  # on its way: it lands by then or never
+        if self._still_in_flight(job_id, entry, current, "commitment"):
+            return None
         salt = bytes.fromhex(entry.salt)
         compose = partial(
             self.market.compose_commit_bid, self.address, job_id, price=entry.price, salt=salt
         )
         try:
-            sent = self.market.submit(compose(validity_rounds=IN_FLIGHT_ROUNDS))
+            sent = self.market.submit(compose())
         except Exception as exc:
             if failure_kind(exc) == CHAIN:
                 raise
             why = self._why_refused(exc, compose, f"the bid bond for job {job_id}")
             return f"job {job_id}: commit failed, will retry ({why})"
-        entry.in_flight_until = sent.last_valid
+        entry.in_flight_until, entry.in_flight_tx = current + IN_FLIGHT_ROUNDS, sent.tx_ids[0]
         self.save()
-        return f"job {job_id}: sent a sealed bid (lands by round {sent.last_valid} or not at all)"
+        return f"job {job_id}: sent a sealed bid"
+
+    def _still_in_flight(self, job_id: int, entry: JobEntry, current: int, what: str) -> bool:
+        """Whether our last send of this step may still land: yes until `in_flight_until`, and
+        after that for as long as the node holds it unrefused. A refused or forgotten one is
+        named in the log, and the caller sends it again."""
+        if not entry.in_flight_tx:
+            return False
+        if current <= entry.in_flight_until:
+            return True
+        pending, why = self.market.in_flight(entry.in_flight_tx)
+        if pending:
+            entry.in_flight_until = current + IN_FLIGHT_ROUNDS
+            return True
+        log.info("job %d: our %s did not land (%s); sending it again", job_id, what, why)
+        entry.in_flight_tx = ""
+        return False
 
     def _revealed(self, job_id: int, entry: JobEntry) -> str | None:
-        sent, entry.in_flight_until = entry.in_flight_until, 0
+        sent, entry.in_flight_until, entry.in_flight_tx = entry.in_flight_tx, 0, ""
         entry.phase = JobPhase.REVEALED
         self.save()
         return f"job {job_id}: revealed our bid of {format_algo(entry.price)}" if sent else None
@@ -516,8 +532,8 @@ class RobotAgent:
         bid = self.market.bid(job_id, self.address)
         if bid is not None and bid.revealed:
             return self._revealed(job_id, entry)
-        if current <= entry.in_flight_until:
-            return None  # on its way
+        if self._still_in_flight(job_id, entry, current, "reveal"):
+            return None
         try:
             sent = self.market.submit(
                 self.market.compose_reveal_bid(
@@ -525,16 +541,15 @@ class RobotAgent:
                     job_id,
                     price=entry.price,
                     salt=bytes.fromhex(entry.salt),
-                    validity_rounds=IN_FLIGHT_ROUNDS,
                 )
             )
         except Exception as exc:
             if failure_kind(exc) == CHAIN:
                 raise
             return f"job {job_id}: reveal failed, will retry ({short_error(exc)})"
-        entry.in_flight_until = sent.last_valid
+        entry.in_flight_until, entry.in_flight_tx = current + IN_FLIGHT_ROUNDS, sent.tx_ids[0]
         self.save()
-        return f"job {job_id}: sent our reveal (lands by round {sent.last_valid} or not at all)"
+        return f"job {job_id}: sent our reveal"
 
     def _await_award(self, job_id: int, job: Any, entry: JobEntry, current: int) -> str | None:
         if job.status == Status.OPEN:

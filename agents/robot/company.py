@@ -36,12 +36,11 @@ from pathlib import Path
 from typing import Any
 
 from agents.accounts import load_account
-from agents.cost import format_algo
 from agents.errors import ConfigError, UserError
-from agents.funds import spendable
 from agents.market_check import open_market
 from agents.robot.config import RobotConfig, load_robot_config
 from agents.robot.retry import CHAIN, Backoff, failure_kind, local_text
+from agents.robot.startup import say_started
 from agents.runtime import short_error
 from agents.site import Site, load_site
 from deploy.network import algorand_client
@@ -427,23 +426,6 @@ def _configure_logging(company: str) -> _RobotNames:
     return names
 
 
-def _say_started(agent: Any) -> None:
-    log.info(
-        "%s of %s starting: account %s (%s spendable), market app %d, %d jobs in its ledger",
-        agent.config.name,
-        agent.config.company,
-        agent.address,
-        format_algo(spendable(agent.algorand, agent.address)),
-        agent.market.app_id,
-        len(agent.state.jobs),
-    )
-    if agent.market.provider(agent.address) is None:
-        stake = int(agent.market.rules.provider_stake)
-        log.info("not registered yet: registering as a provider (stake %s)", format_algo(stake))
-    else:
-        log.info("registered as a provider of %s; watching for jobs", agent.config.company)
-
-
 def run_company(config_paths: Iterable[Path], until: float | None = None) -> int:
     """Build every robot (a mistake in any config is one error line before anything runs),
     then run them until SIGTERM, Ctrl-C or `until`; every ledger is saved on the way out."""
@@ -461,7 +443,7 @@ def run_company(config_paths: Iterable[Path], until: float | None = None) -> int
     log.info("hosting %d robot(s) of %s in one process", len(slots), company)
     for slot in slots:
         about(slot.name)
-        _say_started(slot.agent)
+        say_started(slot.agent, log)
     about("")
 
     previous = signal.signal(signal.SIGTERM, lambda *_: host.stop_after_tick())

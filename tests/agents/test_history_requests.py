@@ -7,12 +7,11 @@ that kept the robot's old scan re-reading every later job each round."""
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import replace
 
 import pytest
 from market_harness import TWO_ROBOTS, live_market, wait_until
-from test_round_wait import CLOCK, _idle_robot
+from test_round_wait import _idle_robot, sent_in_rounds
 from test_tick_requests import BOX, request_counts
 
 from deploy.market import DEFAULT_RULES, Bounds, MarketConfig, deploy_market
@@ -46,14 +45,8 @@ def add_history(live, orderer, jobs: int) -> list[int]:
 
 
 def per_round(live, robot, seconds: float) -> tuple[float, float]:
-    """(all requests, box reads) per round over `seconds` of the robot's own loop; the block
-    clock's requests are left out."""
-    before, first = request_counts(live.chain), live.chain.last_round()
-    robot.run(until=time.time() + seconds)
-    after, last = request_counts(live.chain), live.chain.last_round()
-    sent = {k: n - before.get(k, 0) for k, n in after.items() if k != CLOCK}
-    rounds = last - first
-    assert rounds >= 2, "the block clock stood still"
+    """(all requests, box reads) per round over `seconds` of the robot's own loop."""
+    sent, rounds = sent_in_rounds(live, robot, seconds)
     return sum(sent.values()) / rounds, sent.get(BOX, 0) / rounds
 
 

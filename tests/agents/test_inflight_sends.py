@@ -57,3 +57,17 @@ def test_the_commitments_of_a_tick_go_out_together_and_land(chain, market, tmp_p
         bids = [market.bid(j, robot.address) for j in jobs]
         assert all(b is not None and not b.revealed for b in bids)
         assert all(robot.state.entry(j).in_flight_until == 0 for j in jobs)
+        # The reveal window: both reveals go out in one tick too, and land.
+        opens = max(int(market.job(j).commit_end) for j in jobs)
+        chain.advance_rounds(max(0, opens - chain.last_round()))
+        sent = spent(chain, lambda: ticks.append(robot.tick()))
+        assert sent.get(SEND) == 2, (sent, ticks[-1])
+        assert PENDING not in sent, sent
+        wait_until(
+            lambda: (
+                robot.tick() and all(robot.state.entry(j).phase is JobPhase.REVEALED for j in jobs)
+            ),
+            30,
+            "both reveals to be read back from the chain",
+        )
+        assert all(market.bid(j, robot.address).revealed for j in jobs)

@@ -69,15 +69,21 @@ def _idle_robot(live, round_wait_s: float) -> RobotAgent:
     )
 
 
-def _requests_per_round(live, robot: RobotAgent, seconds: float) -> tuple[float, float]:
-    """(all requests, requests for the round) per round over `seconds` of the robot's loop
-    with nothing to bid on; the block clock's own requests are left out."""
+def sent_in_rounds(live, robot: RobotAgent, seconds: float) -> tuple[dict[str, int], int]:
+    """The requests by route over `seconds` of the robot's own loop, and the rounds they took;
+    the block clock's own requests are left out."""
     before, first = request_counts(live.chain), live.chain.last_round()
     robot.run(until=time.time() + seconds)
     after, last = request_counts(live.chain), live.chain.last_round()
     sent = {k: n - before.get(k, 0) for k, n in after.items() if k != CLOCK}
     rounds = last - first
     assert rounds >= 2, "the block clock stood still"
+    return sent, rounds
+
+
+def _requests_per_round(live, robot: RobotAgent, seconds: float) -> tuple[float, float]:
+    """(all requests, requests for the round) per round, with nothing to bid on."""
+    sent, rounds = sent_in_rounds(live, robot, seconds)
     return sum(sent.values()) / rounds, (sent.get(WAIT, 0) + sent.get(STATUS, 0)) / rounds
 
 
