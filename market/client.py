@@ -857,7 +857,6 @@ class Market:
         boxes: Sequence[bytes] = (),
         accounts: Sequence[str] = (),
         assets: Sequence[int] = (),
-        validity_rounds: int | None = None,
     ) -> CommonAppCallParams:
         return CommonAppCallParams(
             sender=sender,
@@ -865,7 +864,6 @@ class Market:
             box_references=list(boxes),
             account_references=list(dict.fromkeys(accounts)),
             asset_references=list(assets),
-            validity_window=validity_rounds,
         )
 
     def _group(self) -> MappingMarketComposer:
@@ -1004,13 +1002,9 @@ class Market:
         salt: bytes,
         payment: Transaction | None = None,
         sealed: bytes | None = None,
-        validity_rounds: int | None = None,
     ) -> MappingMarketComposer:
-        """`validity_rounds` bounds the rounds the group may land in (algokit's default else)."""
         if payment is None:
-            bond = int(self._require_job(job_id).bond)
-            extra = {} if validity_rounds is None else {"validity_window": validity_rounds}
-            payment = self._payment(sender, bid_payment(bond), **extra)
+            payment = self._payment(sender, bid_payment(int(self._require_job(job_id).bond)))
         pay = payment
         sealed = sealed if sealed is not None else commitment(job_id, sender, price, salt)
         boxes = [
@@ -1019,8 +1013,7 @@ class Market:
             provider_box(sender),
             reputation_box(sender),  # the job's gate reads the bidder's record
         ]
-        params = self._params(sender, boxes=boxes, validity_rounds=validity_rounds)
-        return self._group().commit_bid((job_id, sealed, pay), params)
+        return self._group().commit_bid((job_id, sealed, pay), self._params(sender, boxes=boxes))
 
     def commit_bid(
         self, sender: str, job_id: int, *, price: int, salt: bytes, **kw: Any
@@ -1029,17 +1022,10 @@ class Market:
         return self.send(self.compose_commit_bid(sender, job_id, price=price, salt=salt, **kw))
 
     def compose_reveal_bid(
-        self,
-        sender: str,
-        job_id: int,
-        *,
-        price: int,
-        salt: bytes,
-        validity_rounds: int | None = None,
+        self, sender: str, job_id: int, *, price: int, salt: bytes
     ) -> MappingMarketComposer:
         boxes = [job_box(job_id), bid_box(job_id, sender)]
-        params = self._params(sender, boxes=boxes, validity_rounds=validity_rounds)
-        return self._group().reveal_bid((job_id, price, salt), params)
+        return self._group().reveal_bid((job_id, price, salt), self._params(sender, boxes=boxes))
 
     def reveal_bid(self, sender: str, job_id: int, *, price: int, salt: bytes) -> CallResult:
         return self.send(self.compose_reveal_bid(sender, job_id, price=price, salt=salt))
