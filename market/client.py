@@ -920,6 +920,11 @@ class Market:
         last_valid = min(int(t.txn.last_valid_round) for t in built.transactions)
         return Submitted(tx_ids=list(tx_ids), last_valid=last_valid)
 
+    def spendable(self, address: str) -> int:
+        """Microalgos `address` can spend without going below its minimum balance."""
+        info = self.algorand.client.algod.account_info(address)
+        return int(info.get("amount", 0)) - int(info.get("min-balance", 0))
+
     def in_flight(self, tx_id: str) -> tuple[bool, str]:
         """Whether a submitted transaction may still land (the node holds it, unrefused), and
         if not, why: the node's pool error, or that the node does not know it (any more)."""

@@ -62,10 +62,12 @@ from agents.runtime import learn_award_prices, median_price, short_error
 from agents.site import Site, robot_world
 from market.client import (
     MAX_COVERAGE,
+    MIN_FEE,
     MIN_LISTING_PRICE,
     DisputeStage,
     Market,
     Status,
+    bid_payment,
     gate_problem,
     new_salt,
 )
@@ -78,6 +80,9 @@ log = logging.getLogger("robot")
 # A commit or reveal sent is looked after again this many rounds later: sent again if the node
 # refused or forgot it, else waited for (as a send that waits for its block gives up after 5).
 IN_FLIGHT_ROUNDS = 5
+# What a bid costs in fees besides its bond and box: the commit's two transactions, the reveal
+# and the settlement of a losing bid.
+BID_FEES = 4 * MIN_FEE
 WATCHING_S = 30.0  # a line at least this often while nothing happens
 
 ZERO_ADDRESS = "AAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAY5HFKQ"
@@ -94,6 +99,8 @@ class Tick:
 
 
 class RobotAgent:
+    _budget: int | None = None  # what this tick's commitments may still lock (set per tick)
+
     def __init__(
         self,
         config: RobotConfig,
@@ -234,6 +241,7 @@ class RobotAgent:
         actions: list[str] = []
         self._open_cells: set[int] = set()
         self._auction_running = False  # a job in its commit or reveal window
+        self._budget = None
         current = self._round()
         self.pace.observe(current)
         if not self.state.registered:
@@ -479,6 +487,9 @@ class RobotAgent:
             return f"job {job_id}: {entry.reason}"
         if self._still_in_flight(job_id, entry, current, "commitment"):
             return None
+        need = bid_payment(int(job.bond)) + BID_FEES
+        if not self._can_lock(need):
+            return None  # the bids in flight take what we have: again next tick, while it opens
         salt = bytes.fromhex(entry.salt)
         compose = partial(
             self.market.compose_commit_bid, self.address, job_id, price=entry.price, salt=salt
@@ -491,8 +502,25 @@ class RobotAgent:
             why = self._why_refused(exc, compose, f"the bid bond for job {job_id}")
             return f"job {job_id}: commit failed, will retry ({why})"
         entry.in_flight_until, entry.in_flight_tx = current + IN_FLIGHT_ROUNDS, sent.tx_ids[0]
+        self._budget = (self._budget or 0) - need
         self.save()
         return f"job {job_id}: sent a sealed bid"
+
+    def _can_lock(self, need: int) -> bool:
+        """Whether our spendable balance, less what the commitments we sent and have not yet
+        seen land will lock, pays for one more bid: a robot that waited for each commitment
+        learned this from the chain; one that does not wait must count its own sends, or its
+        surplus commitments fail in the block and leave nothing for its reveals' fees."""
+        if self._budget is None:
+            in_flight = 0
+            for key, e in self.state.jobs.items():
+                if e.phase != JobPhase.COMMITTING or not e.in_flight_tx:
+                    continue
+                job = self._auctions.get(int(key))  # an open job's box, read this tick
+                if job is not None:
+                    in_flight += bid_payment(int(job.bond)) + BID_FEES
+            self._budget = self.market.spendable(self.address) - in_flight
+        return self._budget >= need
 
     def _still_in_flight(self, job_id: int, entry: JobEntry, current: int, what: str) -> bool:
         """Whether our last send of this step may still land: yes until `in_flight_until`, and

@@ -167,6 +167,9 @@ class MarketStub:
     def compose_commit_bid(self, sender: str, job_id: int, *, price: int, salt: bytes, **_):
         return job_id
 
+    def spendable(self, address: str) -> int:
+        return 100_000_000
+
     def submit(self, composed: int) -> mk.Submitted:
         self.commits.append(composed)
         return mk.Submitted(tx_ids=[f"tx{composed}"], last_valid=100)
