@@ -56,13 +56,30 @@ def _registered(live) -> bool:
     return all(live.market.provider(p.account.address) for p in live.folder.robots)
 
 
+def _phases(live) -> dict[str, dict[str, str]]:
+    """Each robot's ledger phases by job (what a timeout names)."""
+    return {
+        r.name: {j: str(e.phase) for j, e in live.folder.robot_state(r.name).jobs.items()}
+        for r in live.folder.robots
+    }
+
+
+def _wait_settled(live) -> None:
+    try:
+        wait_until(lambda: _settled(live), 60, "both robots to book the order's end")
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}; their ledgers: {_phases(live)}") from None
+
+
 def _settled(live) -> bool:
     """Every robot has booked the end of every job it bid on (it sees the payment a tick
-    after the orderer does)."""
+    after the orderer does). Jobs it passed (other tests' jobs on the session's market, which
+    a robot looks at once) are no part of the order."""
     ends = (JobPhase.DONE, JobPhase.LOST)
     for robot in live.folder.robots:
         entries = live.folder.robot_state(robot.name).jobs.values()
-        if not entries or any(e.phase not in ends for e in entries):
+        bid_on = [e for e in entries if e.phase is not JobPhase.PASSED]
+        if not bid_on or any(e.phase not in ends for e in bid_on):
             return False
     return True
 
@@ -105,7 +122,7 @@ def _run_order(live, start) -> dict[int, dict]:
     first_round, before = live.chain.last_round() + 1, live.balances()
     so, _ = _order(live, "parallel")  # both priced from the depots: no race with a drive
     step_until(so, lambda: so.state.orders[0].done, 150, "the order to finish")
-    wait_until(lambda: _settled(live), 60, "both robots to book the order's end")
+    _wait_settled(live)
     live.stop_all()
     _conserved(live, before, first_round)
     return _outcome(live, so)
@@ -179,7 +196,7 @@ def test_sigterm_mid_auction_saves_both_ledgers_and_a_restarted_host_finishes(
 
         live.processes["host"] = company_process(live.folder, COMPANY, live.env).start()
         step_until(so, lambda: so.state.orders[0].done, 150, "the order to finish")
-        wait_until(lambda: _settled(live), 60, "both robots to book the order's end")
+        _wait_settled(live)
         for j in jobs:
             job = so.state.jobs[str(j)]
             assert job.state is JobState.ACCEPTED and job.reveals == 2, job
