@@ -17,14 +17,13 @@ import time
 from agents.accounts import load_account
 from agents.cost import short_algo
 from agents.durable import load_state
-from agents.errors import ConfigError, UserError, run_cli
+from agents.errors import UserError, run_cli
 from agents.market_check import open_market
 from agents.robot.config import load_robot_config
-from agents.robot.startup import say_started
+from agents.robot.startup import open_store_and_state_dir, say_started
 from agents.robot.state import RobotState, StateStore
 from agents.site import load_site
 from deploy.network import algorand_client
-from market.content import content_store_from_config
 
 
 def _market_app_id(config, algorand) -> int:
@@ -44,16 +43,7 @@ def build_agent(config_path: str):
     config = load_robot_config(config_path)
     site = load_site(config.site_path)
     site.depot(config.name)
-    try:
-        store = content_store_from_config(config.content, base_dir=config.content_base)
-    except ValueError as exc:
-        raise ConfigError(f"{config.path} [content]: {exc}") from None
-    try:
-        config.state_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(
-            f"{config.path} [agent] state_dir: cannot create {config.state_dir}: {exc.strerror}"
-        ) from None
+    store = open_store_and_state_dir(config)
     algorand = algorand_client()
     account = load_account(config.account, algorand)
     where = f"{config.path} [market] app_id" if config.app_id else "the recorded market"

@@ -36,16 +36,15 @@ from pathlib import Path
 from typing import Any
 
 from agents.accounts import load_account
-from agents.errors import ConfigError, UserError
+from agents.errors import UserError
 from agents.market_check import open_market
 from agents.robot.config import RobotConfig, load_robot_config
 from agents.robot.retry import CHAIN, Backoff, failure_kind, local_text
-from agents.robot.startup import say_started
+from agents.robot.startup import open_store_and_state_dir, say_started
 from agents.runtime import short_error
 from agents.site import Site, load_site
 from deploy.network import algorand_client
 from market.client import Market
-from market.content import content_store_from_config
 
 log = logging.getLogger("robot")
 WATCHING_S = 30.0  # a quiet robot says it is there this often (as RobotAgent.run does)
@@ -146,16 +145,7 @@ def build_robot(config_path: Path, shared: SharedClients):
     config = load_robot_config(config_path)
     site = shared.site(config)
     site.depot(config.name)
-    try:
-        store = content_store_from_config(config.content, base_dir=config.content_base)
-    except ValueError as exc:
-        raise ConfigError(f"{config.path} [content]: {exc}") from None
-    try:
-        config.state_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(
-            f"{config.path} [agent] state_dir: cannot create {config.state_dir}: {exc.strerror}"
-        ) from None
+    store = open_store_and_state_dir(config)
     account = load_account(config.account, shared.algorand)
     return RobotAgent(config, shared.algorand, account, shared.market(config), store, site)
 
