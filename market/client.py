@@ -520,6 +520,15 @@ class CallResult:
         return found[0]
 
 
+@dataclass(frozen=True)
+class Submitted:
+    """A group sent without waiting for it (`Market.submit`): it lands whole in a round up to
+    `last_valid`, or never; the sender reads its effect from the chain, as for any write."""
+
+    tx_ids: list[str]
+    last_valid: int
+
+
 @dataclass
 class TickView:
     """What one agent tick has read from algod, each thing at most once, so that the tick's
@@ -898,6 +907,33 @@ class Market:
             round=max(int(c.get("confirmed-round", 0)) for c in result.confirmations),
             tx_ids=list(result.tx_ids),
         )
+
+    def submit(self, group: MappingMarketComposer) -> Submitted:
+        """Send a composed group and return at once, without waiting for its confirmation:
+        an agent with several writes due in one round sends them all into that round instead of
+        one per round, and learns that they landed from its next reads (a bid box, a flag)."""
+        view = self._view()
+        if view is not None:
+            view.forget()
+        built = group.composer().build()
+        tx_ids = built.atc.submit(self.algorand.client.algod)
+        last_valid = min(int(t.txn.last_valid_round) for t in built.transactions)
+        return Submitted(tx_ids=list(tx_ids), last_valid=last_valid)
+
+    def spendable(self, address: str) -> int:
+        """Microalgos `address` can spend without going below its minimum balance."""
+        info = self.algorand.client.algod.account_info(address)
+        return int(info.get("amount", 0)) - int(info.get("min-balance", 0))
+
+    def in_flight(self, tx_id: str) -> tuple[bool, str]:
+        """Whether a submitted transaction may still land (the node holds it, unrefused), and
+        if not, why: the node's pool error, or that the node does not know it (any more)."""
+        try:
+            info = self.algorand.client.algod.pending_transaction_info(tx_id)
+        except AlgodHTTPError:
+            return False, "the node does not know it"
+        error = str(info.get("pool-error", "") or "") if isinstance(info, dict) else ""
+        return (not error), error
 
     # ---- providers
 

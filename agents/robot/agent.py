@@ -28,6 +28,7 @@ import os
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -61,10 +62,12 @@ from agents.runtime import learn_award_prices, median_price, short_error
 from agents.site import Site, robot_world
 from market.client import (
     MAX_COVERAGE,
+    MIN_FEE,
     MIN_LISTING_PRICE,
     DisputeStage,
     Market,
     Status,
+    bid_payment,
     gate_problem,
     new_salt,
 )
@@ -74,6 +77,12 @@ from market.metadata import DeclaredQuality, GridParams, MapFiles, MapFrame, bui
 from sim.geometry import Pose
 
 log = logging.getLogger("robot")
+# A commit or reveal sent is looked after again this many rounds later: sent again if the node
+# refused or forgot it, else waited for (as a send that waits for its block gives up after 5).
+IN_FLIGHT_ROUNDS = 5
+# What a bid costs in fees besides its bond and box: the commit's two transactions, the reveal
+# and the settlement of a losing bid.
+BID_FEES = 4 * MIN_FEE
 WATCHING_S = 30.0  # a line at least this often while nothing happens
 
 ZERO_ADDRESS = "AAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAY5HFKQ"
@@ -90,6 +99,8 @@ class Tick:
 
 
 class RobotAgent:
+    _budget: int | None = None  # what this tick's commitments may still lock (set per tick)
+
     def __init__(
         self,
         config: RobotConfig,
@@ -230,6 +241,7 @@ class RobotAgent:
         actions: list[str] = []
         self._open_cells: set[int] = set()
         self._auction_running = False  # a job in its commit or reveal window
+        self._budget = None
         current = self._round()
         self.pace.observe(current)
         if not self.state.registered:
@@ -453,44 +465,91 @@ class RobotAgent:
         self.send_time.add(time.monotonic() - started)
         return result
 
-    def _commit(self, job_id: int, job: Any, entry: JobEntry, current: int) -> str:
+    def _commit(self, job_id: int, job: Any, entry: JobEntry, current: int) -> str | None:
+        """Commit the sealed bid. It is sent without waiting for its block (`Market.submit`),
+        so the commitments and reveals due in one tick go into the same round, not one round
+        each; the next ticks read the bid box to learn that it landed, and send again only
+        if the node refused or forgot the last attempt (`_still_in_flight`)."""
         if self.market.bid(job_id, self.address) is not None:
+            sent, entry.in_flight_until, entry.in_flight_tx = entry.in_flight_tx, 0, ""
             entry.phase = JobPhase.COMMITTED
             self.save()
-            return f"job {job_id}: commitment found on chain"
+            if not sent:
+                return f"job {job_id}: commitment found on chain"
+            return (
+                f"job {job_id}: committed a sealed bid for cell {entry.cell_id} "
+                f"({format_algo(entry.price)}, hidden until the reveal; bond {format_algo(job.bond)})"
+            )
         if current + 1 > job.commit_end or job.status != Status.OPEN:
             entry.phase = JobPhase.PASSED
             entry.reason = "commit window closed before the commitment landed"
             self.save()
             return f"job {job_id}: {entry.reason}"
+        if self._still_in_flight(job_id, entry, current, "commitment"):
+            return None
+        need = bid_payment(int(job.bond)) + BID_FEES
+        if not self._can_lock(need):
+            return None  # the bids in flight take what we have: again next tick, while it opens
         salt = bytes.fromhex(entry.salt)
+        compose = partial(
+            self.market.compose_commit_bid, self.address, job_id, price=entry.price, salt=salt
+        )
         try:
-            self._timed(self.market.commit_bid, job_id, price=entry.price, salt=salt)
+            sent = self.market.submit(compose())
         except Exception as exc:
             if failure_kind(exc) == CHAIN:
                 raise
-            why = self._why_refused(
-                exc,
-                lambda: self.market.compose_commit_bid(
-                    self.address, job_id, price=entry.price, salt=salt
-                ),
-                f"the bid bond for job {job_id}",
-            )
+            why = self._why_refused(exc, compose, f"the bid bond for job {job_id}")
             return f"job {job_id}: commit failed, will retry ({why})"
-        entry.phase = JobPhase.COMMITTED
+        entry.in_flight_until, entry.in_flight_tx = current + IN_FLIGHT_ROUNDS, sent.tx_ids[0]
+        self._budget = (self._budget or 0) - need
         self.save()
-        return (
-            f"job {job_id}: committed a sealed bid for cell {entry.cell_id} "
-            f"({format_algo(entry.price)}, hidden until the reveal; bond {format_algo(job.bond)})"
-        )
+        return f"job {job_id}: sent a sealed bid"
+
+    def _can_lock(self, need: int) -> bool:
+        """Whether our spendable balance, less what the commitments we sent and have not yet
+        seen land will lock, pays for one more bid: a robot that waited for each commitment
+        learned this from the chain; one that does not wait must count its own sends, or its
+        surplus commitments fail in the block and leave nothing for its reveals' fees."""
+        if self._budget is None:
+            in_flight = 0
+            for key, e in self.state.jobs.items():
+                if e.phase != JobPhase.COMMITTING or not e.in_flight_tx:
+                    continue
+                job = self._auctions.get(int(key))  # an open job's box, read this tick
+                if job is not None:
+                    in_flight += bid_payment(int(job.bond)) + BID_FEES
+            self._budget = self.market.spendable(self.address) - in_flight
+        return self._budget >= need
+
+    def _still_in_flight(self, job_id: int, entry: JobEntry, current: int, what: str) -> bool:
+        """Whether our last send of this step may still land: yes until `in_flight_until`, and
+        after that for as long as the node holds it unrefused. A refused or forgotten one is
+        named in the log, and the caller sends it again."""
+        if not entry.in_flight_tx:
+            return False
+        if current <= entry.in_flight_until:
+            return True
+        pending, why = self.market.in_flight(entry.in_flight_tx)
+        if pending:
+            entry.in_flight_until = current + IN_FLIGHT_ROUNDS
+            return True
+        log.info("job %d: our %s did not land (%s); sending it again", job_id, what, why)
+        entry.in_flight_tx = ""
+        return False
+
+    def _revealed(self, job_id: int, entry: JobEntry) -> str | None:
+        sent, entry.in_flight_until, entry.in_flight_tx = entry.in_flight_tx, 0, ""
+        entry.phase = JobPhase.REVEALED
+        self.save()
+        return f"job {job_id}: revealed our bid of {format_algo(entry.price)}" if sent else None
 
     def _reveal(self, job_id: int, job: Any, entry: JobEntry, current: int) -> str | None:
+        """Reveal in the reveal window, sent like the commitment (no wait for the block)."""
         if job.status != Status.OPEN or current + 1 > job.reveal_end:
             bid = self.market.bid(job_id, self.address)
             if bid is not None and bid.revealed:
-                entry.phase = JobPhase.REVEALED
-                self.save()
-                return None
+                return self._revealed(job_id, entry)
             entry.phase = JobPhase.FORFEITED
             entry.reason = "reveal window missed: the bond is burned"
             self.save()
@@ -500,18 +559,25 @@ class RobotAgent:
             return None  # the reveal window opens after commit_end
         bid = self.market.bid(job_id, self.address)
         if bid is not None and bid.revealed:
-            entry.phase = JobPhase.REVEALED
-            self.save()
+            return self._revealed(job_id, entry)
+        if self._still_in_flight(job_id, entry, current, "reveal"):
             return None
         try:
-            self._timed(
-                self.market.reveal_bid, job_id, price=entry.price, salt=bytes.fromhex(entry.salt)
+            sent = self.market.submit(
+                self.market.compose_reveal_bid(
+                    self.address,
+                    job_id,
+                    price=entry.price,
+                    salt=bytes.fromhex(entry.salt),
+                )
             )
         except Exception as exc:
+            if failure_kind(exc) == CHAIN:
+                raise
             return f"job {job_id}: reveal failed, will retry ({short_error(exc)})"
-        entry.phase = JobPhase.REVEALED
+        entry.in_flight_until, entry.in_flight_tx = current + IN_FLIGHT_ROUNDS, sent.tx_ids[0]
         self.save()
-        return f"job {job_id}: revealed our bid of {format_algo(entry.price)}"
+        return f"job {job_id}: sent our reveal"
 
     def _await_award(self, job_id: int, job: Any, entry: JobEntry, current: int) -> str | None:
         if job.status == Status.OPEN:

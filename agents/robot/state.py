@@ -144,6 +144,8 @@ class JobEntry:
     map_dir: str = ""
     result: MappedJob | None = None
     bid_settled: bool = False
+    in_flight_until: int = 0  # a commit or reveal sent: it lands by this round or never
+    in_flight_tx: str = ""  # its first transaction's id (the node says why it did not land)
 
     def __post_init__(self) -> None:
         self.phase = JobPhase(self.phase)  # a ledger stores the value

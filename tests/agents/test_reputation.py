@@ -152,7 +152,8 @@ def test_the_counter_boxes_give_the_same_scores() -> None:
 
 
 class MarketStub:
-    """What `RobotAgent._consider` asks of the market: orderers' records, and a commit."""
+    """What `RobotAgent._consider` asks of the market: orderers' records, and a commitment
+    composed and submitted (sent without waiting for its block)."""
 
     def __init__(self, records: dict[str, mk.OrdererRecord]) -> None:
         self.records, self.commits = records, []
@@ -163,8 +164,15 @@ class MarketStub:
     def bid(self, job_id: int, bidder: str) -> None:
         return None
 
-    def commit_bid(self, sender: str, job_id: int, *, price: int, salt: bytes) -> None:
-        self.commits.append(job_id)
+    def compose_commit_bid(self, sender: str, job_id: int, *, price: int, salt: bytes, **_):
+        return job_id
+
+    def spendable(self, address: str) -> int:
+        return 100_000_000
+
+    def submit(self, composed: int) -> mk.Submitted:
+        self.commits.append(composed)
+        return mk.Submitted(tx_ids=[f"tx{composed}"], last_valid=100)
 
 
 def robot_with_minimum(tmp_path, minimum: float, market: MarketStub):

@@ -1,0 +1,115 @@
+"""A robot's commitments and reveals are sent without waiting for their blocks (issue 19: writes
+don't queue behind confirmations): the ones due in a tick all go out in that tick, and the robot
+learns that they landed from its next reads. Counted by the devnet's router, on the agents'
+shared market."""
+
+from __future__ import annotations
+
+import pytest
+from algokit_utils import AlgoAmount, PaymentParams
+from market_harness import TWO_ROBOTS, live_market, wait_until
+from test_round_wait import _idle_robot
+from test_tick_requests import request_counts
+
+from agents.robot.agent import BID_FEES
+from agents.robot.state import JobPhase
+from market import client as mk
+from market.client import MIN_FEE
+
+pytestmark = pytest.mark.devnet
+
+SEND = "POST /v2/transactions"
+PENDING = "GET /v2/transactions/pending/{txid}"
+DETAIL = mk.Detail(resolution_mm=50, min_coverage=900)
+WINDOWS = mk.Windows(commit=12, reveal=12, delivery=300, accept=100)
+
+
+def spent(chain, work) -> dict[str, int]:
+    before = request_counts(chain)
+    work()
+    after = request_counts(chain)
+    return {k: n - before.get(k, 0) for k, n in after.items() if n != before.get(k, 0)}
+
+
+def test_the_commitments_of_a_tick_go_out_together_and_land(chain, market, tmp_path) -> None:
+    orderer = chain.new_account(50)
+    with live_market(chain, market, tmp_path, robots=TWO_ROBOTS[:1], clock_s=0.5) as live:
+        robot = _idle_robot(live, round_wait_s=3.0)
+        wait_until(lambda: robot.tick() and robot.state.registered, 60, "the robot registered")
+        jobs = [
+            int(
+                market.create_job(
+                    orderer.address, cell, max_price=1_000_000, detail=DETAIL, windows=WINDOWS
+                ).value
+            )
+            for cell in live.cells[:2]
+        ]
+        ticks = []
+        sent = spent(chain, lambda: ticks.append(robot.tick()))
+        assert sent.get(SEND) == 2, sent  # both sealed bids in one tick
+        assert PENDING not in sent, sent  # and no wait for either block
+        assert {robot.state.entry(j).phase for j in jobs} == {JobPhase.COMMITTING}
+        assert all(robot.state.entry(j).in_flight_until > 0 for j in jobs)
+        wait_until(
+            lambda: (
+                robot.tick() and all(robot.state.entry(j).phase is JobPhase.COMMITTED for j in jobs)
+            ),
+            30,
+            "both commitments to be read back from the chain",
+        )
+        bids = [market.bid(j, robot.address) for j in jobs]
+        assert all(b is not None and not b.revealed for b in bids)
+        assert all(robot.state.entry(j).in_flight_until == 0 for j in jobs)
+        # The reveal window: both reveals go out in one tick too, and land.
+        opens = max(int(market.job(j).commit_end) for j in jobs)
+        chain.advance_rounds(max(0, opens - chain.last_round()))
+        sent = spent(chain, lambda: ticks.append(robot.tick()))
+        assert sent.get(SEND) == 2, (sent, ticks[-1])
+        assert PENDING not in sent, sent
+        wait_until(
+            lambda: (
+                robot.tick() and all(robot.state.entry(j).phase is JobPhase.REVEALED for j in jobs)
+            ),
+            30,
+            "both reveals to be read back from the chain",
+        )
+        assert all(market.bid(j, robot.address).revealed for j in jobs)
+
+
+def test_a_robot_sends_only_the_commitments_its_balance_pays_for(chain, market, tmp_path) -> None:
+    """Not waiting for each commitment, the robot counts what its sends in flight will lock:
+    with the means for one bid and two jobs open, it sends one commitment, not two that the
+    block would refuse (leaving nothing for the reveal's fee)."""
+    orderer = chain.new_account(50)
+    with live_market(chain, market, tmp_path, robots=TWO_ROBOTS[:1], clock_s=0.5) as live:
+        robot = _idle_robot(live, round_wait_s=3.0)
+        wait_until(lambda: robot.tick() and robot.state.registered, 60, "the robot registered")
+        jobs = [
+            int(
+                market.create_job(
+                    orderer.address, cell, max_price=1_000_000, detail=DETAIL, windows=WINDOWS
+                ).value
+            )
+            for cell in live.cells[:2]
+        ]
+        need = mk.bid_payment(int(market.job(jobs[0]).bond)) + BID_FEES
+        keep = need + need // 2
+        chain.algorand.send.payment(
+            PaymentParams(
+                sender=robot.address,
+                receiver=orderer.address,
+                amount=AlgoAmount(micro_algo=market.spendable(robot.address) - keep - MIN_FEE),
+            )
+        )
+        sent = spent(chain, robot.tick)
+        assert sent.get(SEND) == 1, sent
+        in_flight = [j for j in jobs if robot.state.entry(j).in_flight_tx]
+        assert len(in_flight) == 1
+        wait_until(
+            lambda: robot.tick() and robot.state.entry(in_flight[0]).phase is JobPhase.COMMITTED,
+            30,
+            "the one commitment to land",
+        )
+        other = next(j for j in jobs if j != in_flight[0])
+        assert market.bid(other, robot.address) is None
+        assert market.spendable(robot.address) >= 0
