@@ -43,7 +43,7 @@ from agents.reputation import from_orderer_box, orderer_problem
 from agents.robot.config import RobotConfig
 from agents.robot.hold import QuietClock
 from agents.robot.mapping_backend import backend_for
-from agents.robot.readiness import Capacity, ChainPace, Smoothed, bid_problem
+from agents.robot.readiness import Capacity, ChainPace, Smoothed, bid_problem, too_busy
 from agents.robot.retry import CHAIN, Backoff, failure_kind, local_text
 from agents.robot.state import (
     TERMINAL_PHASES,
@@ -220,11 +220,7 @@ class RobotAgent:
         """One line for a quiet spell: what the robot has and waits for. It reads nothing from
         the chain (it runs outside the outage handling of `run`): the job count is the last
         tick's."""
-        bids = sum(
-            1
-            for e in self.state.jobs.values()
-            if e.phase in (JobPhase.COMMITTING, JobPhase.COMMITTED, JobPhase.REVEALED)
-        )
+        bids = self._bids_open()
         mapping = f", mapping job {self.state.queue[0]}" if self.state.queue else ""
         return (
             f"watching the market: {self._jobs_seen} job(s) so far, "
@@ -389,7 +385,9 @@ class RobotAgent:
             reason = "our own order"
         elif hexagon is None:
             reason = f"cell {job.cell_id} is outside the site"
-        elif len(self.state.queue) >= self.config.max_queue:
+        elif len(self.state.queue) >= self.config.max_queue or too_busy(
+            self._capacity(), delivery_rounds=int(job.windows.delivery)
+        ):
             return None  # busy: look again next tick while the window is open
         else:
             reason = self._orderer_problem(job.orderer) or self._gate_problem(job, current) or ""
@@ -454,9 +452,15 @@ class RobotAgent:
             poll_s=self.config.poll_s,
             mapping_s=self.mapping_time.value,
             queue_ahead=len(self.state.queue),
+            bids_open=self._bids_open(),
             hold_rounds=self.config.hold_rounds,
             max_bond=self.config.max_bond_microalgo,
         )
+
+    def _bids_open(self) -> int:
+        """Our bids whose auction is not decided yet (each may still win)."""
+        open_phases = (JobPhase.COMMITTING, JobPhase.COMMITTED, JobPhase.REVEALED)
+        return sum(1 for e in self.state.jobs.values() if e.phase in open_phases)
 
     def _timed(self, call: Any, *args: Any, **kwargs: Any) -> Any:
         """Send one transaction, learning how long the robot's sends take to land."""
@@ -1322,6 +1326,7 @@ class RobotAgent:
         tick's reads grow with the robot's own work and the open auctions, not with history."""
         if self.state.seen_to == 0 and not self.state.jobs and job_count:
             self.state.seen_to = self._first_job_in_reach(job_count) - 1
+            self.save()  # found once: a restart does not search again
         ours = (int(k) for k, e in self.state.jobs.items() if e.phase not in TERMINAL_PHASES)
         watched = set(self.state.watching).union(ours)
         return sorted(watched.union(range(self.state.seen_to + 1, job_count + 1)))

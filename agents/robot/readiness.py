@@ -3,7 +3,9 @@
 A bid commits the robot to reveal inside the reveal window (or lose its bond) and, if it wins, to
 deliver inside the delivery window (or lose it too). So a robot bids only where it expects to
 make both, from what it has measured itself: how long a chain round lasts (`ChainPace`, from the
-rounds it watched go by), how long its transactions take to land, and how long its mappings take.
+rounds it watched go by), how long its transactions take to land, and how long its mappings take
+(measured by the clock, so a machine shared with other robots' drives shows in it) -- and behind
+how many other jobs it may have to map, counting every open bid as one it may win.
 An orderer that sets windows too tight for the robot, or a bond above what it accepts, gets a
 pass with the reason written down.
 """
@@ -61,8 +63,33 @@ class Capacity:
     poll_s: float  # seconds between two looks at the chain
     mapping_s: float  # seconds to map one hexagon and store it
     queue_ahead: int  # won jobs waiting to be mapped before this one
+    bids_open: int  # bids of ours not yet decided: each may still win and join the queue
     hold_rounds: int  # rounds it waits after the auctions before driving
     max_bond: int  # the largest bond it accepts to risk, microalgo
+
+
+def delivery_need_s(capacity: Capacity, *, jobs_ahead: int) -> float:
+    """Seconds from the auction's end to a delivery that lands, behind `jobs_ahead` mappings."""
+    c = capacity
+    return (jobs_ahead + 1) * c.mapping_s + c.hold_rounds * c.round_s + 2 * c.poll_s + c.send_s
+
+
+def jobs_ahead(capacity: Capacity) -> int:
+    """The mappings a new job may wait behind: the won queue and, at worst, every open bid.
+
+    Counting open bids is what keeps a robot from over-committing in a burst: 30 auctions that
+    open in one round all see an empty queue, and a robot that bid on each and won half would
+    owe 15 maps in a window that holds 5 (measured at 32 robots and 80 jobs, issue 19). Its
+    bonds guarantee every bid, so it plans for the case where every bid wins."""
+    return capacity.queue_ahead + capacity.bids_open
+
+
+def too_busy(capacity: Capacity, *, delivery_rounds: int) -> bool:
+    """The delivery window would fit an idle robot but not this one, with its won jobs and open
+    bids: a reason to look again when some settle, not to pass the job for good."""
+    window_s = delivery_rounds * capacity.round_s
+    idle = delivery_need_s(capacity, jobs_ahead=0)
+    return idle <= window_s < delivery_need_s(capacity, jobs_ahead=jobs_ahead(capacity))
 
 
 def bid_problem(capacity: Capacity, *, bond: int, reveal_rounds: int, delivery_rounds: int) -> str:
@@ -80,12 +107,11 @@ def bid_problem(capacity: Capacity, *, bond: int, reveal_rounds: int, delivery_r
             f"{need_reveal:.1f} s we need to reveal"
         )
     delivery_s = delivery_rounds * c.round_s
-    need_delivery = (
-        (c.queue_ahead + 1) * c.mapping_s + c.hold_rounds * c.round_s + 2 * c.poll_s + c.send_s
-    )
+    need_delivery = delivery_need_s(c, jobs_ahead=jobs_ahead(c))
     if delivery_s < need_delivery:
         return (
             f"delivery window of {delivery_rounds} rounds ({delivery_s:.0f} s) is shorter than "
-            f"the {need_delivery:.0f} s we need to map it after {c.queue_ahead} queued job(s)"
+            f"the {need_delivery:.0f} s we need to map it after {c.queue_ahead} queued job(s) "
+            f"and {c.bids_open} open bid(s)"
         )
     return ""

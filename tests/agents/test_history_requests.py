@@ -6,6 +6,7 @@ that kept the robot's old scan re-reading every later job each round."""
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import replace
 
@@ -94,5 +95,7 @@ def test_a_robot_joining_a_market_with_a_history_does_not_read_it_all(chain, tmp
         robot.tick()
         boxes = request_counts(chain).get(BOX, 0) - before.get(BOX, 0)
         assert robot.state.seen_to == market.job_count() == history
+        saved = json.loads((robot.config.state_dir / "state.json").read_text())
+        assert saved["seen_to"] == history  # found once: a restart does not search again
         assert robot.state.watching == []
         assert boxes <= 12 + 2 * math.log2(history), boxes  # not one per job

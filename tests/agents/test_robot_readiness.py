@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import pytest
 
-from agents.robot.readiness import Capacity, ChainPace, Smoothed, bid_problem
+from agents.robot.readiness import Capacity, ChainPace, Smoothed, bid_problem, too_busy
 
 ROBOT = Capacity(
-    round_s=2.8, send_s=1.0, poll_s=0.25, mapping_s=10.0, queue_ahead=0, hold_rounds=0,
+    round_s=2.8, send_s=1.0, poll_s=0.25, mapping_s=10.0, queue_ahead=0, bids_open=0,
+    hold_rounds=0,
     max_bond=2_000_000,
 )  # fmt: skip
 
@@ -41,7 +42,21 @@ def test_the_delivery_window_must_hold_the_queue_ahead_and_the_hold() -> None:
     assert problem(busy, delivery=int(need) + 1) == ""
     why = problem(busy, delivery=int(need) - 1)
     assert why.startswith("delivery window of 45 rounds (45 s) is shorter than the 46 s")
-    assert "after 3 queued job(s)" in why
+    assert "after 3 queued job(s) and 0 open bid(s)" in why
+
+
+def test_every_open_bid_counts_as_a_job_the_robot_may_have_to_map() -> None:
+    """A burst of auctions all see an empty queue: the robot plans for winning every bid it
+    has open, so it never owes more maps than the delivery window holds."""
+    bidding = Capacity(**{**ROBOT.__dict__, "round_s": 1.0, "queue_ahead": 1, "bids_open": 2})
+    need = 4 * 10.0 + 2 * 0.25 + 1.0  # one won, two open, this one; noticing, the send
+    assert problem(bidding, delivery=int(need) + 1) == ""
+    why = problem(bidding, delivery=int(need) - 1)
+    assert "after 1 queued job(s) and 2 open bid(s)" in why
+    # Too busy for this window now, but an idle robot would make it: look again, not a pass.
+    assert too_busy(bidding, delivery_rounds=int(need) - 1)
+    assert not too_busy(bidding, delivery_rounds=int(need) + 1)  # it fits: bid
+    assert not too_busy(bidding, delivery_rounds=5)  # not even idle: a pass for good
 
 
 def test_the_chain_pace_is_measured_from_the_rounds_seen() -> None:
