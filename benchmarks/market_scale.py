@@ -164,6 +164,8 @@ def sizes_from(args: argparse.Namespace) -> list[Size]:
         raise ValueError("--companies cannot exceed --robots")
     if args.block_ms < 1 or args.round_s <= 0:
         raise ValueError("--block-ms must be at least 1 and --round-s positive")
+    if not 20 <= args.delivery_rounds <= 200_000:
+        raise ValueError("--delivery-rounds must be 20 to 200000 (the market's bounds)")
     return [
         Size(n, min(args.companies, n), args.orderers, j) for n, j in zip(robots, jobs, strict=True)
     ]
@@ -368,7 +370,9 @@ def forfeit_figures(
 # ------------------------------------------------------------------ one size
 
 
-def open_market(net, size: Size, out: Path) -> tuple[Market, MarketFolder, list[int]]:
+def open_market(
+    net, size: Size, out: Path, delivery_rounds: int = ORDER_DEFAULTS["delivery_rounds"]
+) -> tuple[Market, MarketFolder, list[int]]:
     """The market deployed, the site (a disk of cells big enough for the jobs) and the funded
     accounts and configs of every robot and orderer; the cells to order."""
     algorand = net.algorand
@@ -384,7 +388,7 @@ def open_market(net, size: Size, out: Path) -> tuple[Market, MarketFolder, list[
         SiteSpec(cells=site_cells),
         robots_around(size.robots, size.companies),
         [f"so-{i + 1}" for i in range(size.orderers)],
-        order_defaults=ORDER_DEFAULTS,
+        order_defaults={**ORDER_DEFAULTS, "delivery_rounds": delivery_rounds},
     )
     return market, folder, site_cells[: size.jobs]
 
@@ -466,7 +470,7 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
     )
     with chain_session(env={}, block_ms=args.block_ms) as net:
         algorand = net.algorand
-        market, folder, job_cells = open_market(net, size, out)
+        market, folder, job_cells = open_market(net, size, out, args.delivery_rounds)
         env = net.devnet.env()
         everyone = [p.account.address for p in folder.robots + folder.orderers] + [market.address]
         cheaters = {
@@ -536,6 +540,7 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
         "hosts": args.hosts,
         "block_ms": args.block_ms,
         "round_s": args.round_s,
+        "delivery_rounds": args.delivery_rounds,
         "wall_s": round(elapsed, 1),
         "timed_out": elapsed >= args.timeout,
         "rounds": rounds,
@@ -782,6 +787,13 @@ def main(argv: list[str] | None = None) -> int:
         choices=("processes", "company"),
         default="processes",
         help="one process per robot, or one per company hosting its robots",
+    )
+    ap.add_argument(
+        "--delivery-rounds",
+        type=int,
+        default=ORDER_DEFAULTS["delivery_rounds"],
+        help="each job's delivery window: the robots bid only on what they can map inside it, "
+        "and this machine maps every robot's jobs on its own cores",
     )
     ap.add_argument("--block-ms", type=int, default=100)
     ap.add_argument("--round-s", type=float, default=0.5)

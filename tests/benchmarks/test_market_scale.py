@@ -237,6 +237,7 @@ def test_a_failed_run_names_what_failed(change: dict, named: str) -> None:
         (["--sizes", "8,32", "--jobs", "1,2,3"], "--jobs names 3 counts for 2 sizes"),
         (["--robots", "2", "--companies", "3"], "--companies cannot exceed --robots"),
         (["--round-s", "0"], "--round-s positive"),
+        (["--delivery-rounds", "19"], "--delivery-rounds must be 20 to 200000"),
     ],
 )
 def test_bad_options_are_one_error_line(argv: list[str], says: str, capsys, tmp_path) -> None:
@@ -248,7 +249,14 @@ def test_bad_options_are_one_error_line(argv: list[str], says: str, capsys, tmp_
 
 def test_sizes_share_the_jobs_and_cap_the_companies() -> None:
     args = ms.argparse.Namespace(
-        sizes="2,8,16", robots=4, jobs="40", companies=8, orderers=4, block_ms=100, round_s=0.5
+        sizes="2,8,16",
+        robots=4,
+        jobs="40",
+        companies=8,
+        orderers=4,
+        block_ms=100,
+        round_s=0.5,
+        delivery_rounds=400,
     )
     assert ms.sizes_from(args) == [
         ms.Size(2, 2, 4, 40),
