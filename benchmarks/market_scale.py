@@ -83,6 +83,7 @@ ORDER_DEFAULTS = {
 # The devnet's own routes, which only this benchmark calls (the round clock, the request counts).
 OWN_ROUTES = ("POST /v2/devnet/advance/{rounds}", "GET /v2/devnet/stats")
 STATUS_ROUTE, BLOCK_ROUTE = "GET /v2/status", "GET /v2/blocks/{round}"
+CELL_SPACING_M = 6.5  # between neighbouring hexagons' centres on the benchmark's site
 POLL_S = 1.0  # the benchmark's status poll (progress, and the algod latency it times)
 PROGRESS_S = 20.0  # a progress line at least this often,
 PROGRESS_MIN_S = 5.0  # and when jobs settled, at most this often
@@ -102,6 +103,19 @@ def robots_around(n: int, companies: int, radius_m: float = 12.0) -> list[RobotS
     for i in range(n):
         a = 2 * math.pi * i / n
         depot = (radius_m * math.cos(a), radius_m * math.sin(a), math.degrees(a) + 180.0)
+        out.append(RobotSpecEntry(f"r{i + 1:03d}", f"Company {i % companies + 1}", depot))
+    return out
+
+
+def robots_spread(n: int, companies: int, radius_m: float) -> list[RobotSpecEntry]:
+    """`n` robots spread evenly over a disk of `radius_m` (a sunflower: radius sqrt(i/n) of it,
+    a golden angle apart), the companies interleaved: each robot has a part of the site near
+    it, as a fleet serving a large site would be placed."""
+    golden = math.pi * (3.0 - math.sqrt(5.0))
+    out = []
+    for i in range(n):
+        r, a = radius_m * math.sqrt((i + 0.5) / n), i * golden
+        depot = (r * math.cos(a), r * math.sin(a), math.degrees(a) + 180.0)
         out.append(RobotSpecEntry(f"r{i + 1:03d}", f"Company {i % companies + 1}", depot))
     return out
 
@@ -164,6 +178,8 @@ def sizes_from(args: argparse.Namespace) -> list[Size]:
         raise ValueError("--companies cannot exceed --robots")
     if args.block_ms < 1 or args.round_s <= 0:
         raise ValueError("--block-ms must be at least 1 and --round-s positive")
+    if args.reach_m < 0:
+        raise ValueError("--reach-m must be 0 or more metres")
     if not 20 <= args.delivery_rounds <= 200_000:
         raise ValueError("--delivery-rounds must be 20 to 200000 (the market's bounds)")
     return [
@@ -371,26 +387,62 @@ def forfeit_figures(
 
 
 def open_market(
-    net, size: Size, out: Path, delivery_rounds: int = ORDER_DEFAULTS["delivery_rounds"]
+    net,
+    size: Size,
+    out: Path,
+    delivery_rounds: int = ORDER_DEFAULTS["delivery_rounds"],
+    reach_m: float = 0.0,
 ) -> tuple[Market, MarketFolder, list[int]]:
     """The market deployed, the site (a disk of cells big enough for the jobs) and the funded
-    accounts and configs of every robot and orderer; the cells to order."""
+    accounts and configs of every robot and orderer; the cells to order. With `reach_m`, the
+    robots are spread over the site and each bids only on the hexagons within `reach_m` of
+    its depot (`[bidding] reach_m`); else they stand on a circle round its middle and bid on
+    every hexagon."""
     algorand = net.algorand
     deployed = deploy_market(algorand, net.dispenser, MarketConfig(), path=out / "deployments.json")
     market = Market(algorand, deployed.deployment.app_id)
     grid = market.goldberg_grid()
     middle = int(seven_hexagons(grid, *DEMO_LAT_LON).cells[0])
     site_cells = [int(c) for c in grid.disk(middle, disk_for(size.jobs))]
+    if reach_m > 0:
+        site_radius_m = CELL_SPACING_M * disk_for(size.jobs)
+        robots = robots_spread(size.robots, size.companies, site_radius_m)
+    else:
+        robots = robots_around(size.robots, size.companies)
     folder = prepare(
         out / "market",
         algorand,
         market.app_id,
         SiteSpec(cells=site_cells),
-        robots_around(size.robots, size.companies),
+        robots,
         [f"so-{i + 1}" for i in range(size.orderers)],
         order_defaults={**ORDER_DEFAULTS, "delivery_rounds": delivery_rounds},
     )
+    if reach_m > 0:
+        for robot in folder.robots:
+            with robot.config_path.open("a") as config:
+                config.write(f"\n[bidding]\nreach_m = {reach_m}\n")
+        in_reach = robots_in_reach(folder, site_cells[: size.jobs], reach_m)
+        print(
+            f"[{size.robots} robots] robots within {reach_m:g} m of a job: min {min(in_reach)}, "
+            f"median {statistics.median(in_reach):g}, max {max(in_reach)}",
+            flush=True,
+        )
     return market, folder, site_cells[: size.jobs]
+
+
+def robots_in_reach(folder: MarketFolder, cells: list[int], reach_m: float) -> list[int]:
+    """For each cell, how many robots' depots lie within `reach_m` of its centre."""
+    from agents.site import load_site
+
+    site = load_site(folder.site_path)
+    hexagons = {h.id: h for h in site.scenario.hexagons}
+    depots = [site.depot(r.name) for r in folder.robots]
+    out = []
+    for cell in cells:
+        x, y = hexagons[site.hexagon_of(cell)].centre
+        out.append(sum(math.hypot(x - d.x, y - d.y) <= reach_m for d in depots))
+    return out
 
 
 def start_robots(
@@ -470,7 +522,7 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
     )
     with chain_session(env={}, block_ms=args.block_ms) as net:
         algorand = net.algorand
-        market, folder, job_cells = open_market(net, size, out, args.delivery_rounds)
+        market, folder, job_cells = open_market(net, size, out, args.delivery_rounds, args.reach_m)
         env = net.devnet.env()
         everyone = [p.account.address for p in folder.robots + folder.orderers] + [market.address]
         cheaters = {
@@ -541,6 +593,7 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
         "block_ms": args.block_ms,
         "round_s": args.round_s,
         "delivery_rounds": args.delivery_rounds,
+        "reach_m": args.reach_m,
         "wall_s": round(elapsed, 1),
         "timed_out": elapsed >= args.timeout,
         "rounds": rounds,
@@ -794,6 +847,13 @@ def main(argv: list[str] | None = None) -> int:
         default=ORDER_DEFAULTS["delivery_rounds"],
         help="each job's delivery window: the robots bid only on what they can map inside it, "
         "and this machine maps every robot's jobs on its own cores",
+    )
+    ap.add_argument(
+        "--reach-m",
+        type=float,
+        default=0.0,
+        help="spread the robots over the site, each bidding only within this many metres of "
+        "its depot (0: every robot round the middle, bidding on every hexagon)",
     )
     ap.add_argument("--block-ms", type=int, default=100)
     ap.add_argument("--round-s", type=float, default=0.5)

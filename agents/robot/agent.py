@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import math
 import os
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -385,12 +386,17 @@ class RobotAgent:
             reason = "our own order"
         elif hexagon is None:
             reason = f"cell {job.cell_id} is outside the site"
-        elif len(self.state.queue) >= self.config.max_queue or too_busy(
-            self._capacity(), delivery_rounds=int(job.windows.delivery)
-        ):
+        elif (away := self._beyond_reach(hexagon)) is not None:
+            reach = self.config.reach_m
+            reason = (
+                f"cell {job.cell_id} is {away:.0f} m from our depot, beyond our {reach:g} m reach"
+            )
+        elif len(self.state.queue) >= self.config.max_queue:
             return None  # busy: look again next tick while the window is open
         else:
             reason = self._orderer_problem(job.orderer) or self._gate_problem(job, current) or ""
+            if not reason and too_busy(self._capacity(), delivery_rounds=int(job.windows.delivery)):
+                return None  # our won jobs and open bids fill its window: look again next tick
         if reason:
             self.state.set(
                 job_id, JobEntry(cell_id=int(job.cell_id), phase=JobPhase.PASSED, reason=reason)
@@ -426,6 +432,17 @@ class RobotAgent:
         self.state.set(job_id, entry)
         self.save()  # the salt is on disk before the commitment is on chain
         return self._commit(job_id, job, entry, current)
+
+    def _beyond_reach(self, hexagon: str) -> float | None:
+        """The hexagon's distance from our depot when it lies beyond our service area (a robot
+        of a large site serves its part of it: the bids, fees and quotes of the rest would be
+        spent where a nearer robot is cheaper), else None."""
+        if self.config.reach_m <= 0:
+            return None
+        depot = self.site.depot(self.config.name)
+        x, y = self.world.hexagon(hexagon).centre
+        away = math.hypot(float(x) - depot.x, float(y) - depot.y)
+        return away if away > self.config.reach_m else None
 
     def _orderer_problem(self, orderer: str) -> str | None:
         """Why the orderer's record keeps us from bidding (one box read, only with a minimum)."""

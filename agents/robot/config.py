@@ -24,6 +24,8 @@
 
     [bidding]                        # jobs the robot accepts to bid on
     max_bond_algo = 2.0              # never risk a bid bond above this
+    reach_m = 0.0                    # bid only on hexagons whose centre lies this close to the
+                                     # robot's depot: its service area (0: the whole site)
     min_orderer_score = 0.0          # skip orderers whose rejections were overturned too often:
                                      # agents.reputation's orderer score, 0..1 (a new orderer
                                      # scores 0.5; 0 bids for everyone)
@@ -149,6 +151,7 @@ class RobotConfig:
     backend: BackendConfig = SIMULATION
     audit: AuditPolicy = AuditPolicy()
     min_orderer_score: float = 0.0  # agents.reputation.orderer_problem
+    reach_m: float = 0.0  # metres from the depot to a hexagon's centre; 0: the whole site
     # A test and demo cheat, never a policy: the first N deliveries are junk ([cheat]).
     cheat_junk_deliveries: int = 0
     round_wait_s: float = 3.0  # the longest an idle robot long-polls for the next round
@@ -178,7 +181,7 @@ def load_robot_config(path: str | Path) -> RobotConfig:
     mapping = root.sub("mapping").only(
         "mode", "hold_rounds", "expected_s", "backend", "live", "live_speed", "external"
     )
-    bidding = root.sub("bidding").only("max_bond_algo", "min_orderer_score")
+    bidding = root.sub("bidding").only("max_bond_algo", "min_orderer_score", "reach_m")
     agent = root.sub("agent").only("state_dir", "out_dir", "poll_s", "round_wait_s", "max_queue")
     name = root.text("name", REQUIRED)
     min_orderer_score = bidding.number("min_orderer_score", 0.0, minimum=0.0)
@@ -220,5 +223,6 @@ def load_robot_config(path: str | Path) -> RobotConfig:
         backend=parse_backend(mapping),
         audit=AuditPolicy(enabled=audit.flag("enabled", False)),
         min_orderer_score=min_orderer_score,
+        reach_m=bidding.number("reach_m", 0.0, minimum=0.0),
         cheat_junk_deliveries=cheat.integer("junk_deliveries", 0, minimum=0),
     )

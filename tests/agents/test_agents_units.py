@@ -381,7 +381,7 @@ def test_a_robot_passes_a_job_whose_gate_its_record_misses_without_a_commit() ->
     robot = object.__new__(RobotAgent)
     robot.market, robot.address, robot._own_record = chain, "ROBOT", None
     robot.state = RobotState(robot="r", address="ROBOT", app_id=1)
-    robot.config = SimpleNamespace(max_queue=4, min_orderer_score=0.0)
+    robot.config = SimpleNamespace(max_queue=4, min_orderer_score=0.0, reach_m=0.0)
     robot.site = SimpleNamespace(hexagon_of=lambda cell: "hexagon")
     robot.planner = NoPlanner()
     robot.save = lambda: None
@@ -403,3 +403,37 @@ def test_a_robot_passes_a_job_whose_gate_its_record_misses_without_a_commit() ->
     chain.record = mk.Reputation(**{**dict.fromkeys(fields, 0), "accepted": 1})
     assert robot._gate_problem(job(min_jobs=1, min_score_bps=6_666), current=12) is None
     assert chain.reads == 3  # read again in each new round
+
+
+def test_a_robot_passes_a_hexagon_beyond_its_reach_without_pricing_it() -> None:
+    """`[bidding] reach_m`: on a large site each robot serves the part round its depot; a
+    hexagon farther off is passed for good, before any quote, fee or bond."""
+    from types import SimpleNamespace
+
+    from agents.robot.agent import RobotAgent
+    from market import client as mk
+    from sim.geometry import Pose
+
+    class NoPlanner:
+        def quote(self, hexagon):
+            raise AssertionError("a hexagon beyond reach is not priced")
+
+    centres = {"near": (6.0, 8.0), "far": (30.0, 40.0)}  # 10 m and 50 m from the depot
+    robot = object.__new__(RobotAgent)
+    robot.address = "ROBOT"
+    robot.state = RobotState(robot="r", address="ROBOT", app_id=1)
+    robot.config = SimpleNamespace(name="r", max_queue=4, min_orderer_score=0.0, reach_m=10.0)
+    robot.site = SimpleNamespace(
+        hexagon_of=lambda cell: "near" if cell == 1 else "far",
+        depot=lambda name: Pose(0.0, 0.0, 0.0),
+    )
+    robot.world = SimpleNamespace(hexagon=lambda h: SimpleNamespace(centre=centres[h]))
+    robot.planner = NoPlanner()
+    robot.save = lambda: None
+    job = SimpleNamespace(status=mk.Status.OPEN, commit_end=20, cell_id=2, orderer="SO")
+    line = robot._consider(5, job, current=10)
+    assert line == "job 5: pass (cell 2 is 50 m from our depot, beyond our 10 m reach)"
+    assert robot.state.entry(5).phase == JobPhase.PASSED
+    assert robot._beyond_reach("near") is None  # 10 m: on the edge, inside
+    robot.config.reach_m = 0.0  # the default: the whole site
+    assert robot._beyond_reach("far") is None
