@@ -633,17 +633,26 @@ class RobotAgent:
         return f"job {job_id}: lost ({entry.reason})"
 
     def _settle_own_bid(self, job_id: int, entry: JobEntry) -> None:
-        """Get back the bid box's deposit (and the bond, if the bid was revealed)."""
+        """Get back the bid box's deposit (and the bond, if the bid was revealed). Sent without
+        waiting for its block (`Market.submit`): a robot that lost 60 auctions at once settles
+        them all in one round, not one a round, and its next windows do not wait behind them.
+        The node refuses a settlement that cannot pass at once; one that fails in its block
+        (another bid of the job settled first) leaves the bid to the orderer, who settles a
+        late robot's revealed bid with the same refund to it (SETTLE_GRACE_ROUNDS)."""
         if entry.bid_settled or self.market.bid(job_id, self.address) is None:
             entry.bid_settled = True
             self.save()
             return
         try:
-            self.market.settle_bid(self.address, job_id, bidder=self.address)
+            self.market.submit(
+                self.market.compose_settle_bid(self.address, job_id, bidder=self.address)
+            )
         except Exception as exc:
             if self.market.bid(job_id, self.address) is not None:
                 log.info(
-                    "job %d: settling our bid failed, will retry (%s)", job_id, short_error(exc)
+                    "job %d: settling our bid failed (%s); the orderer settles it once we are late",
+                    job_id,
+                    short_error(exc),
                 )
                 return  # (else somebody settled it for us meanwhile)
         entry.bid_settled = True
