@@ -180,6 +180,8 @@ def sizes_from(args: argparse.Namespace) -> list[Size]:
         raise ValueError("--block-ms must be at least 1 and --round-s positive")
     if args.reach_m < 0:
         raise ValueError("--reach-m must be 0 or more metres")
+    if args.batch < 0:
+        raise ValueError("--batch must be 0 or more cells")
     if not 20 <= args.delivery_rounds <= 200_000:
         raise ValueError("--delivery-rounds must be 20 to 200000 (the market's bounds)")
     return [
@@ -458,46 +460,72 @@ def start_robots(
     return robots, {p.name: by_company[p.name.removeprefix("company ")] for p in robots}
 
 
-def start_orders(
-    folder: MarketFolder, job_cells: list[int], env: dict, mode: str, timeout_s: float
-) -> list[AgentProcess]:
-    """Each orderer's `orderer order` of its share of the cells: all auctioned at once
-    (`parallel`), or each when the one before is awarded (`sequential`)."""
-    orderers = []
-    for i, participant in enumerate(folder.orderers):
-        share = job_cells[i :: len(folder.orderers)]
-        if not share:
-            continue
-        order = ["order", "--cells", ",".join(map(str, share)), "--mode", mode]
-        order += ["--timeout", str(int(timeout_s))]
-        orderers.append(orderer_process(folder, participant.name, order, env).start())
-    return orderers
+@dataclass
+class Orders:
+    """Each orderer's `orderer order` of its share of the cells, in orders of at most `batch`
+    cells (0: one order of the whole share), each order once the one before has ended: all
+    auctioned at once (`parallel`), or each when the one before is awarded (`sequential`)."""
+
+    folder: MarketFolder
+    env: dict
+    mode: str
+    timeout_s: float
+    to_order: dict[str, list[list[int]]] = field(default_factory=dict)  # name -> orders left
+    processes: list[AgentProcess] = field(default_factory=list)  # every one started
+    latest: dict[str, AgentProcess] = field(default_factory=dict)
+
+    def start(self, job_cells: list[int], batch: int = 0) -> Orders:
+        for i, participant in enumerate(self.folder.orderers):
+            share = job_cells[i :: len(self.folder.orderers)]
+            size = batch or len(share) or 1
+            self.to_order[participant.name] = [
+                share[k : k + size] for k in range(0, len(share), size)
+            ]
+        self.step()
+        return self
+
+    def step(self) -> None:
+        """Start the next order of every orderer whose last order has ended."""
+        for name, left in self.to_order.items():
+            last = self.latest.get(name)
+            if left and (last is None or not last.alive):
+                cells = left.pop(0)
+                order = ["order", "--cells", ",".join(map(str, cells)), "--mode", self.mode]
+                order += ["--timeout", str(int(self.timeout_s))]
+                process = orderer_process(self.folder, name, order, self.env).start()
+                self.processes.append(process)
+                self.latest[name] = process
+
+    def running(self) -> int:
+        """Orderers with an order under way or still to place."""
+        return sum(bool(self.to_order[name]) or self.latest[name].alive for name in self.latest)
 
 
 def watch_orders(
-    tag: str, jobs: int, orderers: list[AgentProcess], reader: ChainReader, timeout_s: float
+    tag: str, jobs: int, orders: Orders, reader: ChainReader, timeout_s: float
 ) -> tuple[float, dict[str, float]]:
-    """Until every orderer is done or `timeout_s` passed, reading the chain as it grows and
-    printing the jobs settled so far; (the seconds it took, each orderer's last CPU seconds)."""
+    """Until every orderer is done or `timeout_s` passed, reading the chain as it grows,
+    placing each orderer's next order when its last one ended, and printing the jobs settled
+    so far; (the seconds it took, each orderer process's last CPU seconds)."""
     t0 = time.time()
     orderer_cpu: dict[str, float] = {}
 
     def progress(rnd: int) -> None:
-        running = sum(o.alive for o in orderers)
         print(
             f"{tag} {time.time() - t0:6.0f} s, round {rnd}: {reader.count('Paid')}/{jobs} "
             f"jobs settled, {reader.count('Expired')} expired, "
-            f"{running}/{len(orderers)} orderers running",
+            f"{orders.running()}/{len(orders.latest)} orderers running",
             flush=True,
         )
 
     shown = (-1, 0.0)  # (jobs settled, when) at the last progress line
-    while any(o.alive for o in orderers) and time.time() < t0 + timeout_s:
+    while orders.running() and time.time() < t0 + timeout_s:
         time.sleep(POLL_S)
-        for o in orderers:
+        for o in orders.processes:
             with contextlib.suppress(OSError, StopIteration):  # ended just now
                 if o.alive:
-                    orderer_cpu[o.name] = proc_figures(o.proc.pid)[0]
+                    orderer_cpu[f"{o.name} {o.proc.pid}"] = proc_figures(o.proc.pid)[0]
+        orders.step()
         rnd = reader.last_round()
         reader.read_to(rnd)
         settled, since = reader.count("Paid"), time.time() - shown[1]
@@ -553,8 +581,9 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
                 requests_at_start = Counter(stats(algorand)["requests"])
                 round_at_start = reader.last_round()
                 own_at_start = Counter(reader.own_requests)
-                orderers = start_orders(folder, job_cells, env, args.order_mode, args.timeout)
-                elapsed, orderer_cpu = watch_orders(tag, size.jobs, orderers, reader, args.timeout)
+                orders = Orders(folder, env, args.order_mode, args.timeout)
+                orderers = orders.start(job_cells, args.batch).processes
+                elapsed, orderer_cpu = watch_orders(tag, size.jobs, orders, reader, args.timeout)
                 rounds = reader.last_round() - round_at_start
                 requests = Counter(stats(algorand)["requests"]) - requests_at_start
                 requests -= reader.own_requests - own_at_start
@@ -566,7 +595,7 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
                 ]
                 for o in orderers:
                     if o.alive:
-                        orderer_cpu[o.name] = proc_figures(o.proc.pid)[0]
+                        orderer_cpu[f"{o.name} {o.proc.pid}"] = proc_figures(o.proc.pid)[0]
                 devnet_cpu = own_cpu_s() - own_cpu_at_start - sum(orderer_cpu.values())
         finally:
             for p in robots + orderers:
@@ -580,7 +609,7 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
         after = balances(algorand, everyone)
         burned = market.burned() - burned_before
 
-    agents = len(robots) + len(orderers)
+    agents = len(robots) + len({o.name for o in orderers})  # an orderer of several orders once
     agent_requests = Counter({r: n for r, n in requests.items() if r not in OWN_ROUTES})
     settled = reader.count("Paid")  # the winner paid, on acceptance or by its own claim
     gap = sum(before.values()) - sum(after.values()) - reader.fees
@@ -594,6 +623,7 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
         "round_s": args.round_s,
         "delivery_rounds": args.delivery_rounds,
         "reach_m": args.reach_m,
+        "batch": args.batch,
         "wall_s": round(elapsed, 1),
         "timed_out": elapsed >= args.timeout,
         "rounds": rounds,
@@ -854,6 +884,13 @@ def main(argv: list[str] | None = None) -> int:
         default=0.0,
         help="spread the robots over the site, each bidding only within this many metres of "
         "its depot (0: every robot round the middle, bidding on every hexagon)",
+    )
+    ap.add_argument(
+        "--batch",
+        type=int,
+        default=0,
+        help="each orderer orders its share in orders of this many cells, the next once the "
+        "last has ended (0: one order each)",
     )
     ap.add_argument("--block-ms", type=int, default=100)
     ap.add_argument("--round-s", type=float, default=0.5)

@@ -257,6 +257,7 @@ def test_sizes_share_the_jobs_and_cap_the_companies() -> None:
         block_ms=100,
         round_s=0.5,
         delivery_rounds=400,
+        batch=0,
         reach_m=0.0,
     )
     assert ms.sizes_from(args) == [
