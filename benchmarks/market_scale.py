@@ -419,6 +419,8 @@ def open_market(
         robots,
         [f"so-{i + 1}" for i in range(size.orderers)],
         order_defaults={**ORDER_DEFAULTS, "delivery_rounds": delivery_rounds},
+        # each job locks up to 1 ALGO of escrow and its box, and each map's NFT holding 0.1
+        orderer_funds_microalgo=100_000_000 + 1_500_000 * math.ceil(size.jobs / size.orderers),
     )
     if reach_m > 0:
         for robot in folder.robots:
