@@ -544,13 +544,21 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
     """One run on a fresh devnet: the market opened, the robots registered, the orders placed,
     and the figures read once every orderer is done (or the timeout passed)."""
     tag = f"[{size.robots} robots]"
+    pace = (
+        f"devnet steady mode: a block every {args.round_s} s"
+        if args.steady
+        else f"devnet batch mode {args.block_ms} ms, a round every {args.round_s} s"
+    )
     print(
         f"{tag} {size.robots} robots in {size.companies} companies, {size.orderers} orderers, "
-        f"{size.jobs} jobs ({args.order_mode}); devnet batch mode {args.block_ms} ms, "
-        f"a round every {args.round_s} s",
+        f"{size.jobs} jobs ({args.order_mode}); {pace}",
         flush=True,
     )
-    with chain_session(env={}, block_ms=args.block_ms) as net:
+    if args.steady:  # the devnet's own steady blocks, one a round: no clock of ours
+        session = chain_session(env={}, block_ms=round(args.round_s * 1000), steady=True)
+    else:
+        session = chain_session(env={}, block_ms=args.block_ms)
+    with session as net:
         algorand = net.algorand
         market, folder, job_cells = open_market(net, size, out, args.delivery_rounds, args.reach_m)
         env = net.devnet.env()
@@ -565,9 +573,13 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
         first_round = int(algorand.client.algod.status()["last-round"]) + 1
         reader = ChainReader(algorand, market.app_id, set(everyone), first_round)
         block_timings = Timings()
-        clock = BlockClock(
-            lambda: block_timings.time(lambda: advance_rounds(algorand, 1)),
-            interval_s=args.round_s,
+        clock = (
+            contextlib.nullcontext()
+            if args.steady
+            else BlockClock(
+                lambda: block_timings.time(lambda: advance_rounds(algorand, 1)),
+                interval_s=args.round_s,
+            )
         )
         robots: list[AgentProcess] = []
         orderers: list[AgentProcess] = []
@@ -626,6 +638,7 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
         "delivery_rounds": args.delivery_rounds,
         "reach_m": args.reach_m,
         "batch": args.batch,
+        "steady": args.steady,
         "wall_s": round(elapsed, 1),
         "timed_out": elapsed >= args.timeout,
         "rounds": rounds,
@@ -893,6 +906,13 @@ def main(argv: list[str] | None = None) -> int:
         default=0,
         help="each orderer orders its share in orders of this many cells, the next once the "
         "last has ended (0: one order each)",
+    )
+    ap.add_argument(
+        "--steady",
+        action="store_true",
+        help="the devnet makes exactly one block every --round-s, empty or not, so that rounds "
+        "keep their pace under load as a real network's do (batch mode makes a block per "
+        "--block-ms batch besides the clock's, so rounds run faster the more is sent)",
     )
     ap.add_argument("--block-ms", type=int, default=100)
     ap.add_argument("--round-s", type=float, default=0.5)

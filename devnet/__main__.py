@@ -68,6 +68,12 @@ def _parser() -> argparse.ArgumentParser:
         help="0 (default): a block per transaction group; N: gather groups for N ms per block",
     )
     start.add_argument(
+        "--steady",
+        action="store_true",
+        help="with --block-ms N: exactly one block every N ms, empty or not, so that rounds keep "
+        "their pace under load as a real network's do (no --round-s needed)",
+    )
+    start.add_argument(
         "--round-s",
         type=float,
         default=0.0,
@@ -136,6 +142,8 @@ def _config_from_args(args: argparse.Namespace) -> DevnetConfig:
             )
     if args.block_ms < 0:
         raise CliError("--block-ms must be 0 (dev mode) or a positive number of milliseconds")
+    if getattr(args, "steady", False) and args.block_ms == 0:
+        raise CliError("--steady needs --block-ms: the interval of its blocks")
     if not 0 <= args.accounts <= 1000:
         raise CliError("--accounts must be between 0 and 1000")
     if not 1 <= args.eval_timeout <= 3600:
@@ -150,6 +158,7 @@ def _config_from_args(args: argparse.Namespace) -> DevnetConfig:
         indexer_port=args.indexer_port,
         token=args.token,
         block_ms=args.block_ms,
+        steady=getattr(args, "steady", False),
         accounts=args.accounts,
         eval_timeout_s=args.eval_timeout,
     )
@@ -177,6 +186,8 @@ def _print_banner(net: Devnet) -> None:
     mode = (
         "dev mode (a block per group)"
         if cfg.block_ms <= 0
+        else f"steady mode (a block every {cfg.block_ms} ms)"
+        if cfg.steady
         else f"batch mode ({cfg.block_ms} ms blocks)"
     )
     print(f"devnet running: {mode}, round {net.chain.last_round if net.chain else '?'}")
@@ -275,7 +286,7 @@ def start(args: argparse.Namespace) -> int:
     command += ["--kmd-port", str(cfg.kmd_port), "--indexer-port", str(cfg.indexer_port)]
     command += ["--host", cfg.host, "--token", cfg.token, "--block-ms", str(cfg.block_ms)]
     command += ["--accounts", str(cfg.accounts), "--eval-timeout", f"{cfg.eval_timeout_s:g}"]
-    command += ["--round-s", f"{round_s:g}"]
+    command += ["--round-s", f"{round_s:g}"] + (["--steady"] if cfg.steady else [])
     spawned = time.time()
     with open(log_path, "ab") as log:
         proc = subprocess.Popen(
@@ -416,7 +427,7 @@ def reset(args: argparse.Namespace) -> int:
             data_dir=cfg.data_dir, port=cfg.algod_port, kmd_port=cfg.kmd_port,
             indexer_port=cfg.indexer_port, host=cfg.host, token=cfg.token,
             block_ms=cfg.block_ms, accounts=cfg.accounts, foreground=False,
-            eval_timeout=cfg.eval_timeout_s, round_s=0.0,
+            eval_timeout=cfg.eval_timeout_s, round_s=0.0, steady=cfg.steady,
         )  # fmt: skip
         return start(ns)
     return 0

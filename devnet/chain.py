@@ -84,6 +84,10 @@ class Speculation:
 class ChainConfig:
     data_dir: Path
     block_ms: int = 0
+    # With block_ms: a block every block_ms, empty or not, as a real network's rounds keep their
+    # pace whatever the load (else a block only when groups wait, so that rounds run faster the
+    # more is sent, and windows counted in rounds shrink in seconds under load).
+    steady: bool = False
     n_accounts: int = 10
     algos_each: int = 1_000_000
     eval_timeout_s: float = jig.EVAL_TIMEOUT_S
@@ -539,23 +543,37 @@ class Chain:
         return first
 
     def _batch_loop(self) -> None:
+        interval = self.config.block_ms / 1000
+        next_block = time.monotonic() + interval
         while not self._stopping.is_set():
-            self._queue_event.wait(timeout=0.5)
-            if self._stopping.is_set():
-                break
-            time.sleep(self.config.block_ms / 1000)
+            if self.config.steady:
+                if self._stopping.wait(max(next_block - time.monotonic(), 0.0)):
+                    break
+                # A block that took longer than the interval delays the next one, as a loaded
+                # network's rounds slow down; the pace is never made up with a burst of blocks.
+                next_block = max(next_block + interval, time.monotonic())
+            else:
+                self._queue_event.wait(timeout=0.5)
+                if self._stopping.is_set():
+                    break
+                time.sleep(interval)
             with self._state:
                 groups, self._queue = self._queue, []
                 self._queue_event.clear()
             if not groups:
+                if self.config.steady:
+                    self.advance(1)
                 continue
             with self._write:
+                before = self.last_round
                 try:
                     errors = self._make_block(groups)
                 except Exception as exc:  # the binary crashed: refuse the batch, keep serving
                     errors = {
                         i: f"devnet could not evaluate the block: {exc}" for i in range(len(groups))
                     }
+            if self.config.steady and self.last_round == before:
+                self.advance(1)  # every group failed: the round still comes
             with self._state:
                 for i, group in enumerate(groups):
                     ids = group_txids(group)

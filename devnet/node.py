@@ -33,6 +33,9 @@ class DevnetConfig:
     indexer_port: int = 8980
     token: str = LOCALNET_TOKEN
     block_ms: int = 0  # 0: dev mode, one block per group
+    steady: bool = (
+        False  # with block_ms: one block every block_ms, empty or not (chain.ChainConfig)
+    )
     accounts: int = 10
     algos_each: int = 1_000_000
     eval_timeout_s: float = jig.EVAL_TIMEOUT_S  # each run of the evaluator, at most
@@ -54,6 +57,7 @@ class Devnet:
             ChainConfig(
                 data_dir=Path(cfg.data_dir),
                 block_ms=cfg.block_ms,
+                steady=cfg.steady,
                 n_accounts=cfg.accounts,
                 algos_each=cfg.algos_each,
                 eval_timeout_s=cfg.eval_timeout_s,

@@ -44,7 +44,7 @@ def scratch_dir(prefix: str) -> Path:
 
 @contextmanager
 def chain_session(
-    env: Mapping[str, str] | None = None, block_ms: int = 0
+    env: Mapping[str, str] | None = None, block_ms: int = 0, steady: bool = False
 ) -> Iterator[ChainSession]:
     """The network ``ALGOD_SERVER`` names, or else a private devnet for the duration."""
     environ = os.environ if env is None else env
@@ -56,7 +56,14 @@ def chain_session(
         return
     data_dir = scratch_dir("devnet-session-")
     devnet = Devnet(
-        DevnetConfig(data_dir=data_dir, algod_port=0, kmd_port=0, indexer_port=0, block_ms=block_ms)
+        DevnetConfig(
+            data_dir=data_dir,
+            algod_port=0,
+            kmd_port=0,
+            indexer_port=0,
+            block_ms=block_ms,
+            steady=steady,
+        )
     ).start()
     try:
         net_env = devnet.env()

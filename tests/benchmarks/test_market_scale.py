@@ -258,6 +258,7 @@ def test_sizes_share_the_jobs_and_cap_the_companies() -> None:
         round_s=0.5,
         delivery_rounds=400,
         batch=0,
+        steady=False,
         reach_m=0.0,
     )
     assert ms.sizes_from(args) == [

@@ -248,11 +248,44 @@ def test_batch_mode_drops_only_the_bad_group() -> None:
         )
 
 
+def test_steady_mode_keeps_the_rounds_pace_whatever_is_sent() -> None:
+    """`steady`: a block every block_ms, empty or not, so that a burst of groups lands in the
+    next rounds without making extra ones (batch mode makes a block per batch that waits, so
+    its rounds run faster the more is sent)."""
+    with chain_session(env={}, block_ms=250, steady=True) as net:
+        algod = net.algorand.client.algod
+        first, t0 = net.last_round(), time.monotonic()
+        time.sleep(2.0)  # nothing sent: the rounds come anyway
+        idle_rounds = net.last_round() - first
+        idle_s = time.monotonic() - t0
+        assert idle_s / 0.25 * 0.5 <= idle_rounds <= idle_s / 0.25 + 1, (idle_rounds, idle_s)
+        receiver = net.algorand.account.random().address
+        sp = algod.suggested_params()
+        sent, first, t0 = [], net.last_round(), time.monotonic()
+        for i in range(40):  # 40 groups as fast as they go: as many rounds as the time took
+            txn = transaction.PaymentTxn(net.dispenser.address, sp, receiver, 100_000 + i)
+            algod.send_transaction(net.dispenser.signer.sign_transactions([txn], [0])[0])
+            sent.append(txn.get_txid())
+            time.sleep(0.02)
+        rounds = [transaction.wait_for_confirmation(algod, t, 10)["confirmed-round"] for t in sent]
+        took_s = time.monotonic() - t0
+        assert len(set(rounds)) < len(sent) / 3  # several groups to a block
+        assert net.last_round() - first <= took_s / 0.25 + 2, (net.last_round() - first, took_s)
+        assert net.algorand.account.get_information(receiver).amount.micro_algo == sum(
+            100_000 + i for i in range(40)
+        )
+
+
 def test_cli_refuses_bad_input_with_one_line() -> None:
     proc = devnet_cli("start", "--port", "70000", check=False)
     assert proc.returncode == 1
     assert proc.stderr.strip().splitlines() == [
         "error: --port must be a port number (0-65535), not 70000"
+    ]
+    proc = devnet_cli("start", "--steady", check=False)
+    assert proc.returncode == 1
+    assert proc.stderr.strip().splitlines() == [
+        "error: --steady needs --block-ms: the interval of its blocks"
     ]
     data_dir = scratch_dir("devnet-cli-none-")
     proc = devnet_cli("advance", "3", "--data-dir", str(data_dir), check=False)
