@@ -113,3 +113,61 @@ def test_a_robot_sends_only_the_commitments_its_balance_pays_for(chain, market, 
         other = next(j for j in jobs if j != in_flight[0])
         assert market.bid(other, robot.address) is None
         assert market.spendable(robot.address) >= 0
+
+
+def test_a_robot_that_lost_auctions_settles_all_its_bids_in_one_tick(
+    chain, market, tmp_path
+) -> None:
+    """The settlements of lost bids go out without waiting for their blocks: a robot that lost
+    two auctions at once sends both in one tick, and gets both bonds and bid boxes back."""
+    orderer, rival = chain.new_account(50), chain.new_account(20)
+    market.register_provider(rival.address, "Rival Robotics")
+    salt = b"r" * 32
+    with live_market(chain, market, tmp_path, robots=TWO_ROBOTS[:1], clock_s=0.5) as live:
+        robot = _idle_robot(live, round_wait_s=3.0)
+        wait_until(lambda: robot.tick() and robot.state.registered, 60, "the robot registered")
+        jobs = [
+            int(
+                market.create_job(
+                    orderer.address, cell, max_price=1_000_000, detail=DETAIL, windows=WINDOWS
+                ).value
+            )
+            for cell in live.cells[:2]
+        ]
+        for j in jobs:  # the rival asks less than any quote of ours
+            market.commit_bid(rival.address, j, price=1_000, salt=salt)
+        wait_until(
+            lambda: (
+                robot.tick() and all(robot.state.entry(j).phase is JobPhase.COMMITTED for j in jobs)
+            ),
+            30,
+            "our commitments to land",
+        )
+        opens = max(int(market.job(j).commit_end) for j in jobs)
+        chain.advance_rounds(max(0, opens - chain.last_round()))
+        for j in jobs:
+            market.reveal_bid(rival.address, j, price=1_000, salt=salt)
+        wait_until(
+            lambda: (
+                robot.tick() and all(robot.state.entry(j).phase is JobPhase.REVEALED for j in jobs)
+            ),
+            30,
+            "our reveals to land",
+        )
+        ends = max(int(market.job(j).reveal_end) for j in jobs)
+        chain.advance_rounds(max(0, ends + 1 - chain.last_round()))
+        for j in jobs:
+            market.close_auction(orderer.address, j)
+        locked = sum(mk.bid_payment(int(market.job(j).bond)) for j in jobs)
+        before = market.spendable(robot.address)
+        sent = spent(chain, robot.tick)
+        assert {robot.state.entry(j).phase for j in jobs} == {JobPhase.LOST}
+        assert sent.get(SEND) == 2, sent  # both settlements in one tick
+        assert PENDING not in sent, sent  # and no wait for either block
+        wait_until(
+            lambda: all(market.bid(j, robot.address) is None for j in jobs),
+            30,
+            "both bid boxes to be settled",
+        )
+        # Each bond and bid box deposit back, less each settlement's fee and its refund's.
+        assert market.spendable(robot.address) - before == locked - 2 * 2 * MIN_FEE
