@@ -93,6 +93,9 @@ BOX_FLAT_MBR = 2_500  # consensus: per box
 BOX_BYTE_MBR = 400  # consensus: per byte of box name and value
 ASSET_MBR = 100_000  # consensus: per asset created or held
 MIN_FEE = 1_000
+# Job boxes a create_job names past the count (compose_create_job): creates in one block.
+CREATE_LOOKAHEAD = 8  # what one call's eight references hold, at no extra fee
+MAX_CREATE_LOOKAHEAD = 8 + 14 * 8  # with 14 noop calls: a group of 16 with the payment
 MIN_LISTING_PRICE = 100_000  # a listing asks at least an account's minimum balance
 BPS = 10_000
 
@@ -969,15 +972,23 @@ class Market:
         windows: Windows,
         payment: Transaction | None = None,
         grid: Grid | None = None,
-        lookahead: int = 4,
+        lookahead: int = CREATE_LOOKAHEAD,
     ) -> MappingMarketComposer:
-        """`lookahead` job boxes are referenced past the current count, so that up to that many
-        jobs created by others in the same rounds do not make this call miss its box."""
+        """The job's id is the count plus one when the call runs, so `lookahead` job boxes are
+        referenced past the current count: up to that many creates composed against the same
+        count (by any orderers, landing in one block) all find their box. Eight fit the call
+        itself; each further eight ride on a `noop` call of the group (one more fee)."""
+        if not 1 <= lookahead <= MAX_CREATE_LOOKAHEAD:
+            raise ValueError(f"lookahead must be 1 to {MAX_CREATE_LOOKAHEAD}, not {lookahead}")
         pay = payment or self._payment(sender, job_payment(max_price))
         first = self.job_count() + 1
         args = (pay, cell_id, grid or self.grid, detail, max_price, windows)
+        group = self._group()
         boxes = [job_box(first + i) for i in range(lookahead)]
-        return self._group().create_job(args, self._params(sender, boxes=boxes))
+        while len(boxes) > 8:
+            carried, boxes = boxes[8:16], boxes[:8] + boxes[16:]
+            group.noop(params=self._params(sender, boxes=carried))
+        return group.create_job(args, self._params(sender, boxes=boxes))
 
     def create_job(
         self,

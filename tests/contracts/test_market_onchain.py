@@ -742,3 +742,46 @@ def test_deploy_without_an_indexer_trusts_only_a_checked_record(chain, tmp_path:
     path.unlink()  # no record: nothing to trust, so a new app
     third = deploy_market(algod_only, chain.dispenser, config, path=path)
     assert third.operation == "created" and third.deployment.app_id != first.deployment.app_id
+
+
+def test_creates_composed_against_one_count_all_land_within_the_lookahead(chain, tmp_path) -> None:
+    """Orderers who compose create_job against the same job count (on a busy network their
+    calls land in one block) all get their job up to the lookahead: eight job boxes named by
+    the call itself, more on noop calls of its group. Past it, the late call misses its box
+    and is refused whole: its orderer pays nothing."""
+    market = new_market(chain, tmp_path, name="LookaheadMarket")
+    orderers = [chain.new_account(60) for _ in range(3)]
+    cells = fresh_cells(7_000)
+    w = windows(4, 4, 20, 10)
+
+    def compose(orderer, lookahead: int):
+        return market.compose_create_job(
+            orderer.address,
+            next(cells),
+            max_price=MAX_PRICE,
+            detail=DETAIL,
+            windows=w,
+            lookahead=lookahead,
+        )
+
+    first = market.job_count() + 1
+    free = [compose(orderers[i % 3], mk.CREATE_LOOKAHEAD) for i in range(8)]
+    assert len(free[0].composer().build().transactions) == 2  # the payment and the call
+    ids = [int(market.send(group).value) for group in free]
+    assert ids == list(range(first, first + 8))
+
+    first = market.job_count() + 1
+    carried = [compose(orderers[i % 3], 12) for i in range(12)]
+    assert len(carried[0].composer().build().transactions) == 3  # a noop carries four more
+    ids = [int(market.send(group).value) for group in carried]
+    assert ids == list(range(first, first + 12))
+
+    late = [compose(orderers[i % 3], 4) for i in range(5)]  # the old lookahead of four
+    for group in late[:4]:
+        market.send(group)
+    before = balance(chain, orderers[4 % 3].address)
+    with pytest.raises(Exception, match="invalid Box reference"):
+        market.send(late[4])
+    assert balance(chain, orderers[4 % 3].address) == before
+    with pytest.raises(ValueError, match="lookahead must be 1 to 120"):
+        compose(orderers[0], mk.MAX_CREATE_LOOKAHEAD + 1)
