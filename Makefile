@@ -123,6 +123,7 @@ bench: $(STAMP)  ## every benchmark script (figures printed, nothing asserted)
 	$(PY) benchmarks/market_scale.py
 	$(PY) benchmarks/dispute_costs.py
 	$(PY) benchmarks/company_host.py
+	$(PY) benchmarks/history_requests.py
 	$(PY) benchmarks/mainnet_model.py
 
 lock:  ## re-resolve requirements.lock from pyproject.toml (needs network to PyPI)

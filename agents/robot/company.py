@@ -108,11 +108,16 @@ def company_configs(
 @dataclass
 class SharedClients:
     """What the company's robots share: one algod client (every robot's signer registered in
-    it), one `Market` per app id, one `Site` per site file."""
+    it), one `Market` per app id, one `Site` per site file, and per app id the boxes of the
+    jobs in their auctions (`RobotAgent._auctions`: a job's box holds what a bidder decides on
+    unchanged until its reveal window ends, so the robot that sees a new job first reads it,
+    and its company's other robots do not read it again: 160 jobs opened together cost 160
+    box reads a company, not 160 a robot)."""
 
     algorand: Any
     markets: dict[int, Market] = field(default_factory=dict)
     sites: dict[Path, Site] = field(default_factory=dict)
+    auctions: dict[int, dict[int, Any]] = field(default_factory=dict)
 
     def market(self, config: RobotConfig) -> Market:
         app_id = config.app_id if config.app_id is not None else _recorded_app_id(self.algorand)
@@ -147,7 +152,10 @@ def build_robot(config_path: Path, shared: SharedClients):
     site.depot(config.name)
     store = open_store_and_state_dir(config)
     account = load_account(config.account, shared.algorand)
-    return RobotAgent(config, shared.algorand, account, shared.market(config), store, site)
+    market = shared.market(config)
+    agent = RobotAgent(config, shared.algorand, account, market, store, site)
+    agent._auctions = shared.auctions.setdefault(market.app_id, {})
+    return agent
 
 
 # ---------------------------------------------------------------- what the host needs of an agent

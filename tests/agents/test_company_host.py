@@ -234,6 +234,38 @@ class _Robot:
         return "watching"
 
 
+@pytest.mark.devnet
+def test_the_robots_of_one_host_read_a_job_in_its_auction_once(chain, market, tmp_path):
+    """The first robot of a host to see a job reads its box; the others take that copy while
+    the auction runs (what a bidder decides on does not change until the reveal window ends),
+    so a burst of new jobs costs one read each per company, not per robot."""
+    from agents.robot.company import SharedClients, build_robot
+    from market import client as mk
+
+    with live_market(chain, market, tmp_path, TWINS) as live:
+        shared = SharedClients(live.chain.algorand)
+        west, east = (build_robot(r.config_path, shared) for r in live.folder.robots)
+        assert west._auctions is east._auctions and west.market is east.market
+        orderer = live.chain.new_account(10)
+        job_id = int(
+            west.market.create_job(
+                orderer.address,
+                live.cells[0],
+                max_price=1_000_000,
+                detail=mk.Detail(resolution_mm=50, min_coverage=900),
+                windows=Windows(commit=40, reveal=40, delivery=300, accept=100),
+            ).value
+        )
+        reads: list[int] = []
+        read_job = west.market.job
+        west.market.job = lambda j: reads.append(j) or read_job(j)
+        current = live.chain.last_round()
+        seen = west._job_in_auction(job_id, current)
+        assert seen is not None and seen.status == mk.Status.OPEN
+        assert east._job_in_auction(job_id, current + 1) is seen  # the same copy, not read
+        assert reads == [job_id]
+
+
 def test_a_robot_that_raises_is_rebuilt_and_the_other_keeps_ticking(caplog):
     ticks: list[str] = []
     built: list[str] = []
