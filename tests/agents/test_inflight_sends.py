@@ -31,19 +31,24 @@ def spent(chain, work) -> dict[str, int]:
     return {k: n - before.get(k, 0) for k, n in after.items() if n != before.get(k, 0)}
 
 
+def two_jobs(market, orderer, cells) -> list[int]:
+    """Two jobs on the site's first two cells, open for the robot's bids."""
+    return [
+        int(
+            market.create_job(
+                orderer.address, cell, max_price=1_000_000, detail=DETAIL, windows=WINDOWS
+            ).value
+        )
+        for cell in cells[:2]
+    ]
+
+
 def test_the_commitments_of_a_tick_go_out_together_and_land(chain, market, tmp_path) -> None:
     orderer = chain.new_account(50)
     with live_market(chain, market, tmp_path, robots=TWO_ROBOTS[:1], clock_s=0.5) as live:
         robot = _idle_robot(live, round_wait_s=3.0)
         wait_until(lambda: robot.tick() and robot.state.registered, 60, "the robot registered")
-        jobs = [
-            int(
-                market.create_job(
-                    orderer.address, cell, max_price=1_000_000, detail=DETAIL, windows=WINDOWS
-                ).value
-            )
-            for cell in live.cells[:2]
-        ]
+        jobs = two_jobs(market, orderer, live.cells)
         ticks = []
         sent = spent(chain, lambda: ticks.append(robot.tick()))
         assert sent.get(SEND) == 2, sent  # both sealed bids in one tick
@@ -84,14 +89,7 @@ def test_a_robot_sends_only_the_commitments_its_balance_pays_for(chain, market, 
     with live_market(chain, market, tmp_path, robots=TWO_ROBOTS[:1], clock_s=0.5) as live:
         robot = _idle_robot(live, round_wait_s=3.0)
         wait_until(lambda: robot.tick() and robot.state.registered, 60, "the robot registered")
-        jobs = [
-            int(
-                market.create_job(
-                    orderer.address, cell, max_price=1_000_000, detail=DETAIL, windows=WINDOWS
-                ).value
-            )
-            for cell in live.cells[:2]
-        ]
+        jobs = two_jobs(market, orderer, live.cells)
         need = mk.bid_payment(int(market.job(jobs[0]).bond)) + BID_FEES
         keep = need + need // 2
         chain.algorand.send.payment(
@@ -126,14 +124,7 @@ def test_a_robot_that_lost_auctions_settles_all_its_bids_in_one_tick(
     with live_market(chain, market, tmp_path, robots=TWO_ROBOTS[:1], clock_s=0.5) as live:
         robot = _idle_robot(live, round_wait_s=3.0)
         wait_until(lambda: robot.tick() and robot.state.registered, 60, "the robot registered")
-        jobs = [
-            int(
-                market.create_job(
-                    orderer.address, cell, max_price=1_000_000, detail=DETAIL, windows=WINDOWS
-                ).value
-            )
-            for cell in live.cells[:2]
-        ]
+        jobs = two_jobs(market, orderer, live.cells)
         for j in jobs:  # the rival asks less than any quote of ours
             market.commit_bid(rival.address, j, price=1_000, salt=salt)
         wait_until(
