@@ -98,6 +98,10 @@ class OccupancyGrid:
     def occupied(self) -> np.ndarray:
         return self.logodds > _logit(OCCUPIED_THRESH)
 
+    def occupied_in(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+        """`occupied()` of rows r0:r1, columns c0:c1 only (a planner's window of a large map)."""
+        return self.logodds[r0:r1, c0:c1] > _logit(OCCUPIED_THRESH)
+
     def free(self) -> np.ndarray:
         return self.logodds < _logit(FREE_THRESH)
 

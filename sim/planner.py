@@ -104,7 +104,7 @@ def cost_map(
         r1 = min(ny, math.ceil((ymax - known.origin[1]) / res))
     # Take a padded slice so obstacles just outside the window still inflate into it.
     pr0, pr1, pc0, pc1 = max(0, r0 - pad), min(ny, r1 + pad), max(0, c0 - pad), min(nx, c1 + pad)
-    occ = known.occupied()[pr0:pr1, pc0:pc1]
+    occ = known.occupied_in(pr0, pr1, pc0, pc1)
     if occ.any():
         clearance = ndimage.distance_transform_edt(~occ) * res
         blocked = clearance <= inflation_m
@@ -196,6 +196,10 @@ def grid_path(cm: CostMap, start: np.ndarray, goal: np.ndarray) -> np.ndarray | 
     return centres
 
 
+WIDE_MARGIN_M = 10.0  # the second window's margin at least
+WHOLE_MAP_MAX_CELLS = 4_000_000  # the whole map is searched last only up to this size
+
+
 def plan(
     known: OccupancyGrid,
     inflation_m: float,
@@ -209,10 +213,18 @@ def plan(
 
     A goal inside an inflated obstacle moves to the nearest free point within goal_slack_m; a
     start inside one (the robot brushed past a rock) leaves by the nearest free point. Searches a
-    window around the two points first, then the whole map.
+    window around the two points first, then the whole map; on a map too large for that, a wide
+    window instead (a detour as long as the straight line on either side): Dijkstra over a
+    large site's whole map (23 M cells for 1,000 hexagons at 5 cm) took minutes and gigabytes,
+    and held up every robot of its process (issue 19).
     """
     start, goal = np.asarray(start, float), np.asarray(goal, float)
-    windows = [_window(start, goal, margin_m), None]
+    windows: list[tuple[float, float, float, float] | None] = [_window(start, goal, margin_m)]
+    if known.logodds.size <= WHOLE_MAP_MAX_CELLS:
+        windows.append(None)
+    else:
+        wide = max(WIDE_MARGIN_M, float(np.linalg.norm(goal - start)))
+        windows.append(_window(start, goal, wide))
     for window in windows:
         cm = cost_map(known, inflation_m, window)
         g = nearest_free(cm, goal, goal_slack_m)

@@ -60,3 +60,32 @@ def test_goal_inside_an_obstacle_moves_to_the_nearest_free_point() -> None:
     cm = cost_map(g, INFLATION)
     assert not cm.blocked_at(p.end[None, :])[0]
     assert np.linalg.norm(p.end - [0.0, 0.0]) < 0.6
+
+
+def test_on_a_large_map_a_detour_is_found_in_a_wide_window_not_the_whole_map(
+    monkeypatch,
+) -> None:
+    """A large site's map (here 150 m square at 5 cm: 9 M cells) is not searched whole: a path
+    the first window cannot hold (round a 6 m wall) is found in a window as wide as the
+    straight line on either side, as short as on the small map."""
+    import sim.planner as planner
+
+    g = OccupancyGrid.covering((-75, -75, 75, 75), 0.05)
+    assert g.logodds.size > planner.WHOLE_MAP_MAX_CELLS
+    c = g.cell_centres()
+    wall = (np.abs(c[..., 0]) < 0.05) & (np.abs(c[..., 1]) < 3.0)
+    g.logodds[wall] = 3.0
+    searched: list[int] = []
+    real_cost_map = planner.cost_map
+
+    def counting_cost_map(known, inflation_m, window=None):
+        cm = real_cost_map(known, inflation_m, window)
+        searched.append(cm.blocked.size)
+        return cm
+
+    monkeypatch.setattr(planner, "cost_map", counting_cost_map)
+    p = plan(g, INFLATION, np.array([-2.0, 0.0]), np.array([2.0, 0.0]))
+    assert p is not None
+    best = 2 * math.hypot(2.0, 3.0 + INFLATION)
+    assert best <= p.length <= best * 1.03
+    assert len(searched) == 2 and max(searched) < g.logodds.size / 10, searched
