@@ -395,7 +395,8 @@ class RobotAgent:
             return None  # busy: look again next tick while the window is open
         else:
             reason = self._orderer_problem(job.orderer) or self._gate_problem(job, current) or ""
-            if not reason and too_busy(self._capacity(), delivery_rounds=int(job.windows.delivery)):
+            capacity = None if reason else self._capacity()  # one count for both checks
+            if capacity and too_busy(capacity, delivery_rounds=int(job.windows.delivery)):
                 return None  # our won jobs and open bids fill its window: look again next tick
         if reason:
             self.state.set(
@@ -411,7 +412,7 @@ class RobotAgent:
             reason = f"price {price} above the orderer's max {job.max_price}"
         else:
             reason = bid_problem(
-                self._capacity(),
+                capacity,
                 bond=int(job.bond),
                 reveal_rounds=int(job.windows.reveal),
                 delivery_rounds=int(job.windows.delivery),

@@ -264,6 +264,10 @@ def test_the_robots_of_one_host_read_a_job_in_its_auction_once(chain, market, tm
         assert seen is not None and seen.status == mk.Status.OPEN
         assert east._job_in_auction(job_id, current + 1) is seen  # the same copy, not read
         assert reads == [job_id]
+        # Leave no auction open on the session's market for the tests that follow.
+        live.chain.advance_rounds(int(seen.reveal_end) + 1 - live.chain.last_round())
+        west.market.close_auction(orderer.address, job_id)
+        assert read_job(job_id).status == mk.Status.EXPIRED
 
 
 def test_a_robot_that_raises_is_rebuilt_and_the_other_keeps_ticking(caplog):
