@@ -4,6 +4,7 @@ content store and the robots' status files say; bad input gets a clear 4xx JSON 
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -24,12 +25,26 @@ def test_network_names_the_market_and_the_orderer(live):
     so1 = live.box.folder.orderer("so-1").account.address
     assert net["app_id"] == live.box.app_id
     assert net["orderer"]["name"] == "so-1" and net["orderer"]["address"] == so1
-    chain_balance = int(live.box.algorand.client.algod.account_info(so1)["amount"])
-    assert net["orderer"]["balance_microalgo"] == chain_balance
+    assert _shown_balance_settles_on_the_chains(live, so1)
     g = live.market.grid
     assert net["grid"] == {"m": int(g.m), "n": int(g.n), "radius_m": float(g.radius_m)}
     assert sorted(net["site_cells"]) == sorted(live.box.site_cells)
     assert net["defaults"]["commit_rounds"] == 10  # the orderer config's [order] table
+
+
+def _shown_balance_settles_on_the_chains(live, address: str, tries: int = 8) -> bool:
+    """The orderer's agent may still be settling an earlier test's order, and the dashboard
+    reads the balance at most once a second: so the shown figure must equal the chain's at a
+    moment when the chain's stands still (the same before and after the call)."""
+    algod = live.box.algorand.client.algod
+    for _ in range(tries):
+        before = int(algod.account_info(address)["amount"])
+        _, net = live.call("GET", "/api/network")
+        after = int(algod.account_info(address)["amount"])
+        if before == after == net["orderer"]["balance_microalgo"]:
+            return True
+        time.sleep(1.1)  # past the dashboard's one-second balance cache
+    return False
 
 
 def test_area_is_the_site_plus_a_ring_in_the_sites_frame(live):
