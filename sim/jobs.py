@@ -199,6 +199,8 @@ class JobRunner:
         self.contacts = 0
         self.blacklist: list[np.ndarray] = []
         self.next_frontier_check = 0.0
+        self.looking: float | None = None  # turning in place to look around: heading last seen
+        self.look_turned = 0.0  # radians turned so far looking around (at most one full turn)
         self.next_progress = 0.0
         self.check = (world.time_s, np.array(robot.estimate().xy))  # for the stuck test
         self.traj: list[tuple[float, float, float, float]] = []
@@ -266,6 +268,9 @@ class JobRunner:
             self.next_frontier_check = now + self.params.frontier_every_s
             if not self._frontier_update(pose):
                 return
+        if self.looking is not None:
+            self._look_around(pose, dt)
+            return
         if self.follower is None and not self._next_goal(pose):
             return
         assert self.follower is not None
@@ -347,6 +352,10 @@ class JobRunner:
             for f in frontiers(self.grid, self.inside, self.min_frontier_cells, mask=mask)
             if not any(np.linalg.norm(f.target - b) < 0.3 for b in self.blacklist)
         ]
+        self.looking = None
+        if not cands and self._should_look_around(pose):
+            self.looking = pose.theta
+            return True
         for f in choose_frontier(cands, np.array(pose.xy), res, self.params.frontier_gain)[:4]:
             path = plan(self.robot.known, self.robot.spec.inflation_m, np.array(pose.xy), f.target)
             if path is not None:
@@ -357,6 +366,25 @@ class JobRunner:
             self.unreachable += 1
         self._finish("no frontier left" if not cands else "frontiers unreachable")
         return False
+
+    def _should_look_around(self, pose: Pose) -> bool:
+        """No frontier yet where the robot stands has not been seen free: one scan only makes a
+        cell "seen free" once, and a cell needs three to pass the free threshold, so a robot that
+        starts its job inside the hexagon has no frontier at its first check. It turns in place
+        (up to one full turn) until its surroundings are known, instead of giving up."""
+        if self.look_turned >= 2 * math.pi:
+            return False
+        row, col = self.grid.index_of(np.array(pose.xy))
+        ny, nx = self.grid.shape
+        return not (0 <= row < ny and 0 <= col < nx and bool(self.grid.free()[row, col]))
+
+    def _look_around(self, pose: Pose, dt: float) -> None:
+        assert self.looking is not None
+        self.look_turned += abs(wrap_angle(pose.theta - self.looking))
+        self.looking = pose.theta
+        self.robot.command(0.0, 0.5 * self.robot.spec.max_turn_rate_rps, dt)
+        if self.look_turned >= 2 * math.pi:
+            self.looking, self.next_frontier_check = None, 0.0
 
     def _mask_near(self, mask: np.ndarray, xy: np.ndarray, radius: float) -> bool:
         row, col = self.grid.index_of(xy)

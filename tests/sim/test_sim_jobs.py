@@ -50,6 +50,18 @@ def test_frontier_drives_no_more_than_the_priced_tour(open_frontier: MappingResu
     assert p.travel_m < r.distance_m <= p.distance_m
 
 
+def test_frontier_mode_started_inside_the_hexagon_looks_around_and_maps_it() -> None:
+    """A robot whose job starts where it stands (its depot in the cell, or the end of a first
+    pass) has one scan at its first frontier check, and one scan makes no cell free: it must
+    look around, not report "no frontier left" with 1 % of the cell seen."""
+    r = map_hexagon(
+        build_world(open_scenario(mode="frontier", start=Pose(0.3, -0.2, 1.0))), "r1", "h0"
+    )
+    assert r.complete and r.stop_reason == "no frontier left"
+    assert r.coverage_permille >= 950
+    assert r.distance_m > 1.0  # it drove to the frontiers its look around found
+
+
 def test_rocky_hexagon(rocky_h4: MappingResult) -> None:
     r = rocky_h4
     assert r.complete
