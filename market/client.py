@@ -19,6 +19,7 @@ import copy
 import hashlib
 import secrets
 import threading
+import time
 import urllib.error
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
@@ -577,6 +578,11 @@ class Market:
         self._params_of_round: tuple[int, SuggestedParams] | None = None  # (round read at, params)
         self._plain_params = None  # algokit's own getter, kept while ours stands in
         self._last_view: TickView | None = None  # the last tick's reads (main thread's)
+        # A tick may start from a round status read this recently by another tick on this
+        # Market (0: never). A company host sets it to its robots' poll_s: each of its busy
+        # robots would otherwise read the round every poll_s, as many reads as robots.
+        self.status_max_age_s = 0.0
+        self._status_read: tuple[float, dict] | None = None  # (monotonic time, status)
 
     # ---- one tick's reads
 
@@ -613,10 +619,20 @@ class Market:
             fresh = view.status is None and view.global_state is None and not view.boxes
             waited = getattr(self._local, "waited", None)
             self._local.waited = None
-            view.status = waited if waited is not None else self.algorand.client.algod.status()
+            view.status = waited if waited is not None else self._read_status()
             if fresh:
                 self._carry_over(view)
         return view.status
+
+    def _read_status(self) -> dict:
+        """algod's status, or one read less than `status_max_age_s` ago: the round a robot
+        ticks on is then at most that old, as it is for a robot process between two ticks."""
+        shared = self._status_read
+        if shared is not None and time.monotonic() - shared[0] < self.status_max_age_s:
+            return shared[1]
+        status = self.algorand.client.algod.status()
+        self._status_read = (time.monotonic(), status)
+        return status
 
     def _carry_over(self, view: TickView) -> None:
         """Start a tick from the last one's reads when the chain is still at the same round.
@@ -648,6 +664,7 @@ class Market:
                 return round_
             raise
         self._local.waited = status
+        self._status_read = (time.monotonic(), status)
         return int(status["last-round"])
 
     def _global_state(self) -> dict[str, Any]:

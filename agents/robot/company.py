@@ -12,7 +12,8 @@ robot read is not read again by the next), and the site file.
   `poll_s`; an idle one when the chain moves or after its `round_wait_s`, as in its own process.
 - **One long poll for the idle robots**: when every robot is idle, the host alone waits for the
   next round (`Market.wait_for_round_after`); while some robot is busy, its ticks read the round
-  and the idle robots tick when it has moved, with no wait of their own.
+  (one read per `poll_s` for all of them) and the idle robots tick when it has moved, with no
+  wait of their own.
 - **Mapping stays off the loop**: each agent drives in its own mapping thread, as it always
   has, so a tick never waits for another robot's drive.
 - **A robot that fails does not stop the others.** A network outage or a local error is waited
@@ -112,7 +113,8 @@ class SharedClients:
     jobs in their auctions (`RobotAgent._auctions`: a job's box holds what a bidder decides on
     unchanged until its reveal window ends, so the robot that sees a new job first reads it,
     and its company's other robots do not read it again: 160 jobs opened together cost 160
-    box reads a company, not 160 a robot)."""
+    box reads a company, not 160 a robot). The shared `Market` also reads the round once per
+    `poll_s` for all of them (`Market.status_max_age_s`)."""
 
     algorand: Any
     markets: dict[int, Market] = field(default_factory=dict)
@@ -124,7 +126,13 @@ class SharedClients:
         if app_id not in self.markets:
             where = f"{config.path} [market] app_id" if config.app_id else "the recorded market"
             self.markets[app_id] = open_market(self.algorand, app_id, where)
-        return self.markets[app_id]
+            self.markets[app_id].status_max_age_s = config.poll_s
+        market = self.markets[app_id]
+        # One round status for the host's busy robots: each sees a round at most its poll_s
+        # old, as between two ticks of its own process (at 100 robots, 5.4 of a host's 8.3
+        # requests a round were each busy robot reading the round).
+        market.status_max_age_s = min(market.status_max_age_s, config.poll_s)
+        return market
 
     def site(self, config: RobotConfig) -> Site:
         key = Path(config.site_path).resolve()

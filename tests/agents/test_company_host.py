@@ -270,6 +270,41 @@ def test_the_robots_of_one_host_read_a_job_in_its_auction_once(chain, market, tm
         assert read_job(job_id).status == mk.Status.EXPIRED
 
 
+@pytest.mark.devnet
+def test_the_busy_robots_of_one_host_read_the_round_once_per_poll(chain, market, tmp_path):
+    """Each busy robot ticks every poll_s, and each tick starts from the round: a host of 13
+    busy robots read it 13 times per poll_s. They now share one read, at most poll_s old, as
+    a robot process's view of the round is between two of its ticks."""
+    from agents.robot.company import SharedClients, build_robot
+
+    with live_market(chain, market, tmp_path, TWINS) as live:
+        shared = SharedClients(live.chain.algorand)
+        west, east = (build_robot(r.config_path, shared) for r in live.folder.robots)
+        poll_s = west.config.poll_s
+        assert west.market.status_max_age_s == poll_s
+        for _ in range(50):  # registered first: a registration waits for its block
+            west.tick(), east.tick()
+            if west.state.registered and east.state.registered:
+                break
+            time.sleep(0.1)
+        algod = shared.algorand.client.algod
+        reads: list[float] = []
+        plain = algod.status
+        algod.status = lambda *a, **k: reads.append(time.monotonic()) or plain(*a, **k)
+        try:
+            time.sleep(poll_s)
+            started = time.monotonic()
+            first = {west.tick().round, east.tick().round}
+            took = time.monotonic() - started
+            time.sleep(poll_s)
+            second = {west.tick().round, east.tick().round}
+        finally:
+            algod.status = plain
+        if took < poll_s:  # (a loaded runner may take longer: then each reads its own)
+            assert len(reads) == 2, reads  # one read for both robots' ticks, twice
+        assert len(first) == len(second) == 1 and max(first) <= max(second)
+
+
 def test_a_robot_that_raises_is_rebuilt_and_the_other_keeps_ticking(caplog):
     ticks: list[str] = []
     built: list[str] = []
