@@ -32,6 +32,7 @@ from algokit_utils import AlgorandClient, SigningAccount
 from agents.cost import format_algo, short_algo
 from agents.durable import load_state, write_json_atomic
 from agents.errors import UserError
+from agents.in_flight import clear_sent, mark_sent, may_still_land
 from agents.ledger_key import bind_ledger, ledger_key
 from agents.make_or_buy import (
     CellDecision,
@@ -405,17 +406,10 @@ class OrdererAgent:
         status = Status(onchain.status)
         if status == Status.OPEN:
             if current >= onchain.reveal_end:
-                try:
-                    self.market.close_auction(self.address, job.job_id)
-                except Exception as exc:
-                    again = self.market.job(job.job_id)
-                    if again is not None and again.status == Status.OPEN:
-                        return f"job {job.job_id}: close failed ({short_error(exc)})"
-                    # the winner closed it first: nothing to do
-                job.closed_round = current
-                return f"job {job.job_id}: auction closed"
+                return self._close_auction(job, current)
             return None
         if job.state == JobState.OPEN:
+            clear_sent(job)  # closed: by our close in flight, or by the winner
             job.closed_round = job.closed_round or current
             self._settle_losing_bids(job, onchain, current)
             if status == Status.EXPIRED:
@@ -500,6 +494,26 @@ class OrdererAgent:
             job.state = job.state if job.state.final else JobState.ACCEPTED
             self._settle_losing_bids(job, onchain, current)
         return None
+
+    def _close_auction(self, job: OrderedJob, current: int) -> str | None:
+        """Close the auction, sent without waiting for its block: the auctions of an order end
+        together, and each close that waited for its block held up the next (50 jobs, 50
+        rounds). The next reads show the award; a close the node refused or forgot is sent
+        again (agents.in_flight)."""
+        landing, why = may_still_land(self.market, job, current)
+        if landing:
+            return None
+        try:
+            sent = self.market.submit(self.market.compose_close_auction(self.address, job.job_id))
+        except Exception as exc:
+            again = self.market.job(job.job_id)
+            if again is not None and again.status == Status.OPEN:
+                return f"job {job.job_id}: close failed ({short_error(exc)})"
+            return None  # the winner closed it first: the next read shows its award
+        mark_sent(job, sent, current)
+        job.closed_round = current
+        again = f" again (the last did not land: {why})" if why else ""
+        return f"job {job.job_id}: auction closing{again}"
 
     # ------------------------------------------------------------------ disputes
 

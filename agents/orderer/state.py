@@ -63,6 +63,8 @@ class OrderedJob:
     seed: str = ""  # hex: the secret behind the rejection's seed commitment (revealed later)
     evidence_cid: str = ""  # the JSON of our reasons, in the content store
     refund_round: int = 0  # when a job without a map gave the escrow back
+    in_flight_tx: str = ""  # our close_auction sent, not yet seen on chain (agents.in_flight)
+    in_flight_until: int = 0
 
     def __post_init__(self) -> None:
         self.state = JobState(self.state)  # a ledger stores the value

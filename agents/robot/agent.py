@@ -38,6 +38,7 @@ from algokit_utils import AlgorandClient, SigningAccount
 
 from agents.cost import format_algo
 from agents.funds import group_cost, is_funds_error, shortfall, spendable
+from agents.in_flight import clear_sent, mark_sent, may_still_land
 from agents.ledger_key import bind_ledger, ledger_key
 from agents.pricing import JobPricer
 from agents.reputation import from_orderer_box, orderer_problem
@@ -78,9 +79,6 @@ from market.metadata import DeclaredQuality, GridParams, MapFiles, MapFrame, bui
 from sim.geometry import Pose
 
 log = logging.getLogger("robot")
-# A commit or reveal sent is looked after again this many rounds later: sent again if the node
-# refused or forgot it, else waited for (as a send that waits for its block gives up after 5).
-IN_FLIGHT_ROUNDS = 5
 # What a bid costs in fees besides its bond and box: the commit's two transactions, the reveal
 # and the settlement of a losing bid.
 BID_FEES = 4 * MIN_FEE
@@ -493,7 +491,7 @@ class RobotAgent:
         each; the next ticks read the bid box to learn that it landed, and send again only
         if the node refused or forgot the last attempt (`_still_in_flight`)."""
         if self.market.bid(job_id, self.address) is not None:
-            sent, entry.in_flight_until, entry.in_flight_tx = entry.in_flight_tx, 0, ""
+            sent = clear_sent(entry)
             entry.phase = JobPhase.COMMITTED
             self.save()
             if not sent:
@@ -523,7 +521,7 @@ class RobotAgent:
                 raise
             why = self._why_refused(exc, compose, f"the bid bond for job {job_id}")
             return f"job {job_id}: commit failed, will retry ({why})"
-        entry.in_flight_until, entry.in_flight_tx = current + IN_FLIGHT_ROUNDS, sent.tx_ids[0]
+        mark_sent(entry, sent, current)
         self._budget = (self._budget or 0) - need
         self.save()
         return f"job {job_id}: sent a sealed bid"
@@ -548,20 +546,13 @@ class RobotAgent:
         """Whether our last send of this step may still land: yes until `in_flight_until`, and
         after that for as long as the node holds it unrefused. A refused or forgotten one is
         named in the log, and the caller sends it again."""
-        if not entry.in_flight_tx:
-            return False
-        if current <= entry.in_flight_until:
-            return True
-        pending, why = self.market.in_flight(entry.in_flight_tx)
-        if pending:
-            entry.in_flight_until = current + IN_FLIGHT_ROUNDS
-            return True
-        log.info("job %d: our %s did not land (%s); sending it again", job_id, what, why)
-        entry.in_flight_tx = ""
-        return False
+        landing, why = may_still_land(self.market, entry, current)
+        if not landing and why:
+            log.info("job %d: our %s did not land (%s); sending it again", job_id, what, why)
+        return landing
 
     def _revealed(self, job_id: int, entry: JobEntry) -> str | None:
-        sent, entry.in_flight_until, entry.in_flight_tx = entry.in_flight_tx, 0, ""
+        sent = clear_sent(entry)
         entry.phase = JobPhase.REVEALED
         self.save()
         return f"job {job_id}: revealed our bid of {format_algo(entry.price)}" if sent else None
@@ -597,7 +588,7 @@ class RobotAgent:
             if failure_kind(exc) == CHAIN:
                 raise
             return f"job {job_id}: reveal failed, will retry ({short_error(exc)})"
-        entry.in_flight_until, entry.in_flight_tx = current + IN_FLIGHT_ROUNDS, sent.tx_ids[0]
+        mark_sent(entry, sent, current)
         self.save()
         return f"job {job_id}: sent our reveal"
 

@@ -162,3 +162,67 @@ def test_a_robot_that_lost_auctions_settles_all_its_bids_in_one_tick(
         )
         # Each bond and bid box deposit back, less each settlement's fee and its refund's.
         assert market.spendable(robot.address) - before == locked - 2 * 2 * MIN_FEE
+
+
+def test_an_orderer_closes_the_auctions_that_end_together_in_one_step(
+    chain, market, tmp_path
+) -> None:
+    """The auctions of a parallel order end in one round. Each close that waited for its block
+    held up the next (50 jobs: 50 rounds before the last winner could start driving); now all
+    go out in one step, and a close the node forgot is sent again once its rounds are up. No
+    bid came, so every escrow comes back: the orderer is out only its fees."""
+    from market_harness import fees_since, step_until
+
+    from agents.in_flight import IN_FLIGHT_ROUNDS
+    from agents.make_or_buy import Order
+    from agents.orderer.state import JobState
+
+    with live_market(chain, market, tmp_path, robots=TWO_ROBOTS[:1], clock_s=0.5) as live:
+        so = live.orderer()
+        first_round, before = chain.last_round() + 1, market.spendable(so.address)
+        cells = live.cells[:3]
+        order = Order(tuple(cells), resolution_m=0.05, min_coverage_permille=900,
+                      max_price_microalgo=1_000_000)  # fmt: skip
+        windows = mk.Windows(commit=4, reveal=4, delivery=300, accept=100)
+        record, _ = so.place_order(order, "parallel", windows, anyway=True)
+        so.step()
+        jobs = [record.jobs[str(c)] for c in cells]
+        ends = max(int(market.job(j).reveal_end) for j in jobs)
+        chain.advance_rounds(max(0, ends - chain.last_round()))
+        # The first job's close is lost on its way (the node never saw it) ...
+        real_submit, lost = market.submit, []
+
+        def lose_the_first(group):
+            if not lost:
+                lost.append(group)
+                return mk.Submitted(tx_ids=["LOST" + "A" * 48], last_valid=chain.last_round())
+            return real_submit(group)
+
+        so.market.submit = lose_the_first
+        try:
+            actions: list[str] = []
+            sent = spent(chain, lambda: actions.extend(so.step()))
+        finally:
+            so.market.submit = real_submit
+        assert sent.get(SEND) == 2, (sent, actions)  # the other two in this one step
+        assert PENDING not in sent, sent  # and no wait for their blocks
+        assert sum("auction closing" in a for a in actions) == 3, actions
+        wait_until(
+            lambda: sum(market.job(j).status == mk.Status.EXPIRED for j in jobs) == 2,
+            30,
+            "the two closes sent to land",
+        )
+        lost_job = next(j for j in jobs if market.job(j).status == mk.Status.OPEN)
+        assert so.state.jobs[str(lost_job)].in_flight_tx.startswith("LOST")
+        first_closed = so.state.jobs[str(lost_job)].closed_round
+        # ... and is sent again once its rounds are up and the node says it does not know it.
+        step_until(
+            so,
+            lambda: all(so.state.jobs[str(j)].state is JobState.RECLAIMED for j in jobs),
+            60,
+            "every job closed and its escrow reclaimed",
+        )
+        assert all(so.state.jobs[str(j)].in_flight_tx == "" for j in jobs)
+        assert so.state.jobs[str(lost_job)].closed_round > first_closed + IN_FLIGHT_ROUNDS
+        fees = fees_since(chain, {so.address}, first_round)
+        assert market.spendable(so.address) == before - fees  # every escrow back, to the microalgo
