@@ -85,6 +85,7 @@ OWN_ROUTES = ("POST /v2/devnet/advance/{rounds}", "GET /v2/devnet/stats")
 STATUS_ROUTE, BLOCK_ROUTE = "GET /v2/status", "GET /v2/blocks/{round}"
 CELL_SPACING_M = 6.5  # between neighbouring hexagons' centres on the benchmark's site
 POLL_S = 1.0  # the benchmark's status poll (progress, and the algod latency it times)
+SETTLE_ROUNDS = 3  # blocks made after the agents stop, for what they sent last to land
 PROGRESS_S = 20.0  # a progress line at least this often,
 PROGRESS_MIN_S = 5.0  # and when jobs settled, at most this often
 
@@ -614,13 +615,17 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
         finally:
             for p in robots + orderers:
                 p.stop()
+        # What the agents sent last without waiting may still be queued for a block: let it
+        # land (a queued group goes into the next block) before balances and fees are read,
+        # and read the fees after the balances, so both cover the same blocks.
+        advance_rounds(algorand, SETTLE_ROUNDS)
+        after = balances(algorand, everyone)
         last_round = int(algorand.client.algod.status()["last-round"])
         reader.read_to(last_round)
         ordering_blocks = {r: t for r, t in reader.block_time.items() if r >= round_at_start}
         reactions = [
             s for p in robots for s in reaction_seconds(p.log_path.read_text(), ordering_blocks)
         ]
-        after = balances(algorand, everyone)
         burned = market.burned() - burned_before
 
     agents = len(robots) + len({o.name for o in orderers})  # an orderer of several orders once
