@@ -504,20 +504,52 @@ class Orders:
         return sum(bool(self.to_order[name]) or self.latest[name].alive for name in self.latest)
 
 
+@dataclass
+class EvaluatorWatch:
+    """The devnet evaluator's mean time a block between two looks (`/v2/devnet/stats`): its
+    floor grows with the ledger (devnet/README.md, "Speed"), and on a long run it, not the
+    agents, sets how fast the rounds come."""
+
+    algorand: object
+    last: tuple[float, int] = (0.0, 0)  # (evaluator seconds, runs) at the last look
+    samples: list[tuple[float, float]] = field(default_factory=list)  # (run's second, ms)
+
+    def __post_init__(self) -> None:
+        self.last = self._read()
+
+    def _read(self) -> tuple[float, int]:
+        s = stats(self.algorand)
+        return float(s.get("evaluator_s", 0.0)), int(s.get("evaluator_runs", 0))
+
+    def look(self, at_s: float) -> float:
+        """The mean ms a block since the last look (nan: no block)."""
+        now = self._read()
+        runs = now[1] - self.last[1]
+        ms = 1000 * (now[0] - self.last[0]) / runs if runs > 0 else math.nan
+        self.last = now
+        if runs > 0:
+            self.samples.append((round(at_s, 1), round(ms, 1)))
+        return ms
+
+
 def watch_orders(
     tag: str, jobs: int, orders: Orders, reader: ChainReader, timeout_s: float
-) -> tuple[float, dict[str, float]]:
+) -> tuple[float, dict[str, float], list[tuple[float, float]]]:
     """Until every orderer is done or `timeout_s` passed, reading the chain as it grows,
     placing each orderer's next order when its last one ended, and printing the jobs settled
-    so far; (the seconds it took, each orderer process's last CPU seconds)."""
+    so far; (the seconds it took, each orderer process's last CPU seconds, the evaluator's
+    ms a block at each progress line)."""
     t0 = time.time()
     orderer_cpu: dict[str, float] = {}
+    evaluator = EvaluatorWatch(reader.algorand)
 
     def progress(rnd: int) -> None:
+        ms = evaluator.look(time.time() - t0)
+        block = "" if math.isnan(ms) else f", the devnet's blocks {ms:.0f} ms each"
         print(
             f"{tag} {time.time() - t0:6.0f} s, round {rnd}: {reader.count('Paid')}/{jobs} "
             f"jobs settled, {reader.count('Expired')} expired, "
-            f"{orders.running()}/{len(orders.latest)} orderers running",
+            f"{orders.running()}/{len(orders.latest)} orderers running{block}",
             flush=True,
         )
 
@@ -538,7 +570,7 @@ def watch_orders(
     rnd = reader.last_round()
     reader.read_to(rnd)
     progress(rnd)
-    return time.time() - t0, orderer_cpu
+    return time.time() - t0, orderer_cpu, evaluator.samples
 
 
 def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
@@ -598,7 +630,9 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
                 own_at_start = Counter(reader.own_requests)
                 orders = Orders(folder, env, args.order_mode, args.timeout)
                 orderers = orders.start(job_cells, args.batch).processes
-                elapsed, orderer_cpu = watch_orders(tag, size.jobs, orders, reader, args.timeout)
+                elapsed, orderer_cpu, evaluator_ms = watch_orders(
+                    tag, size.jobs, orders, reader, args.timeout
+                )
                 rounds = reader.last_round() - round_at_start
                 requests = Counter(stats(algorand)["requests"]) - requests_at_start
                 requests -= reader.own_requests - own_at_start
@@ -675,9 +709,23 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
         "devnet_cpu_pct": round(100 * devnet_cpu / elapsed, 1),
         "algod_status_ms": reader.status_timings.summary_ms(),
         "block_ms_taken": block_timings.summary_ms(),
+        "evaluator_ms": evaluator_figures(evaluator_ms),
         "accounts": len(everyone),
         "fees_microalgo": reader.fees,
         "conservation_gap_microalgo": gap,
+    }
+
+
+def evaluator_figures(samples: list[tuple[float, float]]) -> dict:
+    """The evaluator's ms a block over the first and the last tenth of the run's progress
+    lines (its growth with the ledger), and every sample (second of the run, ms)."""
+    if not samples:
+        return {"first": math.nan, "last": math.nan, "samples": []}
+    tenth = max(1, len(samples) // 10)
+    return {
+        "first": round(statistics.median(ms for _, ms in samples[:tenth]), 1),
+        "last": round(statistics.median(ms for _, ms in samples[-tenth:]), 1),
+        "samples": samples,
     }
 
 
@@ -774,6 +822,11 @@ def print_summary(f: dict) -> None:
     print(
         f"  a round's block (advance)          median {block['median']} ms, "
         f"p95 {block['p95']} ms, max {block['max']} ms"
+    )
+    evaluator = f["evaluator_ms"]
+    print(
+        f"  the devnet's evaluator, a block    {evaluator['first']} ms in the run's first tenth, "
+        f"{evaluator['last']} ms in its last"
     )
     gap = f["conservation_gap_microalgo"]
     print(

@@ -93,8 +93,12 @@ def algod_router(chain: Chain) -> Router:
         except NotFound as exc:
             raise _not_found(exc) from None
 
-    def pending_list(_: Request) -> dict[str, Any]:
-        return {"top-transactions": [], "total-transactions": 0}
+    def pending_list(req: Request) -> dict[str, Any]:
+        limit = req.int_query("max", 0) or 0
+        if limit < 0:
+            raise ApiError(400, "max must be 0 (all) or more")
+        top, total = chain.pool(limit)
+        return {"top-transactions": top, "total-transactions": total}
 
     def account(req: Request) -> dict[str, Any]:
         addr = _address(req)

@@ -171,6 +171,8 @@ class Chain:
             "scratch_evals": 0,
             "simulate_cache_hits": 0,
             "evaluator_runs": 0,  # runs of the binary on the real ledger
+            "evaluator_s": 0.0,  # their wall time from the block's data to its output: its
+            # floor grows with the ledger (devnet/README.md, "Speed"), which a load run shows
             "evaluator_starts": 0,  # spares started
             "spares_used": 0,
         }
@@ -632,6 +634,7 @@ class Chain:
         before = self.last_round
         spare = self._take_spare()
         self.stats["evaluator_runs"] += 1
+        started = time.perf_counter()
         try:
             return jig.evaluate(
                 self.ledger_dir,
@@ -646,6 +649,7 @@ class Chain:
             self._ledger_ahead = True
             fault = self._fault(exc)
         finally:
+            self.stats["evaluator_s"] += time.perf_counter() - started
             self._last_block_at = time.monotonic()
             self._start_spare()
         with contextlib.suppress(ServiceError):
@@ -821,6 +825,18 @@ class Chain:
         self._fresh_boxes()
         with self._state:
             return self.boxes.get(app_id, name), self.last_round
+
+    def pool(self, limit: int = 0) -> tuple[list[dict[str, Any]], int]:
+        """The signed transactions waiting for their block, in the order they came (algod's
+        `GET /v2/transactions/pending`: at most `limit` of them, 0 for all), and how many wait."""
+        with self._state:
+            groups, seen = [], set()
+            for waiting in self._pool.values():  # a group is filed under each of its ids
+                if id(waiting) not in seen and waiting.error is None:
+                    seen.add(id(waiting))
+                    groups.append(waiting)
+        stxns = [views.json_value(s.obj) for waiting in groups for s in waiting.stxns]
+        return (stxns[:limit] if limit > 0 else stxns), len(stxns)
 
     def pending(self, tid: str) -> dict[str, Any]:
         """The PendingTransactionResponse of a queued, refused or confirmed transaction."""

@@ -108,6 +108,17 @@ def test_the_figures_are_measured_not_assumed(quick) -> None:
     reaction = f["robot_reaction"]  # the robots' ticks that acted (bids, deliveries) were read
     assert reaction["ticks"] >= 2 and 0 <= reaction["median_s"] <= reaction["max_s"] < f["wall_s"]
     assert f["algod_status_ms"]["count"] >= 3  # its polls through the ordering, each timed
+    evaluator = f["evaluator_ms"]  # the devnet's own time a block, at each progress line
+    assert evaluator["samples"] and all(ms > 0 for _, ms in evaluator["samples"])
+    assert evaluator["first"] > 0 and evaluator["last"] > 0
+
+
+@pytest.mark.devnet
+def test_the_progress_lines_name_the_devnets_time_a_block(quick) -> None:
+    _, text, out = quick
+    f = figures(out)
+    assert re.search(r"jobs settled, .* the devnet's blocks \d+ ms each", text)
+    assert f"the devnet's evaluator, a block    {f['evaluator_ms']['first']} ms" in text
 
 
 @pytest.mark.devnet

@@ -248,6 +248,29 @@ def test_batch_mode_drops_only_the_bad_group() -> None:
         )
 
 
+def test_the_pending_pool_lists_what_waits_for_its_block() -> None:
+    """`GET /v2/transactions/pending` (algod's pool) lists the groups queued for the next
+    block, in the order they came, and is empty once they landed; it always said empty."""
+    with chain_session(env={}, block_ms=3000) as net:
+        algod = net.algorand.client.algod
+        sender = net.new_account(2)  # waits for its block: the pool is empty after it
+        sp = algod.suggested_params()
+        receiver = net.algorand.account.random().address
+        sent = []
+        for amount in (200_000, 300_000):
+            txn = transaction.PaymentTxn(sender.address, sp, receiver, amount)
+            algod.send_transaction(sender.signer.sign_transactions([txn], [0])[0])
+            sent.append(txn.get_txid())
+        queued = algod.pending_transactions()
+        if net.last_round() == sp.first:  # still before the batch's block (3 s)
+            assert queued["total-transactions"] == 2
+            assert [t["txn"]["amt"] for t in queued["top-transactions"]] == [200_000, 300_000]
+            assert len(algod.pending_transactions(max_txns=1)["top-transactions"]) == 1
+        for tid in sent:
+            transaction.wait_for_confirmation(algod, tid, 10)
+        assert algod.pending_transactions() == {"top-transactions": [], "total-transactions": 0}
+
+
 def test_steady_mode_keeps_the_rounds_pace_whatever_is_sent() -> None:
     """`steady`: a block every block_ms, empty or not, so that a burst of groups lands in the
     next rounds without making extra ones (batch mode makes a block per batch that waits, so

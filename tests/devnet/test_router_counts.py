@@ -19,3 +19,18 @@ def test_each_answered_request_counts_once_under_its_route() -> None:
     with pytest.raises(ApiError):
         r.find("POST", "/v2/status")  # a known path, a wrong method: refused, not counted
     assert r.counts() == {"GET /v2/status": 1, "GET /v2/blocks/{round}": 3}
+
+
+@pytest.mark.devnet
+def test_the_stats_time_the_evaluators_blocks(chain) -> None:
+    """`evaluator_s` adds up the wall time of every run of the binary on the ledger, so that a
+    load run can print what a block costs as the ledger grows."""
+    if not chain.is_devnet:
+        pytest.skip("the devnet's own statistics")
+    algod = chain.algorand.client.algod
+    before = algod.algod_request("GET", "/devnet/stats")
+    chain.advance_rounds(3)
+    after = algod.algod_request("GET", "/devnet/stats")
+    assert after["evaluator_runs"] - before["evaluator_runs"] >= 3
+    spent = after["evaluator_s"] - before["evaluator_s"]
+    assert 0 < spent < 60  # three small blocks: each a run of the binary, none free
