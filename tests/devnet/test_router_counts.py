@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 
 from devnet.web import ApiError, Router
+from fleet.chain import chain_session
 
 
 def test_each_answered_request_counts_once_under_its_route() -> None:
@@ -22,15 +23,15 @@ def test_each_answered_request_counts_once_under_its_route() -> None:
 
 
 @pytest.mark.devnet
-def test_the_stats_time_the_evaluators_blocks(chain) -> None:
+def test_the_stats_time_the_evaluators_blocks() -> None:
     """`evaluator_s` adds up the wall time of every run of the binary on the ledger, so that a
-    load run can print what a block costs as the ledger grows."""
-    if not chain.is_devnet:
-        pytest.skip("the devnet's own statistics")
-    algod = chain.algorand.client.algod
-    before = algod.algod_request("GET", "/devnet/stats")
-    chain.advance_rounds(3)
-    after = algod.algod_request("GET", "/devnet/stats")
+    load run can print what a block costs as the ledger grows (on a devnet of its own: the
+    statistics are the embedded devnet's, whatever network the suite runs against)."""
+    with chain_session(env={}) as chain:
+        algod = chain.algorand.client.algod
+        before = algod.algod_request("GET", "/devnet/stats")
+        chain.advance_rounds(3)
+        after = algod.algod_request("GET", "/devnet/stats")
     assert after["evaluator_runs"] - before["evaluator_runs"] >= 3
     spent = after["evaluator_s"] - before["evaluator_s"]
     assert 0 < spent < 60  # three small blocks: each a run of the binary, none free
