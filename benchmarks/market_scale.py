@@ -532,19 +532,40 @@ class EvaluatorWatch:
         return ms
 
 
+@dataclass
+class Watched:
+    """What watching the orders gave: the seconds it took, each orderer process's last CPU
+    seconds, the evaluator's ms a block and the timeline at each progress line."""
+
+    elapsed_s: float
+    orderer_cpu: dict[str, float]
+    evaluator_ms: list[tuple[float, float]]
+    timeline: list[dict]  # {"s", "round", "settled", "expired", "block_ms"} a progress line
+
+
 def watch_orders(
     tag: str, jobs: int, orders: Orders, reader: ChainReader, timeout_s: float
-) -> tuple[float, dict[str, float], list[tuple[float, float]]]:
+) -> Watched:
     """Until every orderer is done or `timeout_s` passed, reading the chain as it grows,
     placing each orderer's next order when its last one ended, and printing the jobs settled
-    so far; (the seconds it took, each orderer process's last CPU seconds, the evaluator's
-    ms a block at each progress line)."""
+    so far."""
     t0 = time.time()
     orderer_cpu: dict[str, float] = {}
     evaluator = EvaluatorWatch(reader.algorand)
+    timeline: list[dict] = []
 
     def progress(rnd: int) -> None:
-        ms = evaluator.look(time.time() - t0)
+        at_s = time.time() - t0
+        ms = evaluator.look(at_s)
+        timeline.append(
+            {
+                "s": round(at_s, 1),
+                "round": rnd,
+                "settled": reader.count("Paid"),
+                "expired": reader.count("Expired"),
+                "block_ms": None if math.isnan(ms) else round(ms, 1),
+            }
+        )
         block = "" if math.isnan(ms) else f", the devnet's blocks {ms:.0f} ms each"
         print(
             f"{tag} {time.time() - t0:6.0f} s, round {rnd}: {reader.count('Paid')}/{jobs} "
@@ -570,7 +591,7 @@ def watch_orders(
     rnd = reader.last_round()
     reader.read_to(rnd)
     progress(rnd)
-    return time.time() - t0, orderer_cpu, evaluator.samples
+    return Watched(time.time() - t0, orderer_cpu, evaluator.samples, timeline)
 
 
 def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
@@ -630,9 +651,8 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
                 own_at_start = Counter(reader.own_requests)
                 orders = Orders(folder, env, args.order_mode, args.timeout)
                 orderers = orders.start(job_cells, args.batch).processes
-                elapsed, orderer_cpu, evaluator_ms = watch_orders(
-                    tag, size.jobs, orders, reader, args.timeout
-                )
+                watched = watch_orders(tag, size.jobs, orders, reader, args.timeout)
+                elapsed, orderer_cpu = watched.elapsed_s, watched.orderer_cpu
                 rounds = reader.last_round() - round_at_start
                 requests = Counter(stats(algorand)["requests"]) - requests_at_start
                 requests -= reader.own_requests - own_at_start
@@ -709,7 +729,8 @@ def run_size(size: Size, args: argparse.Namespace, out: Path) -> dict:
         "devnet_cpu_pct": round(100 * devnet_cpu / elapsed, 1),
         "algod_status_ms": reader.status_timings.summary_ms(),
         "block_ms_taken": block_timings.summary_ms(),
-        "evaluator_ms": evaluator_figures(evaluator_ms),
+        "evaluator_ms": evaluator_figures(watched.evaluator_ms),
+        "timeline": watched.timeline,
         "accounts": len(everyone),
         "fees_microalgo": reader.fees,
         "conservation_gap_microalgo": gap,
@@ -922,6 +943,70 @@ def draw_growth(runs: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+def run_label(f: dict) -> str:
+    size = f["size"]
+    return f.get("label") or f"{size['robots']} robots, {size['jobs']} jobs"
+
+
+def draw_timelines(runs: list[dict], path: Path) -> None:
+    """A run as it went: jobs settled, the seconds a round took and the devnet's evaluator
+    time a block, against the minutes of the run; a line per run (to compare two runs)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (settled_ax, round_ax, block_ax) = plt.subplots(1, 3, figsize=(17, 4.8))
+    for f in runs:
+        points = f["timeline"]
+        label = run_label(f)
+        minutes = [p["s"] / 60 for p in points]
+        settled_ax.plot(minutes, [p["settled"] for p in points], label=label)
+        paces = [
+            (b["s"] / 60, (b["s"] - a["s"]) / (b["round"] - a["round"]))
+            for a, b in zip(points, points[1:], strict=False)
+            if b["round"] > a["round"]
+        ]
+        round_ax.plot([m for m, _ in paces], [x for _, x in paces], label=label)
+        blocks = [(p["s"] / 60, p["block_ms"]) for p in points if p.get("block_ms") is not None]
+        if blocks:
+            block_ax.plot([m for m, _ in blocks], [x for _, x in blocks], label=label)
+    jobs = max(f["size"]["jobs"] for f in runs)
+    settled_ax.axhline(jobs, color="grey", lw=0.8, ls=":")
+    settled_ax.set_title("jobs settled")
+    round_ax.axhline(runs[0]["round_s"], color="grey", lw=0.8, ls=":", label="the clock")
+    round_ax.set_title("seconds a round")
+    block_ax.set_title("the devnet's evaluator, ms a block")
+    for ax in (settled_ax, round_ax, block_ax):
+        ax.set_xlabel("minutes of ordering")
+        ax.set_ylim(bottom=0)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def draw_timelines_of(files: list[Path], out: Path) -> int:
+    """`--draw-timelines`: one picture of the runs whose figures are in ``files``."""
+    runs = []
+    for file in files:
+        try:
+            f = json.loads(file.read_text())
+        except (OSError, ValueError) as exc:
+            print(f"error: {file}: {exc}")
+            return 2
+        if not f.get("timeline"):
+            print(f"error: {file} has no timeline (a run before the benchmark kept one)")
+            return 2
+        runs.append(f)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "timelines.png"
+    draw_timelines(runs, path)
+    print(f"timelines of {len(runs)} run(s): {path}")
+    return 0
+
+
 # ------------------------------------------------------------------ the command
 
 
@@ -976,7 +1061,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--round-s", type=float, default=0.5)
     ap.add_argument("--timeout", type=float, default=900.0, help="seconds for each size's run")
     ap.add_argument("--out", type=Path, default=PROJECT_ROOT / "out" / "market_scale")
+    ap.add_argument(
+        "--draw-timelines",
+        type=Path,
+        nargs="+",
+        metavar="JSON",
+        help="only draw these runs' timelines (robots-NNN.json files) into --out/timelines.png",
+    )
     args = ap.parse_args(argv)
+    if args.draw_timelines:
+        return draw_timelines_of(args.draw_timelines, args.out)
     try:
         sizes = sizes_from(args)
     except ValueError as exc:
@@ -997,6 +1091,9 @@ def main(argv: list[str] | None = None) -> int:
         json_path = args.out / f"robots-{size.robots:03d}.json"
         json_path.write_text(json.dumps(json_safe(figures), indent=2) + "\n")
         print(f"  figures                            {json_path}")
+        timeline_path = args.out / f"timeline-{size.robots:03d}.png"
+        draw_timelines([figures], timeline_path)
+        print(f"  the run as it went                 {timeline_path}")
         problems = failures(figures)
         if problems:
             print(f"  FAILED: {', '.join(problems)}")

@@ -131,6 +131,46 @@ def test_the_growth_plot_is_drawn(quick) -> None:
     assert f"growth plots of 1 size(s) (2 robots): {out / 'growth.png'}" in text
 
 
+@pytest.mark.devnet
+def test_the_run_as_it_went_is_kept_and_drawn(quick, tmp_path) -> None:
+    """Each progress line is a point of the timeline (JSON), drawn as the run's picture; and
+    `--draw-timelines` draws saved runs together."""
+    _, text, out = quick
+    f = figures(out)
+    timeline = f["timeline"]
+    assert len(timeline) >= 2
+    assert [p["s"] for p in timeline] == sorted(p["s"] for p in timeline)
+    assert [p["round"] for p in timeline] == sorted(p["round"] for p in timeline)
+    assert timeline[-1]["settled"] == f["jobs_settled"] == 2 and timeline[0]["settled"] <= 2
+    assert all(p["expired"] == 0 for p in timeline)
+    lines = re.findall(r"\[2 robots\] +\d+ s, round (\d+): (\d+)/2 jobs settled", text)
+    assert [(p["round"], p["settled"]) for p in timeline] == [(int(r), int(n)) for r, n in lines]
+    picture = out / "timeline-002.png"
+    assert picture.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert f"the run as it went                 {picture}" in text
+
+    json_path = out / "robots-002.json"
+    assert (
+        ms.main(["--draw-timelines", str(json_path), str(json_path), "--out", str(tmp_path)]) == 0
+    )
+    png = (tmp_path / "timelines.png").read_bytes()
+    assert struct.unpack(">II", png[16:24]) == (1700, 480)  # three panels, 17 x 4.8 in
+
+
+def test_drawing_timelines_of_a_run_without_one_is_one_clear_error(tmp_path, capsys) -> None:
+    old = tmp_path / "robots-100.json"
+    old.write_text(json.dumps({"size": {"robots": 100, "jobs": 1000}}))
+    assert ms.main(["--draw-timelines", str(old), "--out", str(tmp_path)]) == 2
+    assert (
+        capsys.readouterr().out
+        == f"error: {old} has no timeline (a run before the benchmark kept one)\n"
+    )
+    missing = tmp_path / "nowhere.json"
+    assert ms.main(["--draw-timelines", str(missing), "--out", str(tmp_path)]) == 2
+    assert capsys.readouterr().out.startswith(f"error: {missing}: ")
+    assert not (tmp_path / "timelines.png").exists()
+
+
 # ------------------------------------------------------------------ the rules, without a chain
 
 
