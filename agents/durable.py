@@ -27,7 +27,9 @@ ADVICE = "move it aside to start afresh (keep it: it may hold what the agent sti
 
 def write_json_atomic(path: Path, data: Any) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    payload = json.dumps(data, indent=2, sort_keys=True).encode() + b"\n"
+    # No indent: json's C encoder runs only without one, three times as fast on a robot's
+    # ledger of a few hundred jobs (`python -m json.tool` shows it indented).
+    payload = json.dumps(data, sort_keys=True).encode() + b"\n"
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as tmp:

@@ -151,12 +151,21 @@ class RobotAgent:
         self._auctions: dict[int, Any] = {}  # job id -> its box, read while it was open
         self._own_record: tuple[int, Any] | None = None  # (round read at, our Reputation)
         self.mapping_backend = backend_for(config, self.world, site, self.grid)
+        self._unsaved = False  # the ledger has changes not yet on disk (_save_later)
         self._junk_delivered = 0  # deliveries made junk by the [cheat] of a test or demo
 
     # ------------------------------------------------------------------ the loop
 
     def save(self) -> None:
         self.ledger.save(self.state)
+        self._unsaved = False
+
+    def _save_later(self) -> None:
+        """A change no send depends on (a pass, the jobs looked at): written with the tick's
+        next save, at the latest when the tick ends. Lost in a crash, it only has the robot
+        look at those jobs again. A fsynced write of the whole ledger for each of the 50 jobs
+        of a new order that lie beyond its reach made a company host's ticks minutes long."""
+        self._unsaved = True
 
     def run(self, until: float | None = None) -> None:
         """Tick forever (or until the wall-clock time `until`), riding out network outages and
@@ -230,7 +239,11 @@ class RobotAgent:
         """One pass over the robot's jobs on one read of the chain's round and the app's global
         state (Market.tick): a box read twice in a tick is read once, until a send of ours."""
         with self.market.tick():
-            return self._tick()
+            try:
+                return self._tick()
+            finally:
+                if self._unsaved:
+                    self.save()
 
     def _tick(self) -> Tick:
         actions: list[str] = []
@@ -400,7 +413,7 @@ class RobotAgent:
             self.state.set(
                 job_id, JobEntry(cell_id=int(job.cell_id), phase=JobPhase.PASSED, reason=reason)
             )
-            self.save()
+            self._save_later()
             return f"job {job_id}: pass ({reason})"
         quote = self.planner.quote(hexagon)
         price = quote.price_microalgo
@@ -419,7 +432,7 @@ class RobotAgent:
             entry = JobEntry(cell_id=int(job.cell_id), phase=JobPhase.PASSED, reason=reason)
             entry.quote = quote.as_dict()
             self.state.set(job_id, entry)
-            self.save()
+            self._save_later()
             return f"job {job_id}: pass ({reason})"
         entry = JobEntry(
             cell_id=int(job.cell_id),
@@ -1344,7 +1357,7 @@ class RobotAgent:
         tick's reads grow with the robot's own work and the open auctions, not with history."""
         if self.state.seen_to == 0 and not self.state.jobs and job_count:
             self.state.seen_to = self._first_job_in_reach(job_count) - 1
-            self.save()  # found once: a restart does not search again
+            self._save_later()  # found once: a restart does not search again
         ours = (int(k) for k, e in self.state.jobs.items() if e.phase not in TERMINAL_PHASES)
         watched = set(self.state.watching).union(ours)
         return sorted(watched.union(range(self.state.seen_to + 1, job_count + 1)))
@@ -1384,7 +1397,7 @@ class RobotAgent:
         watching = [j for j in looked_at if may_need_us(j)]
         if watching != self.state.watching or job_count != self.state.seen_to:
             self.state.watching, self.state.seen_to = watching, job_count
-            self.save()
+            self._save_later()
 
     def _write_status(self, current: int) -> None:
         """A read-only status the robot publishes about itself (for people and the web UI)."""
