@@ -957,20 +957,20 @@ def draw_timelines(runs: list[dict], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, (settled_ax, round_ax, block_ax) = plt.subplots(1, 3, figsize=(17, 4.8))
-    for f in runs:
+    for i, f in enumerate(runs):
         points = f["timeline"]
-        label = run_label(f)
+        label, colour = run_label(f), f"C{i}"  # a run's colour, the same in every panel
         minutes = [p["s"] / 60 for p in points]
-        settled_ax.plot(minutes, [p["settled"] for p in points], label=label)
+        settled_ax.plot(minutes, [p["settled"] for p in points], colour, label=label)
         paces = [
             (b["s"] / 60, (b["s"] - a["s"]) / (b["round"] - a["round"]))
             for a, b in zip(points, points[1:], strict=False)
             if b["round"] > a["round"]
         ]
-        round_ax.plot([m for m, _ in paces], [x for _, x in paces], label=label)
+        round_ax.plot([m for m, _ in paces], [x for _, x in paces], colour, label=label)
         blocks = [(p["s"] / 60, p["block_ms"]) for p in points if p.get("block_ms") is not None]
         if blocks:
-            block_ax.plot([m for m, _ in blocks], [x for _, x in blocks], label=label)
+            block_ax.plot([m for m, _ in blocks], [x for _, x in blocks], colour, label=label)
     jobs = max(f["size"]["jobs"] for f in runs)
     settled_ax.axhline(jobs, color="grey", lw=0.8, ls=":")
     settled_ax.set_title("jobs settled")
